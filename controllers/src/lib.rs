@@ -1,0 +1,1 @@
+//! controllers: control laws and LQR. Pure; knows nothing of LCM.

@@ -1,0 +1,1 @@
+//! drivers: hardware adapters behind one trait, and the driver safety supervisor. No LCM.

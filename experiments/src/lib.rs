@@ -1,0 +1,1 @@
+//! experiments: the papers scenarios, in-process and deterministic.

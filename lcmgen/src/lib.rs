@@ -1,0 +1,1 @@
+//! lcmgen: the LCM type language.

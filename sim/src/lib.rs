@@ -1,0 +1,5 @@
+//! sim: plant models, actuators, sensors and integrators. Pure; knows nothing of LCM.
+pub mod model;
+pub mod plant;
+pub use model::Manipulator;
+pub use plant::{ActuatorCommand, JointSample, PlantError, SimPlant};
