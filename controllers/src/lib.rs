@@ -1,1 +1,4 @@
-//! controllers: control laws and LQR. Pure; knows nothing of LCM.
+//! controllers: control laws, trajectories, gain loading and LQR/Riccati design. Pure; knows
+//! nothing of LCM. The same law structs run in the LCM controller process, in offline replay and
+//! in the in-process experiments.
+pub mod lqr;
