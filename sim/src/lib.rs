@@ -1,9 +1,21 @@
 //! sim: plant models, actuators, sensors and integrators. Pure; knows nothing of LCM.
+//!
+//! - models: [`arm3`], [`arm2`], [`balancer`] (and the [`Manipulator`] trait in [`model`]);
+//! - integrators: [`integrate`] (RK4, zero-order hold, Dormand–Prince 5(4));
+//! - actuators and sensors: [`motor`], [`encoder`], [`imu`];
+//! - plants: [`plants`] (`SimPlant` impls, `by_name`) and [`config`] (plant.toml loading).
 pub mod arm2;
 pub mod arm3;
 pub mod balancer;
+pub mod config;
+pub mod encoder;
+pub mod imu;
+pub mod integrate;
 pub mod linalg;
 pub mod model;
+pub mod motor;
+pub mod noise;
 pub mod plant;
+pub mod plants;
 pub use model::Manipulator;
 pub use plant::{ActuatorCommand, JointSample, PlantError, SimPlant};

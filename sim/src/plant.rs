@@ -44,6 +44,8 @@ pub enum PlantError {
     Unsupported(&'static str),
     #[error("state diverged (non-finite) at t = {t_s} s")]
     Diverged { t_s: f64 },
+    #[error("time step {dt_s} s is not finite and >= 0")]
+    BadTimeStep { dt_s: f64 },
 }
 
 /// A simulated plant with its actuators, stepped one control period at a time.
