@@ -1,1 +1,51 @@
-fn main() {}
+//! The `spine` command line: one subcommand per process role, plus the tools.
+
+mod cmd;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "spine",
+    version,
+    about = "An LCM-based, distributed hardware-abstraction stack for robots",
+    long_about = "spine runs a robot as separate processes over LCM UDP multicast: drivers \
+                  (actuators), one controller per control law (cerebellum), a planner (brain) \
+                  and a logger. One binary serves every role on every computer of the robot.",
+    after_help = "Examples:\n  \
+        spine demo pubsub                       check LCM on this host\n  \
+        spine lcm-gen --fingerprints lcmtypes/*.lcm\n  \
+        spine lqr --model balancer-paper        the paper's LQR gain\n  \
+        spine experiment all --out out/         reproduce the papers' runs in-process"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Small self-checks of the LCM set-up.
+    #[command(subcommand)]
+    Demo(DemoCmd),
+    /// Record the bus to an lcm-logger-format file.
+    Logger(spine::node::logger::LoggerArgs),
+}
+
+#[derive(Subcommand, Debug)]
+enum DemoCmd {
+    /// Publish joint_state_t at a fixed rate and receive it in the same process.
+    Pubsub(spine::node::demo::PubSubArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let r = match &cli.command {
+        Command::Demo(DemoCmd::Pubsub(a)) => spine::node::demo::pubsub(a),
+        Command::Logger(a) => spine::node::logger::run(a),
+    };
+    if let Err(e) = r {
+        eprintln!("spine: error: {e:#}");
+        std::process::exit(1);
+    }
+}

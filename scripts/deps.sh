@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Installs what spine needs on a fresh Debian machine (as root), skipping what is present.
+# Sourced by scripts/run-stack.sh and scripts/test.sh.
+set -euo pipefail
+
+SPINE_DEBS=(liblcm-dev liblcm-bin libglib2.0-dev libclang-dev pkg-config
+            iproute2 nftables util-linux python3 fonts-dejavu-core procps)
+
+missing=()
+for p in "${SPINE_DEBS[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+    echo "spine: installing missing Debian packages: ${missing[*]}" >&2
+    if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; else SUDO=; fi
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+if ! command -v cargo >/dev/null 2>&1; then
+    if [ -x "$HOME/.cargo/bin/cargo" ]; then
+        export PATH="$HOME/.cargo/bin:$PATH"
+    else
+        echo "spine: cargo not found; install a Rust toolchain (rustup) first" >&2
+        exit 1
+    fi
+fi

@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# The main job: the simulated balancer stack as separate processes over LCM (driver,
+# LQR controller, brain, logger), for about 10 s, then a summary and figures.
+# Installs what is missing and builds in release mode first. Extra arguments go to
+# `spine launch` (for example --duration-s 30).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source scripts/deps.sh
+cargo build --release --quiet --bin spine
+SPINE=target/release/spine
+LAUNCH=${SPINE_LAUNCH:-launch/balancer.toml}
+if [ "$(id -u)" -eq 0 ] && command -v unshare >/dev/null; then
+    # A private network namespace: nothing leaves it, and multicast works on its lo.
+    exec unshare -n -- sh -c 'ip link set lo up && ip link set lo multicast on &&
+        ip route add 224.0.0.0/4 dev lo && exec "$0" "$@"' "$SPINE" launch "$LAUNCH" "$@"
+else
+    # LCM's default ttl=0 keeps the traffic on this host.
+    exec "$SPINE" launch "$LAUNCH" "$@"
+fi

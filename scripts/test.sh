@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# The whole test suite, on a fresh Debian machine as root: installs what is missing,
+# then checks formatting and lints, and runs every test of the workspace. Tests that use
+# UDP multicast create their own private network namespaces (they need root).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source scripts/deps.sh
+
+export CARGO_TERM_COLOR=never
+echo "== cargo fmt --check"
+cargo fmt --all -- --check
+echo "== cargo clippy"
+cargo clippy --workspace --all-targets --quiet -- -D warnings
+echo "== cargo test"
+cargo test --workspace --no-fail-fast 2>&1 | tee target/test-output.txt
+# summary line over all test binaries
+awk '/^test result:/ {p+=$4; f+=$6; i+=$8} END {printf "spine tests: %d passed, %d failed, %d ignored\n", p, f, i}' target/test-output.txt

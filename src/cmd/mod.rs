@@ -1,0 +1,1 @@
+//! Subcommand implementations that are tools rather than process roles.

@@ -1,0 +1,431 @@
+//! LCM event logs in the lcm-logger format, read and written in pure Rust.
+//!
+//! Each event is: magic `0xEDA1DA01` (u32), event number (i64), timestamp in µs since
+//! the UNIX epoch (i64), channel length (i32), data length (i32), the channel bytes (no
+//! NUL) and the data bytes, all integers big-endian. This is the format of liblcm's
+//! `lcm_eventlog_*`, `lcm-logger` and `lcm-logplayer`.
+//!
+//! The reader never panics on a damaged file: a truncated tail or garbage between events
+//! is recorded as [`Damage`] and, by default, the reader scans forward to the next magic
+//! and carries on, so everything before and after the damage is still read.
+
+use std::fs::File;
+use std::io::{self, BufReader, BufWriter, Read, Write};
+use std::path::Path;
+
+/// The event magic number.
+pub const MAGIC: u32 = 0xEDA1_DA01;
+/// Size of the fixed event header in bytes.
+pub const HEADER_LEN: usize = 4 + 8 + 8 + 4 + 4;
+/// Longest channel name accepted when reading (liblcm's own limit is 63 bytes).
+pub const MAX_CHANNEL_LEN: usize = 1024;
+/// Largest event payload accepted when reading: liblcm's LCM_MAX_MESSAGE_SIZE.
+pub const MAX_DATA_LEN: usize = 1 << 28;
+
+/// One logged event.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct LogEvent {
+    pub eventnum: i64,
+    /// Receive time, microseconds since the UNIX epoch.
+    pub utime: i64,
+    pub channel: String,
+    pub data: Vec<u8>,
+}
+
+/// Damage found while reading a log.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Damage {
+    /// The file ends inside an event that started at `offset`.
+    Truncated { offset: u64 },
+    /// Bytes at `offset` are not an event header; `skipped` bytes were passed over
+    /// before the next valid header (or the end of the file).
+    Garbage { offset: u64, skipped: u64 },
+}
+
+impl std::fmt::Display for Damage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Damage::Truncated { offset } => {
+                write!(f, "log ends mid-event (event started at byte {offset})")
+            }
+            Damage::Garbage { offset, skipped } => {
+                write!(f, "{skipped} bytes of garbage at byte {offset} skipped")
+            }
+        }
+    }
+}
+
+/// Reads events from an lcm-logger file.
+pub struct LogReader<R: Read> {
+    r: R,
+    /// Bytes read from `r` but not yet consumed.
+    buf: Vec<u8>,
+    start: usize,
+    /// File offset of `buf[start]`.
+    offset: u64,
+    eof: bool,
+    resync: bool,
+    damage: Vec<Damage>,
+}
+
+impl LogReader<BufReader<File>> {
+    /// Opens a log file.
+    pub fn open(path: &Path) -> io::Result<Self> {
+        let f = File::open(path)?;
+        Ok(LogReader::new(BufReader::with_capacity(1 << 16, f)))
+    }
+}
+
+impl<R: Read> LogReader<R> {
+    pub fn new(r: R) -> Self {
+        LogReader {
+            r,
+            buf: Vec::with_capacity(1 << 16),
+            start: 0,
+            offset: 0,
+            eof: false,
+            resync: true,
+            damage: Vec::new(),
+        }
+    }
+
+    /// With `false`, the reader stops at the first damage instead of scanning on.
+    pub fn resync(mut self, on: bool) -> Self {
+        self.resync = on;
+        self
+    }
+
+    /// Damage seen so far.
+    pub fn damage(&self) -> &[Damage] {
+        &self.damage
+    }
+
+    /// Byte offset of the next unread byte.
+    pub fn offset(&self) -> u64 {
+        self.offset
+    }
+
+    /// Ensures at least `n` unconsumed bytes are buffered, unless the file ends first.
+    fn fill(&mut self, n: usize) -> io::Result<bool> {
+        while self.buf.len() - self.start < n {
+            if self.eof {
+                return Ok(false);
+            }
+            if self.start > 0 && self.start * 2 > self.buf.len() {
+                self.buf.drain(..self.start);
+                self.start = 0;
+            }
+            let old = self.buf.len();
+            let want = (n - (old - self.start)).max(1 << 16);
+            self.buf.resize(old + want, 0);
+            let got = loop {
+                match self.r.read(&mut self.buf[old..]) {
+                    Ok(k) => break k,
+                    Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                    Err(e) => {
+                        self.buf.truncate(old);
+                        return Err(e);
+                    }
+                }
+            };
+            self.buf.truncate(old + got);
+            if got == 0 {
+                self.eof = true;
+            }
+        }
+        Ok(true)
+    }
+
+    fn consume(&mut self, n: usize) {
+        self.start += n;
+        self.offset += n as u64;
+    }
+
+    fn avail(&self) -> &[u8] {
+        &self.buf[self.start..]
+    }
+
+    /// Parses a header at the current position: (eventnum, utime, chan_len, data_len).
+    fn header(&self) -> Option<(i64, i64, usize, usize)> {
+        let h = self.avail().get(..HEADER_LEN)?;
+        let magic = u32::from_be_bytes([h[0], h[1], h[2], h[3]]);
+        if magic != MAGIC {
+            return None;
+        }
+        let be64 = |s: &[u8]| {
+            let mut a = [0u8; 8];
+            a.copy_from_slice(s);
+            i64::from_be_bytes(a)
+        };
+        let be32 = |s: &[u8]| i32::from_be_bytes([s[0], s[1], s[2], s[3]]);
+        let eventnum = be64(&h[4..12]);
+        let utime = be64(&h[12..20]);
+        let chan_len = usize::try_from(be32(&h[20..24])).ok()?;
+        let data_len = usize::try_from(be32(&h[24..28])).ok()?;
+        if chan_len == 0 || chan_len > MAX_CHANNEL_LEN || data_len > MAX_DATA_LEN {
+            return None;
+        }
+        Some((eventnum, utime, chan_len, data_len))
+    }
+
+    /// Skips forward to the next plausible header; records the garbage.
+    fn skip_garbage(&mut self) -> io::Result<()> {
+        let offset = self.offset;
+        let mut skipped = 0u64;
+        loop {
+            self.consume(1);
+            skipped += 1;
+            // find the next magic byte pattern in what is buffered
+            if !self.fill(HEADER_LEN)? {
+                let rest = self.avail().len();
+                self.consume(rest);
+                skipped += rest as u64;
+                break;
+            }
+            let m = MAGIC.to_be_bytes();
+            match self.avail().windows(4).position(|w| w == m) {
+                Some(0) => {
+                    if self.header().is_some() {
+                        break;
+                    }
+                }
+                Some(p) => {
+                    self.consume(p - 1);
+                    skipped += (p - 1) as u64;
+                }
+                None => {
+                    let k = self.avail().len().saturating_sub(4);
+                    if k > 0 {
+                        self.consume(k - 1);
+                        skipped += (k - 1) as u64;
+                    }
+                }
+            }
+        }
+        self.damage.push(Damage::Garbage { offset, skipped });
+        Ok(())
+    }
+
+    /// Reads the next event. `Ok(None)` at the end of the file, or at the first damage
+    /// when resync is off. I/O errors are returned as errors.
+    pub fn next_event(&mut self) -> io::Result<Option<LogEvent>> {
+        loop {
+            if !self.fill(HEADER_LEN)? {
+                if !self.avail().is_empty() {
+                    let offset = self.offset;
+                    let rest = self.avail().len();
+                    self.consume(rest);
+                    self.damage.push(Damage::Truncated { offset });
+                }
+                return Ok(None);
+            }
+            let Some((eventnum, utime, chan_len, data_len)) = self.header() else {
+                if !self.resync {
+                    self.damage.push(Damage::Garbage {
+                        offset: self.offset,
+                        skipped: 0,
+                    });
+                    return Ok(None);
+                }
+                self.skip_garbage()?;
+                continue;
+            };
+            let total = HEADER_LEN + chan_len + data_len;
+            if !self.fill(total)? {
+                let offset = self.offset;
+                // Is there a later event inside the short tail? Then this is garbage.
+                if self.resync
+                    && self.avail()[4..]
+                        .windows(4)
+                        .any(|w| w == MAGIC.to_be_bytes())
+                {
+                    self.skip_garbage()?;
+                    continue;
+                }
+                let rest = self.avail().len();
+                self.consume(rest);
+                self.damage.push(Damage::Truncated { offset });
+                return Ok(None);
+            }
+            let body = &self.avail()[HEADER_LEN..total];
+            let channel = match std::str::from_utf8(&body[..chan_len]) {
+                Ok(c) => c.to_owned(),
+                Err(_) => {
+                    if !self.resync {
+                        self.damage.push(Damage::Garbage {
+                            offset: self.offset,
+                            skipped: 0,
+                        });
+                        return Ok(None);
+                    }
+                    self.skip_garbage()?;
+                    continue;
+                }
+            };
+            let data = body[chan_len..].to_vec();
+            self.consume(total);
+            return Ok(Some(LogEvent {
+                eventnum,
+                utime,
+                channel,
+                data,
+            }));
+        }
+    }
+}
+
+impl<R: Read> Iterator for LogReader<R> {
+    type Item = io::Result<LogEvent>;
+    fn next(&mut self) -> Option<Self::Item> {
+        self.next_event().transpose()
+    }
+}
+
+/// Writes events in the lcm-logger format. Every event is written whole into the
+/// buffer; after a crash the file is readable up to the last flushed complete event.
+pub struct LogWriter<W: Write> {
+    w: W,
+    next_eventnum: i64,
+    bytes_written: u64,
+}
+
+impl LogWriter<BufWriter<File>> {
+    /// Creates (truncates) a log file.
+    pub fn create(path: &Path) -> io::Result<Self> {
+        let f = File::create(path)?;
+        Ok(LogWriter::new(BufWriter::with_capacity(1 << 16, f)))
+    }
+}
+
+impl<W: Write> LogWriter<W> {
+    pub fn new(w: W) -> Self {
+        LogWriter {
+            w,
+            next_eventnum: 0,
+            bytes_written: 0,
+        }
+    }
+
+    /// Writes one event, numbering it after the previous one.
+    pub fn write_event(&mut self, utime: i64, channel: &str, data: &[u8]) -> io::Result<()> {
+        let chan_len = i32::try_from(channel.len())
+            .ok()
+            .filter(|&n| n > 0 && (n as usize) <= MAX_CHANNEL_LEN)
+            .ok_or_else(|| {
+                io::Error::new(
+                    io::ErrorKind::InvalidInput,
+                    "channel name empty or too long",
+                )
+            })?;
+        let data_len = i32::try_from(data.len())
+            .ok()
+            .filter(|&n| (n as usize) <= MAX_DATA_LEN)
+            .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "event data too large"))?;
+        let mut h = [0u8; HEADER_LEN];
+        h[0..4].copy_from_slice(&MAGIC.to_be_bytes());
+        h[4..12].copy_from_slice(&self.next_eventnum.to_be_bytes());
+        h[12..20].copy_from_slice(&utime.to_be_bytes());
+        h[20..24].copy_from_slice(&chan_len.to_be_bytes());
+        h[24..28].copy_from_slice(&data_len.to_be_bytes());
+        self.w.write_all(&h)?;
+        self.w.write_all(channel.as_bytes())?;
+        self.w.write_all(data)?;
+        self.next_eventnum += 1;
+        self.bytes_written += (HEADER_LEN + channel.len() + data.len()) as u64;
+        Ok(())
+    }
+
+    /// Bytes written so far (including buffered ones).
+    pub fn bytes_written(&self) -> u64 {
+        self.bytes_written
+    }
+
+    /// Events written so far.
+    pub fn events_written(&self) -> i64 {
+        self.next_eventnum
+    }
+
+    /// Flushes buffered events to the OS.
+    pub fn flush(&mut self) -> io::Result<()> {
+        self.w.flush()
+    }
+
+    /// Flushes and returns the inner writer.
+    pub fn into_inner(mut self) -> io::Result<W> {
+        self.w.flush()?;
+        Ok(self.w)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample_log(n: usize) -> Vec<u8> {
+        let mut w = LogWriter::new(Vec::new());
+        for i in 0..n {
+            let data: Vec<u8> = (0..(i % 50)).map(|k| k as u8).collect();
+            w.write_event(1_000 + i as i64, &format!("CH{}", i % 3), &data)
+                .expect("write to Vec");
+        }
+        w.into_inner().expect("flush Vec")
+    }
+
+    #[test]
+    fn round_trip() {
+        let bytes = sample_log(100);
+        let mut r = LogReader::new(&bytes[..]);
+        let mut n = 0;
+        while let Some(e) = r.next_event().expect("read") {
+            assert_eq!(e.eventnum, n as i64);
+            assert_eq!(e.utime, 1_000 + n as i64);
+            assert_eq!(e.channel, format!("CH{}", n % 3));
+            assert_eq!(e.data.len(), n % 50);
+            n += 1;
+        }
+        assert_eq!(n, 100);
+        assert!(r.damage().is_empty());
+    }
+
+    #[test]
+    fn truncated_tail_is_reported() {
+        let bytes = sample_log(10);
+        let cut = &bytes[..bytes.len() - 5];
+        let mut r = LogReader::new(cut);
+        let n = r.by_ref().count();
+        assert_eq!(n, 9);
+        assert!(matches!(r.damage(), [Damage::Truncated { .. }]));
+    }
+
+    #[test]
+    fn garbage_is_skipped_and_reported() {
+        let bytes = sample_log(10);
+        // find the start of event 5 by re-encoding the prefix
+        let prefix = sample_log(5).len();
+        let mut damaged = bytes[..prefix].to_vec();
+        damaged.extend_from_slice(&[0xAB; 37]);
+        damaged.extend_from_slice(&bytes[prefix..]);
+        let mut r = LogReader::new(&damaged[..]);
+        let events: Vec<_> = r.by_ref().collect::<Result<_, _>>().expect("read");
+        assert_eq!(events.len(), 10);
+        assert_eq!(
+            r.damage(),
+            &[Damage::Garbage {
+                offset: prefix as u64,
+                skipped: 37
+            }]
+        );
+    }
+
+    #[test]
+    fn every_cut_point_reads_a_prefix() {
+        let bytes = sample_log(20);
+        for cut in 0..bytes.len() {
+            let r = LogReader::new(&bytes[..cut]);
+            let events: Vec<_> = r.collect::<Result<_, _>>().expect("read");
+            for (i, e) in events.iter().enumerate() {
+                assert_eq!(e.eventnum, i as i64);
+            }
+        }
+    }
+}

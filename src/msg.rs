@@ -1,0 +1,49 @@
+//! The robot's message types, generated at build time from `lcmtypes/*.lcm` into
+//! OUT_DIR by `lcmgen` (never checked in), plus channel naming.
+
+#[allow(non_camel_case_types, non_snake_case, clippy::all)]
+pub mod lcmtypes {
+    include!(concat!(env!("OUT_DIR"), "/lcmtypes/mod.rs"));
+}
+
+pub use lcmgen::runtime::Message;
+pub use lcmtypes::spine::{
+    encoder_t, estop_t, joint_state_t, motor_command_t, setpoint_t, status_t,
+};
+
+/// Channel names for one robot: `<PREFIX>/JOINT_STATE` etc., with the prefix being the
+/// robot name in upper case unless overridden.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Channels {
+    pub prefix: String,
+}
+
+impl Channels {
+    pub fn for_robot(robot: &str) -> Channels {
+        Channels {
+            prefix: robot.to_ascii_uppercase(),
+        }
+    }
+    pub fn joint_state(&self) -> String {
+        format!("{}/JOINT_STATE", self.prefix)
+    }
+    pub fn encoder(&self) -> String {
+        format!("{}/ENCODER", self.prefix)
+    }
+    pub fn motor_command(&self) -> String {
+        format!("{}/MOTOR_COMMAND", self.prefix)
+    }
+    pub fn setpoint(&self) -> String {
+        format!("{}/SETPOINT", self.prefix)
+    }
+    pub fn estop(&self) -> String {
+        format!("{}/ESTOP", self.prefix)
+    }
+    pub fn status(&self, role: &str) -> String {
+        format!("{}/STATUS/{}", self.prefix, role)
+    }
+    /// Regex matching every channel of this robot.
+    pub fn all(&self) -> String {
+        format!("{}/.*", regex::escape(&self.prefix))
+    }
+}

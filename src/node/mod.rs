@@ -1,0 +1,159 @@
+//! Process roles of the stack (driver, controller, brain, logger, …) and what they share:
+//! common command-line options, shutdown on SIGINT/SIGTERM, source ids and the
+//! `status_t` heartbeat.
+
+pub mod demo;
+pub mod logger;
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use crate::lcm::{Lcm, Publisher};
+use crate::msg::{status_t, Channels};
+use crate::timing::{now_utime, LoopReport};
+
+/// Options every process role takes.
+#[derive(clap::Args, Clone, Debug)]
+pub struct CommonArgs {
+    /// LCM URL. Default: $LCM_DEFAULT_URL, else udpm://239.255.76.67:7667?ttl=0
+    /// (ttl=0 keeps traffic on this host).
+    #[arg(long, value_name = "URL")]
+    pub lcm_url: Option<String>,
+    /// Channel prefix (default: the robot name in upper case), e.g. ARM3 gives
+    /// ARM3/JOINT_STATE.
+    #[arg(long, value_name = "PREFIX")]
+    pub prefix: Option<String>,
+    /// Source id stamped on every message (default: derived from the pid and start time).
+    #[arg(long, value_name = "ID")]
+    pub source_id: Option<i64>,
+    /// Stop after this many seconds (default: run until SIGINT/SIGTERM).
+    #[arg(long, value_name = "SECONDS")]
+    pub duration_s: Option<f64>,
+    /// Status heartbeat rate, Hz.
+    #[arg(long, default_value_t = 10.0, value_name = "HZ")]
+    pub status_hz: f64,
+}
+
+impl CommonArgs {
+    pub fn channels(&self, robot: &str) -> Channels {
+        match &self.prefix {
+            Some(p) => Channels { prefix: p.clone() },
+            None => Channels::for_robot(robot),
+        }
+    }
+    pub fn source_id(&self) -> i64 {
+        self.source_id.unwrap_or_else(default_source_id)
+    }
+    pub fn open_lcm(&self) -> anyhow::Result<Lcm> {
+        Lcm::new(self.lcm_url.as_deref()).map_err(|e| anyhow::anyhow!("{e}"))
+    }
+}
+
+/// A source id unlikely to collide between processes: pid in the high bits, start time
+/// in the low bits.
+pub fn default_source_id() -> i64 {
+    let pid = i64::from(std::process::id());
+    (pid << 32) | (now_utime() & 0xFFFF_FFFF)
+}
+
+/// A random-enough per-run nonce (drivers' session ids).
+pub fn session_nonce() -> i64 {
+    let t = now_utime();
+    let pid = i64::from(std::process::id());
+    // splitmix64 of time and pid
+    let mut z = (t as u64) ^ ((pid as u64) << 40) ^ 0x9E37_79B9_7F4A_7C15;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 1) as i64
+}
+
+/// Set when SIGINT or SIGTERM arrives.
+pub fn shutdown_flag() -> anyhow::Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&flag))?;
+    }
+    Ok(flag)
+}
+
+pub fn stopping(flag: &AtomicBool) -> bool {
+    flag.load(Ordering::Relaxed)
+}
+
+/// Builds and publishes `status_t` heartbeats for one process.
+pub struct Heartbeat {
+    publisher: Publisher,
+    channel: String,
+    msg: status_t,
+    interval_us: i64,
+    last_us: i64,
+}
+
+impl Heartbeat {
+    pub fn new(
+        publisher: Publisher,
+        channels: &Channels,
+        role: &str,
+        name: &str,
+        source_id: i64,
+        rate_hz: f64,
+    ) -> Heartbeat {
+        let rate = if rate_hz.is_finite() && rate_hz > 0.0 {
+            rate_hz
+        } else {
+            10.0
+        };
+        Heartbeat {
+            publisher,
+            channel: channels.status(role),
+            msg: status_t {
+                source_id,
+                role: role.to_owned(),
+                name: name.to_owned(),
+                ..Default::default()
+            },
+            interval_us: (1e6 / rate) as i64,
+            last_us: 0,
+        }
+    }
+
+    /// True when a heartbeat is due.
+    pub fn due(&self, now_us: i64) -> bool {
+        now_us - self.last_us >= self.interval_us
+    }
+
+    /// Publishes a heartbeat with the given state (errors are returned, not fatal).
+    pub fn publish(
+        &mut self,
+        now_us: i64,
+        mode: i8,
+        mode_name: &str,
+        faults: i32,
+        reason: &str,
+        timing: &LoopReport,
+        counters: &[(&str, i64)],
+    ) -> anyhow::Result<()> {
+        self.last_us = now_us;
+        let m = &mut self.msg;
+        m.utime = now_us;
+        m.seq += 1;
+        m.mode = mode;
+        m.mode_name.clear();
+        m.mode_name.push_str(mode_name);
+        m.faults = faults;
+        m.reason.clear();
+        m.reason.push_str(reason);
+        m.loop_period_us = timing.period_us_mean;
+        m.loop_jitter_us = timing.jitter_us_max;
+        m.compute_us_mean = timing.compute_us_mean;
+        m.compute_us_max = timing.compute_us_max;
+        m.missed_deadlines = i64::try_from(timing.missed_deadlines).unwrap_or(i64::MAX);
+        m.num_counters = i32::try_from(counters.len()).unwrap_or(i32::MAX);
+        m.counter_names = counters.iter().map(|(n, _)| (*n).to_owned()).collect();
+        m.counter_values = counters.iter().map(|(_, v)| *v).collect();
+        self.publisher
+            .publish(&self.channel, &self.msg)
+            .map_err(|e| anyhow::anyhow!("{e}"))
+    }
+}

@@ -1,0 +1,12 @@
+//! Shared helpers for integration tests: private network namespaces so that UDP
+//! multicast never leaves a namespace the test made itself, and paths to binaries.
+#![allow(dead_code)]
+
+pub mod netns;
+
+use std::path::PathBuf;
+
+/// The `spine` binary built for this test run.
+pub fn spine_bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_spine"))
+}

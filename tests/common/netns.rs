@@ -1,0 +1,137 @@
+//! Private network namespaces for tests.
+//!
+//! * [`reexec_in_private_netns`] re-runs the calling test inside `unshare -n`, with
+//!   loopback up and a multicast route on it, for in-process LCM tests.
+//! * [`NetNs`] creates a named namespace with `ip netns add` (removed on drop), for
+//!   tests that run several processes, and veth links between namespaces for
+//!   multi-host tests. Addresses used exist only inside these namespaces.
+//!
+//! Both need root (CI runs as root). Nothing here touches a real interface.
+
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+const INSIDE_VAR: &str = "SPINE_TEST_IN_NETNS";
+
+/// Commands run inside a fresh namespace before anything else.
+pub const LO_SETUP: &str =
+    "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo";
+
+/// Returns `true` when the caller is already inside a private namespace and should run
+/// its body. Otherwise re-executes the current test binary, filtered to `test_name`,
+/// inside `unshare -n`, asserts that it passed, and returns `false`.
+pub fn reexec_in_private_netns(test_name: &str) -> bool {
+    if std::env::var_os(INSIDE_VAR).is_some() {
+        return true;
+    }
+    let exe = std::env::current_exe().expect("current test executable");
+    let script = format!("{LO_SETUP} && exec \"$0\" \"$@\"");
+    let out = Command::new("unshare")
+        .args(["-n", "--", "sh", "-c", &script])
+        .arg(&exe)
+        .args([test_name, "--exact", "--nocapture", "--test-threads=1"])
+        .env(INSIDE_VAR, "1")
+        .stdin(Stdio::null())
+        .output()
+        .expect("run unshare -n (needs root and util-linux)");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "test {test_name} failed inside its private netns:\n{stdout}\n{stderr}"
+    );
+    assert!(
+        stdout.contains("1 passed"),
+        "test {test_name} did not run inside the netns:\n{stdout}\n{stderr}"
+    );
+    false
+}
+
+static COUNTER: AtomicUsize = AtomicUsize::new(0);
+
+fn run_ip(args: &[&str]) {
+    let out = Command::new("ip")
+        .args(args)
+        .output()
+        .expect("run ip (iproute2)");
+    assert!(
+        out.status.success(),
+        "ip {} failed: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A named network namespace, deleted on drop.
+pub struct NetNs {
+    pub name: String,
+}
+
+impl NetNs {
+    /// Creates a namespace with loopback up and multicast routed on it.
+    pub fn new(tag: &str) -> NetNs {
+        let n = COUNTER.fetch_add(1, Ordering::SeqCst);
+        let name = format!("spt-{}-{}-{}", tag, std::process::id(), n);
+        run_ip(&["netns", "add", &name]);
+        let ns = NetNs { name };
+        ns.sh(LO_SETUP);
+        ns
+    }
+
+    /// Runs a shell snippet inside the namespace and asserts it succeeded.
+    pub fn sh(&self, script: &str) {
+        let out = Command::new("ip")
+            .args(["netns", "exec", &self.name, "sh", "-c", script])
+            .output()
+            .expect("ip netns exec");
+        assert!(
+            out.status.success(),
+            "in {}: {script}: {}",
+            self.name,
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+
+    /// A command that runs `program` inside the namespace.
+    pub fn command(&self, program: impl AsRef<std::ffi::OsStr>) -> Command {
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", &self.name]).arg(program);
+        c
+    }
+
+    /// Joins two namespaces with a veth pair, giving each end an address in
+    /// `10.<subnet>.0.0/24` (which exists only inside these namespaces), and routes
+    /// multicast over the link instead of loopback.
+    pub fn link(a: &NetNs, b: &NetNs, subnet: u8, a_host: u8, b_host: u8) {
+        let n = COUNTER.fetch_add(1, Ordering::SeqCst);
+        let va = format!("va{}x{}", std::process::id() % 10000, n);
+        let vb = format!("vb{}x{}", std::process::id() % 10000, n);
+        run_ip(&[
+            "link", "add", &va, "netns", &a.name, "type", "veth", "peer", "name", &vb, "netns",
+            &b.name,
+        ]);
+        a.sh(&format!(
+            "ip addr add 10.{subnet}.0.{a_host}/24 dev {va} && ip link set {va} up && ip link set {va} multicast on"
+        ));
+        b.sh(&format!(
+            "ip addr add 10.{subnet}.0.{b_host}/24 dev {vb} && ip link set {vb} up && ip link set {vb} multicast on"
+        ));
+    }
+}
+
+impl Drop for NetNs {
+    fn drop(&mut self) {
+        // kill anything left inside, then delete
+        let _ = Command::new("ip")
+            .args(["netns", "pids", &self.name])
+            .output()
+            .map(|o| {
+                for pid in String::from_utf8_lossy(&o.stdout).split_whitespace() {
+                    let _ = Command::new("kill").args(["-9", pid]).status();
+                }
+            });
+        let _ = Command::new("ip")
+            .args(["netns", "del", &self.name])
+            .status();
+    }
+}
