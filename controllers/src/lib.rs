@@ -1,4 +1,22 @@
 //! controllers: control laws, trajectories, gain loading and LQR/Riccati design. Pure; knows
 //! nothing of LCM. The same law structs run in the LCM controller process, in offline replay and
 //! in the in-process experiments.
+//!
+//! - [`law`]: the fixed-size [`Law`] trait (state, setpoint, dt → [`Command`]).
+//! - [`dynlaw`]: the object-safe [`DynLaw`] adapter over slices, [`Setpoint`].
+//! - [`gains`]: TOML gain tables, validation, [`build_law`].
+//! - [`arm3`], [`arm2`], [`balancer`]: the papers' laws.
+//! - [`trajectory`]: the papers' desired trajectories and balancer setpoint profiles.
+//! - [`lqr`]: CARE/DARE solvers and checks.
+pub mod arm2;
+pub mod arm3;
+pub mod balancer;
+pub mod dynlaw;
+pub mod gains;
+pub mod law;
 pub mod lqr;
+pub mod trajectory;
+
+pub use dynlaw::{DynAdapter, DynLaw, LawError, Setpoint};
+pub use gains::{build_law, ConfigError, GainTable};
+pub use law::{Command, Law, Reference, State};

@@ -1,0 +1,141 @@
+//! The object-safe adapter over the fixed-size laws: slices in (`sim::JointSample`, [`Setpoint`]),
+//! `sim::ActuatorCommand` out, with dimension and NaN checks. The LCM controller process and the
+//! offline log replay hold a `Box<dyn DynLaw>` built by [`crate::build_law`].
+
+use crate::law::{Law, Reference, State};
+use nalgebra::SVector;
+use sim::{ActuatorCommand, JointSample};
+
+/// A setpoint as it travels on the bus: q*, q̇*, q̈* in joint order (rad, rad/s, rad/s²; m for
+/// the balancer's x). Empty `qd`/`qdd` mean zero.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Setpoint {
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    pub qdd: Vec<f64>,
+}
+
+impl Setpoint {
+    /// A constant setpoint.
+    pub fn hold(q: &[f64]) -> Self {
+        Self {
+            q: q.to_vec(),
+            qd: vec![0.0; q.len()],
+            qdd: vec![0.0; q.len()],
+        }
+    }
+}
+
+/// Why a dynamic law step was refused (the law itself never panics).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LawError {
+    #[error("{field} has {got} values, law expects {expected}")]
+    Dimension {
+        field: &'static str,
+        expected: usize,
+        got: usize,
+    },
+    #[error("{field} contains a NaN or infinite value")]
+    NonFinite { field: &'static str },
+    #[error("control period dt = {0} s must be positive and finite")]
+    BadPeriod(f64),
+    #[error("law produced a non-finite command")]
+    NonFiniteCommand,
+}
+
+/// Object-safe control law over slices.
+pub trait DynLaw: Send {
+    /// Law identifier, e.g. "pct".
+    fn name(&self) -> &str;
+    /// Joints expected in the state and setpoint.
+    fn joint_count(&self) -> usize;
+    /// One control step.
+    fn step(
+        &mut self,
+        state: &JointSample,
+        setpoint: &Setpoint,
+        dt_s: f64,
+    ) -> Result<ActuatorCommand, LawError>;
+    /// Forget internal state.
+    fn reset(&mut self);
+}
+
+/// Wraps a fixed-size [`Law`] as a [`DynLaw`].
+#[derive(Clone, Debug)]
+pub struct DynAdapter<L, const N: usize> {
+    pub law: L,
+}
+
+impl<L, const N: usize> DynAdapter<L, N> {
+    pub fn new(law: L) -> Self {
+        Self { law }
+    }
+}
+
+fn vec_of<const N: usize>(
+    v: &[f64],
+    field: &'static str,
+    allow_empty: bool,
+) -> Result<SVector<f64, N>, LawError> {
+    if v.is_empty() && allow_empty {
+        return Ok(SVector::zeros());
+    }
+    if v.len() != N {
+        return Err(LawError::Dimension {
+            field,
+            expected: N,
+            got: v.len(),
+        });
+    }
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(LawError::NonFinite { field });
+    }
+    Ok(SVector::from_column_slice(v))
+}
+
+impl<L: Law<N>, const N: usize> DynLaw for DynAdapter<L, N> {
+    fn name(&self) -> &str {
+        self.law.name()
+    }
+    fn joint_count(&self) -> usize {
+        N
+    }
+    fn step(
+        &mut self,
+        state: &JointSample,
+        setpoint: &Setpoint,
+        dt_s: f64,
+    ) -> Result<ActuatorCommand, LawError> {
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return Err(LawError::BadPeriod(dt_s));
+        }
+        let x = State {
+            q: vec_of::<N>(&state.position, "state.position", false)?,
+            qd: vec_of::<N>(&state.velocity, "state.velocity", false)?,
+            qdd: vec_of::<N>(&state.acceleration, "state.acceleration", true)?,
+        };
+        let r = Reference {
+            q: vec_of::<N>(&setpoint.q, "setpoint.q", false)?,
+            qd: vec_of::<N>(&setpoint.qd, "setpoint.qd", true)?,
+            qdd: vec_of::<N>(&setpoint.qdd, "setpoint.qdd", true)?,
+        };
+        let cmd = self.law.step(&x, &r, dt_s).to_actuator();
+        let finite = match &cmd {
+            ActuatorCommand::Torque(v)
+            | ActuatorCommand::Acceleration(v)
+            | ActuatorCommand::Velocity(v) => v.iter().all(|x| x.is_finite()),
+            ActuatorCommand::AccelLoop { u0_nm, k4, qdd_ref } => {
+                u0_nm.iter().chain(k4).chain(qdd_ref).all(|x| x.is_finite())
+            }
+            ActuatorCommand::Disabled => true,
+        };
+        if finite {
+            Ok(cmd)
+        } else {
+            Err(LawError::NonFiniteCommand)
+        }
+    }
+    fn reset(&mut self) {
+        self.law.reset();
+    }
+}

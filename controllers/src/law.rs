@@ -1,0 +1,102 @@
+//! The control-law interface: a law is a pure struct that maps (measured state, setpoint, dt) to
+//! one actuator command, like a ros2_controllers controller's `update`. Fixed-size nalgebra
+//! vectors (const generic `N`) keep the hot path allocation-free; [`crate::DynLaw`] wraps any law
+//! for the LCM process and offline replay.
+
+use nalgebra::SVector;
+use sim::ActuatorCommand;
+
+/// Measured joint state, SI units (rad, rad/s, rad/s²; m, m/s for the balancer's x).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct State<const N: usize> {
+    pub q: SVector<f64, N>,
+    pub qd: SVector<f64, N>,
+    /// Measured acceleration; in a sampled loop this is necessarily the previous period's.
+    /// Only the naive acceleration-feedback law reads it.
+    pub qdd: SVector<f64, N>,
+}
+
+impl<const N: usize> State<N> {
+    pub fn new(q: SVector<f64, N>, qd: SVector<f64, N>) -> Self {
+        Self {
+            q,
+            qd,
+            qdd: SVector::zeros(),
+        }
+    }
+}
+
+/// Desired joint trajectory point q*, q̇*, q̈*.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reference<const N: usize> {
+    pub q: SVector<f64, N>,
+    pub qd: SVector<f64, N>,
+    pub qdd: SVector<f64, N>,
+}
+
+impl<const N: usize> Reference<N> {
+    pub fn new(q: SVector<f64, N>, qd: SVector<f64, N>, qdd: SVector<f64, N>) -> Self {
+        Self { q, qd, qdd }
+    }
+    /// A constant setpoint (zero velocity and acceleration).
+    pub fn hold(q: SVector<f64, N>) -> Self {
+        Self {
+            q,
+            qd: SVector::zeros(),
+            qdd: SVector::zeros(),
+        }
+    }
+}
+
+/// What a law commands for one control period.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Command<const N: usize> {
+    /// Joint torques, N·m.
+    Torque(SVector<f64, N>),
+    /// The actuator's inner acceleration loop (MODELS.md A): the servo solves
+    /// `(M + K4) q̈ = u0 + K4 q̈* − C q̇ − g`.
+    AccelLoop {
+        u0_nm: SVector<f64, N>,
+        /// Diagonal of K4, kg·m².
+        k4: SVector<f64, N>,
+        qdd_ref: SVector<f64, N>,
+    },
+    /// Wheel (axle-point) accelerations for the balancer, m/s².
+    WheelAccel { left_mps2: f64, right_mps2: f64 },
+}
+
+impl<const N: usize> Command<N> {
+    /// The plant/driver representation.
+    pub fn to_actuator(&self) -> ActuatorCommand {
+        match self {
+            Command::Torque(t) => ActuatorCommand::Torque(t.iter().cloned().collect()),
+            Command::AccelLoop { u0_nm, k4, qdd_ref } => ActuatorCommand::AccelLoop {
+                u0_nm: u0_nm.iter().cloned().collect(),
+                k4: k4.iter().cloned().collect(),
+                qdd_ref: qdd_ref.iter().cloned().collect(),
+            },
+            Command::WheelAccel {
+                left_mps2,
+                right_mps2,
+            } => ActuatorCommand::Acceleration(vec![*left_mps2, *right_mps2]),
+        }
+    }
+
+    /// Torque vector if this is a torque command (zeros otherwise); used for peak-|τ| metrics.
+    pub fn torque(&self) -> Option<SVector<f64, N>> {
+        match self {
+            Command::Torque(t) => Some(*t),
+            _ => None,
+        }
+    }
+}
+
+/// A control law: state, setpoint and period in, command out.
+pub trait Law<const N: usize>: Send {
+    /// Short identifier, e.g. "pct".
+    fn name(&self) -> &'static str;
+    /// One control step. `dt_s` is the control period; stateless laws ignore it.
+    fn step(&mut self, x: &State<N>, r: &Reference<N>, dt_s: f64) -> Command<N>;
+    /// Forget any internal state (filters, integrators).
+    fn reset(&mut self) {}
+}
