@@ -253,9 +253,9 @@ mod tests {
                 }
                 _ => return Err(PlantError::Unsupported("toy: torque only")),
             };
-            for i in 0..self.q.len() {
-                self.q[i] += self.qd[i] * dt_s + 0.5 * acc[i] * dt_s * dt_s;
-                self.qd[i] += acc[i] * dt_s;
+            for ((q, qd), a) in self.q.iter_mut().zip(self.qd.iter_mut()).zip(&acc) {
+                *q += *qd * dt_s + 0.5 * a * dt_s * dt_s;
+                *qd += a * dt_s;
             }
             self.t_s += dt_s;
             self.last = Some(cmd.clone());

@@ -118,12 +118,14 @@ pub fn wrapped_count_delta(previous_raw: u64, current_raw: u64, bits: u32) -> Op
     let mask = modulus - 1;
     let d = (current_raw.wrapping_sub(previous_raw)) & mask;
     let half = modulus >> 1;
-    // d < 2^63 because bits ≤ 63, so the casts are exact.
-    Some(if d >= half {
-        d as i64 - modulus as i64
+    // In i128 so that 2^63 (bits = 63) is representable; the result lies in
+    // [−2^(bits−1), 2^(bits−1)) and so fits an i64.
+    let signed = if d >= half {
+        i128::from(d) - i128::from(modulus)
     } else {
-        d as i64
-    })
+        i128::from(d)
+    };
+    i64::try_from(signed).ok()
 }
 
 /// A DC motor with gearbox and a PWM amplifier on a fixed supply (validated on construction).

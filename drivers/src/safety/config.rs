@@ -75,7 +75,8 @@ pub struct SafetyConfig {
     #[serde(default)]
     pub accept_sources: Option<Vec<i64>>,
     /// How long a conflict (two sources commanding within the watchdog window) keeps
-    /// the driver in safe mode after the last conflicting command, µs (≥ 0).
+    /// the driver in safe mode after the last command that still saw two live sources,
+    /// µs (≥ 0). After it, a fresh command is needed.
     #[serde(default = "default_conflict_latch_us")]
     pub conflict_latch_us: i64,
     /// Largest lag, in published states, between the newest state and the state a command
@@ -196,7 +197,8 @@ impl SafetyConfig {
         check_len("position_max", &self.position_max, dims.joints)?;
         for (i, (lo, hi)) in self.position_min.iter().zip(&self.position_max).enumerate() {
             // `lo < hi` is false for NaN, so this also rejects NaN.
-            if !(lo < hi) || *lo == f64::INFINITY || *hi == f64::NEG_INFINITY {
+            let ordered = lo < hi;
+            if !ordered || *lo == f64::INFINITY || *hi == f64::NEG_INFINITY {
                 return Err(invalid(
                     "position_min",
                     format!("joint {i}: need position_min < position_max, got {lo} .. {hi}"),
@@ -326,7 +328,8 @@ mod tests {
     #[test]
     fn validation_catches_each_bad_field() {
         let base = SafetyConfig::from_toml_str(ARM).unwrap();
-        let cases: Vec<(&str, Box<dyn Fn(&mut SafetyConfig)>)> = vec![
+        type Mutation = Box<dyn Fn(&mut SafetyConfig)>;
+        let cases: Vec<(&str, Mutation)> = vec![
             ("period_us", Box::new(|c| c.period_us = 0)),
             ("watchdog_periods", Box::new(|c| c.watchdog_periods = 0)),
             ("watchdog_periods", Box::new(|c| c.period_us = i64::MAX)),

@@ -5,6 +5,8 @@ pub mod command;
 pub mod config;
 pub mod status;
 pub mod supervisor;
+#[cfg(test)]
+mod tests;
 
 pub use command::{session_nonce, CommandMode, IncomingCommand};
 pub use config::{ConfigError, Dims, SafeMode, SafetyConfig};

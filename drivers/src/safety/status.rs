@@ -18,8 +18,9 @@ pub enum Mode {
     /// 4: a measured position/velocity left its limits (or the state was invalid);
     /// latched until the state is back inside AND a fresh command arrives.
     SafeLimit,
-    /// 5: two sources commanded within the watchdog window; latched for
-    /// `conflict_latch_us` after the last conflicting command, then until a fresh command.
+    /// 5: two sources commanded within the watchdog window. Held while both count as
+    /// live (each for one watchdog window after its last command) plus
+    /// `conflict_latch_us`, then until a fresh command from a now-single source.
     SafeConflict,
     /// 6: the driver is disabled (zero torque) until enabled AND a fresh command arrives.
     Disabled,
@@ -36,6 +37,19 @@ impl Mode {
             Mode::SafeLimit => 4,
             Mode::SafeConflict => 5,
             Mode::Disabled => 6,
+        }
+    }
+
+    /// Lower-case name for `status_t.mode_name`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Startup => "startup",
+            Mode::Active => "active",
+            Mode::SafeWatchdog => "safe-watchdog",
+            Mode::SafeEstop => "safe-estop",
+            Mode::SafeLimit => "safe-limit",
+            Mode::SafeConflict => "safe-conflict",
+            Mode::Disabled => "disabled",
         }
     }
 
@@ -136,6 +150,29 @@ pub struct Counters {
     pub source_restarts: u64,
 }
 
+impl Counters {
+    /// Every counter with its name, for `status_t.counter_names` / `counter_values`.
+    pub fn named(&self) -> [(&'static str, u64); 15] {
+        [
+            ("accepted", self.accepted),
+            ("rejected_nan", self.rejected_nan),
+            ("rejected_stale", self.rejected_stale),
+            ("rejected_dim", self.rejected_dim),
+            ("rejected_startup", self.rejected_startup),
+            ("rejected_source", self.rejected_source),
+            ("rejected_mode", self.rejected_mode),
+            ("rejected_range", self.rejected_range),
+            ("rejected_conflict", self.rejected_conflict),
+            ("clamped", self.clamped),
+            ("watchdog_trips", self.watchdog_trips),
+            ("conflicts", self.conflicts),
+            ("estops", self.estops),
+            ("limit_trips", self.limit_trips),
+            ("source_restarts", self.source_restarts),
+        ]
+    }
+}
+
 /// Everything the supervisor exposes, as of the last tick.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SafetyStatus {
@@ -153,6 +190,28 @@ pub struct SafetyStatus {
     pub last_state_seq: Option<i64>,
     /// Time of the last tick, µs (driver's monotonic clock).
     pub now_us: i64,
+}
+
+impl SafetyStatus {
+    /// A human-readable reason for the mode, for `status_t.reason`.
+    pub fn reason(&self) -> String {
+        let what = match self.mode {
+            Mode::Startup => "no valid command yet in this run",
+            Mode::Active => "applying the latest command",
+            Mode::SafeWatchdog => "command watchdog expired",
+            Mode::SafeEstop if self.faults & faults::ESTOP_LATCHED != 0 => "e-stop latched",
+            Mode::SafeEstop => "e-stop released; waiting for a fresh command",
+            Mode::SafeLimit => "state limit latched",
+            Mode::SafeConflict => "two command sources at once",
+            Mode::Disabled => "driver disabled",
+        };
+        let bits = faults::names(self.faults);
+        if bits.is_empty() {
+            what.to_string()
+        } else {
+            format!("{what} [{}]", bits.join(","))
+        }
+    }
 }
 
 /// Why a command was dropped.
