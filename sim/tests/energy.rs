@@ -51,9 +51,11 @@ fn arm3_energy_conserved() {
         )
     };
     // scale: the energy swing of the motion (potential range of the arm), not the arbitrary zero
-    let scale = e(&x0)
-        .abs()
-        .max(arm.potential_energy(&Vector3::new(1.5708, 0.0, 0.0)));
+    let scale = e(&x0).abs().max(arm.potential_energy(&Vector3::new(
+        std::f64::consts::FRAC_PI_2,
+        0.0,
+        0.0,
+    )));
     let d = drift(f, x0, e, scale);
     assert!(d < 1e-6, "arm3 relative energy drift {d:e}");
 }
