@@ -1,1 +1,55 @@
-//! lcmgen: the LCM type language.
+//! lcmgen: the LCM type language. Parser ([`TypeDb`]), lcm-gen-compatible fingerprints,
+//! the Rust emitter ([`generate_rust`]), the runtime used by generated code ([`runtime`]) and
+//! a dynamic codec that works from .lcm files loaded at run time ([`dynamic`]).
+//!
+//! See `README.md` in this crate for the supported language and the design choices.
+
+pub mod dynamic;
+mod emit_rust;
+mod fingerprint;
+mod lex;
+mod parse;
+pub mod runtime;
+mod schema;
+
+use std::path::{Path, PathBuf};
+
+pub use emit_rust::{generate_rust, generate_rust_source};
+pub use schema::{Const, ConstValue, Dim, Loc, Member, MemberType, Prim, StructDef, TypeDb};
+
+/// Errors from reading, parsing, checking or generating LCM types.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A syntax or semantic error at a position in a .lcm file.
+    #[error("{file}:{line}:{col}: {msg}")]
+    At {
+        file: String,
+        line: usize,
+        col: usize,
+        msg: String,
+    },
+    /// A file could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl Error {
+    pub(crate) fn at(file: &str, loc: Loc, msg: impl Into<String>) -> Error {
+        Error::At {
+            file: file.to_string(),
+            line: loc.line,
+            col: loc.col,
+            msg: msg.into(),
+        }
+    }
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> Error {
+        Error::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}

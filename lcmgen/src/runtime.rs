@@ -1,0 +1,312 @@
+//! Runtime support for generated Rust types: the [`Message`] trait, the bounds-checked
+//! [`Reader`], big-endian helpers and the encode/decode errors. Generated code refers to this
+//! module as `::lcmgen::runtime`.
+
+use std::fmt;
+
+/// Element counts of arrays whose elements may encode to zero bytes are allowed to exceed
+/// the remaining input by at most this much (so a hostile length cannot allocate much).
+pub const ZERO_SIZE_SLACK: usize = 4096;
+
+/// Encoding failed: the value is not consistent with its LCM type.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum EncodeError {
+    /// A variable-length array's Vec length disagrees with its length member (or a fixed
+    /// dimension stored in a Vec has the wrong length).
+    #[error("{field}: array has {actual} elements but its size `{size_from}` says {declared}")]
+    LengthMismatch {
+        field: &'static str,
+        size_from: &'static str,
+        declared: i64,
+        actual: usize,
+    },
+    /// A length member is negative.
+    #[error("{field}: array size `{size_from}` is negative ({declared})")]
+    NegativeLength {
+        field: &'static str,
+        size_from: &'static str,
+        declared: i64,
+    },
+    /// A string longer than a u32 length can describe.
+    #[error("{field}: string of {len} bytes is too long for LCM")]
+    StringTooLong { field: &'static str, len: usize },
+}
+
+/// Decoding failed; the input is not a valid encoding of the type.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum DecodeError {
+    #[error(
+        "fingerprint mismatch for {type_name}: expected {expected:#018x}, found {found:#018x}"
+    )]
+    Fingerprint {
+        type_name: &'static str,
+        expected: u64,
+        found: u64,
+    },
+    #[error("truncated input: needed {needed} more bytes, {remaining} left")]
+    Truncated { needed: usize, remaining: usize },
+    #[error("{field}: negative array length {value}")]
+    NegativeLength { field: &'static str, value: i64 },
+    #[error("{field}: array of {count} elements cannot fit in the {remaining} bytes left")]
+    LengthTooLarge {
+        field: &'static str,
+        count: u128,
+        remaining: usize,
+    },
+    #[error("string is not NUL-terminated (length {len})")]
+    StringNotTerminated { len: usize },
+}
+
+impl DecodeError {
+    fn truncated(needed: usize, remaining: usize) -> DecodeError {
+        DecodeError::Truncated { needed, remaining }
+    }
+}
+
+/// A generated LCM message type.
+///
+/// `encode*` write the 8-byte fingerprint then the body; `decode*` check it. Trailing bytes
+/// after a complete message are ignored (as lcm-gen's C and Python code do).
+pub trait Message: Sized + Default {
+    /// The packed fingerprint (the first 8 bytes on the wire, big-endian).
+    const FINGERPRINT: u64;
+    /// `package.name` as in the .lcm file.
+    const TYPE_NAME: &'static str;
+    /// Smallest possible encoded body size in bytes.
+    const MIN_BODY_SIZE: usize;
+
+    /// Encoded size without the fingerprint.
+    fn body_size(&self) -> usize;
+    /// Appends the body (no fingerprint); used for nested members.
+    fn encode_body(&self, buf: &mut Vec<u8>) -> Result<(), EncodeError>;
+    /// Reads the body (no fingerprint) into `self`, reusing its allocations.
+    fn decode_body(&mut self, r: &mut Reader<'_>) -> Result<(), DecodeError>;
+
+    /// Encoded size including the fingerprint.
+    fn encoded_size(&self) -> usize {
+        8 + self.body_size()
+    }
+    /// Appends fingerprint and body to `buf`. On error `buf` is left as it was.
+    fn encode_into(&self, buf: &mut Vec<u8>) -> Result<(), EncodeError> {
+        let start = buf.len();
+        buf.reserve(self.encoded_size());
+        buf.extend_from_slice(&Self::FINGERPRINT.to_be_bytes());
+        if let Err(e) = self.encode_body(buf) {
+            buf.truncate(start);
+            return Err(e);
+        }
+        Ok(())
+    }
+    /// Encodes into a new buffer of exactly the right size.
+    fn encode(&self) -> Result<Vec<u8>, EncodeError> {
+        let mut buf = Vec::with_capacity(self.encoded_size());
+        self.encode_into(&mut buf)?;
+        Ok(buf)
+    }
+    /// Decodes a new value.
+    fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
+        let mut m = Self::default();
+        m.decode_into(bytes)?;
+        Ok(m)
+    }
+    /// Decodes into `self`, reusing Vec and String capacity. On error `self` holds a
+    /// partially decoded value.
+    fn decode_into(&mut self, bytes: &[u8]) -> Result<(), DecodeError> {
+        let mut r = Reader::new(bytes);
+        let found = u64::from_be_bytes(*r.take_array::<8>()?);
+        if found != Self::FINGERPRINT {
+            return Err(DecodeError::Fingerprint {
+                type_name: Self::TYPE_NAME,
+                expected: Self::FINGERPRINT,
+                found,
+            });
+        }
+        self.decode_body(&mut r)
+    }
+}
+
+/// Bounds-checked reader over the remaining input.
+#[derive(Clone, Debug)]
+pub struct Reader<'a> {
+    buf: &'a [u8],
+}
+
+impl<'a> Reader<'a> {
+    pub fn new(buf: &'a [u8]) -> Self {
+        Reader { buf }
+    }
+    /// Bytes not yet consumed.
+    #[inline]
+    pub fn remaining(&self) -> usize {
+        self.buf.len()
+    }
+    /// Consumes `n` bytes.
+    #[inline]
+    pub fn take(&mut self, n: usize) -> Result<&'a [u8], DecodeError> {
+        if n > self.buf.len() {
+            return Err(DecodeError::truncated(n, self.buf.len()));
+        }
+        let (a, b) = self.buf.split_at(n);
+        self.buf = b;
+        Ok(a)
+    }
+    /// Consumes exactly `N` bytes as an array.
+    #[inline]
+    pub fn take_array<const N: usize>(&mut self) -> Result<&'a [u8; N], DecodeError> {
+        match self.buf.split_first_chunk::<N>() {
+            Some((a, rest)) => {
+                self.buf = rest;
+                Ok(a)
+            }
+            None => Err(DecodeError::truncated(N, self.buf.len())),
+        }
+    }
+    /// Checks the element counts of an array before allocating: `dims` are the sizes of all
+    /// its dimensions (outermost first), `elem_min` the smallest encoded size of one element.
+    /// The total must fit in the remaining input; where elements may be empty, no level may
+    /// exceed the remaining input by more than [`ZERO_SIZE_SLACK`].
+    pub fn check_dims(
+        &self,
+        field: &'static str,
+        dims: &[usize],
+        elem_min: usize,
+    ) -> Result<(), DecodeError> {
+        let rem = self.buf.len();
+        let mut count: u128 = 1;
+        for &d in dims {
+            count *= d as u128;
+            if count > (rem + ZERO_SIZE_SLACK) as u128 {
+                return Err(DecodeError::LengthTooLarge {
+                    field,
+                    count,
+                    remaining: rem,
+                });
+            }
+        }
+        if count * elem_min as u128 > rem as u128 {
+            return Err(DecodeError::LengthTooLarge {
+                field,
+                count,
+                remaining: rem,
+            });
+        }
+        Ok(())
+    }
+    /// Reads an LCM string (u32 length including the NUL, bytes, NUL) into `s`, reusing its
+    /// capacity. Invalid UTF-8 is replaced by U+FFFD (as lcm-gen's Python does).
+    pub fn string_into(&mut self, s: &mut String) -> Result<(), DecodeError> {
+        let len = u32::from_be_bytes(*self.take_array::<4>()?) as usize;
+        let b = self.take(len)?;
+        match b.split_last() {
+            Some((0, body)) => {
+                s.clear();
+                match std::str::from_utf8(body) {
+                    Ok(t) => s.push_str(t),
+                    Err(_) => s.push_str(&String::from_utf8_lossy(body)),
+                }
+                Ok(())
+            }
+            _ => Err(DecodeError::StringNotTerminated { len }),
+        }
+    }
+}
+
+/// Converts a length member to a count, rejecting negative values.
+#[inline]
+pub fn dim(field: &'static str, value: i64) -> Result<usize, DecodeError> {
+    usize::try_from(value).map_err(|_| DecodeError::NegativeLength { field, value })
+}
+
+/// Checks, before encoding, that an array holds as many elements as its size says.
+#[inline]
+pub fn check_len(
+    field: &'static str,
+    size_from: &'static str,
+    actual: usize,
+    declared: i64,
+) -> Result<(), EncodeError> {
+    if declared < 0 {
+        return Err(EncodeError::NegativeLength {
+            field,
+            size_from,
+            declared,
+        });
+    }
+    if actual as u64 != declared as u64 {
+        return Err(EncodeError::LengthMismatch {
+            field,
+            size_from,
+            declared,
+            actual,
+        });
+    }
+    Ok(())
+}
+
+/// Encoded size of a string: u32 length, bytes, NUL.
+#[inline]
+pub fn string_size(s: &str) -> usize {
+    s.len() + 5
+}
+
+/// Appends an LCM string.
+#[inline]
+pub fn put_string(field: &'static str, buf: &mut Vec<u8>, s: &str) -> Result<(), EncodeError> {
+    let n = u32::try_from(s.len() + 1).map_err(|_| EncodeError::StringTooLong {
+        field,
+        len: s.len(),
+    })?;
+    buf.extend_from_slice(&n.to_be_bytes());
+    buf.extend_from_slice(s.as_bytes());
+    buf.push(0);
+    Ok(())
+}
+
+#[inline(always)]
+fn arr<const N: usize>(b: &[u8], off: usize) -> [u8; N] {
+    let mut a = [0u8; N];
+    a.copy_from_slice(&b[off..off + N]);
+    a
+}
+
+/// Big-endian reads at a fixed offset of a chunk already taken from a [`Reader`]. The
+/// generated code only calls these with offsets inside the chunk.
+#[inline(always)]
+pub fn get_i8(b: &[u8], off: usize) -> i8 {
+    b[off] as i8
+}
+#[inline(always)]
+pub fn get_u8(b: &[u8], off: usize) -> u8 {
+    b[off]
+}
+/// Any non-zero byte is `true` (as lcm-gen's Python and C code).
+#[inline(always)]
+pub fn get_bool(b: &[u8], off: usize) -> bool {
+    b[off] != 0
+}
+#[inline(always)]
+pub fn get_i16(b: &[u8], off: usize) -> i16 {
+    i16::from_be_bytes(arr(b, off))
+}
+#[inline(always)]
+pub fn get_i32(b: &[u8], off: usize) -> i32 {
+    i32::from_be_bytes(arr(b, off))
+}
+#[inline(always)]
+pub fn get_i64(b: &[u8], off: usize) -> i64 {
+    i64::from_be_bytes(arr(b, off))
+}
+#[inline(always)]
+pub fn get_f32(b: &[u8], off: usize) -> f32 {
+    f32::from_be_bytes(arr(b, off))
+}
+#[inline(always)]
+pub fn get_f64(b: &[u8], off: usize) -> f64 {
+    f64::from_be_bytes(arr(b, off))
+}
+
+impl fmt::Display for Reader<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Reader({} bytes left)", self.buf.len())
+    }
+}
