@@ -1,1 +1,36 @@
-//! experiments: the papers scenarios, in-process and deterministic.
+//! experiments: the seed papers' scenarios run in-process (no LCM), deterministic. Each writes
+//! CSV, PNG figures and a markdown summary into `<out>/<name>/`.
+//!
+//! - `seed000`: partial computed torque on the 3-DOF arm (U1–U5, A1–A4, CT, naive acc. feedback);
+//! - `seed001`: the two-wheel balancer's LQR (paper vs derived model, recoverable tilt);
+//! - `seed002`: PD+, NPD+, NPD+Tanh on the 2-DOF arm with friction.
+use anyhow::{bail, Result};
+use std::path::Path;
+
+pub mod output;
+pub mod plot;
+pub mod runner;
+pub mod seed000;
+
+pub use output::Summary;
+
+/// The experiment names `run` accepts (plus "all").
+pub const NAMES: &[&str] = &["seed000"];
+
+/// Runs experiment `name` (or "all") into `out_dir`, reporting progress.
+pub fn run(name: &str, out_dir: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
+    std::fs::create_dir_all(out_dir)?;
+    match name {
+        "seed000" => seed000::run(out_dir, progress),
+        "all" => {
+            let mut parts = Vec::new();
+            for n in NAMES {
+                parts.push(run(n, out_dir, progress)?);
+            }
+            let s = Summary::merge("all", parts);
+            std::fs::write(out_dir.join("summary.md"), &s.markdown)?;
+            Ok(s)
+        }
+        other => bail!("unknown experiment {other:?}; expected one of {NAMES:?} or \"all\""),
+    }
+}

@@ -1,0 +1,82 @@
+//! Output helpers shared by the experiments: CSV tables, markdown tables and the [`Summary`].
+
+use anyhow::{Context, Result};
+use std::path::{Path, PathBuf};
+
+/// What one experiment produced.
+#[derive(Clone, Debug, Default)]
+pub struct Summary {
+    /// Experiment name, e.g. "seed000".
+    pub name: String,
+    /// The markdown summary (also written to `<out>/<name>/summary.md`).
+    pub markdown: String,
+    /// Named scalar results, e.g. ("U4.max_err_q1_rad", 0.004).
+    pub metrics: Vec<(String, f64)>,
+    /// Files written.
+    pub files: Vec<PathBuf>,
+}
+
+impl Summary {
+    /// Metric by name.
+    pub fn metric(&self, key: &str) -> Option<f64> {
+        self.metrics.iter().find(|(k, _)| k == key).map(|(_, v)| *v)
+    }
+
+    /// Concatenate summaries (for `all`).
+    pub fn merge(name: &str, parts: Vec<Summary>) -> Summary {
+        let mut s = Summary {
+            name: name.into(),
+            ..Default::default()
+        };
+        for p in parts {
+            s.markdown.push_str(&p.markdown);
+            s.markdown.push('\n');
+            s.metrics.extend(
+                p.metrics
+                    .into_iter()
+                    .map(|(k, v)| (format!("{}.{k}", p.name), v)),
+            );
+            s.files.extend(p.files);
+        }
+        s
+    }
+}
+
+/// Writes a CSV with a header row and numeric rows.
+pub fn write_csv(path: &Path, header: &[&str], rows: &[Vec<f64>]) -> Result<()> {
+    let mut w =
+        csv::Writer::from_path(path).with_context(|| format!("create {}", path.display()))?;
+    w.write_record(header)?;
+    for r in rows {
+        w.write_record(r.iter().map(|v| format!("{v:.9e}")))?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// A markdown table.
+pub fn md_table(header: &[&str], rows: &[Vec<String>]) -> String {
+    let mut s = String::new();
+    s.push_str(&format!("| {} |\n", header.join(" | ")));
+    s.push_str(&format!("|{}|\n", vec!["---"; header.len()].join("|")));
+    for r in rows {
+        s.push_str(&format!("| {} |\n", r.join(" | ")));
+    }
+    s
+}
+
+/// Formats a number for tables.
+pub fn f(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$}")
+    } else {
+        "diverged".into()
+    }
+}
+
+/// Creates `<out>/<name>` and returns it.
+pub fn subdir(out: &Path, name: &str) -> Result<PathBuf> {
+    let d = out.join(name);
+    std::fs::create_dir_all(&d).with_context(|| format!("create {}", d.display()))?;
+    Ok(d)
+}

@@ -1,0 +1,252 @@
+//! Seed 000 (partial computed torque, 3-DOF arm, MODELS.md A): runs U1–U5 and A1–A4, plus
+//! computed torque and full PCT for reference, and the naive sampled acceleration feedback
+//! (which diverges). Gains come from `config/robots/arm3/gains.toml`.
+//!
+//! Case U runs 4 s (the path's duration), case A runs 1 s; the setpoint holds the end point
+//! after the path. Errors are e = q − q*.
+
+use crate::output::{f, md_table, subdir, write_csv, Summary};
+use crate::plot::{write_figure, Panel, Series};
+use crate::runner::{run_loop, Trace};
+use anyhow::{anyhow, Result};
+use controllers::trajectory::{Arm3Line, LineCase};
+use controllers::{build_law, Setpoint};
+use sim::arm3::Arm3;
+use sim::plants::Arm3Plant;
+use sim::SimPlant;
+use std::path::Path;
+
+/// The shipped arm3 gains.
+pub const GAINS: &str = include_str!("../../config/robots/arm3/gains.toml");
+
+/// Control period, s.
+pub const DT_S: f64 = 1e-3;
+
+/// One run of the table in MODELS.md A.
+#[derive(Clone, Debug)]
+pub struct Run {
+    pub name: &'static str,
+    pub table: &'static str,
+    pub case: LineCase,
+    pub q0: [f64; 3],
+    pub qd0: [f64; 3],
+    pub verdict: &'static str,
+}
+
+const Q_U: [f64; 3] = [-0.88, 1.34, 0.33];
+const QD_U: [f64; 3] = [-0.22, 0.89, -0.67];
+const Q_P: [f64; 3] = [-1.08, 1.54, 0.13];
+const QD_UP: [f64; 3] = [-0.40, 1.09, -0.87];
+const ZERO: [f64; 3] = [0.0; 3];
+
+/// The runs, in table order, then the references.
+pub fn runs() -> Vec<Run> {
+    use LineCase::{Accelerating as A, Uniform as U};
+    let r = |name, table, case, q0, qd0, verdict| Run {
+        name,
+        table,
+        case,
+        q0,
+        qd0,
+        verdict,
+    };
+    vec![
+        r("U1", "u1", U, Q_U, QD_U, "fair"),
+        r("U2", "u2", U, Q_U, QD_U, "better"),
+        r("U3", "u3", U, Q_U, QD_U, "loses control"),
+        r("U4", "pct", U, Q_U, QD_U, "best"),
+        r("U5", "pct", U, Q_P, QD_UP, "recovers"),
+        r("A1", "pct", A, Q_U, ZERO, "loses control"),
+        r("A2", "pct_acc", A, Q_U, ZERO, "good"),
+        r("A3", "pct_acc_nog", A, Q_U, ZERO, "loses control"),
+        r("A4", "pct_acc", A, Q_P, ZERO, "recovers"),
+        r("U-full", "pct_full", U, Q_U, QD_U, "(option)"),
+        r("U-CT", "ct", U, Q_U, QD_U, "(reference)"),
+        r("A-CT", "ct", A, Q_U, ZERO, "(reference)"),
+    ]
+}
+
+/// The naive sampled acceleration-feedback run (A2's gains, torque mode).
+pub fn naive_run() -> Run {
+    Run {
+        name: "A2-naive",
+        table: "pct_acc_naive",
+        case: LineCase::Accelerating,
+        q0: Q_U,
+        qd0: ZERO,
+        verdict: "(diverges)",
+    }
+}
+
+/// Simulates one run on the paper's arm; returns the trace.
+pub fn simulate(run: &Run) -> Result<Trace> {
+    let mut plant = Arm3Plant::new(Arm3::paper());
+    plant.reset(&run.q0, &run.qd0)?;
+    let mut law = build_law("arm3", run.table, GAINS)?;
+    let mut line = Arm3Line::paper(run.case);
+    let sp = move |t: f64| -> Result<Setpoint> {
+        let r = line.at(t).map_err(|e| anyhow!("IK at t={t}: {e}"))?;
+        Ok(Setpoint {
+            q: r.q.as_slice().to_vec(),
+            qd: r.qd.as_slice().to_vec(),
+            qdd: r.qdd.as_slice().to_vec(),
+        })
+    };
+    run_loop(
+        &mut plant,
+        law.as_mut(),
+        sp,
+        run.case.duration_s(),
+        DT_S,
+        1e3,
+    )
+}
+
+/// Runs everything and writes CSV, figures and the summary into `<out>/seed000`.
+pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
+    let dir = subdir(out, "seed000")?;
+    let mut s = Summary {
+        name: "seed000".into(),
+        ..Default::default()
+    };
+    let mut all = runs();
+    all.push(naive_run());
+    let mut rows = Vec::new();
+    let mut traces = Vec::new();
+    for run in &all {
+        progress(&format!("seed000: {}", run.name));
+        let tr = simulate(run)?;
+        let tf = run.case.duration_s();
+        let mut row = vec![run.name.to_string(), run.table.to_string()];
+        for j in 0..3 {
+            let m = tr.max_abs_err(j, 0.0, tf);
+            s.metrics
+                .push((format!("{}.max_err_q{}_rad", run.name, j + 1), m));
+            row.push(f(m, 4));
+        }
+        for j in 0..3 {
+            let m = tr.final_abs_err(j);
+            s.metrics
+                .push((format!("{}.final_err_q{}_rad", run.name, j + 1), m));
+            row.push(f(m, 4));
+        }
+        let peak = (0..3).map(|j| tr.peak_effort(j)).fold(0.0, f64::max);
+        s.metrics
+            .push((format!("{}.peak_torque_nm", run.name), peak));
+        row.push(f(peak, 1));
+        row.push(match tr.diverged_at_s {
+            Some(t) => format!("diverged at {t:.3} s"),
+            None => run.verdict.to_string(),
+        });
+        rows.push(row);
+        let csv = dir.join(format!("{}.csv", run.name));
+        let data: Vec<Vec<f64>> = (0..tr.t.len())
+            .map(|i| {
+                let mut r = vec![tr.t[i]];
+                r.extend(&tr.q[i]);
+                r.extend(&tr.q_ref[i]);
+                r.extend(tr.effort.get(i).cloned().unwrap_or_default());
+                r
+            })
+            .collect();
+        write_csv(
+            &csv,
+            &[
+                "t_s",
+                "q1_rad",
+                "q2_rad",
+                "q3_rad",
+                "q1_ref_rad",
+                "q2_ref_rad",
+                "q3_ref_rad",
+                "tau1_nm",
+                "tau2_nm",
+                "tau3_nm",
+            ],
+            &data,
+        )?;
+        s.files.push(csv);
+        traces.push((run.clone(), tr));
+    }
+    // Figures: errors per joint for each case, and tip paths.
+    let arm = Arm3::paper();
+    for (case, tag, names) in [
+        (
+            LineCase::Uniform,
+            "U",
+            vec!["U1", "U2", "U3", "U4", "U5", "U-CT"],
+        ),
+        (
+            LineCase::Accelerating,
+            "A",
+            vec!["A1", "A2", "A3", "A4", "A-CT"],
+        ),
+    ] {
+        let mut panels = Vec::new();
+        for j in 0..3 {
+            let series = traces
+                .iter()
+                .filter(|(r, _)| r.case == case && names.contains(&r.name))
+                .map(|(r, tr)| {
+                    let e = tr.err(j);
+                    Series::new(r.name, tr.series(|i| e[i]))
+                })
+                .collect();
+            panels.push(Panel::new(
+                &format!("e{} = q{} − q{}*", j + 1, j + 1, j + 1),
+                "t [s]",
+                "rad",
+                series,
+            ));
+        }
+        let mut tip = traces
+            .iter()
+            .filter(|(r, _)| r.case == case && names.contains(&r.name))
+            .map(|(r, tr)| {
+                let pts =
+                    tr.q.iter()
+                        .map(|q| {
+                            let p = arm.fk(&nalgebra::Vector3::new(q[0], q[1], q[2]));
+                            (p.x, p.y)
+                        })
+                        .collect();
+                Series::new(r.name, pts)
+            })
+            .collect::<Vec<_>>();
+        tip.push(Series::new("desired", vec![(0.8, 0.0), (0.0, 0.8)]));
+        panels.push(Panel::new("tip path", "x [m]", "y [m]", tip));
+        let png = dir.join(format!("errors_{tag}.png"));
+        write_figure(
+            &png,
+            &format!("Seed 000, case {tag}: tracking errors"),
+            &panels,
+            2,
+        )?;
+        s.files.push(png);
+    }
+    let table = md_table(
+        &[
+            "run",
+            "law (table)",
+            "max|e1|",
+            "max|e2|",
+            "max|e3|",
+            "final|e1|",
+            "final|e2|",
+            "final|e3|",
+            "peak|τ| N·m",
+            "paper's verdict / outcome",
+        ],
+        &rows,
+    );
+    s.markdown = format!(
+        "## Seed 000: partial computed torque on the 3-DOF arm\n\n\
+         RK4 at 0.25 ms, command held over each 1 ms period. Errors in rad; case U over 4 s, \
+         case A over 1 s. Eq. 29's K4 term runs in the actuator's acceleration loop \
+         (A2–A4); A2-naive feeds back the previous sample's measured acceleration instead.\n\n{table}"
+    );
+    let md = dir.join("summary.md");
+    std::fs::write(&md, &s.markdown)?;
+    s.files.push(md);
+    Ok(s)
+}
