@@ -80,7 +80,7 @@ pub struct SafetyConfig {
     #[serde(default = "default_conflict_latch_us")]
     pub conflict_latch_us: i64,
     /// Largest lag, in published states, between the newest state and the state a command
-    /// answers; older answers are stale. Default: `watchdog_periods`.
+    /// answers; older answers are stale. 0 ..= `watchdog_periods`; default `watchdog_periods`.
     #[serde(default)]
     pub max_answer_lag: Option<i64>,
     /// Largest |acceleration| per actuator (rad/s², m/s² for wheels): bounds
@@ -217,8 +217,13 @@ impl SafetyConfig {
             return Err(invalid("conflict_latch_us", "must be ≥ 0"));
         }
         if let Some(lag) = self.max_answer_lag {
-            if lag < 0 {
-                return Err(invalid("max_answer_lag", "must be ≥ 0"));
+            // Above N, a packet delayed past the watchdog could pass as a restarted
+            // source's first command (see README, "Sequence numbers").
+            if lag < 0 || lag > i64::from(self.watchdog_periods) {
+                return Err(invalid(
+                    "max_answer_lag",
+                    "must be in 0 ..= watchdog_periods",
+                ));
             }
         }
         if let Some(a) = &self.acceleration_limit {
@@ -353,6 +358,7 @@ mod tests {
             ),
             ("conflict_latch_us", Box::new(|c| c.conflict_latch_us = -1)),
             ("max_answer_lag", Box::new(|c| c.max_answer_lag = Some(-1))),
+            ("max_answer_lag", Box::new(|c| c.max_answer_lag = Some(21))),
             (
                 "acceleration_limit",
                 Box::new(|c| c.acceleration_limit = Some(vec![1.0])),
