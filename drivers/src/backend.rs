@@ -43,7 +43,9 @@ pub trait Backend: Send {
     /// The joint state now, SI units.
     fn read(&mut self) -> Result<JointSample, DriverError>;
     /// Apply `cmd` for the next `dt_s` seconds (a simulation is stepped by `dt_s` with the
-    /// command held). Before `enable` (or after `disable`) zero torque is applied instead.
+    /// command held). `dt_s = 0` means "apply now" without advancing time (shut-down and
+    /// error paths); negative or non-finite `dt_s` is an error. Before `enable` (or after
+    /// `disable`) zero torque is applied instead.
     fn write(&mut self, cmd: &ActuatorCommand, dt_s: f64) -> Result<(), DriverError>;
     /// Switch the amplifier off (zero torque). Harmless when already off or closed.
     fn disable(&mut self) -> Result<(), DriverError>;
@@ -162,8 +164,12 @@ impl Backend for SimBackend {
 
     fn write(&mut self, cmd: &ActuatorCommand, dt_s: f64) -> Result<(), DriverError> {
         self.require_open()?;
-        if !(dt_s.is_finite() && dt_s > 0.0) {
+        if !(dt_s.is_finite() && dt_s >= 0.0) {
             return Err(DriverError::InvalidDt(dt_s));
+        }
+        if dt_s == 0.0 {
+            // A simulation has nothing to apply in zero time.
+            return Ok(());
         }
         match self.lifecycle {
             Lifecycle::Enabled => self.plant.step(cmd, dt_s)?,
@@ -312,12 +318,15 @@ mod tests {
         let mut b = SimBackend::new(Box::new(Toy::new(2)));
         b.open().unwrap();
         b.enable().unwrap();
-        for dt in [0.0, -1e-3, f64::NAN, f64::INFINITY] {
+        for dt in [-1e-3, f64::NAN, f64::INFINITY] {
             assert!(matches!(
                 b.write(&ActuatorCommand::Disabled, dt),
                 Err(DriverError::InvalidDt(_))
             ));
         }
+        // dt = 0: accepted, time does not advance.
+        b.write(&ActuatorCommand::Disabled, 0.0).unwrap();
+        assert_eq!(b.plant().time_s(), 0.0);
         assert_eq!(
             b.write(&ActuatorCommand::Torque(vec![1.0]), 1e-3),
             Err(DriverError::Plant(PlantError::Dimension {

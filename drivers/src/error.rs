@@ -9,8 +9,8 @@ pub enum DriverError {
     /// `read`/`write`/`enable` before `open` (or after the backend was closed).
     #[error("backend {0} is not open")]
     NotOpen(String),
-    /// The time step handed to `write` is not a finite, positive number of seconds.
-    #[error("time step must be finite and > 0, got {0} s")]
+    /// The time step handed to `write` is negative or not finite.
+    #[error("time step must be finite and ≥ 0, got {0} s")]
     InvalidDt(f64),
     /// The configuration of the backend (initial state, brake gains, …) is inconsistent.
     #[error("backend configuration: {0}")]
