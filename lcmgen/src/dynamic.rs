@@ -171,7 +171,7 @@ fn decode_scalar(
             Prim::Int16 => Value::Int(i64::from(i16::from_be_bytes(*r.take_array().map_err(e)?))),
             Prim::Int32 => Value::Int(i64::from(i32::from_be_bytes(*r.take_array().map_err(e)?))),
             Prim::Int64 => Value::Int(i64::from_be_bytes(*r.take_array().map_err(e)?)),
-            Prim::Float => Value::Float(f64::from(f32::from_be_bytes(*r.take_array().map_err(e)?))),
+            Prim::Float => Value::Float(widen(f32::from_be_bytes(*r.take_array().map_err(e)?))),
             Prim::Double => Value::Float(f64::from_be_bytes(*r.take_array().map_err(e)?)),
             Prim::String => {
                 let mut s = String::new();
@@ -260,6 +260,33 @@ fn encode_array(
     Ok(())
 }
 
+/// f32 -> f64 keeping NaN payloads bit for bit (a hardware conversion would quiet a
+/// signalling NaN, so a decoded float would not re-encode to the same bytes).
+fn widen(x: f32) -> f64 {
+    if x.is_nan() {
+        let b = x.to_bits();
+        let sign = u64::from(b >> 31) << 63;
+        f64::from_bits(sign | (0x7ff << 52) | (u64::from(b & 0x7f_ffff) << 29))
+    } else {
+        f64::from(x)
+    }
+}
+
+/// Inverse of [`widen`] for NaNs; ordinary rounding otherwise.
+fn narrow(x: f64) -> f32 {
+    if x.is_nan() {
+        let b = x.to_bits();
+        let sign = ((b >> 63) as u32) << 31;
+        let mut m = ((b >> 29) & 0x7f_ffff) as u32;
+        if m == 0 {
+            m = 0x40_0000; // payload only in the low bits: keep it a (quiet) NaN
+        }
+        f32::from_bits(sign | (0xff << 23) | m)
+    } else {
+        x as f32
+    }
+}
+
 fn int_in(path: &str, v: &Value, lo: i64, hi: i64) -> Result<i64, Error> {
     match v {
         Value::Int(i) if (lo..=hi).contains(i) => Ok(*i),
@@ -299,7 +326,7 @@ fn encode_scalar(
                     _ => return enc_err(path, "expected a number"),
                 };
                 if *p == Prim::Float {
-                    buf.extend_from_slice(&(f as f32).to_be_bytes());
+                    buf.extend_from_slice(&narrow(f).to_be_bytes());
                 } else {
                     buf.extend_from_slice(&f.to_be_bytes());
                 }

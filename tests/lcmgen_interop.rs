@@ -1,0 +1,324 @@
+//! Byte compatibility of the generated Rust types (from `tests/corpus/*.lcm`, generated into
+//! OUT_DIR by build.rs) with lcm-gen 1.3.1's Python output, round trips, agreement with the
+//! dynamic codec, `decode_into` reuse, encode-side length checks, and a bad-bytes property
+//! test of every generated decoder against the dynamic one.
+
+#[allow(dead_code)]
+mod corpus {
+    include!(concat!(env!("OUT_DIR"), "/corpus/mod.rs"));
+}
+
+#[path = "../lcmgen/tests/common/mod.rs"]
+mod common;
+
+use std::collections::BTreeMap;
+use std::fmt::Debug;
+
+use corpus::{corpus_a, corpus_b, corpus_c};
+use lcmgen::dynamic;
+use lcmgen::runtime::{EncodeError, Message};
+use lcmgen::TypeDb;
+use proptest::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// Per-type checks, instantiated for every generated corpus type.
+struct Ops {
+    name: &'static str,
+    fingerprint: u64,
+    /// decode with the generated type and re-encode (None if decode fails)
+    roundtrip: fn(&[u8]) -> Option<Vec<u8>>,
+    /// full checks on a valid encoding
+    check_valid: fn(&TypeDb, &[u8]),
+    /// decode `a`, then `decode_into` `b`; must equal a fresh decode of `b`
+    reuse: fn(&[u8], &[u8]),
+}
+
+fn roundtrip<T: Message>(b: &[u8]) -> Option<Vec<u8>> {
+    let x = T::decode(b).ok()?;
+    Some(
+        x.encode()
+            .expect("a decoded value is consistent, so it encodes"),
+    )
+}
+
+fn check_valid<T: Message + Clone + PartialEq + Debug>(db: &TypeDb, b: &[u8]) {
+    let x = T::decode(b).unwrap_or_else(|e| panic!("{}: {e}", T::TYPE_NAME));
+    let enc = x
+        .encode()
+        .unwrap_or_else(|e| panic!("{}: {e}", T::TYPE_NAME));
+    assert_eq!(
+        enc,
+        b,
+        "generated encode of {} equals lcm-gen's bytes",
+        T::TYPE_NAME
+    );
+    assert_eq!(x.encoded_size(), b.len());
+    assert_eq!(T::decode(&enc).as_ref(), Ok(&x), "decode(encode(x)) == x");
+    let mut buf = vec![0xAA];
+    x.encode_into(&mut buf).expect("encode_into");
+    assert_eq!(&buf[1..], b);
+    let v = dynamic::decode(db, T::TYPE_NAME, &enc).expect("dynamic decode");
+    assert_eq!(
+        dynamic::encode(db, T::TYPE_NAME, &v).expect("dynamic encode"),
+        enc
+    );
+}
+
+fn reuse<T: Message + PartialEq + Debug>(a: &[u8], b: &[u8]) {
+    let mut x = T::decode(a).expect("decode a");
+    x.decode_into(b).expect("decode_into b");
+    assert_eq!(x, T::decode(b).expect("decode b"));
+}
+
+macro_rules! ops {
+    ($($t:ty),* $(,)?) => {
+        vec![$(Ops {
+            name: <$t as Message>::TYPE_NAME,
+            fingerprint: <$t as Message>::FINGERPRINT,
+            roundtrip: roundtrip::<$t>,
+            check_valid: check_valid::<$t>,
+            reuse: reuse::<$t>,
+        }),*]
+    };
+}
+
+fn all_ops() -> Vec<Ops> {
+    ops![
+        corpus_a::primitives_t,
+        corpus_a::consts_t,
+        corpus_a::fixed_arrays_t,
+        corpus_a::var_arrays_t,
+        corpus_b::point_t,
+        corpus_b::pose_t,
+        corpus_b::path_t,
+        corpus_b::node_t,
+        corpus_b::forest_t,
+        corpus_b::mutual_a_t,
+        corpus_b::mutual_b_t,
+        corpus_c::inner::leaf_t,
+        corpus_c::inner::deep_t,
+        corpus::toplevel_t,
+        corpus::empty_t,
+        corpus::holder_t,
+    ]
+}
+
+fn corpus_db() -> TypeDb {
+    TypeDb::from_files(&common::corpus_files()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn every_corpus_type_is_generated_with_lcm_gen_fingerprints() {
+    let db = corpus_db();
+    let ops = all_ops();
+    assert_eq!(
+        ops.len(),
+        db.structs().len(),
+        "test covers every corpus type"
+    );
+    for o in &ops {
+        assert_eq!(db.fingerprint(o.name), Some(o.fingerprint), "{}", o.name);
+    }
+    assert_eq!(
+        corpus_b::node_t::FINGERPRINT,
+        db.fingerprint("corpus_b.node_t").unwrap()
+    );
+}
+
+#[test]
+fn generated_code_is_byte_compatible_with_lcm_gen_python() {
+    let db = corpus_db();
+    let dir = tempfile::tempdir().expect("tempdir");
+    common::run_lcm_gen_python(&common::corpus_files(), dir.path());
+    let mut rng = ChaCha8Rng::seed_from_u64(20261212);
+    let ops = all_ops();
+    let mut vals = Vec::new();
+    for o in &ops {
+        for _ in 0..25 {
+            vals.push((
+                o.name.to_string(),
+                common::random_value(&db, o.name, &mut rng, 0),
+            ));
+        }
+    }
+    let py = common::python_encode(dir.path(), &db, &vals);
+    let by_name: BTreeMap<&str, &Ops> = ops.iter().map(|o| (o.name, o)).collect();
+    let mut prev: BTreeMap<&str, Vec<u8>> = BTreeMap::new();
+    for ((t, v), bytes) in vals.iter().zip(&py) {
+        let o = by_name[t.as_str()];
+        assert_eq!(
+            &dynamic::encode(&db, t, v).expect("dynamic encode"),
+            bytes,
+            "dynamic codec matches Python for {t}"
+        );
+        (o.check_valid)(&db, bytes);
+        if let Some(p) = prev.get(o.name) {
+            (o.reuse)(p, bytes);
+            (o.reuse)(bytes, p);
+        }
+        prev.insert(o.name, bytes.clone());
+    }
+}
+
+#[test]
+fn consts_and_types_are_as_declared() {
+    assert_eq!(corpus_a::consts_t::I8_MIN, i8::MIN);
+    assert_eq!(corpus_a::consts_t::I16_NEG, -16);
+    assert_eq!(corpus_a::consts_t::MASK, 0x0F0F_0F0F);
+    assert_eq!(corpus_a::consts_t::SMALL, i64::MIN);
+    assert_eq!(corpus_a::consts_t::HEX64, i64::MAX);
+    assert_eq!(corpus_a::consts_t::F_ONE, 0.1f32);
+    assert_eq!(corpus_a::consts_t::F_NEG, -2.5e-3f32);
+    assert_eq!(corpus_a::consts_t::D_INT, 42.0f64);
+    let f = corpus_a::fixed_arrays_t::default();
+    let _: [i8; 4] = f.a;
+    let _: [[i16; 3]; 2] = f.b;
+    let _: [String; 2] = f.names.clone();
+    let _: Vec<f32> = f.big.clone(); // 40 > 32: a Vec
+    let k = corpus_a::consts_t {
+        r#type: 1,
+        r#move: 2,
+        value: 3.0,
+    };
+    assert_eq!(k.encoded_size(), 8 + 4 + 8 + 8);
+}
+
+#[test]
+fn encode_rejects_length_mismatch() {
+    let mut v = corpus_a::var_arrays_t {
+        rows: 2,
+        cols: 1,
+        ..Default::default()
+    };
+    let e = v.encode().unwrap_err();
+    assert!(
+        matches!(
+            e,
+            EncodeError::LengthMismatch {
+                field: "corpus_a.var_arrays_t.m",
+                declared: 2,
+                actual: 0,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("`rows` says 2"), "{e}");
+    v.m = vec![vec![1.0], vec![2.0, 3.0]];
+    let e = v.encode().unwrap_err();
+    assert!(e.to_string().contains("`cols`"), "{e}");
+    v.rows = -1;
+    v.m.clear();
+    assert!(matches!(
+        v.encode(),
+        Err(EncodeError::NegativeLength { .. })
+    ));
+    // a fixed dimension > 32 is a Vec checked on encode
+    let f = corpus_a::fixed_arrays_t::default();
+    assert!(f.encode().is_err());
+    let f = corpus_a::fixed_arrays_t {
+        big: vec![0.5; 40],
+        ..Default::default()
+    };
+    let b = f.encode().expect("encode");
+    assert_eq!(corpus_a::fixed_arrays_t::decode(&b), Ok(f));
+    // encode_into leaves the buffer unchanged on error
+    let mut buf = vec![1, 2, 3];
+    assert!(corpus_a::fixed_arrays_t::default()
+        .encode_into(&mut buf)
+        .is_err());
+    assert_eq!(buf, [1, 2, 3]);
+}
+
+#[test]
+fn decode_errors_and_recursion() {
+    let leaf = corpus_b::node_t {
+        name: "leaf".into(),
+        ..Default::default()
+    };
+    let tree = corpus_b::node_t {
+        name: "root".into(),
+        num_children: 2,
+        children: vec![leaf.clone(), leaf],
+        r#where: corpus_b::point_t {
+            x: 1.0,
+            y: 2.0,
+            z: 3.0,
+        },
+    };
+    let b = tree.encode().expect("encode");
+    assert_eq!(corpus_b::node_t::decode(&b).as_ref(), Ok(&tree));
+    assert!(corpus_b::forest_t::decode(&b).is_err(), "wrong fingerprint");
+    for cut in 0..b.len() {
+        assert!(corpus_b::node_t::decode(&b[..cut]).is_err(), "prefix {cut}");
+    }
+    // nonzero boolean bytes decode as true
+    let mut lb = corpus_c::inner::leaf_t::default().encode().expect("encode");
+    let n = lb.len();
+    lb[n - 2] = 7;
+    let l = corpus_c::inner::leaf_t::decode(&lb).expect("decode");
+    assert_eq!(l.ok, [true, false]);
+}
+
+fn bad_bytes_case(ops: &[Ops], db: &TypeDb, which: usize, bytes: &[u8]) {
+    let o = &ops[which % ops.len()];
+    let ours = (o.roundtrip)(bytes);
+    let dynv = dynamic::decode(db, o.name, bytes)
+        .ok()
+        .map(|v| dynamic::encode(db, o.name, &v).expect("dynamic re-encode"));
+    assert_eq!(
+        ours, dynv,
+        "generated and dynamic decoders agree for {}",
+        o.name
+    );
+}
+
+thread_local! {
+    static VALID: (TypeDb, Vec<Vec<u8>>) = {
+        let db = corpus_db();
+        let mut rng = ChaCha8Rng::seed_from_u64(99);
+        let valid = all_ops()
+            .iter()
+            .map(|o| {
+                let v = common::random_value(&db, o.name, &mut rng, 0);
+                dynamic::encode(&db, o.name, &v).expect("encode")
+            })
+            .collect();
+        (db, valid)
+    };
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(5000))]
+    #[test]
+    fn generated_decoders_never_panic_on_bad_bytes(
+        which in 0usize..64,
+        mode in 0u8..3,
+        cut in any::<prop::sample::Index>(),
+        flips in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..5),
+        noise in prop::collection::vec(any::<u8>(), 0..160),
+    ) {
+        let ops = all_ops();
+        VALID.with(|(db, valid)| {
+            let good = &valid[which % ops.len()];
+            let input: Vec<u8> = match mode {
+                0 => good[..cut.index(good.len())].to_vec(),
+                1 => {
+                    let mut m = good.clone();
+                    for (i, x) in &flips {
+                        let k = i.index(m.len());
+                        m[k] = *x;
+                    }
+                    m
+                }
+                _ => {
+                    let mut m = good[..8].to_vec();
+                    m.extend_from_slice(&noise);
+                    m
+                }
+            };
+            bad_bytes_case(&ops, db, which, &input);
+        });
+    }
+}
