@@ -11,18 +11,20 @@ pub mod output;
 pub mod plot;
 pub mod runner;
 pub mod seed000;
+pub mod seed001;
 pub mod seed002;
 
 pub use output::Summary;
 
 /// The experiment names `run` accepts (plus "all").
-pub const NAMES: &[&str] = &["seed000", "seed002"];
+pub const NAMES: &[&str] = &["seed000", "seed001", "seed002"];
 
 /// Runs experiment `name` (or "all") into `out_dir`, reporting progress.
 pub fn run(name: &str, out_dir: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
     std::fs::create_dir_all(out_dir)?;
     match name {
         "seed000" => seed000::run(out_dir, progress),
+        "seed001" => seed001::run(out_dir, progress),
         "seed002" => seed002::run(out_dir, progress),
         "all" => {
             let mut parts = Vec::new();
