@@ -28,6 +28,13 @@ enum Command {
     /// Small self-checks of the LCM set-up.
     #[command(subcommand)]
     Demo(DemoCmd),
+    /// Run a driver process: the robot's actuators and sensors.
+    #[command(subcommand)]
+    Driver(spine::node::driver::DriverKind),
+    /// Run a controller process: one control law, event-driven on joint states.
+    Controller(spine::node::controller::ControllerArgs),
+    /// Run the planner: stream setpoints for a scenario.
+    Brain(spine::node::brain::BrainArgs),
     /// Record the bus to an lcm-logger-format file.
     Logger(spine::node::logger::LoggerArgs),
 }
@@ -42,6 +49,9 @@ fn main() {
     let cli = Cli::parse();
     let r = match &cli.command {
         Command::Demo(DemoCmd::Pubsub(a)) => spine::node::demo::pubsub(a),
+        Command::Driver(k) => spine::node::driver::run(k),
+        Command::Controller(a) => spine::node::controller::run(a),
+        Command::Brain(a) => spine::node::brain::run(a),
         Command::Logger(a) => spine::node::logger::run(a),
     };
     if let Err(e) = r {

@@ -2,7 +2,10 @@
 //! common command-line options, shutdown on SIGINT/SIGTERM, source ids and the
 //! `status_t` heartbeat.
 
+pub mod brain;
+pub mod controller;
 pub mod demo;
+pub mod driver;
 pub mod logger;
 
 use std::sync::atomic::{AtomicBool, Ordering};

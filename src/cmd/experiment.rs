@@ -1,0 +1,30 @@
+//! `spine experiment <name>|all [--out DIR]`: run the seed papers' scenarios in-process
+//! (deterministic, no LCM) and write CSV, PNG figures and markdown summaries.
+
+use anyhow::Result;
+use clap::Args;
+use std::path::PathBuf;
+
+/// Arguments of `spine experiment`.
+#[derive(Args, Debug)]
+pub struct ExperimentArgs {
+    /// Experiment: seed000 (PCT, 3-DOF arm), seed001 (balancer LQR), seed002 (NPD+, 2-DOF
+    /// arm), or all.
+    pub name: String,
+    /// Output folder (a subfolder per experiment is created).
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+}
+
+/// Entry point of `spine experiment`.
+pub fn run(args: &ExperimentArgs) -> Result<()> {
+    let mut progress = |msg: &str| eprintln!("[experiment] {msg}");
+    let summary = experiments::run(&args.name, &args.out, &mut progress)?;
+    println!("{}", summary.markdown);
+    eprintln!(
+        "[experiment] wrote {} files under {}",
+        summary.files.len(),
+        args.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,464 @@
+//! `spine controller <law>`: the cerebellum. Event-driven: each `joint_state_t` is
+//! answered at once with a `motor_command_t` carrying the state's seq and the driver's
+//! session id. The law is a pure `controllers::DynLaw`; this module only times it.
+//!
+//! Trajectory time is the controller's: t = 0 at the first state it answers in a driver
+//! session, and advances with the driver's sample stamps (`joint_state_t.utime`), so no
+//! clock synchronisation between hosts is needed. The brain streams setpoint samples
+//! ahead of time, tagged with their trajectory time `t_s`; the controller keeps them in a
+//! [`SetpointBuffer`] and evaluates q*(t) by second-order extrapolation from the nearest
+//! earlier sample.
+
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use controllers::{DynLaw, Setpoint};
+use sim::{ActuatorCommand, JointSample};
+
+use super::{shutdown_flag, stopping, CommonArgs, Heartbeat};
+use crate::msg::{joint_state_t, motor_command_t, setpoint_t, Message};
+use crate::timing::{now_utime, LoopStats};
+
+#[derive(clap::Args, Debug, Clone)]
+#[command(after_help = "Examples:\n  \
+    spine controller lqr_derived --robot balancer\n  \
+    spine controller pct --robot arm3\n  \
+    spine controller npd_plus --robot arm2 --gains my_gains.toml\n\n\
+    LAW is a table name in the robot's gains.toml (config/robots/<robot>/gains.toml).")]
+pub struct ControllerArgs {
+    /// The law: a table in the gains file, e.g. pct, pct_acc, ct, npd_plus, lqr_derived.
+    pub law: String,
+    /// Which robot: arm3, arm2 or balancer.
+    #[arg(long)]
+    pub robot: String,
+    /// Gains file (default: config/robots/<robot>/gains.toml).
+    #[arg(long, value_name = "FILE")]
+    pub gains: Option<PathBuf>,
+    /// Without setpoints, hold the first state received (default: wait for the brain).
+    #[arg(long)]
+    pub hold_without_setpoint: bool,
+    #[command(flatten)]
+    pub common: CommonArgs,
+}
+
+/// One setpoint sample from the brain.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sample {
+    pub t_s: f64,
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    pub qdd: Vec<f64>,
+}
+
+/// Setpoint samples ordered by trajectory time.
+#[derive(Debug, Default)]
+pub struct SetpointBuffer {
+    samples: VecDeque<Sample>,
+    /// Set when the stream restarted (t_s went back): the controller restarts its clock.
+    pub restarted: bool,
+}
+
+/// Samples kept behind the current time, s.
+const KEEP_BEHIND_S: f64 = 0.5;
+/// At most this many samples are buffered (60 s at 1 kHz).
+const MAX_SAMPLES: usize = 60_000;
+/// Extrapolate at most this far past the newest sample, s; beyond, hold it.
+const MAX_EXTRAPOLATION_S: f64 = 0.02;
+
+impl SetpointBuffer {
+    /// Adds a sample. A sample whose time is more than 0.1 s before the newest one means
+    /// the brain restarted its scenario: the buffer is cleared first.
+    pub fn push(&mut self, s: Sample) {
+        if let Some(last) = self.samples.back() {
+            if s.t_s + 0.1 < last.t_s {
+                self.samples.clear();
+                self.restarted = true;
+            } else if s.t_s <= last.t_s {
+                return; // duplicate or reordered: the buffer stays sorted
+            }
+        }
+        if self.samples.len() >= MAX_SAMPLES {
+            self.samples.pop_front();
+        }
+        self.samples.push_back(s);
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+
+    /// Drops samples older than `t_s − KEEP_BEHIND_S`, keeping at least one.
+    pub fn prune(&mut self, t_s: f64) {
+        while self.samples.len() > 1 && self.samples[1].t_s < t_s - KEEP_BEHIND_S {
+            self.samples.pop_front();
+        }
+    }
+
+    /// The setpoint at trajectory time `t_s`, and whether it is stale (beyond the newest
+    /// sample by more than the extrapolation limit).
+    pub fn at(&self, t_s: f64) -> Option<(Setpoint, bool)> {
+        let idx = self.samples.partition_point(|s| s.t_s <= t_s);
+        let s = if idx == 0 {
+            self.samples.front()?
+        } else {
+            &self.samples[idx - 1]
+        };
+        let newest = self.samples.back()?;
+        let stale = t_s > newest.t_s + MAX_EXTRAPOLATION_S;
+        let dt = (t_s - s.t_s).clamp(0.0, MAX_EXTRAPOLATION_S);
+        let q = (0..s.q.len())
+            .map(|i| s.q[i] + s.qd[i] * dt + 0.5 * s.qdd[i] * dt * dt)
+            .collect();
+        let qd = (0..s.q.len()).map(|i| s.qd[i] + s.qdd[i] * dt).collect();
+        Some((
+            Setpoint {
+                q,
+                qd,
+                qdd: s.qdd.clone(),
+            },
+            stale,
+        ))
+    }
+}
+
+/// Maps a law's output to the wire.
+pub fn fill_command(m: &mut motor_command_t, cmd: &ActuatorCommand) {
+    let (mode, values, k4, qdd): (i8, &[f64], &[f64], &[f64]) = match cmd {
+        ActuatorCommand::Disabled => (motor_command_t::MODE_DISABLED, &[], &[], &[]),
+        ActuatorCommand::Torque(v) => (motor_command_t::MODE_TORQUE, v, &[], &[]),
+        ActuatorCommand::AccelLoop { u0_nm, k4, qdd_ref } => {
+            (motor_command_t::MODE_ACCEL_LOOP, u0_nm, k4, qdd_ref)
+        }
+        ActuatorCommand::Acceleration(v) => (motor_command_t::MODE_ACCELERATION, v, &[], &[]),
+        ActuatorCommand::Velocity(v) => (motor_command_t::MODE_VELOCITY, v, &[], &[]),
+    };
+    m.mode = mode;
+    m.num_joints = values.len() as i32;
+    m.value.clear();
+    m.value.extend_from_slice(values);
+    m.num_inner = k4.len() as i32;
+    m.k4.clear();
+    m.k4.extend_from_slice(k4);
+    m.qdd_ref.clear();
+    m.qdd_ref.extend_from_slice(&qdd[..qdd.len().min(k4.len())]);
+    m.qdd_ref.resize(k4.len(), 0.0);
+}
+
+/// Everything the single dispatch thread of a controller owns.
+struct Ctl {
+    law: Box<dyn DynLaw>,
+    buf: SetpointBuffer,
+    hold_without_setpoint: bool,
+    hold: Option<Setpoint>,
+    publisher: crate::lcm::Publisher,
+    cmd_channel: String,
+    cmd: motor_command_t,
+    state: joint_state_t,
+    sample: JointSample,
+    session: Option<i64>,
+    t0_utime: Option<i64>,
+    last_state_utime: Option<i64>,
+    stats: LoopStats,
+    n_states: i64,
+    n_commands: i64,
+    n_decode_errors: i64,
+    n_dim_errors: i64,
+    n_law_errors: i64,
+    n_stale_setpoints: i64,
+    n_waiting: i64,
+    n_session_changes: i64,
+    last_error: String,
+}
+
+impl Ctl {
+    fn on_setpoint(&mut self, data: &[u8]) {
+        match setpoint_t::decode(data) {
+            Ok(sp) => {
+                let n = usize::try_from(sp.num_joints).unwrap_or(0);
+                if sp.q.len() == n && sp.qd.len() == n && sp.qdd.len() == n {
+                    let finite =
+                        sp.q.iter()
+                            .chain(&sp.qd)
+                            .chain(&sp.qdd)
+                            .all(|x| x.is_finite())
+                            && sp.t_s.is_finite();
+                    if finite && n == self.law.joint_count() {
+                        self.buf.push(Sample {
+                            t_s: sp.t_s,
+                            q: sp.q,
+                            qd: sp.qd,
+                            qdd: sp.qdd,
+                        });
+                        if self.buf.restarted {
+                            self.buf.restarted = false;
+                            self.t0_utime = None;
+                            self.law.reset();
+                        }
+                        return;
+                    }
+                }
+                self.n_dim_errors += 1;
+                self.last_error = "setpoint with wrong dimension or non-finite values".into();
+            }
+            Err(_) => self.n_decode_errors += 1,
+        }
+    }
+
+    fn on_state(&mut self, data: &[u8], recv: Instant) {
+        if self.state.decode_into(data).is_err() {
+            self.n_decode_errors += 1;
+            return;
+        }
+        self.stats.cycle_start(recv);
+        self.n_states += 1;
+        let s = &self.state;
+        let n = self.law.joint_count();
+        let nj = usize::try_from(s.num_joints).unwrap_or(usize::MAX);
+        if nj != n || s.position.len() != n {
+            self.n_dim_errors += 1;
+            self.last_error = format!(
+                "joint state has {} joints, the law expects {n}",
+                s.num_joints
+            );
+            return;
+        }
+        if self.session != Some(s.session_id) {
+            if self.session.is_some() {
+                self.n_session_changes += 1;
+            }
+            self.session = Some(s.session_id);
+            self.t0_utime = None;
+            self.law.reset();
+        }
+        self.sample.names.clone_from(&s.names);
+        self.sample.position.clone_from(&s.position);
+        self.sample.velocity.clone_from(&s.velocity);
+        self.sample.acceleration.clone_from(&s.acceleration);
+        self.sample.effort.clone_from(&s.effort);
+        let dt_s = match self.last_state_utime {
+            Some(prev) if s.utime > prev => ((s.utime - prev) as f64 * 1e-6).clamp(1e-4, 0.1),
+            _ => 1e-3,
+        };
+        self.last_state_utime = Some(s.utime);
+        let setpoint = if self.buf.is_empty() {
+            if !self.hold_without_setpoint {
+                self.n_waiting += 1;
+                return;
+            }
+            self.hold
+                .get_or_insert_with(|| Setpoint::hold(&self.sample.position))
+                .clone()
+        } else {
+            let t0 = *self.t0_utime.get_or_insert(s.utime);
+            let t = (s.utime - t0) as f64 * 1e-6;
+            self.buf.prune(t);
+            match self.buf.at(t) {
+                Some((sp, stale)) => {
+                    if stale {
+                        self.n_stale_setpoints += 1;
+                    }
+                    sp
+                }
+                None => return,
+            }
+        };
+        let cmd = match self.law.step(&self.sample, &setpoint, dt_s) {
+            Ok(c) => c,
+            Err(e) => {
+                self.n_law_errors += 1;
+                self.last_error = format!("law refused the step: {e}");
+                return; // no command: the driver's watchdog takes it to its safe mode
+            }
+        };
+        self.cmd.utime = now_utime();
+        self.cmd.seq += 1;
+        self.cmd.session_id = s.session_id;
+        self.cmd.state_seq = s.seq;
+        fill_command(&mut self.cmd, &cmd);
+        if self.publisher.publish(&self.cmd_channel, &self.cmd).is_ok() {
+            self.n_commands += 1;
+        }
+        self.stats.compute(recv.elapsed());
+    }
+}
+
+pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
+    let gains_path = args
+        .gains
+        .clone()
+        .unwrap_or_else(|| super::driver::default_config_dir(&args.robot).join("gains.toml"));
+    let text = std::fs::read_to_string(&gains_path)
+        .with_context(|| format!("reading gains file {}", gains_path.display()))?;
+    let law = controllers::build_law(&args.robot, &args.law, &text)
+        .map_err(|e| anyhow::anyhow!("{}: law {:?}: {e}", gains_path.display(), args.law))?;
+    let stop = shutdown_flag()?;
+    let ch = args.common.channels(&args.robot);
+    let source_id = args.common.source_id();
+    let mut lcm = args.common.open_lcm()?;
+    let publisher = lcm.publisher();
+    let name = format!("controller-{}-{}", args.robot, args.law);
+    let mut hb = Heartbeat::new(
+        publisher.clone(),
+        &ch,
+        "controller",
+        &name,
+        source_id,
+        args.common.status_hz,
+    );
+    let ctl = Arc::new(Mutex::new(Ctl {
+        law,
+        buf: SetpointBuffer::default(),
+        hold_without_setpoint: args.hold_without_setpoint,
+        hold: None,
+        publisher,
+        cmd_channel: ch.motor_command(),
+        cmd: motor_command_t {
+            source_id,
+            ..Default::default()
+        },
+        state: joint_state_t::default(),
+        sample: JointSample::default(),
+        session: None,
+        t0_utime: None,
+        last_state_utime: None,
+        stats: LoopStats::new(0.0),
+        n_states: 0,
+        n_commands: 0,
+        n_decode_errors: 0,
+        n_dim_errors: 0,
+        n_law_errors: 0,
+        n_stale_setpoints: 0,
+        n_waiting: 0,
+        n_session_changes: 0,
+        last_error: String::new(),
+    }));
+    let (state_ch, sp_ch) = (ch.joint_state(), ch.setpoint());
+    let c2 = Arc::clone(&ctl);
+    let pattern = format!("{}|{}", regex::escape(&state_ch), regex::escape(&sp_ch));
+    let sub = lcm
+        .subscribe_raw(&pattern, move |m| {
+            let recv = Instant::now();
+            if let Ok(mut c) = c2.lock() {
+                if m.channel == state_ch {
+                    c.on_state(m.data, recv);
+                } else {
+                    c.on_setpoint(m.data);
+                }
+            }
+        })
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    lcm.set_queue_capacity(&sub, 1000)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let started = Instant::now();
+    let deadline = args.common.duration_s.map(Duration::from_secs_f64);
+    eprintln!(
+        "{name}: waiting for {} and {}",
+        ch.joint_state(),
+        ch.setpoint()
+    );
+    while !stopping(&stop) && deadline.is_none_or(|d| started.elapsed() < d) {
+        lcm.handle_timeout(Duration::from_millis(20))
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let now = now_utime();
+        if hb.due(now) {
+            let Ok(mut c) = ctl.lock() else { break };
+            let report = c.stats.report();
+            let (mode, mode_name, reason) = if c.n_commands == 0 {
+                (
+                    0,
+                    "waiting",
+                    "no joint state with a setpoint yet".to_string(),
+                )
+            } else {
+                (1, "running", c.last_error.clone())
+            };
+            let counters = [
+                ("states", c.n_states),
+                ("commands", c.n_commands),
+                ("decode_errors", c.n_decode_errors),
+                ("dimension_errors", c.n_dim_errors),
+                ("law_errors", c.n_law_errors),
+                ("stale_setpoints", c.n_stale_setpoints),
+                ("waiting_for_setpoint", c.n_waiting),
+                ("session_changes", c.n_session_changes),
+                ("lcm_dropped", sub.stats().dropped() as i64),
+            ];
+            drop(c);
+            let _ = hb.publish(now, mode, mode_name, 0, &reason, &report, &counters);
+        }
+    }
+    let c = ctl
+        .lock()
+        .map_err(|_| anyhow::anyhow!("controller state poisoned"))?;
+    eprintln!(
+        "{name}: stopped; {} states, {} commands, {} law errors, {} decode errors",
+        c.n_states, c.n_commands, c.n_law_errors, c.n_decode_errors
+    );
+    let _ = stop.load(Ordering::Relaxed);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn s(t: f64, q: f64) -> Sample {
+        Sample {
+            t_s: t,
+            q: vec![q],
+            qd: vec![1.0],
+            qdd: vec![0.0],
+        }
+    }
+
+    #[test]
+    fn buffer_extrapolates_from_the_previous_sample() {
+        let mut b = SetpointBuffer::default();
+        for k in 0..10 {
+            b.push(s(k as f64 * 1e-3, k as f64 * 1e-3));
+        }
+        let (sp, stale) = b.at(2.5e-3).expect("sample");
+        assert!((sp.q[0] - 2.5e-3).abs() < 1e-12);
+        assert!(!stale);
+        let (_, stale) = b.at(1.0).expect("sample");
+        assert!(stale);
+        // before the first sample: the first sample, not extrapolated backwards
+        let (sp, _) = b.at(-1.0).expect("sample");
+        assert_eq!(sp.q[0], 0.0);
+    }
+
+    #[test]
+    fn buffer_restart_and_reorder() {
+        let mut b = SetpointBuffer::default();
+        b.push(s(5.0, 5.0));
+        b.push(s(4.99, 0.0)); // reordered: ignored
+        assert!(!b.restarted);
+        b.push(s(0.0, 0.0)); // the brain restarted
+        assert!(b.restarted);
+        let (sp, _) = b.at(0.0).expect("sample");
+        assert_eq!(sp.q[0], 0.0);
+    }
+
+    #[test]
+    fn command_mapping() {
+        let mut m = motor_command_t::default();
+        fill_command(
+            &mut m,
+            &ActuatorCommand::AccelLoop {
+                u0_nm: vec![1.0, 2.0],
+                k4: vec![3.0, 4.0],
+                qdd_ref: vec![5.0, 6.0],
+            },
+        );
+        assert_eq!(m.mode, motor_command_t::MODE_ACCEL_LOOP);
+        assert_eq!(m.num_inner, 2);
+        assert!(m.encode().is_ok());
+        fill_command(&mut m, &ActuatorCommand::Torque(vec![1.0]));
+        assert_eq!((m.num_joints, m.num_inner), (1, 0));
+        assert!(m.encode().is_ok());
+    }
+}

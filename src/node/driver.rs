@@ -1,0 +1,430 @@
+//! `spine driver sim`: the actuator process. A fixed-rate loop reads the backend,
+//! publishes `joint_state_t` and `encoder_t`, gives the controller part of the period to
+//! answer (Franka-FCI style lock-step: a command answering this state is applied over
+//! this period if it arrives in time, otherwise the latest accepted one is), and applies
+//! what the safety supervisor decides. Every safety decision lives in
+//! `drivers::Supervisor`; this module only moves messages and time.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use crossbeam_channel::RecvTimeoutError;
+use drivers::{Backend, Dims, IncomingCommand, SafetyConfig, SimBackend, Supervisor};
+use sim::{ActuatorCommand, JointSample};
+
+use super::{session_nonce, shutdown_flag, stopping, CommonArgs, Heartbeat};
+use crate::msg::{encoder_t, estop_t, joint_state_t, motor_command_t};
+use crate::timing::{now_utime, LoopStats, Ticker};
+
+#[derive(clap::Subcommand, Debug, Clone)]
+pub enum DriverKind {
+    /// A simulated robot: plant, actuators and sensors from `sim`.
+    Sim(SimDriverArgs),
+}
+
+#[derive(clap::Args, Debug, Clone)]
+#[command(after_help = "Examples:\n  \
+    spine driver sim --robot balancer --q0 0,0.1,0.1,0\n  \
+    spine driver sim --robot arm3 --q0=-0.88,1.34,0.33 --qd0=-0.22,0.89,-0.67\n  \
+    spine driver sim --robot arm2 --rate-hz 1000 --duration-s 20")]
+pub struct SimDriverArgs {
+    /// Which robot: arm3, arm2 or balancer.
+    #[arg(long)]
+    pub robot: String,
+    /// Loop rate, Hz (the period the plant is stepped by).
+    #[arg(long, default_value_t = 1000.0, value_name = "HZ")]
+    pub rate_hz: f64,
+    /// Initial joint positions, comma-separated, in joint order (balancer: x m, theta1,
+    /// theta2, psi rad). Default: all zero.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "Q"
+    )]
+    pub q0: Option<Vec<f64>>,
+    /// Initial joint velocities, comma-separated. Default: all zero.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "QD"
+    )]
+    pub qd0: Option<Vec<f64>>,
+    /// Robot configuration folder holding plant.toml and safety.toml.
+    #[arg(long, value_name = "DIR")]
+    pub config: Option<PathBuf>,
+    /// Fraction of the period to wait for the command answering the state just published.
+    #[arg(long, default_value_t = 0.6, value_name = "FRACTION")]
+    pub answer_wait: f64,
+    /// Let the simulated plant run before the first valid command (by default it stays
+    /// frozen at its initial state, so a run starts from that state whatever order the
+    /// processes start in).
+    #[arg(long)]
+    pub run_before_command: bool,
+    #[command(flatten)]
+    pub common: CommonArgs,
+}
+
+/// Where the driver finds its robot configuration by default.
+pub fn default_config_dir(robot: &str) -> PathBuf {
+    let rel = PathBuf::from("config/robots").join(robot);
+    if rel.exists() {
+        return rel;
+    }
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(rel)
+}
+
+/// A motor command as received, stamped with the local monotonic receipt time.
+struct Stamped {
+    recv: Instant,
+    msg: motor_command_t,
+}
+
+enum BusIn {
+    Command(Stamped),
+    Estop { recv: Instant, asserted: bool },
+}
+
+fn incoming(m: &motor_command_t) -> IncomingCommand {
+    IncomingCommand {
+        source_id: m.source_id,
+        seq: m.seq,
+        utime_us: m.utime,
+        answers_state_seq: m.state_seq,
+        session_id: m.session_id,
+        mode: drivers::CommandMode::from_code(i32::from(m.mode)),
+        values: m.value.clone(),
+        k4: m.k4.clone(),
+        qdd_ref: m.qdd_ref.clone(),
+    }
+}
+
+/// Encoder model for the published `encoder_t`: 16384 counts/rev after x4 decoding on
+/// a 32-bit counter, gear ratio 1 (the joint angle; x in metres is shown as rad/m).
+const ENC_COUNTS_PER_REV: i32 = 16384;
+
+fn fill_encoder(e: &mut encoder_t, s: &JointSample, utime: i64) {
+    let n = s.position.len();
+    e.utime = utime;
+    e.seq += 1;
+    e.sample_utime = utime;
+    e.counter_bits = 32;
+    e.num_channels = n as i32;
+    if e.names.len() != n {
+        e.names = s.names.clone();
+        e.counts_per_rev = vec![ENC_COUNTS_PER_REV; n];
+        e.gear_ratio = vec![1.0; n];
+    }
+    e.raw_count.resize(n, 0);
+    e.wraps.resize(n, 0);
+    for i in 0..n {
+        let counts =
+            (s.position[i] / std::f64::consts::TAU * f64::from(ENC_COUNTS_PER_REV)).round();
+        let c = if counts.is_finite() {
+            counts.clamp(-9.0e15, 9.0e15) as i64
+        } else {
+            0
+        };
+        e.raw_count[i] = c.rem_euclid(1 << 32);
+        e.wraps[i] = i32::try_from(c.div_euclid(1 << 32)).unwrap_or(0);
+    }
+}
+
+fn fill_state(m: &mut joint_state_t, s: &JointSample, utime: i64, seq: i64, status_bits: i32) {
+    let n = s.position.len();
+    m.utime = utime;
+    m.seq = seq;
+    m.num_joints = n as i32;
+    if m.names.len() != n {
+        m.names = s.names.clone();
+    }
+    m.position.clone_from(&s.position);
+    m.velocity.clone_from(&s.velocity);
+    m.acceleration.clone_from(&s.acceleration);
+    if s.effort.len() == n {
+        m.effort.clone_from(&s.effort);
+    } else {
+        m.effort.clear();
+        m.effort.resize(n, 0.0);
+    }
+    m.status.clear();
+    m.status.resize(n, status_bits);
+}
+
+fn parse_vec(v: &Option<Vec<f64>>, n: usize, what: &str) -> anyhow::Result<Vec<f64>> {
+    match v {
+        None => Ok(vec![0.0; n]),
+        Some(x) if x.len() != n => anyhow::bail!("--{what} needs {n} values, got {}", x.len()),
+        Some(x) if x.iter().any(|a| !a.is_finite()) => {
+            anyhow::bail!("--{what} values must be finite numbers")
+        }
+        Some(x) => Ok(x.clone()),
+    }
+}
+
+pub fn run(kind: &DriverKind) -> anyhow::Result<()> {
+    match kind {
+        DriverKind::Sim(a) => run_sim(a),
+    }
+}
+
+fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
+    if !(args.rate_hz.is_finite() && args.rate_hz >= 10.0 && args.rate_hz <= 20_000.0) {
+        anyhow::bail!(
+            "--rate-hz must be between 10 and 20000, got {}",
+            args.rate_hz
+        );
+    }
+    if !(0.0..=0.95).contains(&args.answer_wait) {
+        anyhow::bail!("--answer-wait must be a fraction in [0, 0.95]");
+    }
+    let dir = args
+        .config
+        .clone()
+        .unwrap_or_else(|| default_config_dir(&args.robot));
+    let plant_path = dir.join("plant.toml");
+    let plant = sim::config::plant_from_file(&plant_path)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", plant_path.display()))?;
+    if plant.name() != args.robot {
+        anyhow::bail!(
+            "{} describes robot {:?}, not {:?}",
+            plant_path.display(),
+            plant.name(),
+            args.robot
+        );
+    }
+    let n_joints = plant.joint_names().len();
+    let q0 = parse_vec(&args.q0, n_joints, "q0")?;
+    let qd0 = parse_vec(&args.qd0, n_joints, "qd0")?;
+    let mut backend: Box<dyn Backend> =
+        Box::new(SimBackend::new(plant).with_initial_state(q0, qd0));
+    backend
+        .open()
+        .map_err(|e| anyhow::anyhow!("opening the simulated robot: {e}"))?;
+
+    let safety_path = dir.join("safety.toml");
+    let text = std::fs::read_to_string(&safety_path)
+        .with_context(|| format!("reading {}", safety_path.display()))?;
+    let mut cfg = SafetyConfig::from_toml_str(&text)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", safety_path.display()))?;
+    let period_us = (1e6 / args.rate_hz).round() as i64;
+    cfg.period_us = period_us;
+    let dims = Dims {
+        actuators: backend.actuator_count(),
+        joints: n_joints,
+    };
+    let session = session_nonce();
+    let mut sup = Supervisor::new(cfg, dims, session)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", safety_path.display()))?;
+    backend
+        .enable()
+        .map_err(|e| anyhow::anyhow!("enabling: {e}"))?;
+
+    let stop = shutdown_flag()?;
+    let ch = args.common.channels(&args.robot);
+    let source_id = args.common.source_id();
+    let mut lcm = args.common.open_lcm()?;
+    let publisher = lcm.publisher();
+    let (tx, rx) = crossbeam_channel::bounded::<BusIn>(4096);
+    let tx2 = tx.clone();
+    let cmd_sub = lcm
+        .subscribe::<motor_command_t, _>(&ch.motor_command(), move |_, msg| {
+            let _ = tx.try_send(BusIn::Command(Stamped {
+                recv: Instant::now(),
+                msg,
+            }));
+        })
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let estop_sub = lcm
+        .subscribe::<estop_t, _>(&ch.estop(), move |_, msg| {
+            let _ = tx2.try_send(BusIn::Estop {
+                recv: Instant::now(),
+                asserted: msg.asserted,
+            });
+        })
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    // A dispatch thread owns the Lcm; the loop below only publishes.
+    let stop_d = Arc::clone(&stop);
+    let dispatch = std::thread::Builder::new()
+        .name("driver-lcm".into())
+        .spawn(move || -> anyhow::Result<(u64, u64)> {
+            while !stopping(&stop_d) {
+                lcm.handle_timeout(Duration::from_millis(20))
+                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+            }
+            Ok((
+                cmd_sub.stats().decode_errors() + estop_sub.stats().decode_errors(),
+                cmd_sub.stats().received(),
+            ))
+        })?;
+
+    let name = format!("driver-sim-{}", args.robot);
+    let mut hb = Heartbeat::new(
+        publisher.clone(),
+        &ch,
+        "driver",
+        &name,
+        source_id,
+        args.common.status_hz,
+    );
+    let period = Duration::from_micros(period_us as u64);
+    let dt_s = period_us as f64 * 1e-6;
+    let answer_wait = period.mul_f64(args.answer_wait);
+    let t_start = Instant::now();
+    let us_since =
+        |t: Instant| -> i64 { (t.saturating_duration_since(t_start)).as_micros() as i64 };
+    let wall0 = now_utime();
+    let mut ticker = Ticker::new(period);
+    let mut stats = LoopStats::new(period_us as f64);
+    let mut state_msg = joint_state_t {
+        source_id,
+        session_id: session,
+        ..Default::default()
+    };
+    let mut enc_msg = encoder_t {
+        source_id,
+        ..Default::default()
+    };
+    let mut seq: i64 = 0;
+    let mut frozen = !args.run_before_command;
+    let mut late_answers: u64 = 0;
+    let mut on_time_answers: u64 = 0;
+    let mut publish_errors: u64 = 0;
+    let mut backend_errors: u64 = 0;
+    let mut last_reason = String::new();
+    let deadline = args.common.duration_s.map(Duration::from_secs_f64);
+    let mut tick: i64 = 0;
+
+    let feed = |sup: &mut Supervisor, item: BusIn, answered: &mut bool, seq: i64| match item {
+        BusIn::Command(c) => {
+            let v = sup.on_command(&incoming(&c.msg), us_since(c.recv));
+            if v.is_accepted() && c.msg.state_seq == seq {
+                *answered = true;
+            }
+        }
+        BusIn::Estop { recv, asserted } => {
+            sup.on_estop(asserted, us_since(recv));
+        }
+    };
+
+    while !stopping(&stop) && deadline.is_none_or(|d| t_start.elapsed() < d) {
+        let t_tick = ticker.wait();
+        stats.cycle_start(t_tick);
+        tick += 1;
+        let work_start = Instant::now();
+        let sample = match backend.read() {
+            Ok(s) => s,
+            Err(e) => {
+                backend_errors += 1;
+                eprintln!("{name}: read failed: {e}; applying the safe command");
+                let safe = backend.safe_command();
+                let _ = backend.write(&safe, dt_s);
+                continue;
+            }
+        };
+        // 1. drain what arrived since the last tick
+        let mut answered = false;
+        while let Ok(item) = rx.try_recv() {
+            feed(&mut sup, item, &mut answered, seq);
+        }
+        // 2. publish the state of this tick
+        seq += 1;
+        let utime = wall0 + tick * period_us;
+        let bits = if sup.status().mode.is_safe() { 0x08 } else { 0 };
+        fill_state(&mut state_msg, &sample, utime, seq, bits);
+        if publisher.publish(&ch.joint_state(), &state_msg).is_err() {
+            publish_errors += 1;
+        }
+        sup.on_state_published(seq, us_since(Instant::now()));
+        fill_encoder(&mut enc_msg, &sample, utime);
+        if publisher.publish(&ch.encoder(), &enc_msg).is_err() {
+            publish_errors += 1;
+        }
+        let mut busy = work_start.elapsed();
+        // 3. give the controller part of the period to answer this state
+        let wait_until = t_tick + answer_wait;
+        answered = false;
+        while !answered {
+            let left = wait_until.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            match rx.recv_timeout(left) {
+                Ok(item) => feed(&mut sup, item, &mut answered, seq),
+                Err(RecvTimeoutError::Timeout) => break,
+                Err(RecvTimeoutError::Disconnected) => break,
+            }
+        }
+        if answered {
+            on_time_answers += 1;
+        } else {
+            late_answers += 1;
+        }
+        // 4. decide and apply
+        let decide_start = Instant::now();
+        let applied = sup.tick(us_since(Instant::now()), &sample);
+        let step = !(frozen && applied.mode == drivers::Mode::Startup);
+        if step {
+            frozen = false;
+            if let Err(e) = backend.write(&applied.command, dt_s) {
+                backend_errors += 1;
+                if backend_errors == 1 {
+                    eprintln!("{name}: write failed: {e}; applying the safe command");
+                }
+                let _ = backend.write(&ActuatorCommand::Disabled, 0.0);
+            }
+        }
+        busy += decide_start.elapsed();
+        stats.compute(busy);
+        // 5. heartbeat
+        let now = now_utime();
+        if hb.due(now) {
+            let st = sup.status();
+            let reason = st.reason();
+            if reason != last_reason {
+                eprintln!("{name}: {} — {reason}", st.mode.name());
+                last_reason = reason.clone();
+            }
+            let mut counters: Vec<(&str, i64)> = st
+                .counters
+                .named()
+                .iter()
+                .map(|(n, v)| (*n, *v as i64))
+                .collect();
+            counters.push(("states_published", seq));
+            counters.push(("answers_on_time", on_time_answers as i64));
+            counters.push(("answers_late", late_answers as i64));
+            counters.push(("publish_errors", publish_errors as i64));
+            counters.push(("backend_errors", backend_errors as i64));
+            counters.push(("missed_ticks", ticker.missed as i64));
+            let report = stats.report();
+            let _ = hb.publish(
+                now,
+                i8::try_from(st.mode.code()).unwrap_or(-1),
+                st.mode.name(),
+                st.faults as i32,
+                &reason,
+                &report,
+                &counters,
+            );
+        }
+    }
+    // Shut down: motors to their safe command, amplifier off.
+    let safe = backend.safe_command();
+    let _ = backend.write(&safe, 0.0);
+    let _ = backend.disable();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let (decode_errors, received) = dispatch
+        .join()
+        .map_err(|_| anyhow::anyhow!("dispatch thread panicked"))??;
+    let st = sup.status();
+    eprintln!(
+        "{name}: stopped after {seq} states; {received} commands received, {} accepted, {decode_errors} undecodable; {on_time_answers} on time, {late_answers} late; final mode {}",
+        st.counters.accepted,
+        st.mode.name()
+    );
+    Ok(())
+}
