@@ -208,9 +208,25 @@ impl Arm2 {
         tau_nm: &Vector2<f64>,
         stick: Option<&StickModel>,
     ) -> Option<Vector2<f64>> {
-        let (s1, _c1) = q[0].sin_cos();
+        let (s1, c1) = q[0].sin_cos();
         let (s2, c2) = q[1].sin_cos();
-        let s12 = (q[0] + q[1]).sin();
+        self.forward_dynamics_sc(s1, c1, s2, c2, qd, tau_nm, stick)
+    }
+
+    /// Forward dynamics from the sines and cosines of q1 and q2.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn forward_dynamics_sc(
+        &self,
+        s1: f64,
+        c1: f64,
+        s2: f64,
+        c2: f64,
+        qd: &Vector2<f64>,
+        tau_nm: &Vector2<f64>,
+        stick: Option<&StickModel>,
+    ) -> Option<Vector2<f64>> {
+        let s12 = s1 * c2 + c1 * s2;
         let m = self.mass_matrix_c2(c2);
         let mut net = tau_nm
             - self.coriolis_times_qd_s2(s2, qd)

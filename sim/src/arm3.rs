@@ -16,6 +16,7 @@
 //! `M = Tᵀ A T`, `C = Tᵀ C_abs T`, `g = Tᵀ ∂V/∂φ`, which keeps `Ṁ − 2C` skew.
 
 use crate::model::Manipulator;
+use crate::trig::SinCosNear;
 use nalgebra::{Matrix2x3, Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -126,6 +127,22 @@ impl Arm3Trig {
         let (s1, c1) = q[0].sin_cos();
         let (s2, c2) = q[1].sin_cos();
         let (s3, c3) = q[2].sin_cos();
+        Self::from_sin_cos(s1, c1, s2, c2, s3, c3)
+    }
+
+    /// Trig of `q` from base angles' sines and cosines (see [`crate::trig`]); used by the
+    /// plant so that libm runs once per control period.
+    #[inline]
+    pub fn near(base: &[SinCosNear; 3], q: &Vector3<f64>) -> Self {
+        let (s1, c1) = base[0].sin_cos(q[0]);
+        let (s2, c2) = base[1].sin_cos(q[1]);
+        let (s3, c3) = base[2].sin_cos(q[2]);
+        Self::from_sin_cos(s1, c1, s2, c2, s3, c3)
+    }
+
+    /// From the sines and cosines of q1, q2, q3.
+    #[inline]
+    pub fn from_sin_cos(s1: f64, c1: f64, s2: f64, c2: f64, s3: f64, c3: f64) -> Self {
         let c23 = c2 * c3 - s2 * s3;
         let s23 = s2 * c3 + c2 * s3;
         let c12 = c1 * c2 - s1 * s2;
@@ -251,13 +268,23 @@ impl Arm3 {
         qd: &Vector3<f64>,
         tau_nm: &Vector3<f64>,
     ) -> Option<Vector3<f64>> {
-        let t = Arm3Trig::new(q);
-        let m = self.mass_matrix_trig(&t);
+        self.forward_dynamics_trig(&Arm3Trig::new(q), qd, tau_nm)
+    }
+
+    /// Forward dynamics from precomputed trig.
+    #[inline]
+    pub fn forward_dynamics_trig(
+        &self,
+        t: &Arm3Trig,
+        qd: &Vector3<f64>,
+        tau_nm: &Vector3<f64>,
+    ) -> Option<Vector3<f64>> {
+        let m = self.mass_matrix_trig(t);
         let rhs = tau_nm
-            - self.coriolis_times_qd_trig(&t, qd)
-            - self.gravity_trig(&t)
+            - self.coriolis_times_qd_trig(t, qd)
+            - self.gravity_trig(t)
             - self.damping_times_qd(qd);
-        crate::linalg::solve_spd3(&m, &rhs)
+        crate::linalg::solve_sym3(&m, &rhs)
     }
 
     /// Inverse dynamics τ = M q̈ + C q̇ + D q̇ + g, N·m.

@@ -196,10 +196,24 @@ impl Balancer {
         thd: &Vector2<f64>,
         xdd_mps2: f64,
     ) -> Option<Vector2<f64>> {
-        let g = self.params.gravity_mps2;
         let (s1, c1) = th[0].sin_cos();
         let (s2, c2) = th[1].sin_cos();
-        let (s21, c21) = (th[1] - th[0]).sin_cos();
+        self.theta_accel_sc([s1, c1, s2, c2], th, thd, xdd_mps2)
+    }
+
+    /// [`Balancer::theta_accel`] from `[sin θ1, cos θ1, sin θ2, cos θ2]`.
+    #[inline]
+    pub fn theta_accel_sc(
+        &self,
+        sc: [f64; 4],
+        th: &Vector2<f64>,
+        thd: &Vector2<f64>,
+        xdd_mps2: f64,
+    ) -> Option<Vector2<f64>> {
+        let g = self.params.gravity_mps2;
+        let [s1, c1, s2, c2] = sc;
+        let s21 = s2 * c1 - c2 * s1;
+        let c21 = c2 * c1 + s2 * s1;
         let m = Matrix2::new(self.m11, self.b * c21, self.b * c21, self.m22);
         let ts = self.lumbar_torque(th, thd);
         let rhs = Vector2::new(
@@ -219,6 +233,19 @@ impl Balancer {
     ) -> f64 {
         let (s1, c1) = th[0].sin_cos();
         let (s2, c2) = th[1].sin_cos();
+        self.axle_force_sc([s1, c1, s2, c2], thd, xdd_mps2, thdd)
+    }
+
+    /// [`Balancer::axle_force`] from `[sin θ1, cos θ1, sin θ2, cos θ2]`.
+    #[inline]
+    pub fn axle_force_sc(
+        &self,
+        sc: [f64; 4],
+        thd: &Vector2<f64>,
+        xdd_mps2: f64,
+        thdd: &Vector2<f64>,
+    ) -> f64 {
+        let [s1, c1, s2, c2] = sc;
         self.mxx * xdd_mps2 - self.a1 * c1 * thdd[0] - self.a2 * c2 * thdd[1]
             + self.a1 * s1 * thd[0] * thd[0]
             + self.a2 * s2 * thd[1] * thd[1]

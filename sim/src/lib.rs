@@ -17,5 +17,6 @@ pub mod motor;
 pub mod noise;
 pub mod plant;
 pub mod plants;
+pub mod trig;
 pub use model::Manipulator;
 pub use plant::{ActuatorCommand, JointSample, PlantError, SimPlant};

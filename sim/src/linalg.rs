@@ -58,3 +58,28 @@ pub fn solve_spd<const N: usize>(
 ) -> Option<SVector<f64, N>> {
     m.cholesky().map(|c| c.solve(b))
 }
+
+/// Solves `m x = b` for a symmetric positive-definite 3×3 `m` by the adjugate (one division;
+/// faster than Cholesky). `None` unless the leading minors are positive.
+#[inline]
+pub fn solve_sym3(m: &Matrix3<f64>, b: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let (a, bb, c) = (m[(0, 0)], m[(0, 1)], m[(0, 2)]);
+    let (d, e, f) = (m[(1, 1)], m[(1, 2)], m[(2, 2)]);
+    let c11 = d * f - e * e;
+    let c12 = c * e - bb * f;
+    let c13 = bb * e - c * d;
+    let c22 = a * f - c * c;
+    let c23 = bb * c - a * e;
+    let c33 = a * d - bb * bb;
+    let det = a * c11 + bb * c12 + c * c13;
+    // positive definite ⇔ a > 0, c33 > 0 (2×2 minor), det > 0
+    if a.is_nan() || a <= 0.0 || c33.is_nan() || c33 <= 0.0 || det.is_nan() || det <= 0.0 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    Some(Vector3::new(
+        (c11 * b[0] + c12 * b[1] + c13 * b[2]) * inv,
+        (c12 * b[0] + c22 * b[1] + c23 * b[2]) * inv,
+        (c13 * b[0] + c23 * b[1] + c33 * b[2]) * inv,
+    ))
+}

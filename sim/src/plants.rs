@@ -8,10 +8,11 @@
 //! `BalancerPlant::step_wheel_accel`, `BalancerPlant::step_free`.
 
 use crate::arm2::{Arm2, StickModel};
-use crate::arm3::Arm3;
+use crate::arm3::{Arm3, Arm3Trig};
 use crate::balancer::Balancer;
 use crate::integrate::zoh_rk4;
 use crate::plant::{ActuatorCommand, JointSample, PlantError, SimPlant};
+use crate::trig::SinCosNear;
 use nalgebra::{SVector, Vector2, Vector3};
 
 /// Default number of RK4 substeps per control period.
@@ -142,33 +143,54 @@ impl Arm3Plant {
     }
 
     #[inline]
-    fn eval(&self, x: &SVector<f64, 6>, input: &Arm3Input) -> (Vector3<f64>, Vector3<f64>) {
+    fn eval(
+        &self,
+        base: &[SinCosNear; 3],
+        x: &SVector<f64, 6>,
+        input: &Arm3Input,
+    ) -> (Vector3<f64>, Vector3<f64>) {
         let q = Vector3::new(x[0], x[1], x[2]);
         let qd = Vector3::new(x[3], x[4], x[5]);
         let nan = Vector3::from_element(f64::NAN);
+        let t = Arm3Trig::near(base, &q);
         match input {
             Arm3Input::Torque(tau) => {
-                let qdd = self.model.forward_dynamics(&q, &qd, tau).unwrap_or(nan);
+                let qdd = self
+                    .model
+                    .forward_dynamics_trig(&t, &qd, tau)
+                    .unwrap_or(nan);
                 (qdd, *tau)
             }
             Arm3Input::Accel { u0, k4, qdd_ref } => {
-                let t = crate::arm3::Arm3Trig::new(&q);
                 let m = self.model.mass_matrix_trig(&t);
                 let bias = self.model.coriolis_times_qd_trig(&t, &qd)
                     + self.model.gravity_trig(&t)
                     + self.model.damping_times_qd(&qd);
-                crate::motor::accel_loop_qdd(&m, &bias, u0, k4, qdd_ref).unwrap_or((nan, nan))
+                let mut mk = m;
+                for i in 0..3 {
+                    mk[(i, i)] += k4[i];
+                }
+                let rhs = u0 + k4.component_mul(qdd_ref) - bias;
+                match crate::linalg::solve_sym3(&mk, &rhs) {
+                    Some(qdd) => (qdd, u0 - k4.component_mul(&(qdd - qdd_ref))),
+                    None => (nan, nan),
+                }
             }
         }
     }
 
     fn run(&mut self, input: Arm3Input, dt_s: f64) -> Result<(), PlantError> {
         check_dt(dt_s)?;
+        let base = [
+            SinCosNear::new(self.x[0]),
+            SinCosNear::new(self.x[1]),
+            SinCosNear::new(self.x[2]),
+        ];
         let xn = advance(&self.x, self.t_s, dt_s, self.substeps, |x| {
-            let (qdd, _) = self.eval(x, &input);
+            let (qdd, _) = self.eval(&base, x, &input);
             SVector::from_fn(|i, _| if i < 3 { x[i + 3] } else { qdd[i - 3] })
         })?;
-        let (qdd, tau) = self.eval(&xn, &input);
+        let (qdd, tau) = self.eval(&base, &xn, &input);
         self.x = xn;
         self.qdd = qdd;
         self.tau = tau;
@@ -351,11 +373,17 @@ impl Arm2Plant {
     }
 
     #[inline]
-    fn accel(&self, x: &SVector<f64, 4>, tau: &Vector2<f64>) -> Vector2<f64> {
-        let q = Vector2::new(x[0], x[1]);
+    fn accel(
+        &self,
+        base: &[SinCosNear; 2],
+        x: &SVector<f64, 4>,
+        tau: &Vector2<f64>,
+    ) -> Vector2<f64> {
+        let (s1, c1) = base[0].sin_cos(x[0]);
+        let (s2, c2) = base[1].sin_cos(x[1]);
         let qd = Vector2::new(x[2], x[3]);
         self.model
-            .forward_dynamics(&q, &qd, tau, self.stick.as_ref())
+            .forward_dynamics_sc(s1, c1, s2, c2, &qd, tau, self.stick.as_ref())
             .unwrap_or(Vector2::new(f64::NAN, f64::NAN))
     }
 
@@ -369,11 +397,12 @@ impl Arm2Plant {
             Some(l) => Vector2::from_fn(|i, _| tau_nm[i].clamp(-l[i], l[i])),
             None => *tau_nm,
         };
+        let base = [SinCosNear::new(self.x[0]), SinCosNear::new(self.x[1])];
         let xn = advance(&self.x, self.t_s, dt_s, self.substeps, |x| {
-            let a = self.accel(x, &tau);
+            let a = self.accel(&base, x, &tau);
             SVector::<f64, 4>::new(x[2], x[3], a[0], a[1])
         })?;
-        self.qdd = self.accel(&xn, &tau);
+        self.qdd = self.accel(&base, &xn, &tau);
         self.x = xn;
         self.tau = tau;
         self.t_s += dt_s;
@@ -515,17 +544,25 @@ impl BalancerPlant {
 
     /// Accelerations [ẍ, θ̈1, θ̈2, ψ̈] and the axle force for an input.
     #[inline]
-    fn eval(&self, x: &SVector<f64, 8>, input: &WheelInput) -> (SVector<f64, 4>, f64) {
+    fn eval(
+        &self,
+        base: &[SinCosNear; 2],
+        x: &SVector<f64, 8>,
+        input: &WheelInput,
+    ) -> (SVector<f64, 4>, f64) {
         let th = Vector2::new(x[1], x[2]);
         let thd = Vector2::new(x[5], x[6]);
         let nan = SVector::<f64, 4>::from_element(f64::NAN);
         match input {
             WheelInput::Accel(w) => {
                 let (xdd, psidd) = self.model.wheel_combine(*w);
-                match self.model.theta_accel(&th, &thd, xdd) {
+                let (s1, c1) = base[0].sin_cos(x[1]);
+                let (s2, c2) = base[1].sin_cos(x[2]);
+                let sc = [s1, c1, s2, c2];
+                match self.model.theta_accel_sc(sc, &th, &thd, xdd) {
                     Some(a) => (
                         SVector::<f64, 4>::new(xdd, a[0], a[1], psidd),
-                        self.model.axle_force(&th, &thd, xdd, &a),
+                        self.model.axle_force_sc(sc, &thd, xdd, &a),
                     ),
                     None => (nan, f64::NAN),
                 }
@@ -539,11 +576,12 @@ impl BalancerPlant {
 
     fn run(&mut self, input: WheelInput, dt_s: f64) -> Result<(), PlantError> {
         check_dt(dt_s)?;
+        let base = [SinCosNear::new(self.x[1]), SinCosNear::new(self.x[2])];
         let xn = advance(&self.x, self.t_s, dt_s, self.substeps, |x| {
-            let (a, _) = self.eval(x, &input);
+            let (a, _) = self.eval(&base, x, &input);
             SVector::from_fn(|i, _| if i < 4 { x[i + 4] } else { a[i - 4] })
         })?;
-        let (a, f) = self.eval(&xn, &input);
+        let (a, f) = self.eval(&base, &xn, &input);
         self.x = xn;
         self.acc = a;
         self.axle_force_n = f;

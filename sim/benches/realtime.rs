@@ -1,0 +1,153 @@
+//! Real-time factor benchmark: simulated seconds per wall-clock second for each plant at
+//! 1 kHz control with 4 RK4 substeps, through the direct API and through `dyn SimPlant`.
+//! Run with `cargo bench -p sim --bench realtime` (release profile, one core).
+
+use nalgebra::{Vector2, Vector3};
+use sim::arm2::Arm2;
+use sim::arm3::Arm3;
+use sim::balancer::Balancer;
+use sim::plants::{Arm2Plant, Arm3Plant, BalancerPlant};
+use sim::{ActuatorCommand, SimPlant};
+use std::hint::black_box;
+use std::time::Instant;
+
+const DT_S: f64 = 1e-3;
+
+fn report(name: &str, sim_s: f64, wall_s: f64) {
+    println!(
+        "{name:<28} {sim_s:>6.0} sim s in {wall_s:>7.4} wall s  ->  {:>9.0}x real time  ({:.0} ns per 1 ms step)",
+        sim_s / wall_s,
+        wall_s / (sim_s / DT_S) * 1e9
+    );
+}
+
+fn arm3_direct(sim_s: f64) -> f64 {
+    let mut p = Arm3Plant::new(Arm3::paper());
+    let q0 = Vector3::new(-0.88, 1.34, 0.33);
+    p.set_state(&q0, &Vector3::zeros()).expect("finite");
+    let g0 = p.model.gravity_trig(&sim::arm3::Arm3Trig::new(&q0));
+    let kp = Vector3::new(230.0, 150.0, 40.0);
+    let kd = Vector3::new(10.0, 10.0, 10.0);
+    let n = (sim_s / DT_S) as usize;
+    let t0 = Instant::now();
+    for k in 0..n {
+        let t = k as f64 * DT_S;
+        let qs = q0 + Vector3::new(0.1, -0.1, 0.05) * t.sin();
+        let tau = g0 - kp.component_mul(&(p.q() - qs)) - kd.component_mul(&p.qd());
+        p.step_torque(&tau, DT_S).expect("finite");
+    }
+    black_box(p.q());
+    t0.elapsed().as_secs_f64()
+}
+
+fn arm3_accel_loop(sim_s: f64) -> f64 {
+    let mut p = Arm3Plant::new(Arm3::paper());
+    let q0 = Vector3::new(-0.88, 1.34, 0.33);
+    p.set_state(&q0, &Vector3::zeros()).expect("finite");
+    let g0 = p.model.gravity_trig(&sim::arm3::Arm3Trig::new(&q0));
+    let k4 = Vector3::new(25.0, 20.0, 10.0);
+    let n = (sim_s / DT_S) as usize;
+    let t0 = Instant::now();
+    for _ in 0..n {
+        let u0 = g0 - Vector3::new(230.0, 150.0, 40.0).component_mul(&(p.q() - q0));
+        p.step_accel_loop(&u0, &k4, &Vector3::zeros(), DT_S)
+            .expect("finite");
+    }
+    black_box(p.q());
+    t0.elapsed().as_secs_f64()
+}
+
+fn arm2_direct(sim_s: f64) -> f64 {
+    let mut p = Arm2Plant::new(Arm2::paper());
+    p.set_state(&Vector2::new(1.0, 0.5), &Vector2::new(-1.0, 1.0))
+        .expect("finite");
+    let n = (sim_s / DT_S) as usize;
+    let t0 = Instant::now();
+    for k in 0..n {
+        let t = k as f64 * DT_S;
+        let qd = Vector2::new(1.5 * (2.0 * t).sin(), (3.0 * t).sin());
+        let e = p.q() - qd;
+        let tau = Vector2::new(
+            -150.0 * e[0] - 90.0 * p.qd()[0],
+            -40.0 * e[1] - 20.0 * p.qd()[1],
+        );
+        p.step_torque(&tau, DT_S).expect("finite");
+    }
+    black_box(p.q());
+    t0.elapsed().as_secs_f64()
+}
+
+fn balancer_direct(sim_s: f64) -> f64 {
+    let b = Balancer::paper();
+    let mut p = BalancerPlant::new(b);
+    let n = (sim_s / DT_S) as usize;
+    let t0 = Instant::now();
+    for k in 0..n {
+        // a bounded, smooth excitation (the open loop is unstable, so no feedback here; reset
+        // when the body has fallen)
+        if k % 500 == 0 {
+            p.reset(&[0.0; 4], &[0.0; 4]).expect("finite");
+        }
+        let u = 0.5 * (k as f64 * DT_S * 7.0).sin();
+        p.step_wheel_accel([u + 0.01, u - 0.01], DT_S)
+            .expect("finite");
+    }
+    black_box(p.z());
+    t0.elapsed().as_secs_f64()
+}
+
+fn dyn_plant(mut p: Box<dyn SimPlant>, cmd: ActuatorCommand, sim_s: f64) -> f64 {
+    let n = (sim_s / DT_S) as usize;
+    let nj = p.joint_names().len();
+    let t0 = Instant::now();
+    for k in 0..n {
+        if k % 500 == 0 {
+            p.reset(&vec![0.0; nj], &vec![0.0; nj]).expect("finite");
+        }
+        p.step(&cmd, DT_S).expect("finite");
+    }
+    black_box(p.sample());
+    t0.elapsed().as_secs_f64()
+}
+
+fn main() {
+    let sim_s = 200.0;
+    // warm-up
+    arm3_direct(5.0);
+    println!("1 kHz control, 4 RK4 substeps per period");
+    report("arm3 torque (direct)", sim_s, arm3_direct(sim_s));
+    report("arm3 accel loop (direct)", sim_s, arm3_accel_loop(sim_s));
+    report("arm2 torque+Karnopp (direct)", sim_s, arm2_direct(sim_s));
+    report(
+        "balancer wheel accel (direct)",
+        sim_s,
+        balancer_direct(sim_s),
+    );
+    report(
+        "arm3 via dyn SimPlant",
+        sim_s,
+        dyn_plant(
+            Box::new(Arm3Plant::new(Arm3::paper())),
+            ActuatorCommand::Torque(vec![100.0, 40.0, 5.0]),
+            sim_s,
+        ),
+    );
+    report(
+        "arm2 via dyn SimPlant",
+        sim_s,
+        dyn_plant(
+            Box::new(Arm2Plant::new(Arm2::paper())),
+            ActuatorCommand::Torque(vec![5.0, 1.0]),
+            sim_s,
+        ),
+    );
+    report(
+        "balancer via dyn SimPlant",
+        sim_s,
+        dyn_plant(
+            Box::new(BalancerPlant::new(Balancer::paper())),
+            ActuatorCommand::Acceleration(vec![0.1, 0.1]),
+            sim_s,
+        ),
+    );
+}
