@@ -289,6 +289,7 @@ mod tests {
         };
         let (e1, e2, e3) = (run(1), run(2), run(4));
         let (r1, r2) = (e1 / e2, e2 / e3);
+        eprintln!("oscillator RK4+ZOH error ratios {r1:.2} {r2:.2}");
         assert!(
             (r1 - 16.0).abs() < 1.5 && (r2 - 16.0).abs() < 1.5,
             "{r1} {r2}"

@@ -57,6 +57,7 @@ fn arm3_energy_conserved() {
         0.0,
     )));
     let d = drift(f, x0, e, scale);
+    eprintln!("arm3 energy drift {d:e}");
     assert!(d < 1e-6, "arm3 relative energy drift {d:e}");
 }
 
@@ -78,6 +79,7 @@ fn arm2_frictionless_energy_conserved() {
     let e = |x: &SVector<f64, 4>| arm.energy(&Vector2::new(x[0], x[1]), &Vector2::new(x[2], x[3]));
     let scale = 38.465 + 1.825; // potential range −(θ4+θ5)..(θ4+θ5) half-width
     let d = drift(f, x0, e, scale);
+    eprintln!("arm2 energy drift {d:e}");
     assert!(d < 1e-6, "arm2 relative energy drift {d:e}");
 }
 
@@ -103,6 +105,7 @@ fn balancer_energy_conserved_with_x_held() {
         SVector6::new(0.0, 0.2, -0.1, 0.0, 0.0, 0.0),
     );
     assert!(d2 < 1e-6, "balancer drift (spring) {d2:e}");
+    eprintln!("balancer energy drift {d0:e} / moving axle {d1:e} / spring {d2:e}");
 }
 
 #[test]
@@ -121,5 +124,6 @@ fn balancer_free_wheels_conserve_total_energy() {
     let e = |z: &SVector6| b.energy(z) + 0.5 * mw * z[3] * z[3];
     let scale = b.internal_energy(&SVector6::zeros());
     let d = drift(f, SVector6::new(0.0, 0.1, 0.05, 0.0, 0.0, 0.0), e, scale);
+    eprintln!("balancer free-wheel energy drift {d:e}");
     assert!(d < 1e-6, "free-wheel drift {d:e}");
 }

@@ -157,6 +157,7 @@ fn rk4_zoh_fourth_order_on_arm3() {
     };
     let (e1, e2, e4) = (err(1), err(2), err(4));
     let (r1, r2) = (e1 / e2, e2 / e4);
+    eprintln!("arm3 RK4+ZOH errors {e1:e} {e2:e} {e4:e}, ratios {r1:.2} {r2:.2}");
     assert!(
         (12.0..20.0).contains(&r1) && (12.0..20.0).contains(&r2),
         "{e1} {e2} {e4}: {r1} {r2}"
