@@ -322,3 +322,146 @@ proptest! {
         });
     }
 }
+
+// ---- `spine lcm-gen` (src/cmd/lcm_gen.rs), tested through its run() ----
+
+#[path = "../src/cmd/lcm_gen.rs"]
+#[allow(dead_code)]
+mod lcm_gen;
+
+#[derive(clap::Parser, Debug)]
+struct Cli {
+    #[command(flatten)]
+    args: lcm_gen::LcmGenArgs,
+}
+
+fn cli(argv: &[&str]) -> Result<lcm_gen::LcmGenArgs, clap::Error> {
+    use clap::Parser;
+    Cli::try_parse_from(std::iter::once("lcm-gen").chain(argv.iter().copied())).map(|c| c.args)
+}
+
+#[test]
+fn lcm_gen_cli_fingerprints_and_rust() {
+    let files = common::corpus_files();
+    let db = corpus_db();
+    let lines = lcm_gen::fingerprint_lines(&files).expect("fingerprints");
+    let mut n = 0;
+    for l in lines.lines() {
+        let (name, hex) = l.split_once(' ').expect("two fields");
+        assert_eq!(hex.len(), 18, "{l}");
+        assert!(
+            hex.starts_with("0x")
+                && hex[2..]
+                    .chars()
+                    .all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase())
+        );
+        assert_eq!(
+            db.fingerprint(name),
+            u64::from_str_radix(&hex[2..], 16).ok(),
+            "{l}"
+        );
+        n += 1;
+    }
+    assert_eq!(n, db.structs().len());
+
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("gen");
+    let mut argv = vec!["--rust", "-o", out.to_str().expect("utf-8 path")];
+    let fs: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+    argv.extend(fs.iter().map(String::as_str));
+    let a = cli(&argv).expect("parse args");
+    lcm_gen::run(&a).expect("run");
+    let src = std::fs::read_to_string(out.join("mod.rs")).expect("mod.rs");
+    assert!(src.contains("pub struct node_t"));
+    assert!(
+        !src.contains("//!") && !src.contains("#!["),
+        "no inner attributes or docs"
+    );
+}
+
+#[test]
+fn lcm_gen_cli_errors() {
+    assert!(cli(&[]).is_err(), "files are required");
+    let a = cli(&["x.lcm"]).expect("parse");
+    assert!(lcm_gen::run(&a)
+        .unwrap_err()
+        .to_string()
+        .contains("nothing to do"));
+    let a = cli(&["--rust", "x.lcm"]).expect("parse");
+    assert!(lcm_gen::run(&a).unwrap_err().to_string().contains("-o DIR"));
+    let dir = tempfile::tempdir().expect("tempdir");
+    let bad = dir.path().join("bad.lcm");
+    std::fs::write(&bad, "package p;\nstruct a_t {\n  foo_t x;\n}\n").expect("write");
+    let a = cli(&["--fingerprints", bad.to_str().expect("utf-8")]).expect("parse");
+    let e = format!("{:#}", lcm_gen::run(&a).unwrap_err());
+    assert!(e.contains("bad.lcm:3:3: unknown type `p.foo_t`"), "{e}");
+}
+
+/// The real binary, once `spine lcm-gen` is wired into main.rs.
+#[test]
+fn spine_lcm_gen_binary() {
+    let exe = env!("CARGO_BIN_EXE_spine");
+    let help = std::process::Command::new(exe)
+        .args(["lcm-gen", "--help"])
+        .output();
+    if !help.is_ok_and(|o| o.status.success()) {
+        eprintln!("`spine lcm-gen` not wired yet; skipped");
+        return;
+    }
+    let files = common::corpus_files();
+    let out = std::process::Command::new(exe)
+        .arg("lcm-gen")
+        .arg("--fingerprints")
+        .args(&files)
+        .output()
+        .expect("run spine");
+    assert!(out.status.success());
+    let want = lcm_gen::fingerprint_lines(&files).expect("fingerprints");
+    assert_eq!(String::from_utf8_lossy(&out.stdout), want);
+    let out = std::process::Command::new(exe)
+        .args(["lcm-gen", "--fingerprints", "/nonexistent.lcm"])
+        .output()
+        .expect("run spine");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.lcm"));
+}
+
+#[test]
+fn decode_into_reuses_allocations() {
+    let big = corpus_a::var_arrays_t {
+        rows: 3,
+        cols: 2,
+        m: vec![vec![1.0; 2]; 3],
+        n: 2,
+        k: 1,
+        x: vec![[vec![1], vec![2], vec![3]], [vec![4], vec![5], vec![6]]],
+        data: vec![7, 8],
+        bits: vec![true],
+        words: vec!["hello world".into(), "x".into()],
+        ts: vec![1, 2, 3],
+        grid: [vec![1.0; 2], vec![2.0; 2]],
+        table: vec![[String::from("a"), String::from("b")]; 3],
+    };
+    let small = corpus_a::var_arrays_t {
+        rows: 2,
+        cols: 2,
+        m: vec![vec![3.0; 2]; 2],
+        n: 1,
+        k: 1,
+        x: vec![[vec![9], vec![9], vec![9]]],
+        data: vec![1],
+        bits: vec![false],
+        words: vec!["hi".into()],
+        ts: vec![5, 6],
+        grid: [vec![0.0; 2], vec![0.5; 2]],
+        table: vec![[String::from("c"), String::from("d")]; 2],
+    };
+    let mut x = big.clone();
+    let (ts, m0, w0) = (x.ts.as_ptr(), x.m[0].as_ptr(), x.words[0].as_ptr());
+    x.decode_into(&small.encode().expect("encode"))
+        .expect("decode_into");
+    assert_eq!(x, small);
+    assert_eq!(x.ts.as_ptr(), ts, "Vec<i64> buffer reused");
+    assert_eq!(x.m[0].as_ptr(), m0, "inner Vec<f64> reused");
+    assert_eq!(x.words[0].as_ptr(), w0, "String buffer reused");
+}

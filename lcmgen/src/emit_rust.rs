@@ -14,6 +14,8 @@ use crate::Error;
 pub const MAX_ARRAY_LEN: usize = 32;
 
 const RT: &str = "lcm_rt";
+const ALLOW: &str =
+    "#[allow(non_camel_case_types, non_snake_case, non_upper_case_globals, clippy::all)]";
 
 /// Parses `files` and writes `out_dir/mod.rs` (creating `out_dir`). The file is only
 /// rewritten when its content changes. An empty file list gives an empty module.
@@ -102,6 +104,9 @@ fn pkg_segments(pkg: &str) -> Vec<String> {
 /// Path from module `from` (package segments) to struct `full` (`pkg.name`).
 fn type_path(from: &[String], full: &str) -> String {
     let (pkg, name) = full.rsplit_once('.').unwrap_or(("", full));
+    if pkg_segments(pkg) == from {
+        return ident(name);
+    }
     let mut p = if from.is_empty() {
         "self::".to_string()
     } else {
@@ -185,10 +190,7 @@ fn emit_node(out: &mut String, db: &TypeDb, node: &ModNode<'_>, path: &mut Vec<S
             format!("{}.{}", path.join("."), name)
         };
         let _ = writeln!(out, "{ind}/// LCM package `{pkg}`.");
-        let _ = writeln!(
-            out,
-            "{ind}#[allow(non_camel_case_types, non_snake_case, non_upper_case_globals, clippy::all)]"
-        );
+        let _ = writeln!(out, "{ind}{ALLOW}");
         let _ = writeln!(out, "{ind}pub mod {} {{", ident(name));
         path.push(name.clone());
         emit_node(out, db, child, path);
@@ -276,10 +278,14 @@ fn emit_struct(out: &mut String, db: &TypeDb, s: &StructDef, path: &[String], in
         file_name(&s.file),
         s.fingerprint
     );
-    let allow =
-        "#[allow(non_camel_case_types, non_snake_case, non_upper_case_globals, clippy::all)]";
+    // inside a package module the `pub mod` carries the allow
+    let allow = if path.is_empty() {
+        format!("{ind}{ALLOW}\n")
+    } else {
+        String::new()
+    };
     let _ = writeln!(out, "{ind}#[derive(Clone, Debug, Default, PartialEq)]");
-    let _ = writeln!(out, "{ind}{allow}");
+    out.push_str(&allow);
     if s.members.is_empty() {
         let _ = writeln!(out, "{ind}pub struct {name} {{}}");
     } else {
@@ -300,7 +306,7 @@ fn emit_struct(out: &mut String, db: &TypeDb, s: &StructDef, path: &[String], in
     out.push('\n');
 
     // inherent consts
-    let _ = writeln!(out, "{ind}{allow}");
+    out.push_str(&allow);
     let _ = writeln!(out, "{ind}impl {name} {{");
     if !s.consts.iter().any(|c| c.name == "FINGERPRINT") {
         let _ = writeln!(
@@ -330,7 +336,7 @@ fn emit_struct(out: &mut String, db: &TypeDb, s: &StructDef, path: &[String], in
 
     // Message impl
     let i2 = format!("{ind}        ");
-    let _ = writeln!(out, "{ind}{allow}");
+    out.push_str(&allow);
     let _ = writeln!(out, "{ind}impl {RT}::Message for {name} {{");
     let _ = writeln!(
         out,
@@ -349,7 +355,7 @@ fn emit_struct(out: &mut String, db: &TypeDb, s: &StructDef, path: &[String], in
     let mut konst = 0usize;
     let mut terms = Vec::new();
     for m in &s.members {
-        let (e, c) = size_expr(m, 0, &format!("self.{}", ident(&m.name)), true);
+        let (e, c) = size_expr(db, m, 0, &format!("self.{}", ident(&m.name)), true);
         match c {
             Some(c) => konst += c,
             None => terms.push(e),
@@ -436,7 +442,13 @@ impl Acc {
 }
 
 /// (expression, constant value if the size is a compile-time constant)
-fn size_expr(m: &Member, level: usize, acc: &str, place: bool) -> (String, Option<usize>) {
+fn size_expr(
+    db: &TypeDb,
+    m: &Member,
+    level: usize,
+    acc: &str,
+    place: bool,
+) -> (String, Option<usize>) {
     let a = if place {
         Acc::place(acc)
     } else {
@@ -449,11 +461,14 @@ fn size_expr(m: &Member, level: usize, acc: &str, place: bool) -> (String, Optio
                 let n = p.fixed_size().unwrap_or(0);
                 (n.to_string(), Some(n))
             }
-            MemberType::Struct(_) => (format!("{RT}::Message::body_size({})", a.r), None),
+            MemberType::Struct(t) => match db.fixed_body_size(t) {
+                Some(n) => (n.to_string(), Some(n)),
+                None => (format!("{RT}::Message::body_size({})", a.r), None),
+            },
         };
     }
     let v = format!("v{level}");
-    let (inner, c) = size_expr(m, level + 1, &v, false);
+    let (inner, c) = size_expr(db, m, level + 1, &v, false);
     match (c, &m.dims[level]) {
         (Some(c), Dim::Const { size, .. }) if is_array_dim(&m.dims[level]) => {
             (format!("{}", size * c), Some(size * c))

@@ -309,6 +309,27 @@ impl TypeDb {
         }
         Some(n)
     }
+    /// Encoded body size of a struct whose size never varies (no strings, no variable
+    /// dimensions, recursively); `None` otherwise.
+    pub fn fixed_body_size(&self, full_name: &str) -> Option<usize> {
+        let s = self.get(full_name)?;
+        let mut n = 0usize;
+        for m in &s.members {
+            let mut count = 1usize;
+            for d in &m.dims {
+                match d {
+                    Dim::Const { size, .. } => count = count.checked_mul(*size)?,
+                    Dim::Var { .. } => return None,
+                }
+            }
+            let elem = match &m.ty {
+                MemberType::Prim(p) => p.fixed_size()?,
+                MemberType::Struct(t) => self.fixed_body_size(t)?,
+            };
+            n = n.checked_add(count.checked_mul(elem)?)?;
+        }
+        Some(n)
+    }
     /// Packed fingerprint of a type (the 8 bytes on the wire, big-endian), by full name.
     pub fn fingerprint(&self, full_name: &str) -> Option<u64> {
         self.get(full_name).map(|s| s.fingerprint)

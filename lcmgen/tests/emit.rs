@@ -1,0 +1,74 @@
+//! Rust emitter: output shape (no inner attributes, docs from the .lcm files, modules per
+//! package, raw identifiers, array/Vec choice), determinism and write-if-changed.
+//! That the output compiles and is byte-compatible is tested by the root crate's
+//! `tests/lcmgen_interop.rs`, which includes the generated corpus.
+
+mod common;
+
+use lcmgen::{generate_rust, generate_rust_source, TypeDb};
+
+#[test]
+fn corpus_output_shape() {
+    let db = TypeDb::from_files(&common::corpus_files()).unwrap_or_else(|e| panic!("{e}"));
+    let src = generate_rust_source(&db);
+    assert!(!src.contains("//!") && !src.contains("#!["), "usable with include!");
+    assert!(src.starts_with("// @generated"));
+    for f in ["arrays.lcm", "nested.lcm", "nopkg.lcm", "prims.lcm"] {
+        assert!(src.contains(&format!("//   {f}")), "header names {f}");
+    }
+    for needle in [
+        "pub mod corpus_a {",
+        "pub mod corpus_c {",
+        "pub mod inner {",
+        "pub struct toplevel_t {",
+        "/// LCM type `corpus_b.node_t`, from `nested.lcm`; fingerprint `0x0595859dbc35abf2`.",
+        "/// One member of every LCM primitive type.",
+        "/// signed 8 bit",
+        "/// quaternion w, x, y, z",
+        "pub r#type: i32,",
+        "pub r#where: point_t,",
+        "pub a: [i8; 4],",
+        "pub b: [[i16; 3]; 2],",
+        "pub big: Vec<f32>,",
+        "pub x: Vec<[Vec<i8>; 3]>,",
+        "pub m: Vec<Vec<f64>>,",
+        "pub children: Vec<node_t>,",
+        "pub meta: super::corpus_a::primitives_t,",
+        "pub pts: Vec<self::corpus_b::point_t>,",
+        "pub const I16_NEG: i16 = -0x10;",
+        "pub const MASK: i32 = 0xf0f0f0f;",
+        "pub const F_ONE: f32 = 0.1;",
+        "pub const D_INT: f64 = 42.0;",
+        "pub const SMALL: i64 = -9223372036854775808;",
+        "#[derive(Clone, Debug, Default, PartialEq)]",
+        "impl lcm_rt::Message for var_arrays_t {",
+    ] {
+        assert!(src.contains(needle), "missing `{needle}`");
+    }
+    // one bounds check for a run of scalars
+    assert!(src.contains("let b = r.take_array::<28>()?;"), "primitives_t scalar run");
+    assert_eq!(src, generate_rust_source(&db), "deterministic");
+}
+
+#[test]
+fn generate_rust_writes_mod_rs_only_when_changed() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("a/b");
+    generate_rust(&common::corpus_files(), &out).expect("generate");
+    let p = out.join("mod.rs");
+    let t0 = std::fs::metadata(&p).and_then(|m| m.modified()).expect("mtime");
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    generate_rust(&common::corpus_files(), &out).expect("generate again");
+    let t1 = std::fs::metadata(&p).and_then(|m| m.modified()).expect("mtime");
+    assert_eq!(t0, t1, "unchanged output is not rewritten");
+    // no files: an empty module
+    generate_rust(&[], &dir.path().join("empty")).expect("empty");
+    let e = std::fs::read_to_string(dir.path().join("empty/mod.rs")).expect("read");
+    assert!(!e.contains("pub struct"));
+    // bad input: error with position, nothing written
+    let bad = dir.path().join("bad.lcm");
+    std::fs::write(&bad, "struct a_t { int32_t x[n]; }").expect("write");
+    let err = generate_rust(&[bad], &dir.path().join("bad")).unwrap_err().to_string();
+    assert!(err.contains("bad.lcm:1:24: undefined array size member `n`"), "{err}");
+    assert!(!dir.path().join("bad/mod.rs").exists());
+}
