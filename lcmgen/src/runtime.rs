@@ -2,8 +2,6 @@
 //! [`Reader`], big-endian helpers and the encode/decode errors. Generated code refers to this
 //! module as `::lcmgen::runtime`.
 
-use std::fmt;
-
 /// Element counts of arrays whose elements may encode to zero bytes are allowed to exceed
 /// the remaining input by at most this much (so a hostile length cannot allocate much).
 pub const ZERO_SIZE_SLACK: usize = 4096;
@@ -100,7 +98,8 @@ pub trait Message: Sized + Default {
     /// Encodes into a new buffer of exactly the right size.
     fn encode(&self) -> Result<Vec<u8>, EncodeError> {
         let mut buf = Vec::with_capacity(self.encoded_size());
-        self.encode_into(&mut buf)?;
+        buf.extend_from_slice(&Self::FINGERPRINT.to_be_bytes());
+        self.encode_body(&mut buf)?;
         Ok(buf)
     }
     /// Decodes a new value.
@@ -303,10 +302,4 @@ pub fn get_f32(b: &[u8], off: usize) -> f32 {
 #[inline(always)]
 pub fn get_f64(b: &[u8], off: usize) -> f64 {
     f64::from_be_bytes(arr(b, off))
-}
-
-impl fmt::Display for Reader<'_> {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "Reader({} bytes left)", self.buf.len())
-    }
 }

@@ -44,6 +44,35 @@ fn dynamic_encode_matches_lcm_gen_python() {
     assert!(vals.len() >= 12 * 30);
 }
 
+/// The robot's own messages (`lcmtypes/*.lcm`), if present, are byte-compatible too.
+#[test]
+fn lcmtypes_dynamic_encode_matches_lcm_gen_python() {
+    let files = common::lcmtypes_files();
+    if files.is_empty() {
+        eprintln!("no lcmtypes/*.lcm yet; skipped");
+        return;
+    }
+    let db = TypeDb::from_files(&files).unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().expect("tempdir");
+    common::run_lcm_gen_python(&files, dir.path());
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    let mut vals = Vec::new();
+    for s in db.structs() {
+        for _ in 0..20 {
+            let t = s.full_name();
+            vals.push((t.clone(), common::random_value(&db, &t, &mut rng, 0)));
+        }
+    }
+    let theirs = common::python_encode(dir.path(), &db, &vals);
+    for ((t, v), py) in vals.iter().zip(&theirs) {
+        assert_eq!(
+            &dynamic::encode(&db, t, v).expect("encode"),
+            py,
+            "bytes of {t}"
+        );
+    }
+}
+
 #[test]
 fn inconsistent_values_are_encode_errors() {
     let db = corpus_db();

@@ -11,7 +11,10 @@ use lcmgen::{generate_rust, generate_rust_source, TypeDb};
 fn corpus_output_shape() {
     let db = TypeDb::from_files(&common::corpus_files()).unwrap_or_else(|e| panic!("{e}"));
     let src = generate_rust_source(&db);
-    assert!(!src.contains("//!") && !src.contains("#!["), "usable with include!");
+    assert!(
+        !src.contains("//!") && !src.contains("#!["),
+        "usable with include!"
+    );
     assert!(src.starts_with("// @generated"));
     for f in ["arrays.lcm", "nested.lcm", "nopkg.lcm", "prims.lcm"] {
         assert!(src.contains(&format!("//   {f}")), "header names {f}");
@@ -46,7 +49,10 @@ fn corpus_output_shape() {
         assert!(src.contains(needle), "missing `{needle}`");
     }
     // one bounds check for a run of scalars
-    assert!(src.contains("let b = r.take_array::<28>()?;"), "primitives_t scalar run");
+    assert!(
+        src.contains("let b = r.take_array::<28>()?;"),
+        "primitives_t scalar run"
+    );
     assert_eq!(src, generate_rust_source(&db), "deterministic");
 }
 
@@ -56,10 +62,14 @@ fn generate_rust_writes_mod_rs_only_when_changed() {
     let out = dir.path().join("a/b");
     generate_rust(&common::corpus_files(), &out).expect("generate");
     let p = out.join("mod.rs");
-    let t0 = std::fs::metadata(&p).and_then(|m| m.modified()).expect("mtime");
+    let t0 = std::fs::metadata(&p)
+        .and_then(|m| m.modified())
+        .expect("mtime");
     std::thread::sleep(std::time::Duration::from_millis(20));
     generate_rust(&common::corpus_files(), &out).expect("generate again");
-    let t1 = std::fs::metadata(&p).and_then(|m| m.modified()).expect("mtime");
+    let t1 = std::fs::metadata(&p)
+        .and_then(|m| m.modified())
+        .expect("mtime");
     assert_eq!(t0, t1, "unchanged output is not rewritten");
     // no files: an empty module
     generate_rust(&[], &dir.path().join("empty")).expect("empty");
@@ -68,7 +78,12 @@ fn generate_rust_writes_mod_rs_only_when_changed() {
     // bad input: error with position, nothing written
     let bad = dir.path().join("bad.lcm");
     std::fs::write(&bad, "struct a_t { int32_t x[n]; }").expect("write");
-    let err = generate_rust(&[bad], &dir.path().join("bad")).unwrap_err().to_string();
-    assert!(err.contains("bad.lcm:1:24: undefined array size member `n`"), "{err}");
+    let err = generate_rust(&[bad], &dir.path().join("bad"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("bad.lcm:1:24: undefined array size member `n`"),
+        "{err}"
+    );
     assert!(!dir.path().join("bad/mod.rs").exists());
 }
