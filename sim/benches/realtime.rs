@@ -13,15 +13,47 @@ use std::time::Instant;
 
 const DT_S: f64 = 1e-3;
 
-fn report(name: &str, sim_s: f64, wall_s: f64) {
+/// On-CPU time of this thread, s, from /proc/thread-self/schedstat (Linux); `None` elsewhere.
+/// The machine is shared, so wall time includes waiting for a core; on-CPU time does not.
+fn cpu_time_s() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = s.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
+}
+
+/// Wall and on-CPU seconds of `f`.
+struct Timer {
+    wall: Instant,
+    cpu: Option<f64>,
+}
+
+impl Timer {
+    fn start() -> Self {
+        Self {
+            cpu: cpu_time_s(),
+            wall: Instant::now(),
+        }
+    }
+    fn stop(&self) -> (f64, f64) {
+        let wall = self.wall.elapsed().as_secs_f64();
+        let cpu = match (self.cpu, cpu_time_s()) {
+            (Some(a), Some(b)) => b - a,
+            _ => wall,
+        };
+        (wall, cpu)
+    }
+}
+
+fn report(name: &str, sim_s: f64, wall_s: f64, cpu_s: f64) {
     println!(
-        "{name:<28} {sim_s:>6.0} sim s in {wall_s:>7.4} wall s  ->  {:>9.0}x real time  ({:.0} ns per 1 ms step)",
+        "{name:<30} wall {:>7.0}x  on-CPU {:>7.0}x real time  ({:.0} ns on-CPU per 1 ms step)",
         sim_s / wall_s,
-        wall_s / (sim_s / DT_S) * 1e9
+        sim_s / cpu_s,
+        cpu_s / (sim_s / DT_S) * 1e9
     );
 }
 
-fn arm3_direct(sim_s: f64) -> f64 {
+fn arm3_direct(sim_s: f64) -> (f64, f64) {
     let mut p = Arm3Plant::new(Arm3::paper());
     let q0 = Vector3::new(-0.88, 1.34, 0.33);
     p.set_state(&q0, &Vector3::zeros()).expect("finite");
@@ -29,7 +61,7 @@ fn arm3_direct(sim_s: f64) -> f64 {
     let kp = Vector3::new(230.0, 150.0, 40.0);
     let kd = Vector3::new(10.0, 10.0, 10.0);
     let n = (sim_s / DT_S) as usize;
-    let t0 = Instant::now();
+    let t0 = Timer::start();
     for k in 0..n {
         let t = k as f64 * DT_S;
         let qs = q0 + Vector3::new(0.1, -0.1, 0.05) * t.sin();
@@ -37,32 +69,32 @@ fn arm3_direct(sim_s: f64) -> f64 {
         p.step_torque(&tau, DT_S).expect("finite");
     }
     black_box(p.q());
-    t0.elapsed().as_secs_f64()
+    t0.stop()
 }
 
-fn arm3_accel_loop(sim_s: f64) -> f64 {
+fn arm3_accel_loop(sim_s: f64) -> (f64, f64) {
     let mut p = Arm3Plant::new(Arm3::paper());
     let q0 = Vector3::new(-0.88, 1.34, 0.33);
     p.set_state(&q0, &Vector3::zeros()).expect("finite");
     let g0 = p.model.gravity_trig(&sim::arm3::Arm3Trig::new(&q0));
     let k4 = Vector3::new(25.0, 20.0, 10.0);
     let n = (sim_s / DT_S) as usize;
-    let t0 = Instant::now();
+    let t0 = Timer::start();
     for _ in 0..n {
         let u0 = g0 - Vector3::new(230.0, 150.0, 40.0).component_mul(&(p.q() - q0));
         p.step_accel_loop(&u0, &k4, &Vector3::zeros(), DT_S)
             .expect("finite");
     }
     black_box(p.q());
-    t0.elapsed().as_secs_f64()
+    t0.stop()
 }
 
-fn arm2_direct(sim_s: f64) -> f64 {
+fn arm2_direct(sim_s: f64) -> (f64, f64) {
     let mut p = Arm2Plant::new(Arm2::paper());
     p.set_state(&Vector2::new(1.0, 0.5), &Vector2::new(-1.0, 1.0))
         .expect("finite");
     let n = (sim_s / DT_S) as usize;
-    let t0 = Instant::now();
+    let t0 = Timer::start();
     for k in 0..n {
         let t = k as f64 * DT_S;
         let qd = Vector2::new(1.5 * (2.0 * t).sin(), (3.0 * t).sin());
@@ -74,14 +106,14 @@ fn arm2_direct(sim_s: f64) -> f64 {
         p.step_torque(&tau, DT_S).expect("finite");
     }
     black_box(p.q());
-    t0.elapsed().as_secs_f64()
+    t0.stop()
 }
 
-fn balancer_direct(sim_s: f64) -> f64 {
+fn balancer_direct(sim_s: f64) -> (f64, f64) {
     let b = Balancer::paper();
     let mut p = BalancerPlant::new(b);
     let n = (sim_s / DT_S) as usize;
-    let t0 = Instant::now();
+    let t0 = Timer::start();
     for k in 0..n {
         // a bounded, smooth excitation (the open loop is unstable, so no feedback here; reset
         // when the body has fallen)
@@ -93,13 +125,13 @@ fn balancer_direct(sim_s: f64) -> f64 {
             .expect("finite");
     }
     black_box(p.z());
-    t0.elapsed().as_secs_f64()
+    t0.stop()
 }
 
-fn dyn_plant(mut p: Box<dyn SimPlant>, cmd: ActuatorCommand, sim_s: f64) -> f64 {
+fn dyn_plant(mut p: Box<dyn SimPlant>, cmd: ActuatorCommand, sim_s: f64) -> (f64, f64) {
     let n = (sim_s / DT_S) as usize;
     let nj = p.joint_names().len();
-    let t0 = Instant::now();
+    let t0 = Timer::start();
     for k in 0..n {
         if k % 500 == 0 {
             p.reset(&vec![0.0; nj], &vec![0.0; nj]).expect("finite");
@@ -107,47 +139,77 @@ fn dyn_plant(mut p: Box<dyn SimPlant>, cmd: ActuatorCommand, sim_s: f64) -> f64 
         p.step(&cmd, DT_S).expect("finite");
     }
     black_box(p.sample());
-    t0.elapsed().as_secs_f64()
+    t0.stop()
+}
+
+/// Best (least-disturbed) of `reps` runs, by wall time and by on-CPU time.
+fn best_of(reps: usize, mut run: impl FnMut() -> (f64, f64)) -> (f64, f64) {
+    let v: Vec<(f64, f64)> = (0..reps).map(|_| run()).collect();
+    let wall = v.iter().map(|r| r.0).fold(f64::INFINITY, f64::min);
+    let cpu = v.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
+    (wall, cpu)
+}
+
+fn show(name: &str, sim_s: f64, (wall, cpu): (f64, f64)) {
+    report(name, sim_s, wall, cpu);
 }
 
 fn main() {
-    let sim_s = 200.0;
-    // warm-up
-    arm3_direct(5.0);
-    println!("1 kHz control, 4 RK4 substeps per period");
-    report("arm3 torque (direct)", sim_s, arm3_direct(sim_s));
-    report("arm3 accel loop (direct)", sim_s, arm3_accel_loop(sim_s));
-    report("arm2 torque+Karnopp (direct)", sim_s, arm2_direct(sim_s));
-    report(
+    let sim_s = 40.0;
+    let reps = 7;
+    arm3_direct(5.0); // warm-up
+    println!("1 kHz control, 4 RK4 substeps per period; best of {reps} runs of {sim_s} sim s");
+    show(
+        "arm3 torque (direct)",
+        sim_s,
+        best_of(reps, || arm3_direct(sim_s)),
+    );
+    show(
+        "arm3 accel loop (direct)",
+        sim_s,
+        best_of(reps, || arm3_accel_loop(sim_s)),
+    );
+    show(
+        "arm2 torque+Karnopp (direct)",
+        sim_s,
+        best_of(reps, || arm2_direct(sim_s)),
+    );
+    show(
         "balancer wheel accel (direct)",
         sim_s,
-        balancer_direct(sim_s),
+        best_of(reps, || balancer_direct(sim_s)),
     );
-    report(
+    show(
         "arm3 via dyn SimPlant",
         sim_s,
-        dyn_plant(
-            Box::new(Arm3Plant::new(Arm3::paper())),
-            ActuatorCommand::Torque(vec![100.0, 40.0, 5.0]),
-            sim_s,
-        ),
+        best_of(reps, || {
+            dyn_plant(
+                Box::new(Arm3Plant::new(Arm3::paper())),
+                ActuatorCommand::Torque(vec![100.0, 40.0, 5.0]),
+                sim_s,
+            )
+        }),
     );
-    report(
+    show(
         "arm2 via dyn SimPlant",
         sim_s,
-        dyn_plant(
-            Box::new(Arm2Plant::new(Arm2::paper())),
-            ActuatorCommand::Torque(vec![5.0, 1.0]),
-            sim_s,
-        ),
+        best_of(reps, || {
+            dyn_plant(
+                Box::new(Arm2Plant::new(Arm2::paper())),
+                ActuatorCommand::Torque(vec![5.0, 1.0]),
+                sim_s,
+            )
+        }),
     );
-    report(
+    show(
         "balancer via dyn SimPlant",
         sim_s,
-        dyn_plant(
-            Box::new(BalancerPlant::new(Balancer::paper())),
-            ActuatorCommand::Acceleration(vec![0.1, 0.1]),
-            sim_s,
-        ),
+        best_of(reps, || {
+            dyn_plant(
+                Box::new(BalancerPlant::new(Balancer::paper())),
+                ActuatorCommand::Acceleration(vec![0.1, 0.1]),
+                sim_s,
+            )
+        }),
     );
 }

@@ -183,13 +183,14 @@ impl Arm2 {
         stick: &StickModel,
     ) -> Vector2<f64> {
         let p = &self.params;
+        let inv_stick_time = 1.0 / stick.stick_time_s;
         let one = |v: f64, net: f64, mii: f64, fs_pos: f64, fs_neg: f64| -> f64 {
             if v > stick.band_radps {
                 fs_pos
             } else if v < -stick.band_radps {
                 -fs_neg
             } else {
-                let want = net + mii * v / stick.stick_time_s;
+                let want = net + mii * v * inv_stick_time;
                 want.clamp(-fs_neg, fs_pos)
             }
         };
