@@ -4,6 +4,7 @@
 //! the safe liblcm wrapper ([`lcm`]), event logs ([`eventlog`]), the generated message
 //! types ([`msg`]), and one module per process role ([`node`]).
 
+pub mod analysis;
 pub mod eventlog;
 pub mod lcm;
 pub mod msg;

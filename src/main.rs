@@ -35,6 +35,8 @@ enum Command {
     Controller(spine::node::controller::ControllerArgs),
     /// Run the planner: stream setpoints for a scenario.
     Brain(spine::node::brain::BrainArgs),
+    /// Start, supervise and stop a whole stack from a launch file; summarise the run.
+    Launch(spine::node::launch::LaunchArgs),
     /// Record the bus to an lcm-logger-format file.
     Logger(spine::node::logger::LoggerArgs),
 }
@@ -52,6 +54,7 @@ fn main() {
         Command::Driver(k) => spine::node::driver::run(k),
         Command::Controller(a) => spine::node::controller::run(a),
         Command::Brain(a) => spine::node::brain::run(a),
+        Command::Launch(a) => spine::node::launch::run(a),
         Command::Logger(a) => spine::node::logger::run(a),
     };
     if let Err(e) = r {

@@ -507,8 +507,9 @@ impl Lcm {
         // SAFETY: the lcm_t is live; we hold &mut self, so no other thread dispatches and
         // no handler can re-enter this instance.
         let rc = unsafe { sys::lcm_handle(self.inner.ptr.as_ptr()) };
+        let interrupted = rc != 0 && interrupted();
         self.after_dispatch()?;
-        if rc == 0 {
+        if rc == 0 || interrupted {
             Ok(())
         } else {
             Err(LcmError::Handle)
@@ -522,10 +523,13 @@ impl Lcm {
         let ms = i32::try_from(timeout.as_millis()).unwrap_or(i32::MAX);
         // SAFETY: as in `handle`.
         let rc = unsafe { sys::lcm_handle_timeout(self.inner.ptr.as_ptr(), ms) };
+        let interrupted = rc < 0 && interrupted();
         self.after_dispatch()?;
         match rc {
             r if r > 0 => Ok(true),
             0 => Ok(false),
+            // a signal (e.g. SIGINT for a clean stop) interrupted the wait: not an error
+            _ if interrupted => Ok(false),
             _ => Err(LcmError::Handle),
         }
     }
@@ -559,6 +563,11 @@ impl Drop for Lcm {
             self.release(id);
         }
     }
+}
+
+/// Whether the last failed system call was interrupted by a signal (EINTR).
+fn interrupted() -> bool {
+    std::io::Error::last_os_error().kind() == std::io::ErrorKind::Interrupted
 }
 
 fn panic_message(p: &(dyn std::any::Any + Send)) -> String {

@@ -6,6 +6,7 @@ pub mod brain;
 pub mod controller;
 pub mod demo;
 pub mod driver;
+pub mod launch;
 pub mod logger;
 
 use std::sync::atomic::{AtomicBool, Ordering};

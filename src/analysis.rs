@@ -1,0 +1,291 @@
+//! Run analysis from an event log: decodes one robot's joint states, commands and
+//! status heartbeats, reconstructs trajectory time the way the controller does (t = 0 at
+//! the state answered by the first command), and computes the run's metrics, CSV and
+//! figures. Used by `spine launch` for its run summary and by the integration tests to
+//! compare an LCM run with the in-process experiment.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use anyhow::Context;
+
+use crate::eventlog::LogReader;
+use crate::msg::{joint_state_t, motor_command_t, status_t, Channels, Message};
+use crate::node::brain::Scenario;
+
+/// One joint-state sample on the run's time axis.
+#[derive(Clone, Debug)]
+pub struct StateRow {
+    /// Trajectory time, s (negative before the first command).
+    pub t_s: f64,
+    pub seq: i64,
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    pub effort: Vec<f64>,
+    pub safe_mode: bool,
+}
+
+/// A decoded run.
+#[derive(Clone, Debug, Default)]
+pub struct Run {
+    pub names: Vec<String>,
+    pub states: Vec<StateRow>,
+    /// (log time µs, command) in log order.
+    pub commands: Vec<(i64, motor_command_t)>,
+    /// Last status per role/name.
+    pub last_status: HashMap<String, status_t>,
+    /// Log time (µs) of every status message per channel, with its mode name.
+    pub status_modes: Vec<(i64, String, String)>,
+    /// Log receive time (µs) of each joint state, parallel to `states`.
+    pub state_log_utime: Vec<i64>,
+    pub undecodable: u64,
+    pub damage: Vec<String>,
+    pub log_duration_s: f64,
+}
+
+impl Run {
+    /// Reads one robot's channels from a log file.
+    pub fn from_log(path: &Path, ch: &Channels) -> anyhow::Result<Run> {
+        let mut r = LogReader::open(path).with_context(|| format!("opening {}", path.display()))?;
+        let (js, mc) = (ch.joint_state(), ch.motor_command());
+        let status_prefix = format!("{}/STATUS/", ch.prefix);
+        let mut run = Run::default();
+        let mut raw_states: Vec<(i64, joint_state_t)> = Vec::new();
+        let (mut first, mut last) = (None, 0i64);
+        while let Some(ev) = r.next_event()? {
+            first.get_or_insert(ev.utime);
+            last = ev.utime;
+            if ev.channel == js {
+                match joint_state_t::decode(&ev.data) {
+                    Ok(m) => raw_states.push((ev.utime, m)),
+                    Err(_) => run.undecodable += 1,
+                }
+            } else if ev.channel == mc {
+                match motor_command_t::decode(&ev.data) {
+                    Ok(m) => run.commands.push((ev.utime, m)),
+                    Err(_) => run.undecodable += 1,
+                }
+            } else if ev.channel.starts_with(&status_prefix) {
+                match status_t::decode(&ev.data) {
+                    Ok(m) => {
+                        run.status_modes
+                            .push((ev.utime, m.name.clone(), m.mode_name.clone()));
+                        run.last_status.insert(m.name.clone(), m);
+                    }
+                    Err(_) => run.undecodable += 1,
+                }
+            }
+        }
+        run.damage = r.damage().iter().map(ToString::to_string).collect();
+        run.log_duration_s = first.map_or(0.0, |f| (last - f) as f64 * 1e-6);
+        // t = 0 at the state answered by the first command (of the last driver session
+        // that got commands).
+        let t0 = run.commands.first().and_then(|(_, c)| {
+            raw_states
+                .iter()
+                .find(|(_, s)| s.seq == c.state_seq && s.session_id == c.session_id)
+                .map(|(_, s)| s.utime)
+        });
+        if let Some((_, s)) = raw_states.first() {
+            run.names.clone_from(&s.names);
+        }
+        for (log_t, s) in raw_states {
+            let t_s = t0.map_or(f64::NAN, |t0| (s.utime - t0) as f64 * 1e-6);
+            run.state_log_utime.push(log_t);
+            run.states.push(StateRow {
+                t_s,
+                seq: s.seq,
+                safe_mode: s
+                    .status
+                    .iter()
+                    .any(|b| b & joint_state_t::STATUS_SAFE_MODE != 0),
+                q: s.position,
+                qd: s.velocity,
+                effort: s.effort,
+            });
+        }
+        Ok(run)
+    }
+
+    /// States from t = 0 on.
+    pub fn active(&self) -> impl Iterator<Item = &StateRow> {
+        self.states.iter().filter(|s| s.t_s >= 0.0)
+    }
+
+    /// Missing joint-state sequence numbers (gaps), as seen by the logger.
+    pub fn state_gaps(&self) -> u64 {
+        seq_gaps(self.states.iter().map(|s| s.seq))
+    }
+
+    /// Missing command sequence numbers, as seen by the logger.
+    pub fn command_gaps(&self) -> u64 {
+        seq_gaps(self.commands.iter().map(|(_, c)| c.seq))
+    }
+
+    /// Commands per second over the commanded part of the run.
+    pub fn command_rate_hz(&self) -> f64 {
+        match (self.commands.first(), self.commands.last()) {
+            (Some(a), Some(b)) if b.0 > a.0 => {
+                (self.commands.len() - 1) as f64 / ((b.0 - a.0) as f64 * 1e-6)
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// A counter from the last status of a process whose name starts with `who`.
+    pub fn counter(&self, who: &str, counter: &str) -> Option<i64> {
+        self.last_status
+            .iter()
+            .filter(|(n, _)| n.starts_with(who))
+            .find_map(|(_, s)| {
+                s.counter_names
+                    .iter()
+                    .position(|n| n == counter)
+                    .and_then(|i| s.counter_values.get(i).copied())
+            })
+    }
+
+    /// Tracking error q − q*(t) per active state for a scenario.
+    pub fn tracking_errors(&self, scenario: &mut Scenario) -> anyhow::Result<Vec<(f64, Vec<f64>)>> {
+        let mut out = Vec::new();
+        for s in self.active() {
+            let (_, q_ref, _, _, _) = scenario.at(s.t_s)?;
+            out.push((s.t_s, s.q.iter().zip(&q_ref).map(|(a, b)| a - b).collect()));
+        }
+        Ok(out)
+    }
+}
+
+fn seq_gaps(seqs: impl Iterator<Item = i64>) -> u64 {
+    let mut gaps = 0u64;
+    let mut prev: Option<i64> = None;
+    for s in seqs {
+        if let Some(p) = prev {
+            if s > p + 1 {
+                gaps += (s - p - 1) as u64;
+            }
+        }
+        prev = Some(s);
+    }
+    gaps
+}
+
+/// Max |e_j| over t in [t0, t1] for each joint.
+pub fn max_abs_err(errs: &[(f64, Vec<f64>)], t0: f64, t1: f64) -> Vec<f64> {
+    let n = errs.first().map_or(0, |e| e.1.len());
+    let mut m = vec![0.0f64; n];
+    for (t, e) in errs.iter().filter(|(t, _)| *t >= t0 && *t <= t1) {
+        let _ = t;
+        for j in 0..n {
+            m[j] = m[j].max(e[j].abs());
+        }
+    }
+    m
+}
+
+/// RMS of e_j over t in [t0, t1] for each joint.
+pub fn rms_err(errs: &[(f64, Vec<f64>)], t0: f64, t1: f64) -> Vec<f64> {
+    let n = errs.first().map_or(0, |e| e.1.len());
+    let mut s = vec![0.0f64; n];
+    let mut k = 0usize;
+    for (_, e) in errs.iter().filter(|(t, _)| *t >= t0 && *t <= t1) {
+        for j in 0..n {
+            s[j] += e[j] * e[j];
+        }
+        k += 1;
+    }
+    s.iter().map(|x| (x / k.max(1) as f64).sqrt()).collect()
+}
+
+/// Balancer figures: max tilt and the time after which both tilts stay below `tol_rad`.
+pub fn balancer_metrics(run: &Run, tol_rad: f64) -> (f64, Option<f64>, f64) {
+    let mut max_tilt = 0.0f64;
+    let mut last_out: Option<f64> = None;
+    let mut peak_speed = 0.0f64;
+    let mut any = false;
+    for s in run.active() {
+        if s.q.len() < 3 {
+            continue;
+        }
+        any = true;
+        let tilt = s.q[1].abs().max(s.q[2].abs());
+        max_tilt = max_tilt.max(tilt);
+        peak_speed = peak_speed.max(s.qd.first().copied().unwrap_or(0.0).abs());
+        if tilt >= tol_rad {
+            last_out = Some(s.t_s);
+        }
+    }
+    let settle = if any {
+        Some(last_out.unwrap_or(0.0))
+    } else {
+        None
+    };
+    (max_tilt, settle, peak_speed)
+}
+
+/// Writes the joint states of a run as CSV: t_s, then q_i, qd_i, effort_i per joint.
+pub fn write_states_csv(run: &Run, path: &Path) -> anyhow::Result<()> {
+    let mut w =
+        csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut header = vec![
+        "t_s".to_string(),
+        "seq".to_string(),
+        "safe_mode".to_string(),
+    ];
+    for n in &run.names {
+        header.push(format!("q_{n}"));
+    }
+    for n in &run.names {
+        header.push(format!("qd_{n}"));
+    }
+    for n in &run.names {
+        header.push(format!("effort_{n}"));
+    }
+    w.write_record(&header)?;
+    for s in &run.states {
+        let mut rec = vec![
+            format!("{:.6}", s.t_s),
+            s.seq.to_string(),
+            u8::from(s.safe_mode).to_string(),
+        ];
+        rec.extend(s.q.iter().map(|x| format!("{x:.9}")));
+        rec.extend(s.qd.iter().map(|x| format!("{x:.9}")));
+        rec.extend(s.effort.iter().map(|x| format!("{x:.6}")));
+        w.write_record(&rec)?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// One panel per joint position, plus a panel of efforts.
+pub fn write_states_figure(run: &Run, path: &Path, title: &str) -> anyhow::Result<()> {
+    use experiments::plot::{thin, write_figure, Panel, Series};
+    let mut panels = Vec::new();
+    for (j, n) in run.names.iter().enumerate() {
+        let pts: Vec<(f64, f64)> = run
+            .active()
+            .filter_map(|s| s.q.get(j).map(|q| (s.t_s, *q)))
+            .collect();
+        let unit = if n == "x" { "m" } else { "rad" };
+        panels.push(Panel::new(
+            n,
+            "t (s)",
+            unit,
+            vec![Series::new(n.clone(), thin(&pts, 2000))],
+        ));
+    }
+    let effort: Vec<Series> = run
+        .names
+        .iter()
+        .enumerate()
+        .map(|(j, n)| {
+            let pts: Vec<(f64, f64)> = run
+                .active()
+                .filter_map(|s| s.effort.get(j).map(|e| (s.t_s, *e)))
+                .collect();
+            Series::new(n.clone(), thin(&pts, 2000))
+        })
+        .collect();
+    panels.push(Panel::new("effort", "t (s)", "N m (or m/s2)", effort));
+    write_figure(path, title, &panels, 2)
+}

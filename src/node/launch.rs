@@ -1,0 +1,375 @@
+//! `spine launch FILE.toml`: starts a whole stack from a launch file, supervises it
+//! (optional respawn with backoff), stops it cleanly (SIGINT, then SIGTERM, then
+//! SIGKILL, each after a timeout, in reverse start order so the logger stops last), and
+//! writes a run folder: each process's output, the log, CSV, PNG figures and a summary.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use serde::Deserialize;
+
+use super::{shutdown_flag, stopping};
+use crate::analysis::{self, Run};
+use crate::msg::Channels;
+use crate::node::brain::Scenario;
+
+#[derive(clap::Args, Debug, Clone)]
+#[command(after_help = "Example launch file:\n\n  \
+    name = \"balancer\"\n  robot = \"balancer\"\n  duration_s = 10.0\n\n  \
+    [[process]]\n  name = \"logger\"\n  args = [\"logger\", \"--out\", \"{run}/run.lcmlog\"]\n\n  \
+    [[process]]\n  name = \"driver\"\n  args = [\"driver\", \"sim\", \"--robot\", \"balancer\", \"--q0\", \"0,0.1,0.1,0\"]\n  respawn = true\n\n\
+    `{run}` in arguments becomes the run folder. Each process runs `spine ARGS...`.\n\
+    Examples:\n  spine launch launch/balancer.toml\n  spine launch launch/arm3-u4.toml --duration-s 5 --run-dir /tmp/runs")]
+pub struct LaunchArgs {
+    /// The launch file (TOML).
+    pub file: PathBuf,
+    /// Override the run length, s.
+    #[arg(long, value_name = "SECONDS")]
+    pub duration_s: Option<f64>,
+    /// Folder under which the run folder is created (default: the file's `run_root`, else runs/).
+    #[arg(long, value_name = "DIR")]
+    pub run_dir: Option<PathBuf>,
+    /// Exact run folder to use (created; default: <run-dir>/<name>-<timestamp>).
+    #[arg(long, value_name = "DIR")]
+    pub run_folder: Option<PathBuf>,
+    /// Skip the summary, CSV and figures.
+    #[arg(long)]
+    pub no_summary: bool,
+}
+
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct LaunchFile {
+    pub name: String,
+    /// Robot whose channels the summary reads.
+    pub robot: Option<String>,
+    /// Brain scenario, for tracking errors in the summary.
+    pub scenario: Option<String>,
+    #[serde(default = "default_duration")]
+    pub duration_s: f64,
+    pub run_root: Option<PathBuf>,
+    /// Seconds to wait after each of SIGINT and SIGTERM.
+    #[serde(default = "default_stop_timeout")]
+    pub stop_timeout_s: f64,
+    #[serde(rename = "process")]
+    pub processes: Vec<ProcessSpec>,
+}
+
+fn default_duration() -> f64 {
+    10.0
+}
+fn default_stop_timeout() -> f64 {
+    2.0
+}
+
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessSpec {
+    pub name: String,
+    /// Arguments to `spine`.
+    pub args: Vec<String>,
+    /// Host that runs it; omitted or "localhost" = this one.
+    pub host: Option<String>,
+    /// Restart it when it exits before the stop, with exponential backoff.
+    #[serde(default)]
+    pub respawn: bool,
+    /// Wait this long after starting it before starting the next process, s.
+    #[serde(default)]
+    pub start_delay_s: f64,
+}
+
+impl LaunchFile {
+    pub fn load(path: &Path) -> anyhow::Result<LaunchFile> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading launch file {}", path.display()))?;
+        let f: LaunchFile =
+            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        if f.processes.is_empty() {
+            anyhow::bail!("{}: no [[process]] entries", path.display());
+        }
+        if !(f.duration_s.is_finite() && f.duration_s > 0.0) {
+            anyhow::bail!("{}: duration_s must be positive", path.display());
+        }
+        let mut names = std::collections::HashSet::new();
+        for p in &f.processes {
+            if !names.insert(&p.name) {
+                anyhow::bail!("{}: process name {:?} used twice", path.display(), p.name);
+            }
+            if p.args.is_empty() {
+                anyhow::bail!("{}: process {:?} has no args", path.display(), p.name);
+            }
+            if let Some(h) = &p.host {
+                if h != "localhost" {
+                    anyhow::bail!(
+                        "{}: process {:?} is for host {h:?}; starting processes on other hosts \
+                         needs `spine deputy`, which is not available in this version",
+                        path.display(),
+                        p.name
+                    );
+                }
+            }
+        }
+        Ok(f)
+    }
+}
+
+struct Proc {
+    spec: ProcessSpec,
+    child: Option<Child>,
+    starts: u32,
+    next_start: Option<Instant>,
+    backoff: Duration,
+    exits: Vec<String>,
+}
+
+fn spawn(spine: &Path, spec: &ProcessSpec, run: &Path) -> anyhow::Result<Child> {
+    let args: Vec<String> = spec
+        .args
+        .iter()
+        .map(|a| a.replace("{run}", &run.display().to_string()))
+        .collect();
+    let out = File::options()
+        .create(true)
+        .append(true)
+        .open(run.join(format!("{}.log", spec.name)))?;
+    let err = out.try_clone()?;
+    Command::new(spine)
+        .args(&args)
+        .stdin(Stdio::null())
+        .stdout(out)
+        .stderr(err)
+        .spawn()
+        .with_context(|| format!("starting {}: spine {}", spec.name, args.join(" ")))
+}
+
+fn signal(child: &Child, sig: &str) {
+    let _ = Command::new("kill")
+        .arg(format!("-{sig}"))
+        .arg(child.id().to_string())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status();
+}
+
+/// Stops a child: SIGINT, wait, SIGTERM, wait, SIGKILL. Returns how it ended.
+fn stop_child(child: &mut Child, timeout: Duration) -> String {
+    for sig in ["INT", "TERM"] {
+        if let Ok(Some(st)) = child.try_wait() {
+            return format!("exited ({st}) before SIG{sig}");
+        }
+        signal(child, sig);
+        let t = Instant::now();
+        while t.elapsed() < timeout {
+            if let Ok(Some(st)) = child.try_wait() {
+                return format!("stopped by SIG{sig} ({st})");
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    "killed (SIGKILL)".into()
+}
+
+pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
+    let file = LaunchFile::load(&args.file)?;
+    let duration = args.duration_s.unwrap_or(file.duration_s);
+    if !(duration.is_finite() && duration > 0.0) {
+        anyhow::bail!("--duration-s must be positive");
+    }
+    let stamp = chrono_stamp();
+    let run_dir = match &args.run_folder {
+        Some(f) => f.clone(),
+        None => args
+            .run_dir
+            .clone()
+            .or_else(|| file.run_root.clone())
+            .unwrap_or_else(|| PathBuf::from("runs"))
+            .join(format!("{}-{stamp}", file.name)),
+    };
+    std::fs::create_dir_all(&run_dir)
+        .with_context(|| format!("creating run folder {}", run_dir.display()))?;
+    let spine = std::env::current_exe().context("locating the spine binary")?;
+    let stop = shutdown_flag()?;
+    let timeout = Duration::from_secs_f64(file.stop_timeout_s.clamp(0.1, 60.0));
+    println!(
+        "spine launch: {} for {duration:.1} s, run folder {}",
+        file.name,
+        run_dir.display()
+    );
+    let mut procs: Vec<Proc> = Vec::new();
+    for spec in &file.processes {
+        let child = spawn(&spine, spec, &run_dir)?;
+        println!(
+            "  started {:<12} pid {:>7}  spine {}",
+            spec.name,
+            child.id(),
+            spec.args.join(" ")
+        );
+        procs.push(Proc {
+            spec: spec.clone(),
+            child: Some(child),
+            starts: 1,
+            next_start: None,
+            backoff: Duration::from_millis(250),
+            exits: Vec::new(),
+        });
+        if spec.start_delay_s > 0.0 && spec.start_delay_s.is_finite() {
+            std::thread::sleep(Duration::from_secs_f64(spec.start_delay_s));
+        }
+    }
+    let started = Instant::now();
+    let mut last_progress = Instant::now();
+    while started.elapsed().as_secs_f64() < duration && !stopping(&stop) {
+        std::thread::sleep(Duration::from_millis(20));
+        for p in &mut procs {
+            if let Some(c) = &mut p.child {
+                if let Ok(Some(st)) = c.try_wait() {
+                    let msg = format!(
+                        "{} exited ({st}) at t = {:.2} s",
+                        p.spec.name,
+                        started.elapsed().as_secs_f64()
+                    );
+                    eprintln!("spine launch: {msg}");
+                    p.exits.push(msg);
+                    p.child = None;
+                    if p.spec.respawn {
+                        p.next_start = Some(Instant::now() + p.backoff);
+                        p.backoff = (p.backoff * 2).min(Duration::from_secs(8));
+                    }
+                }
+            } else if p.next_start.is_some_and(|t| Instant::now() >= t) {
+                p.next_start = None;
+                match spawn(&spine, &p.spec, &run_dir) {
+                    Ok(c) => {
+                        eprintln!("spine launch: respawned {} (pid {})", p.spec.name, c.id());
+                        p.child = Some(c);
+                        p.starts += 1;
+                    }
+                    Err(e) => eprintln!("spine launch: respawn of {} failed: {e:#}", p.spec.name),
+                }
+            }
+        }
+        if last_progress.elapsed() >= Duration::from_secs(2) {
+            last_progress = Instant::now();
+            let alive = procs.iter().filter(|p| p.child.is_some()).count();
+            println!(
+                "  t = {:>5.1} s / {duration:.1} s, {alive}/{} processes running",
+                started.elapsed().as_secs_f64(),
+                procs.len()
+            );
+        }
+    }
+    println!(
+        "spine launch: stopping (SIGINT, then SIGTERM, then SIGKILL after {:.1} s each)",
+        timeout.as_secs_f64()
+    );
+    for p in procs.iter_mut().rev() {
+        if let Some(mut c) = p.child.take() {
+            let how = stop_child(&mut c, timeout);
+            println!("  {:<12} {how}", p.spec.name);
+        }
+    }
+    if args.no_summary {
+        return Ok(());
+    }
+    summarize(&file, &run_dir, &procs)
+}
+
+fn chrono_stamp() -> String {
+    let secs = crate::timing::now_utime() / 1_000_000;
+    // UTC date-time without a date library: days since epoch to civil date.
+    let days = secs.div_euclid(86_400);
+    let rem = secs.rem_euclid(86_400);
+    let (h, m, s) = (rem / 3600, (rem % 3600) / 60, rem % 60);
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let mo = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(mo <= 2);
+    format!("{y:04}{mo:02}{d:02}-{h:02}{m:02}{s:02}")
+}
+
+fn summarize(file: &LaunchFile, run_dir: &Path, procs: &[Proc]) -> anyhow::Result<()> {
+    let Some(robot) = &file.robot else {
+        return Ok(());
+    };
+    let log = run_dir.join("run.lcmlog");
+    if !log.exists() {
+        println!("no run.lcmlog in the run folder (no logger process?): no summary");
+        return Ok(());
+    }
+    let ch = Channels::for_robot(robot);
+    let run = Run::from_log(&log, &ch)?;
+    let mut md = format!("# Run {}\n\n| metric | value |\n|---|---|\n", file.name);
+    let mut line = |k: &str, v: String| {
+        println!("  {k:<34} {v}");
+        md.push_str(&format!("| {k} | {v} |\n"));
+    };
+    println!("summary ({}):", log.display());
+    line("log duration", format!("{:.2} s", run.log_duration_s));
+    line("joint states logged", run.states.len().to_string());
+    line("commands logged", run.commands.len().to_string());
+    line(
+        "commands per second",
+        format!("{:.1}", run.command_rate_hz()),
+    );
+    line(
+        "dropped (seq gaps: states, commands)",
+        format!("{}, {}", run.state_gaps(), run.command_gaps()),
+    );
+    if let Some(d) = run.counter("logger", "dropped_queue_full") {
+        line("logger queue drops", d.to_string());
+    }
+    if let Some(late) = run.counter("driver", "answers_late") {
+        let on = run.counter("driver", "answers_on_time").unwrap_or(0);
+        line("driver: answers on time / late", format!("{on} / {late}"));
+    }
+    if let Some(w) = run.counter("driver", "watchdog_trips") {
+        line("driver: watchdog trips", w.to_string());
+    }
+    if robot == "balancer" {
+        let (tilt, settle, speed) = analysis::balancer_metrics(&run, 0.01);
+        line(
+            "max tilt",
+            format!("{tilt:.4} rad ({:.2} deg)", tilt.to_degrees()),
+        );
+        line(
+            "settling time (|theta| < 0.01 rad)",
+            settle.map_or("never commanded".into(), |t| format!("{t:.2} s")),
+        );
+        line("peak axle speed", format!("{speed:.3} m/s"));
+    } else if let Some(name) = &file.scenario {
+        let mut sc = Scenario::parse(robot, Some(name))?;
+        let errs = run.tracking_errors(&mut sc)?;
+        let m = analysis::max_abs_err(&errs, 0.0, f64::INFINITY);
+        line("max |e| per joint", format!("{m:.5?} rad"));
+    }
+    for p in procs {
+        if !p.exits.is_empty() {
+            line(&format!("{} exits", p.spec.name), p.exits.join("; "));
+        }
+    }
+    if !run.damage.is_empty() {
+        line("log damage", run.damage.join("; "));
+    }
+    let csv = run_dir.join("joint_state.csv");
+    analysis::write_states_csv(&run, &csv)?;
+    let png = run_dir.join(format!("{robot}.png"));
+    analysis::write_states_figure(&run, &png, &format!("{} over LCM", file.name))?;
+    std::fs::write(run_dir.join("summary.md"), &md)?;
+    println!(
+        "figures: {}\ntable:   {}\nsummary: {}",
+        png.display(),
+        csv.display(),
+        run_dir.join("summary.md").display()
+    );
+    Ok(())
+}
