@@ -133,11 +133,18 @@ pub fn rank(m: &DMatrix<f64>, rel_tol: f64) -> usize {
     sv.iter().filter(|s| **s > rel_tol * smax).count()
 }
 
-/// Rank of the controllability matrix [B, AB, …, Aⁿ⁻¹B]; each block is normalised so that
-/// widely scaled models (like the balancer's) do not lose rank to round-off.
+/// Rank of the controllability matrix [B, AB, …, Aⁿ⁻¹B]. The Krylov space is shift-invariant,
+/// so A − (tr A / n) I is used instead of A (this keeps ZOH-discretised models, A ≈ I, from
+/// losing rank to round-off), and each block is normalised so that widely scaled models (like
+/// the balancer's) do not either.
 pub fn controllability_rank(a: &DMatrix<f64>, b: &DMatrix<f64>) -> usize {
     let n = a.nrows();
     let m = b.ncols();
+    if n == 0 || a.ncols() != n || b.nrows() != n {
+        return 0;
+    }
+    let shift = a.trace() / n as f64;
+    let a = &(a - DMatrix::<f64>::identity(n, n) * shift);
     let mut ctrb = DMatrix::zeros(n, n * m);
     let mut blk = b.clone();
     for i in 0..n {
@@ -683,6 +690,9 @@ mod tests {
         assert_eq!(controllability_rank(&a, &b), 1);
         assert_eq!(controllability_rank(&a, &b2), 2);
         assert_eq!(observability_rank(&a, &b2.transpose()), 2);
+        // The rank survives ZOH discretisation at a short period (A_d ≈ I).
+        let (ad, bd) = c2d_zoh(&paper_balancer().0, &paper_balancer().1, 1e-3);
+        assert_eq!(controllability_rank(&ad, &bd), 6);
     }
 
     #[test]

@@ -56,10 +56,13 @@ pub fn write_csv(path: &Path, header: &[&str], rows: &[Vec<f64>]) -> Result<()> 
 
 /// A markdown table.
 pub fn md_table(header: &[&str], rows: &[Vec<String>]) -> String {
+    let esc = |c: &str| c.replace('|', "\\|");
+    let header: Vec<String> = header.iter().map(|h| esc(h)).collect();
     let mut s = String::new();
     s.push_str(&format!("| {} |\n", header.join(" | ")));
     s.push_str(&format!("|{}|\n", vec!["---"; header.len()].join("|")));
     for r in rows {
+        let r: Vec<String> = r.iter().map(|c| esc(c)).collect();
         s.push_str(&format!("| {} |\n", r.join(" | ")));
     }
     s

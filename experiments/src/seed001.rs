@@ -15,7 +15,6 @@ use crate::output::{f, md_table, subdir, write_csv, Summary};
 use crate::plot::{write_figure, Panel, Series};
 use crate::runner::{run_loop, Trace};
 use anyhow::{anyhow, Result};
-use controllers::balancer::BalancerLqr;
 use controllers::gains::{balancer_law, GainTable};
 use controllers::lqr;
 use controllers::trajectory::{BalancerProfile, Trapezoid};

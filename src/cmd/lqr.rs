@@ -37,7 +37,12 @@ TOML file with the matrices (rows as arrays). Example:
 #[command(after_long_help = MATRICES_HELP)]
 pub struct LqrArgs {
     /// Built-in model to design on.
-    #[arg(long, value_enum, conflicts_with = "matrices", required_unless_present = "matrices")]
+    #[arg(
+        long,
+        value_enum,
+        conflicts_with = "matrices",
+        required_unless_present = "matrices"
+    )]
     pub model: Option<LqrModel>,
     /// State weight Q as a comma-separated diagonal (built-in models; default the paper's
     /// 1,100,100,100,1,1).
@@ -212,7 +217,11 @@ pub fn report(p: &Problem) -> Result<String> {
     writeln!(
         out,
         "closed-loop eigenvalues{}:",
-        if discrete { " (|λ| < 1 is stable)" } else { "" }
+        if discrete {
+            " (|λ| < 1 is stable)"
+        } else {
+            ""
+        }
     )?;
     for l in &sol.closed_loop_eigs {
         if discrete {
@@ -246,7 +255,10 @@ pub fn problem(args: &LqrArgs) -> Result<Problem> {
         .clone()
         .unwrap_or_else(|| vec![1.0, 100.0, 100.0, 100.0, 1.0, 1.0]);
     if qd.len() != 6 {
-        bail!("--q needs 6 comma-separated values for the balancer, got {}", qd.len());
+        bail!(
+            "--q needs 6 comma-separated values for the balancer, got {}",
+            qd.len()
+        );
     }
     let r = args.r.unwrap_or(1.0);
     Ok(Problem {
