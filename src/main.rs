@@ -37,6 +37,12 @@ enum Command {
     Brain(spine::node::brain::BrainArgs),
     /// Start, supervise and stop a whole stack from a launch file; summarise the run.
     Launch(spine::node::launch::LaunchArgs),
+    /// LCM type tools: lcm-gen-compatible fingerprints and Rust code generation.
+    LcmGen(cmd::lcm_gen::LcmGenArgs),
+    /// Design an LQR gain (CARE/DARE) and print K, eigenvalues and the residual.
+    Lqr(cmd::lqr::LqrArgs),
+    /// Run a paper's experiment in-process (no LCM): CSV, PNG and a summary table.
+    Experiment(cmd::experiment::ExperimentArgs),
     /// Record the bus to an lcm-logger-format file.
     Logger(spine::node::logger::LoggerArgs),
 }
@@ -55,6 +61,9 @@ fn main() {
         Command::Controller(a) => spine::node::controller::run(a),
         Command::Brain(a) => spine::node::brain::run(a),
         Command::Launch(a) => spine::node::launch::run(a),
+        Command::LcmGen(a) => cmd::lcm_gen::run(a),
+        Command::Lqr(a) => cmd::lqr::run(a),
+        Command::Experiment(a) => cmd::experiment::run(a),
         Command::Logger(a) => spine::node::logger::run(a),
     };
     if let Err(e) = r {

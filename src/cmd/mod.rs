@@ -1,1 +1,6 @@
-//! Subcommand implementations that are tools rather than process roles.
+//! Subcommand implementations that are tools rather than process roles: LCM type
+//! tools, LQR design and the papers' experiments.
+
+pub mod experiment;
+pub mod lcm_gen;
+pub mod lqr;
