@@ -514,12 +514,16 @@ fn emit_encode(out: &mut String, cx: &Ctx<'_>, m: &Member, level: usize, acc: &A
             let line = match p {
                 Prim::Byte => Some(format!("buf.extend_from_slice({});", acc.r)),
                 Prim::Int8 => Some(format!("buf.extend({}.iter().map(|&x| x as u8));", acc.m)),
-                Prim::Boolean => Some(format!("buf.extend({}.iter().map(|&x| u8::from(x)));", acc.m)),
-                Prim::String => None,
-                _ => Some(format!(
-                    "for x in {}.iter() {{\n{ind}    buf.extend_from_slice(&x.to_be_bytes());\n{ind}}}",
+                Prim::Boolean => Some(format!(
+                    "buf.extend({}.iter().map(|&x| u8::from(x)));",
                     acc.m
                 )),
+                Prim::String => None,
+                Prim::Int16 => Some(format!("{RT}::put_i16s(buf, {});", acc.r)),
+                Prim::Int32 => Some(format!("{RT}::put_i32s(buf, {});", acc.r)),
+                Prim::Int64 => Some(format!("{RT}::put_i64s(buf, {});", acc.r)),
+                Prim::Float => Some(format!("{RT}::put_f32s(buf, {});", acc.r)),
+                Prim::Double => Some(format!("{RT}::put_f64s(buf, {});", acc.r)),
             };
             if let Some(l) = line {
                 let _ = writeln!(out, "{ind}{l}");

@@ -303,3 +303,19 @@ pub fn get_f32(b: &[u8], off: usize) -> f32 {
 pub fn get_f64(b: &[u8], off: usize) -> f64 {
     f64::from_be_bytes(arr(b, off))
 }
+
+macro_rules! put_slice {
+    ($($name:ident: $t:ty = $n:literal),* $(,)?) => {$(
+        /// Appends a slice big-endian (one resize, then a tight loop the compiler vectorizes).
+        #[inline]
+        pub fn $name(buf: &mut Vec<u8>, v: &[$t]) {
+            let start = buf.len();
+            buf.resize(start + v.len() * $n, 0);
+            for (c, x) in buf[start..].chunks_exact_mut($n).zip(v) {
+                c.copy_from_slice(&x.to_be_bytes());
+            }
+        }
+    )*};
+}
+
+put_slice!(put_i16s: i16 = 2, put_i32s: i32 = 4, put_i64s: i64 = 8, put_f32s: f32 = 4, put_f64s: f64 = 8);
