@@ -191,7 +191,8 @@ impl Arm2 {
                 -fs_neg
             } else {
                 let want = net + mii * v * inv_stick_time;
-                want.clamp(-fs_neg, fs_pos)
+                // max/min, not clamp: never panics on odd (unvalidated) levels
+                want.max(-fs_neg).min(fs_pos)
             }
         };
         Vector2::new(

@@ -129,6 +129,7 @@ impl DcMotor {
     /// Voltage drive: integrates `L di/dt = V − R i − Ke ω_m` exactly over `dt_s` with ω held,
     /// clamps the current to the amplifier limit; returns the joint torque at the end, N·m.
     pub fn step_voltage(&mut self, volts: f64, omega_joint_radps: f64, dt_s: f64) -> f64 {
+        let dt_s = sane_dt(dt_s);
         let p = &self.params;
         let v = clamp_finite(volts, p.voltage_limit_v);
         let wm = p.gear_ratio * omega_joint_radps;
@@ -147,11 +148,12 @@ impl DcMotor {
     /// time constant `current_loop_tau_s`, limited by the current limit and by what the supply
     /// can drive against the back-EMF. Returns the joint torque, N·m.
     pub fn step_current(&mut self, i_cmd_a: f64, omega_joint_radps: f64, dt_s: f64) -> f64 {
+        let dt_s = sane_dt(dt_s);
         let p = &self.params;
         let wm = p.gear_ratio * omega_joint_radps;
         let (lo_v, hi_v) = self.voltage_current_bounds(wm);
         let lim = p.current_limit_a;
-        let i_cmd = clamp_finite(i_cmd_a, lim).clamp(lo_v.min(hi_v), hi_v.max(lo_v));
+        let i_cmd = clamp_finite(i_cmd_a, lim).max(lo_v).min(hi_v);
         self.current_a = if p.current_loop_tau_s > 0.0 {
             let a = (-dt_s / p.current_loop_tau_s).exp();
             i_cmd + (self.current_a - i_cmd) * a
@@ -177,7 +179,7 @@ impl DcMotor {
         dt_s: f64,
     ) -> f64 {
         let e = omega_cmd_radps - omega_joint_radps;
-        let trial = self.vel_integral_rad + e * dt_s;
+        let trial = self.vel_integral_rad + e * sane_dt(dt_s);
         let i_cmd = gains.kp_a_per_radps * e + gains.ki_a_per_rad * trial;
         if i_cmd.abs() < self.params.current_limit_a {
             self.vel_integral_rad = trial;
@@ -217,12 +219,22 @@ fn sgn(x: f64) -> f64 {
     }
 }
 
-/// Clamps to ±limit; NaN becomes 0 (an amplifier output is never NaN).
+/// Clamps to ±limit; NaN becomes 0 (an amplifier output is never NaN). Uses max/min rather
+/// than `f64::clamp`, which panics on a NaN or negative limit.
 fn clamp_finite(x: f64, limit: f64) -> f64 {
     if x.is_nan() {
         0.0
     } else {
-        x.clamp(-limit, limit)
+        x.max(-limit).min(limit)
+    }
+}
+
+/// A time step usable by the exact updates: non-finite or negative becomes 0.
+fn sane_dt(dt_s: f64) -> f64 {
+    if dt_s.is_finite() && dt_s > 0.0 {
+        dt_s
+    } else {
+        0.0
     }
 }
 
@@ -274,6 +286,26 @@ mod tests {
         }
         assert!((tau - m.params.peak_joint_torque_nm()).abs() < 1e-3);
         assert!(m.step_torque(f64::NAN, 0.0, 1e-4).is_finite());
+    }
+
+    #[test]
+    fn bad_parameters_and_inputs_never_panic() {
+        let mut p = motor().params;
+        p.current_limit_a = f64::NAN;
+        p.voltage_limit_v = -3.0;
+        assert!(p.validate().is_err());
+        let mut m = DcMotor::new(p);
+        let _ = m.step_torque(1.0, f64::NAN, f64::NAN);
+        let _ = m.step_voltage(f64::INFINITY, 1.0, -1.0);
+        let _ = m.step_velocity(
+            1.0,
+            0.0,
+            &VelocityGains {
+                kp_a_per_radps: 1.0,
+                ki_a_per_rad: 1.0,
+            },
+            1e-3,
+        );
     }
 
     #[test]

@@ -111,7 +111,7 @@ impl Arm3Plant {
 
     /// Saturates commanded torques (torque mode) at ±limit, N·m, e.g. the motors' peak torque.
     pub fn with_torque_limit(mut self, limit_nm: Option<Vector3<f64>>) -> Self {
-        self.torque_limit_nm = limit_nm;
+        self.torque_limit_nm = limit_nm.map(|l| l.abs());
         self
     }
 
@@ -204,7 +204,7 @@ impl Arm3Plant {
             return Err(PlantError::NonFinite);
         }
         let tau = match &self.torque_limit_nm {
-            Some(l) => Vector3::from_fn(|i, _| tau_nm[i].clamp(-l[i], l[i])),
+            Some(l) => Vector3::from_fn(|i, _| tau_nm[i].max(-l[i]).min(l[i])),
             None => *tau_nm,
         };
         self.run(Arm3Input::Torque(tau), dt_s)
@@ -343,8 +343,9 @@ impl Arm2Plant {
         self
     }
 
+    /// Saturates commanded torques at ±|limit|, N·m.
     pub fn with_torque_limit(mut self, limit_nm: Option<Vector2<f64>>) -> Self {
-        self.torque_limit_nm = limit_nm;
+        self.torque_limit_nm = limit_nm.map(|l| l.abs());
         self
     }
 
@@ -394,7 +395,7 @@ impl Arm2Plant {
             return Err(PlantError::NonFinite);
         }
         let tau = match &self.torque_limit_nm {
-            Some(l) => Vector2::from_fn(|i, _| tau_nm[i].clamp(-l[i], l[i])),
+            Some(l) => Vector2::from_fn(|i, _| tau_nm[i].max(-l[i]).min(l[i])),
             None => *tau_nm,
         };
         let base = [SinCosNear::new(self.x[0]), SinCosNear::new(self.x[1])];
