@@ -49,6 +49,22 @@ fn ident(s: &str) -> String {
     }
 }
 
+/// Names the generated code itself uses; a struct or package of that name gets a trailing `_`
+/// so it cannot shadow them.
+const RESERVED_TYPES: &[&str] = &[
+    "Vec", "String", "Result", "Ok", "Err", "Default", "Option", "Some", "None", "bool", "i8",
+    "i16", "i32", "i64", "u8", "u32", "u64", "f32", "f64", "usize", "lcm_rt",
+];
+
+/// A Rust identifier for an LCM struct or package name.
+fn type_ident(s: &str) -> String {
+    if RESERVED_TYPES.contains(&s) {
+        format!("{s}_")
+    } else {
+        ident(s)
+    }
+}
+
 fn file_name(f: &str) -> String {
     Path::new(f)
         .file_name()
@@ -105,7 +121,7 @@ fn pkg_segments(pkg: &str) -> Vec<String> {
 fn type_path(from: &[String], full: &str) -> String {
     let (pkg, name) = full.rsplit_once('.').unwrap_or(("", full));
     if pkg_segments(pkg) == from {
-        return ident(name);
+        return type_ident(name);
     }
     let mut p = if from.is_empty() {
         "self::".to_string()
@@ -113,10 +129,10 @@ fn type_path(from: &[String], full: &str) -> String {
         "super::".repeat(from.len())
     };
     for s in pkg_segments(pkg) {
-        p.push_str(&ident(&s));
+        p.push_str(&type_ident(&s));
         p.push_str("::");
     }
-    p.push_str(&ident(name));
+    p.push_str(&type_ident(name));
     p
 }
 
@@ -191,7 +207,7 @@ fn emit_node(out: &mut String, db: &TypeDb, node: &ModNode<'_>, path: &mut Vec<S
         };
         let _ = writeln!(out, "{ind}/// LCM package `{pkg}`.");
         let _ = writeln!(out, "{ind}{ALLOW}");
-        let _ = writeln!(out, "{ind}pub mod {} {{", ident(name));
+        let _ = writeln!(out, "{ind}pub mod {} {{", type_ident(name));
         path.push(name.clone());
         emit_node(out, db, child, path);
         path.pop();
@@ -261,7 +277,7 @@ impl Ctx<'_> {
 }
 
 fn emit_struct(out: &mut String, db: &TypeDb, s: &StructDef, path: &[String], ind: &str) {
-    let name = ident(&s.name);
+    let name = type_ident(&s.name);
     let full = s.full_name();
     let cx = Ctx {
         type_name: full.clone(),

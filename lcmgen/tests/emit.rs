@@ -87,3 +87,24 @@ fn generate_rust_writes_mod_rs_only_when_changed() {
     );
     assert!(!dir.path().join("bad/mod.rs").exists());
 }
+
+#[test]
+fn names_that_would_shadow_std_or_the_runtime_get_an_underscore() {
+    let db = TypeDb::from_sources(&[(
+        "r.lcm",
+        "package Vec;\nstruct String { int32_t n; double x[n]; }\nstruct lcm_rt { Vec.String s; int8_t self; }",
+    )])
+    .unwrap_or_else(|e| panic!("{e}"));
+    let src = generate_rust_source(&db);
+    for needle in [
+        "pub mod Vec_ {",
+        "pub struct String_ {",
+        "pub struct lcm_rt_ {",
+        "pub s: String_,",
+        "pub self_: i8,",
+        "pub x: Vec<f64>,",
+        "TYPE_NAME: &'static str = \"Vec.String\"",
+    ] {
+        assert!(src.contains(needle), "missing `{needle}`");
+    }
+}
