@@ -437,7 +437,7 @@ pub fn care(
     }
     let k = gain_continuous(b, r, &x).ok_or(LqrError::RNotPd)?;
     let eigs = eigenvalues(&(a - b * &k));
-    if x.iter().any(|v| !v.is_finite()) || eigs.iter().any(|l| !(l.re < 0.0)) {
+    if x.iter().any(|v| !v.is_finite()) || eigs.iter().any(|l| l.re.is_nan() || l.re >= 0.0) {
         return Err(LqrError::NoSolution(
             "the Riccati solution does not stabilise A − BK; (Q, A) may not be detectable".into(),
         ));
@@ -501,7 +501,7 @@ pub fn dare(
         .ok_or(LqrError::RNotPd)?
         .solve(&(b.transpose() * &x * a));
     let eigs = eigenvalues(&(a - b * &k));
-    if eigs.iter().any(|l| !(l.norm() < 1.0)) {
+    if eigs.iter().any(|l| l.norm().is_nan() || l.norm() >= 1.0) {
         return Err(LqrError::NoSolution(
             "the Riccati solution does not stabilise A − BK; (Q, A) may not be detectable".into(),
         ));

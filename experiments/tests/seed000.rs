@@ -19,8 +19,8 @@ fn seed000_acceptance() {
     let t = all();
     let u4: Vec<f64> = (0..3).map(|j| max_err(&t["U4"], j)).collect();
     let u3: Vec<f64> = (0..3).map(|j| max_err(&t["U3"], j)).collect();
-    for j in 0..3 {
-        assert!(u4[j] < 0.02, "U4 joint {j}: {}", u4[j]);
+    for (j, e4) in u4.iter().enumerate() {
+        assert!(*e4 < 0.02, "U4 joint {j}: {e4}");
         assert!(t["U5"].final_abs_err(j) < 0.005, "U5 joint {j}");
         assert!(
             max_err(&t["A2"], j) < max_err(&t["A1"], j),
