@@ -591,7 +591,8 @@ fn emit_decode_member(out: &mut String, cx: &Ctx<'_>, m: &Member, ind: &str) {
         return;
     }
     let field = cx.field(m);
-    let has_var = m.dims.iter().any(|d| matches!(d, Dim::Var { .. }));
+    // any Vec level (variable, or fixed > MAX_ARRAY_LEN) is checked against the input first
+    let has_var = m.dims.iter().any(|d| !is_array_dim(d));
     let _ = writeln!(out, "{ind}{{");
     let i1 = format!("{ind}    ");
     let mut sizes = Vec::new();

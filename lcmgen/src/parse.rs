@@ -412,13 +412,19 @@ impl<'a> Parser<'a> {
                     .starts_with(|c: char| c.is_ascii_digit() || c == '-' || c == '+')
                 {
                     match parse_int(&d.text) {
-                        Some(v) if v > 0 => match usize::try_from(v) {
-                            Ok(size) => dims.push(Dim::Const {
-                                size,
-                                raw: d.text.clone(),
-                            }),
-                            Err(_) => return self.err(loc(&d), "array size too large"),
-                        },
+                        Some(v) if v > 0 && v <= i64::from(i32::MAX) => dims.push(Dim::Const {
+                            size: v as usize,
+                            raw: d.text.clone(),
+                        }),
+                        Some(v) if v > 0 => {
+                            return self.err(
+                                loc(&d),
+                                format!(
+                                    "constant array size `{}` is too large (max 2^31-1)",
+                                    d.text
+                                ),
+                            )
+                        }
                         Some(_) => {
                             return self.err(
                                 loc(&d),

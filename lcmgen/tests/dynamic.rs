@@ -161,3 +161,18 @@ fn boolean_nonzero_decodes_true() {
         Some(&Value::Array(vec![Value::Bool(false), Value::Bool(true)]))
     );
 }
+
+/// A large fixed dimension is refused before allocating when the input is short.
+#[test]
+fn large_fixed_dimension_is_checked_before_allocating() {
+    let src = "struct big_t { string s[100000000]; }";
+    let db = TypeDb::from_sources(&[("big.lcm", src)]).unwrap();
+    let b = db.fingerprint("big_t").unwrap().to_be_bytes();
+    let e = dynamic::decode(&db, "big_t", &b).unwrap_err().to_string();
+    assert!(e.contains("cannot fit"), "{e}");
+    let out = lcmgen::generate_rust_source(&db);
+    assert!(
+        out.contains("r.check_dims(\"big_t.s\", &[100000000], 5)?;"),
+        "{out}"
+    );
+}

@@ -222,6 +222,11 @@ fn errors_have_file_line_col() {
             "must be > 0",
         ),
         (
+            "struct a_t {\n  int32_t x[0x80000000];\n}",
+            "bad.lcm:2:13:",
+            "too large",
+        ),
+        (
             "struct a_t {\n  int32_t x\n}",
             "bad.lcm:3:1:",
             "expected `;`, found `}`",
