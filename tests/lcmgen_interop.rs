@@ -253,6 +253,17 @@ fn decode_errors_and_recursion() {
     for cut in 0..b.len() {
         assert!(corpus_b::node_t::decode(&b[..cut]).is_err(), "prefix {cut}");
     }
+    // hostile nesting: refused at runtime::MAX_DEPTH instead of overflowing the stack
+    let mut deep = corpus_b::node_t::FINGERPRINT.to_be_bytes().to_vec();
+    for _ in 0..100_000 {
+        deep.extend_from_slice(&[0, 0, 0, 1, 0, 0, 0, 0, 1]); // name "", one child
+    }
+    assert_eq!(
+        corpus_b::node_t::decode(&deep),
+        Err(lcmgen::runtime::DecodeError::TooDeep {
+            max: lcmgen::runtime::MAX_DEPTH
+        })
+    );
     // nonzero boolean bytes decode as true
     let mut lb = corpus_c::inner::leaf_t::default().encode().expect("encode");
     let n = lb.len();

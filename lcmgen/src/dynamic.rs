@@ -179,7 +179,13 @@ fn decode_scalar(
                 Value::String(s)
             }
         },
-        MemberType::Struct(n) => decode_struct(db, get_struct(db, n)?, r, path)?,
+        MemberType::Struct(n) => {
+            let s = get_struct(db, n)?;
+            r.enter().map_err(dec(path))?;
+            let v = decode_struct(db, s, r, path);
+            r.leave();
+            v?
+        }
     })
 }
 

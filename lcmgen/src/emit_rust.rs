@@ -584,6 +584,9 @@ fn emit_decode_member(out: &mut String, cx: &Ctx<'_>, m: &Member, ind: &str) {
     if m.dims.is_empty() {
         let line = match &m.ty {
             MemberType::Prim(Prim::String) => format!("r.string_into(&mut {place})?;"),
+            MemberType::Struct(t) if cx.db.reaches(t, &cx.type_name) => {
+                format!("r.nested(&mut {place})?;")
+            }
             MemberType::Struct(_) => format!("{RT}::Message::decode_body(&mut {place}, r)?;"),
             MemberType::Prim(_) => String::new(), // handled by runs
         };
@@ -617,12 +620,13 @@ fn emit_decode_member(out: &mut String, cx: &Ctx<'_>, m: &Member, ind: &str) {
             cx.elem_min(m)
         );
     }
-    emit_decode_level(out, m, 0, &place, &sizes, &i1);
+    emit_decode_level(out, cx, m, 0, &place, &sizes, &i1);
     let _ = writeln!(out, "{ind}}}");
 }
 
 fn emit_decode_level(
     out: &mut String,
+    cx: &Ctx<'_>,
     m: &Member,
     level: usize,
     acc: &str,
@@ -669,11 +673,14 @@ fn emit_decode_level(
     if last {
         let line = match &m.ty {
             MemberType::Prim(Prim::String) => format!("r.string_into({v})?;"),
+            MemberType::Struct(t) if cx.db.reaches(t, &cx.type_name) => {
+                format!("r.nested({v})?;")
+            }
             _ => format!("{RT}::Message::decode_body({v}, r)?;"),
         };
         let _ = writeln!(out, "{i1}{line}");
     } else {
-        emit_decode_level(out, m, level + 1, &v, sizes, &i1);
+        emit_decode_level(out, cx, m, level + 1, &v, sizes, &i1);
     }
     let _ = writeln!(out, "{ind}}}");
 }

@@ -53,6 +53,8 @@ pub enum DecodeError {
     },
     #[error("string is not NUL-terminated (length {len})")]
     StringNotTerminated { len: usize },
+    #[error("recursive type nested deeper than {max} levels")]
+    TooDeep { max: usize },
 }
 
 impl DecodeError {
@@ -128,11 +130,38 @@ pub trait Message: Sized + Default {
 #[derive(Clone, Debug)]
 pub struct Reader<'a> {
     buf: &'a [u8],
+    depth: usize,
 }
+
+/// Deepest nesting of recursive types a decoder accepts (bounds the stack use on hostile
+/// input; each level costs at least one element of a variable-length array).
+pub const MAX_DEPTH: usize = 256;
 
 impl<'a> Reader<'a> {
     pub fn new(buf: &'a [u8]) -> Self {
-        Reader { buf }
+        Reader { buf, depth: 0 }
+    }
+    /// Decodes a member of a recursive type, counting the nesting depth.
+    #[inline]
+    pub fn nested<T: Message>(&mut self, v: &mut T) -> Result<(), DecodeError> {
+        self.enter()?;
+        let res = v.decode_body(self);
+        self.leave();
+        res
+    }
+    /// Enters one level of recursive nesting; fails beyond [`MAX_DEPTH`].
+    #[inline]
+    pub fn enter(&mut self) -> Result<(), DecodeError> {
+        if self.depth >= MAX_DEPTH {
+            return Err(DecodeError::TooDeep { max: MAX_DEPTH });
+        }
+        self.depth += 1;
+        Ok(())
+    }
+    /// Leaves a level entered with [`Reader::enter`].
+    #[inline]
+    pub fn leave(&mut self) {
+        self.depth = self.depth.saturating_sub(1);
     }
     /// Bytes not yet consumed.
     #[inline]
@@ -269,7 +298,8 @@ fn arr<const N: usize>(b: &[u8], off: usize) -> [u8; N] {
 }
 
 /// Big-endian reads at a fixed offset of a chunk already taken from a [`Reader`]. The
-/// generated code only calls these with offsets inside the chunk.
+/// generated code only calls these with offsets inside the chunk; they panic if
+/// `off + size > b.len()`.
 #[inline(always)]
 pub fn get_i8(b: &[u8], off: usize) -> i8 {
     b[off] as i8

@@ -330,6 +330,30 @@ impl TypeDb {
         }
         Some(n)
     }
+    /// Whether struct `from` contains (directly or through other structs) struct `to`.
+    pub fn reaches(&self, from: &str, to: &str) -> bool {
+        let (Some(a), Some(b)) = (self.index_of(from), self.index_of(to)) else {
+            return false;
+        };
+        let mut seen = vec![false; self.structs.len()];
+        let mut stack = vec![a];
+        while let Some(i) = stack.pop() {
+            for m in &self.structs[i].members {
+                if let MemberType::Struct(t) = &m.ty {
+                    if let Some(j) = self.index_of(t) {
+                        if j == b {
+                            return true;
+                        }
+                        if !seen[j] {
+                            seen[j] = true;
+                            stack.push(j);
+                        }
+                    }
+                }
+            }
+        }
+        false
+    }
     /// Packed fingerprint of a type (the 8 bytes on the wire, big-endian), by full name.
     pub fn fingerprint(&self, full_name: &str) -> Option<u64> {
         self.get(full_name).map(|s| s.fingerprint)

@@ -176,3 +176,20 @@ fn large_fixed_dimension_is_checked_before_allocating() {
         "{out}"
     );
 }
+
+/// Hostile nesting of a recursive type is refused at `runtime::MAX_DEPTH`, not a stack
+/// overflow.
+#[test]
+fn deep_recursion_is_an_error() {
+    let db = TypeDb::from_sources(&[("n.lcm", "struct n_t { int8_t k; n_t kids[k]; }")]).unwrap();
+    let mut b = db.fingerprint("n_t").unwrap().to_be_bytes().to_vec();
+    b.extend_from_slice(&vec![1u8; 100_000]); // each level: one child
+    b.push(0);
+    let e = dynamic::decode(&db, "n_t", &b).unwrap_err().to_string();
+    assert!(e.contains("nested deeper than 256"), "{e}");
+    // within the limit it decodes
+    let mut ok = db.fingerprint("n_t").unwrap().to_be_bytes().to_vec();
+    ok.extend_from_slice(&[1u8; 200]);
+    ok.push(0);
+    assert!(dynamic::decode(&db, "n_t", &ok).is_ok());
+}
