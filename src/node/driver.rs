@@ -59,6 +59,15 @@ pub struct SimDriverArgs {
     /// Fraction of the period to wait for the command answering the state just published.
     #[arg(long, default_value_t = 0.6, value_name = "FRACTION")]
     pub answer_wait: f64,
+    /// Lock-step simulation: the driver runs on simulated time and waits for the answer
+    /// to every state (up to --lockstep-timeout-ms of wall time), as Gazebo's lockstep
+    /// mode does. Reproduces an in-process run exactly whatever the machine's load; the
+    /// real-time default is what a real robot sees.
+    #[arg(long)]
+    pub lockstep: bool,
+    /// Wall-clock limit of the lock-step wait for one answer, ms.
+    #[arg(long, default_value_t = 200, value_name = "MS")]
+    pub lockstep_timeout_ms: u64,
     /// Let the simulated plant run before the first valid command (by default it stays
     /// frozen at its initial state, so a run starts from that state whatever order the
     /// processes start in).
@@ -274,7 +283,10 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
     let dt_s = period_us as f64 * 1e-6;
     let answer_wait = period.mul_f64(args.answer_wait);
     let t_start = Instant::now();
-    let us_since =
+    // The supervisor's clock: monotonic µs since start, or simulated time in lock-step.
+    let lockstep = args.lockstep;
+    let sim_now_us = std::cell::Cell::new(0i64);
+    let us_since_wall =
         |t: Instant| -> i64 { (t.saturating_duration_since(t_start)).as_micros() as i64 };
     let wall0 = now_utime();
     let mut ticker = Ticker::new(period);
@@ -298,6 +310,13 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
     let deadline = args.common.duration_s.map(Duration::from_secs_f64);
     let mut tick: i64 = 0;
 
+    let us_since = |t: Instant| -> i64 {
+        if lockstep {
+            sim_now_us.get()
+        } else {
+            us_since_wall(t)
+        }
+    };
     let feed = |sup: &mut Supervisor, item: BusIn, answered: &mut bool, seq: i64| match item {
         BusIn::Command(c) => {
             let v = sup.on_command(&incoming(&c.msg), us_since(c.recv));
@@ -314,6 +333,7 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
         let t_tick = ticker.wait();
         stats.cycle_start(t_tick);
         tick += 1;
+        sim_now_us.set(tick * period_us);
         let work_start = Instant::now();
         let sample = match backend.read() {
             Ok(s) => s,
@@ -345,7 +365,11 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
         }
         let mut busy = work_start.elapsed();
         // 3. give the controller part of the period to answer this state
-        let wait_until = t_tick + answer_wait;
+        let wait_until = if lockstep {
+            Instant::now() + Duration::from_millis(args.lockstep_timeout_ms)
+        } else {
+            t_tick + answer_wait
+        };
         answered = false;
         while !answered {
             let left = wait_until.saturating_duration_since(Instant::now());

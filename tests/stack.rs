@@ -1,0 +1,375 @@
+//! The stack as separate processes over LCM UDP multicast, each test inside a private
+//! network namespace it creates: results agree with the same law and plant stepped
+//! in-process, and a killed controller takes the driver to its safe mode in time.
+//! The runs are serialised (one stack at a time) so that they do not compete for the
+//! machine's two cores.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Stdio};
+use std::sync::Mutex;
+use std::time::Duration;
+
+use common::netns::NetNs;
+use common::spine_bin;
+use spine::analysis::{self, Run};
+use spine::msg::Channels;
+use spine::node::brain::Scenario;
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn spawn(ns: &NetNs, dir: &Path, name: &str, args: &[&str]) -> Child {
+    let log = std::fs::File::create(dir.join(format!("{name}.log"))).expect("process log");
+    let err = log.try_clone().expect("clone");
+    // Real-time priority, as a robot's driver and controller would run; falls back to
+    // normal scheduling where chrt is refused.
+    ns.command("chrt")
+        .args(["-f", "50"])
+        .arg(spine_bin())
+        .args(args)
+        .current_dir(root())
+        .stdin(Stdio::null())
+        .stdout(log)
+        .stderr(err)
+        .spawn()
+        .expect("spawn spine")
+}
+
+fn wait_all(children: Vec<Child>, dir: &Path) {
+    for mut c in children {
+        let st = c.wait().expect("wait");
+        if !st.success() {
+            let logs: String = std::fs::read_dir(dir)
+                .expect("dir")
+                .filter_map(|e| e.ok())
+                .filter(|e| e.path().extension().is_some_and(|x| x == "log"))
+                .map(|e| {
+                    format!(
+                        "--- {}\n{}",
+                        e.path().display(),
+                        std::fs::read_to_string(e.path()).unwrap_or_default()
+                    )
+                })
+                .collect();
+            panic!("a stack process failed ({st}):\n{logs}");
+        }
+    }
+}
+
+/// Runs logger, driver, controller and brain for `secs` and returns the decoded log.
+fn run_stack(
+    robot: &str,
+    law: &str,
+    scenario: &str,
+    q0: &str,
+    qd0: &str,
+    secs: f64,
+    lockstep: bool,
+) -> Run {
+    let ns = NetNs::new("stack");
+    let dir = tempfile::tempdir().expect("tempdir").keep();
+    let log = dir.join("run.lcmlog");
+    let total = format!("{}", secs + 1.0);
+    let run = format!("{secs}");
+    let logger = spawn(
+        &ns,
+        &dir,
+        "logger",
+        &[
+            "logger",
+            "--out",
+            log.to_str().expect("utf8"),
+            "--duration-s",
+            &total,
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let q0a = format!("--q0={q0}");
+    let qd0a = format!("--qd0={qd0}");
+    let mut dargs = vec![
+        "driver",
+        "sim",
+        "--robot",
+        robot,
+        &q0a,
+        &qd0a,
+        "--duration-s",
+        &run,
+    ];
+    if lockstep {
+        dargs.push("--lockstep");
+    }
+    let driver = spawn(&ns, &dir, "driver", &dargs);
+    let controller = spawn(
+        &ns,
+        &dir,
+        "controller",
+        &["controller", law, "--robot", robot, "--duration-s", &run],
+    );
+    let brain = spawn(
+        &ns,
+        &dir,
+        "brain",
+        &[
+            "brain",
+            "--robot",
+            robot,
+            "--scenario",
+            scenario,
+            "--duration-s",
+            &run,
+        ],
+    );
+    wait_all(vec![driver, controller, brain, logger], &dir);
+    let run = Run::from_log(&log, &Channels::for_robot(robot)).expect("read the run's log");
+    eprintln!(
+        "{robot}: driver answers on time {:?}, late {:?}, watchdog trips {:?}, clamped {:?}",
+        run.counter("driver", "answers_on_time"),
+        run.counter("driver", "answers_late"),
+        run.counter("driver", "watchdog_trips"),
+        run.counter("driver", "clamped")
+    );
+    run
+}
+
+/// The same law and plant stepped in-process at 1 kHz: (t, q) samples.
+fn in_process(
+    robot: &str,
+    law: &str,
+    scenario: &str,
+    q0: &[f64],
+    qd0: &[f64],
+    secs: f64,
+) -> Vec<(f64, Vec<f64>)> {
+    let cfg = root().join("config/robots").join(robot);
+    let mut plant = sim::config::plant_from_file(&cfg.join("plant.toml")).expect("plant");
+    plant.reset(q0, qd0).expect("reset");
+    let gains = std::fs::read_to_string(cfg.join("gains.toml")).expect("gains");
+    let mut law = controllers::build_law(robot, law, &gains).expect("law");
+    let mut sc = Scenario::parse(robot, Some(scenario)).expect("scenario");
+    let dt = 1e-3;
+    let mut out = Vec::new();
+    let steps = (secs / dt).round() as usize;
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let s = plant.sample();
+        out.push((t, s.position.clone()));
+        let (_, q, qd, qdd, _) = sc.at(t).expect("setpoint");
+        let sp = controllers::Setpoint { q, qd, qdd };
+        let cmd = law.step(&s, &sp, dt).expect("law step");
+        plant.step(&cmd, dt).expect("plant step");
+    }
+    out
+}
+
+fn close(lcm: f64, local: f64, rel: f64, abs: f64) -> bool {
+    (lcm - local).abs() <= rel * local.abs() + abs
+}
+
+#[test]
+fn balancer_over_lcm_matches_in_process() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let secs = 4.0;
+    let run = run_stack(
+        "balancer",
+        "lqr_derived",
+        "stand",
+        "0,0.1,0.1,0",
+        "0,0,0,0",
+        secs,
+        false,
+    );
+    let local = in_process(
+        "balancer",
+        "lqr_derived",
+        "stand",
+        &[0.0, 0.1, 0.1, 0.0],
+        &[0.0; 4],
+        secs,
+    );
+    let (tilt, settle, _) = analysis::balancer_metrics(&run, 0.01);
+    let local_tilt = local
+        .iter()
+        .map(|(_, q)| q[1].abs().max(q[2].abs()))
+        .fold(0.0, f64::max);
+    let local_settle = local
+        .iter()
+        .filter(|(_, q)| q[1].abs().max(q[2].abs()) >= 0.01)
+        .map(|(t, _)| *t)
+        .fold(0.0, f64::max);
+    let settle = settle.expect("the run was commanded");
+    eprintln!(
+        "balancer: max tilt {tilt:.5} (in-process {local_tilt:.5}) rad, settling {settle:.3} (in-process {local_settle:.3}) s, {} states, {} commands",
+        run.states.len(),
+        run.commands.len()
+    );
+    assert!(
+        run.commands.len() as f64 > 0.9 * secs * 1000.0,
+        "commands at ~1 kHz"
+    );
+    assert!(
+        close(tilt, local_tilt, 0.10, 1e-3),
+        "max tilt over LCM {tilt} vs {local_tilt}"
+    );
+    assert!(
+        close(settle, local_settle, 0.10, 0.02),
+        "settling {settle} vs {local_settle}"
+    );
+    let last = run.states.last().expect("states");
+    assert!(
+        last.q[1].abs() < 0.01 && last.q[2].abs() < 0.01,
+        "upright at the end"
+    );
+}
+
+fn arm_run(
+    robot: &str,
+    law: &str,
+    scenario: &str,
+    q0: &[f64],
+    qd0: &[f64],
+    secs: f64,
+    t_from: f64,
+) {
+    let join = |v: &[f64]| {
+        v.iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let run = run_stack(robot, law, scenario, &join(q0), &join(qd0), secs, true);
+    let mut sc = Scenario::parse(robot, Some(scenario)).expect("scenario");
+    let errs = run.tracking_errors(&mut sc).expect("errors");
+    let lcm_max = analysis::max_abs_err(&errs, t_from, secs - 0.05);
+    let local = in_process(robot, law, scenario, q0, qd0, secs);
+    let mut sc = Scenario::parse(robot, Some(scenario)).expect("scenario");
+    let local_errs: Vec<(f64, Vec<f64>)> = local
+        .iter()
+        .map(|(t, q)| {
+            let (_, qr, _, _, _) = sc.at(*t).expect("setpoint");
+            (*t, q.iter().zip(&qr).map(|(a, b)| a - b).collect())
+        })
+        .collect();
+    let local_max = analysis::max_abs_err(&local_errs, t_from, secs - 0.05);
+    eprintln!("{robot} {law}: max |e| over LCM {lcm_max:.6?}, in-process {local_max:.6?}");
+    for j in 0..lcm_max.len() {
+        assert!(
+            close(lcm_max[j], local_max[j], 0.10, 2e-4),
+            "joint {j}: {} vs {}",
+            lcm_max[j],
+            local_max[j]
+        );
+    }
+}
+
+#[test]
+fn arm3_pct_u4_over_lcm_matches_in_process() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    arm_run(
+        "arm3",
+        "pct",
+        "line-u",
+        &[-0.88, 1.34, 0.33],
+        &[-0.22, 0.89, -0.67],
+        4.0,
+        0.0,
+    );
+}
+
+#[test]
+fn arm2_npd_plus_over_lcm_matches_in_process() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    arm_run(
+        "arm2",
+        "npd_plus",
+        "sinusoid",
+        &[1.0, 0.5],
+        &[-1.0, 1.0],
+        5.0,
+        1.0,
+    );
+}
+
+#[test]
+fn killed_controller_puts_the_driver_in_safe_mode_within_3_periods() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let ns = NetNs::new("kill");
+    let dir = tempfile::tempdir().expect("tempdir").keep();
+    let log = dir.join("run.lcmlog");
+    let logger = spawn(
+        &ns,
+        &dir,
+        "logger",
+        &[
+            "logger",
+            "--out",
+            log.to_str().expect("utf8"),
+            "--duration-s",
+            "4",
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let driver = spawn(
+        &ns,
+        &dir,
+        "driver",
+        &[
+            "driver",
+            "sim",
+            "--robot",
+            "arm3",
+            "--q0=-0.88,1.34,0.33",
+            "--duration-s",
+            "3",
+        ],
+    );
+    let mut controller = spawn(
+        &ns,
+        &dir,
+        "controller",
+        &["controller", "pct", "--robot", "arm3"],
+    );
+    let brain = spawn(
+        &ns,
+        &dir,
+        "brain",
+        &["brain", "--robot", "arm3", "--duration-s", "3"],
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    controller.kill().expect("SIGKILL the controller");
+    let _ = controller.wait();
+    wait_all(vec![driver, brain, logger], &dir);
+    let run = Run::from_log(&log, &Channels::for_robot("arm3")).expect("log");
+    let (last_cmd_us, _) = *run.commands.last().expect("commands before the kill");
+    // the first joint state after the last command whose status bits say safe mode
+    let safe_us = run
+        .states
+        .iter()
+        .zip(&run.state_log_utime)
+        .filter(|(s, t)| **t > last_cmd_us && s.safe_mode)
+        .map(|(_, t)| *t)
+        .next()
+        .expect("the driver reported safe mode after the controller died");
+    // A state's bits report the mode applied over the period that ended at its tick, so
+    // safe mode began one period before that state was published.
+    let entered_us = safe_us - 1000;
+    let periods = (entered_us - last_cmd_us) as f64 / 1000.0;
+    eprintln!("safe mode {periods:.2} periods after the last command");
+    assert!(periods <= 3.0, "safe mode after {periods} periods");
+    let driver_status = run
+        .last_status
+        .values()
+        .find(|s| s.role == "driver")
+        .expect("driver status");
+    assert_eq!(
+        driver_status.mode_name, "safe-watchdog",
+        "status says why: {}",
+        driver_status.reason
+    );
+    assert!(driver_status.reason.contains("watchdog"));
+}
