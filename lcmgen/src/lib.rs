@@ -29,11 +29,11 @@ pub enum Error {
         msg: String,
     },
     /// A file could not be read or written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        /// Not a `#[source]`: the message already carries it (no doubled text in chains).
+        error: std::io::Error,
     },
 }
 
@@ -46,10 +46,10 @@ impl Error {
             msg: msg.into(),
         }
     }
-    pub(crate) fn io(path: &Path, source: std::io::Error) -> Error {
+    pub(crate) fn io(path: &Path, error: std::io::Error) -> Error {
         Error::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         }
     }
 }

@@ -2,7 +2,7 @@
 //! that span files: unknown types, duplicate types, infinitely sized recursion, fingerprints.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use crate::fingerprint;
 use crate::parse;
@@ -172,10 +172,7 @@ impl TypeDb {
         let mut srcs = Vec::new();
         for f in files {
             let p = f.as_ref();
-            let src = std::fs::read_to_string(p).map_err(|source| Error::Io {
-                path: PathBuf::from(p),
-                source,
-            })?;
+            let src = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
             srcs.push((p.display().to_string(), src));
         }
         let refs: Vec<(&str, &str)> = srcs.iter().map(|(n, s)| (n.as_str(), s.as_str())).collect();
