@@ -150,8 +150,11 @@ fn field_type(m: &Member, from: &[String]) -> String {
     t
 }
 
+/// Writes `///` lines. `[` and `<` are backslash-escaped so comment text such as `x[n]` or
+/// `<ROBOT>` renders literally instead of as rustdoc links or HTML tags.
 fn doc_lines(out: &mut String, indent: &str, doc: &str) {
     for l in doc.lines() {
+        let l = l.replace('[', "\\[").replace('<', "\\<");
         if l.is_empty() {
             let _ = writeln!(out, "{indent}///");
         } else {
