@@ -149,7 +149,7 @@ impl Run {
     pub fn tracking_errors(&self, scenario: &mut Scenario) -> anyhow::Result<Vec<(f64, Vec<f64>)>> {
         let mut out = Vec::new();
         for s in self.active() {
-            let (_, q_ref, _, _, _) = scenario.at(s.t_s)?;
+            let q_ref = scenario.at(s.t_s)?.q;
             out.push((s.t_s, s.q.iter().zip(&q_ref).map(|(a, b)| a - b).collect()));
         }
         Ok(out)

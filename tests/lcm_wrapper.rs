@@ -165,12 +165,9 @@ fn handler_panic_does_not_cross_ffi() {
     lcm.publish_raw("P", b"x").expect("publish");
     let mut err = None;
     for _ in 0..10 {
-        match lcm.handle_timeout(Duration::from_millis(50)) {
-            Err(e) => {
-                err = Some(e);
-                break;
-            }
-            Ok(_) => {}
+        if let Err(e) = lcm.handle_timeout(Duration::from_millis(50)) {
+            err = Some(e);
+            break;
         }
     }
     match err {

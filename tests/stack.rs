@@ -159,8 +159,12 @@ fn in_process(
         let t = k as f64 * dt;
         let s = plant.sample();
         out.push((t, s.position.clone()));
-        let (_, q, qd, qdd, _) = sc.at(t).expect("setpoint");
-        let sp = controllers::Setpoint { q, qd, qdd };
+        let r = sc.at(t).expect("setpoint");
+        let sp = controllers::Setpoint {
+            q: r.q,
+            qd: r.qd,
+            qdd: r.qdd,
+        };
         let cmd = law.step(&s, &sp, dt).expect("law step");
         plant.step(&cmd, dt).expect("plant step");
     }
@@ -251,7 +255,7 @@ fn arm_run(
     let local_errs: Vec<(f64, Vec<f64>)> = local
         .iter()
         .map(|(t, q)| {
-            let (_, qr, _, _, _) = sc.at(*t).expect("setpoint");
+            let qr = sc.at(*t).expect("setpoint").q;
             (*t, q.iter().zip(&qr).map(|(a, b)| a - b).collect())
         })
         .collect();

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use controllers::trajectory::{arm2_reference, Arm3Line, BalancerProfile, LineCase, Trapezoid};
 
-use super::{shutdown_flag, stopping, CommonArgs, Heartbeat};
+use super::{shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
 use crate::msg::{joint_state_t, setpoint_t};
 use crate::timing::{now_utime, LoopReport, Ticker};
 
@@ -53,6 +53,28 @@ pub const DRIVE_V_MPS: f64 = 0.5;
 pub const DRIVE_A_MPS2: f64 = 0.5;
 pub const TURN_V_RADPS: f64 = 1.0;
 pub const TURN_A_RADPS2: f64 = 1.0;
+
+/// One setpoint sample of a scenario.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenarioSample {
+    /// One of `setpoint_t::MODE_*`.
+    pub mode: i8,
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    pub qdd: Vec<f64>,
+    /// Balancer: distance (m) of a drive or angle (rad) of a turn; else 0.
+    pub target: f64,
+}
+
+fn sample(mode: i8, q: &[f64], qd: &[f64], qdd: &[f64], target: f64) -> ScenarioSample {
+    ScenarioSample {
+        mode,
+        q: q.to_vec(),
+        qd: qd.to_vec(),
+        qdd: qdd.to_vec(),
+        target,
+    }
+}
 
 /// A scenario: a pure function of trajectory time.
 #[derive(Clone, Debug)]
@@ -116,27 +138,27 @@ impl Scenario {
     }
 
     /// (mode, q, qd, qdd, target) at trajectory time `t_s`.
-    pub fn at(&mut self, t_s: f64) -> anyhow::Result<(i8, Vec<f64>, Vec<f64>, Vec<f64>, f64)> {
+    pub fn at(&mut self, t_s: f64) -> anyhow::Result<ScenarioSample> {
         match self {
             Scenario::Arm3(line) => {
                 let r = line
                     .at(t_s)
                     .map_err(|e| anyhow::anyhow!("inverse kinematics at t = {t_s} s: {e}"))?;
-                Ok((
+                Ok(sample(
                     setpoint_t::MODE_TRACK,
-                    r.q.as_slice().to_vec(),
-                    r.qd.as_slice().to_vec(),
-                    r.qdd.as_slice().to_vec(),
+                    r.q.as_slice(),
+                    r.qd.as_slice(),
+                    r.qdd.as_slice(),
                     0.0,
                 ))
             }
             Scenario::Arm2 => {
                 let r = arm2_reference(t_s);
-                Ok((
+                Ok(sample(
                     setpoint_t::MODE_TRACK,
-                    r.q.as_slice().to_vec(),
-                    r.qd.as_slice().to_vec(),
-                    r.qdd.as_slice().to_vec(),
+                    r.q.as_slice(),
+                    r.qd.as_slice(),
+                    r.qdd.as_slice(),
                     0.0,
                 ))
             }
@@ -191,11 +213,11 @@ impl Scenario {
                     };
                     if t_s < t0 + dur || last {
                         let r = profile.at(t_s - t0);
-                        return Ok((
+                        return Ok(sample(
                             mode,
-                            r.q.as_slice().to_vec(),
-                            r.qd.as_slice().to_vec(),
-                            r.qdd.as_slice().to_vec(),
+                            r.q.as_slice(),
+                            r.qd.as_slice(),
+                            r.qdd.as_slice(),
                             target,
                         ));
                     }
@@ -272,15 +294,15 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
     while !stopping(&stop) && deadline.is_none_or(|d| started.elapsed() < d) {
         let horizon = t_run.elapsed().as_secs_f64() + args.lookahead_s;
         while next_t <= horizon {
-            let (mode, q, qd, qdd, target) = scenario.at(next_t)?;
+            let sp = scenario.at(next_t)?;
             msg.utime = now_utime();
             msg.seq += 1;
-            msg.mode = mode;
+            msg.mode = sp.mode;
             msg.t_s = next_t;
-            msg.q = q;
-            msg.qd = qd;
-            msg.qdd = qdd;
-            msg.target = target;
+            msg.q = sp.q;
+            msg.qd = sp.qd;
+            msg.qdd = sp.qdd;
+            msg.target = sp.target;
             publisher
                 .publish(&ch.setpoint(), &msg)
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -292,10 +314,7 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
         if hb.due(now) {
             let _ = hb.publish(
                 now,
-                1,
-                "streaming",
-                0,
-                "",
+                &Health::ok(1, "streaming"),
                 &LoopReport::default(),
                 &[("setpoints_sent", sent)],
             );
@@ -328,11 +347,11 @@ mod tests {
     #[test]
     fn balancer_plan_ends_where_it_should() {
         let mut s = Scenario::Balancer(parse_plan("stand:1,drive:1.0,turn:1.5").expect("plan"));
-        let (_, q, qd, _, _) = s.at(1000.0).expect("at");
-        assert!((q[0] - 1.0).abs() < 1e-12 && (q[3] - 1.5).abs() < 1e-12);
-        assert_eq!(qd, vec![0.0; 4]);
-        let (mode, q, _, _, _) = s.at(0.5).expect("at");
-        assert_eq!(mode, setpoint_t::MODE_STAND);
-        assert_eq!(q, vec![0.0; 4]);
+        let end = s.at(1000.0).expect("at");
+        assert!((end.q[0] - 1.0).abs() < 1e-12 && (end.q[3] - 1.5).abs() < 1e-12);
+        assert_eq!(end.qd, vec![0.0; 4]);
+        let early = s.at(0.5).expect("at");
+        assert_eq!(early.mode, setpoint_t::MODE_STAND);
+        assert_eq!(early.q, vec![0.0; 4]);
     }
 }

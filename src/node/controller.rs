@@ -19,7 +19,7 @@ use anyhow::Context;
 use controllers::{DynLaw, Setpoint};
 use sim::{ActuatorCommand, JointSample};
 
-use super::{shutdown_flag, stopping, CommonArgs, Heartbeat};
+use super::{shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
 use crate::msg::{joint_state_t, motor_command_t, setpoint_t, Message};
 use crate::timing::{now_utime, LoopStats};
 
@@ -388,7 +388,13 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
                 ("lcm_dropped", sub.stats().dropped() as i64),
             ];
             drop(c);
-            let _ = hb.publish(now, mode, mode_name, 0, &reason, &report, &counters);
+            let health = Health {
+                mode,
+                mode_name,
+                faults: 0,
+                reason: &reason,
+            };
+            let _ = hb.publish(now, &health, &report, &counters);
         }
     }
     let c = ctl

@@ -85,6 +85,29 @@ pub fn stopping(flag: &AtomicBool) -> bool {
     flag.load(Ordering::Relaxed)
 }
 
+/// A process's mode as its heartbeat reports it.
+#[derive(Clone, Copy, Debug)]
+pub struct Health<'a> {
+    /// Role-specific mode number.
+    pub mode: i8,
+    pub mode_name: &'a str,
+    /// Fault bits.
+    pub faults: i32,
+    /// Why the process is in this mode.
+    pub reason: &'a str,
+}
+
+impl<'a> Health<'a> {
+    pub fn ok(mode: i8, mode_name: &'a str) -> Health<'a> {
+        Health {
+            mode,
+            mode_name,
+            faults: 0,
+            reason: "",
+        }
+    }
+}
+
 /// Builds and publishes `status_t` heartbeats for one process.
 pub struct Heartbeat {
     publisher: Publisher,
@@ -131,10 +154,7 @@ impl Heartbeat {
     pub fn publish(
         &mut self,
         now_us: i64,
-        mode: i8,
-        mode_name: &str,
-        faults: i32,
-        reason: &str,
+        health: &Health<'_>,
         timing: &LoopReport,
         counters: &[(&str, i64)],
     ) -> anyhow::Result<()> {
@@ -142,12 +162,12 @@ impl Heartbeat {
         let m = &mut self.msg;
         m.utime = now_us;
         m.seq += 1;
-        m.mode = mode;
+        m.mode = health.mode;
         m.mode_name.clear();
-        m.mode_name.push_str(mode_name);
-        m.faults = faults;
+        m.mode_name.push_str(health.mode_name);
+        m.faults = health.faults;
         m.reason.clear();
-        m.reason.push_str(reason);
+        m.reason.push_str(health.reason);
         m.loop_period_us = timing.period_us_mean;
         m.loop_jitter_us = timing.jitter_us_max;
         m.compute_us_mean = timing.compute_us_mean;
