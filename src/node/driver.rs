@@ -14,7 +14,7 @@ use crossbeam_channel::RecvTimeoutError;
 use drivers::{Backend, Dims, IncomingCommand, SafetyConfig, SimBackend, Supervisor};
 use sim::{ActuatorCommand, JointSample};
 
-use super::{session_nonce, shutdown_flag, stopping, CommonArgs, Heartbeat};
+use super::{session_nonce, shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
 use crate::msg::{encoder_t, estop_t, joint_state_t, motor_command_t};
 use crate::timing::{now_utime, LoopStats, Ticker};
 
@@ -425,15 +425,13 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
             counters.push(("backend_errors", backend_errors as i64));
             counters.push(("missed_ticks", ticker.missed as i64));
             let report = stats.report();
-            let _ = hb.publish(
-                now,
-                i8::try_from(st.mode.code()).unwrap_or(-1),
-                st.mode.name(),
-                st.faults as i32,
-                &reason,
-                &report,
-                &counters,
-            );
+            let health = Health {
+                mode: i8::try_from(st.mode.code()).unwrap_or(-1),
+                mode_name: st.mode.name(),
+                faults: st.faults as i32,
+                reason: &reason,
+            };
+            let _ = hb.publish(now, &health, &report, &counters);
         }
     }
     // Shut down: motors to their safe command, amplifier off.

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use crossbeam_channel::{Receiver, RecvTimeoutError};
 
-use super::{shutdown_flag, stopping, CommonArgs, Heartbeat};
+use super::{shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
 use crate::eventlog::LogWriter;
 use crate::lcm::{Lcm, Received};
 use crate::timing::{now_utime, LoopReport};
@@ -225,10 +225,7 @@ pub fn run(args: &LoggerArgs) -> anyhow::Result<()> {
             let c = &*counters;
             let _ = hb.publish(
                 now,
-                1,
-                "recording",
-                0,
-                "",
+                &Health::ok(1, "recording"),
                 &LoopReport::default(),
                 &[
                     ("received", st.received() as i64),
