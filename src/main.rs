@@ -35,6 +35,8 @@ enum Command {
     Controller(spine::node::controller::ControllerArgs),
     /// Run the planner: stream setpoints for a scenario.
     Brain(spine::node::brain::BrainArgs),
+    /// Run a host's deputy: starts and stops its processes on orders over LCM.
+    Deputy(spine::node::deputy::DeputyArgs),
     /// Start, supervise and stop a whole stack from a launch file; summarise the run.
     Launch(spine::node::launch::LaunchArgs),
     /// LCM type tools: lcm-gen-compatible fingerprints and Rust code generation.
@@ -60,6 +62,7 @@ fn main() {
         Command::Driver(k) => spine::node::driver::run(k),
         Command::Controller(a) => spine::node::controller::run(a),
         Command::Brain(a) => spine::node::brain::run(a),
+        Command::Deputy(a) => spine::node::deputy::run(a),
         Command::Launch(a) => spine::node::launch::run(a),
         Command::LcmGen(a) => cmd::lcm_gen::run(a),
         Command::Lqr(a) => cmd::lqr::run(a),

@@ -8,7 +8,8 @@ pub mod lcmtypes {
 
 pub use lcmgen::runtime::Message;
 pub use lcmtypes::spine::{
-    encoder_t, estop_t, joint_state_t, motor_command_t, setpoint_t, status_t,
+    deputy_info_t, deputy_orders_t, deputy_proc_info_t, deputy_proc_order_t, encoder_t, estop_t,
+    joint_state_t, motor_command_t, setpoint_t, status_t,
 };
 
 /// Channel names for one robot: `<PREFIX>/JOINT_STATE` etc., with the prefix being the
@@ -41,6 +42,14 @@ impl Channels {
     }
     pub fn status(&self, role: &str) -> String {
         format!("{}/STATUS/{}", self.prefix, role)
+    }
+    /// Sheriff -> deputies (prefix SPINE by default).
+    pub fn deputy_orders(&self) -> String {
+        format!("{}/DEPUTY/ORDERS", self.prefix)
+    }
+    /// Deputies -> sheriff.
+    pub fn deputy_info(&self) -> String {
+        format!("{}/DEPUTY/INFO", self.prefix)
     }
     /// Regex matching every channel of this robot.
     pub fn all(&self) -> String {

@@ -377,3 +377,97 @@ fn killed_controller_puts_the_driver_in_safe_mode_within_3_periods() {
     );
     assert!(driver_status.reason.contains("watchdog"));
 }
+
+#[test]
+fn three_hosts_through_deputies_balance_and_respawn() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sw = NetNs::new("sw");
+    let hosts = [NetNs::new("brain"), NetNs::new("cereb"), NetNs::new("act")];
+    common::netns::switch(&sw, &[&hosts[0], &hosts[1], &hosts[2]], 77);
+    let url = "udpm://239.255.76.67:7667?ttl=1";
+    let dir = tempfile::tempdir().expect("tempdir").keep();
+    let names = ["brain", "cerebellum", "actuators"];
+    let mut deputies = Vec::new();
+    for (ns, name) in hosts.iter().zip(names) {
+        let log = std::fs::File::create(dir.join(format!("deputy-{name}.log"))).expect("log");
+        let err = log.try_clone().expect("clone");
+        let logs = dir.join(name);
+        deputies.push(
+            ns.command(spine_bin())
+                .args([
+                    "deputy",
+                    "--host",
+                    name,
+                    "--log-dir",
+                    logs.to_str().expect("utf8"),
+                ])
+                .env("LCM_DEFAULT_URL", url)
+                .current_dir(root())
+                .stdin(Stdio::null())
+                .stdout(log)
+                .stderr(err)
+                .spawn()
+                .expect("deputy"),
+        );
+    }
+    let run_dir = dir.join("run");
+    let launch_out = std::fs::File::create(dir.join("launch.log")).expect("log");
+    let launch_err = launch_out.try_clone().expect("clone");
+    let mut launch = hosts[0]
+        .command(spine_bin())
+        .args(["launch", "tests/launch/multihost.toml", "--run-folder"])
+        .arg(&run_dir)
+        .env("LCM_DEFAULT_URL", url)
+        .current_dir(root())
+        .stdin(Stdio::null())
+        .stdout(launch_out)
+        .stderr(launch_err)
+        .spawn()
+        .expect("launch");
+    // Kill the planner on the brain host mid-run; its deputy must respawn it.
+    std::thread::sleep(Duration::from_secs(4));
+    let killed = std::process::Command::new("pkill")
+        .args(["-9", "-f", "spine brain --robot balancer"])
+        .status()
+        .expect("pkill");
+    assert!(killed.success(), "the brain process was running");
+    let st = launch.wait().expect("wait launch");
+    for d in &deputies {
+        let _ = std::process::Command::new("kill")
+            .args(["-INT", &d.id().to_string()])
+            .status();
+    }
+    for mut d in deputies {
+        let _ = d.wait();
+    }
+    let out = std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default();
+    assert!(st.success(), "launch failed:\n{out}");
+    eprintln!("{out}");
+    assert!(
+        out.contains("brain respawned on brain"),
+        "respawn reported:\n{out}"
+    );
+    for name in ["driver", "controller", "logger"] {
+        assert!(
+            out.contains(&format!("{name:<12} stopped by its deputy")),
+            "{name} stopped cleanly:\n{out}"
+        );
+    }
+    let run = Run::from_log(
+        &run_dir.join("run.lcmlog"),
+        &Channels::for_robot("balancer"),
+    )
+    .expect("the logger on the brain host wrote the log");
+    let (tilt, settle, _) = analysis::balancer_metrics(&run, 0.01);
+    let last = run.states.last().expect("states crossed the switch");
+    eprintln!(
+        "three hosts: {} states, {} commands, max tilt {tilt:.4} rad, settled at {settle:?} s",
+        run.states.len(),
+        run.commands.len()
+    );
+    assert!(run.commands.len() > 5000, "commands crossed the switch");
+    assert!(
+        last.q[1].abs() < 0.01 && last.q[2].abs() < 0.01,
+        "upright at the end"
+    );
+}

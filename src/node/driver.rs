@@ -97,6 +97,76 @@ enum BusIn {
     Estop { recv: Instant, asserted: bool },
 }
 
+/// A histogram of durations in whole microseconds (1 µs bins up to `bins - 1`; longer
+/// ones land in the last bin, the maximum is kept exactly), for the round-trip and
+/// period-jitter figures of `status_t` (see BENCHMARKS.md).
+struct UsHistogram {
+    bins: Vec<u32>,
+    n: u64,
+    max_us: u64,
+}
+
+impl UsHistogram {
+    fn new(bins: usize) -> UsHistogram {
+        UsHistogram {
+            bins: vec![0; bins.max(1)],
+            n: 0,
+            max_us: 0,
+        }
+    }
+    fn record(&mut self, d: Duration) {
+        let us = u64::try_from(d.as_micros()).unwrap_or(u64::MAX);
+        let last = self.bins.len() - 1;
+        let i = usize::try_from(us).map_or(last, |i| i.min(last));
+        self.bins[i] = self.bins[i].saturating_add(1);
+        self.n += 1;
+        self.max_us = self.max_us.max(us);
+    }
+    /// The smallest bin value with at least a fraction `q` of the samples at or below it
+    /// (0 when empty).
+    fn quantile_us(&self, q: f64) -> u64 {
+        if self.n == 0 {
+            return 0;
+        }
+        let want = ((q.clamp(0.0, 1.0) * self.n as f64).ceil() as u64).max(1);
+        let mut seen = 0u64;
+        for (i, c) in self.bins.iter().enumerate() {
+            seen += u64::from(*c);
+            if seen >= want {
+                return (i as u64).min(self.max_us);
+            }
+        }
+        self.max_us
+    }
+}
+
+/// Round trip state → command: when each state was published (by seq, in a ring) and,
+/// for the first accepted command answering it, the latency to that command's receipt.
+struct RoundTrip {
+    sent: [(i64, Option<Instant>); 64],
+    hist: UsHistogram,
+}
+
+impl RoundTrip {
+    fn new() -> RoundTrip {
+        RoundTrip {
+            sent: [(0, None); 64],
+            hist: UsHistogram::new(20_000),
+        }
+    }
+    fn published(&mut self, seq: i64, at: Instant) {
+        self.sent[seq.rem_euclid(64) as usize] = (seq, Some(at));
+    }
+    fn answered(&mut self, state_seq: i64, recv: Instant) {
+        let slot = &mut self.sent[state_seq.rem_euclid(64) as usize];
+        if slot.0 == state_seq {
+            if let Some(t) = slot.1.take() {
+                self.hist.record(recv.saturating_duration_since(t));
+            }
+        }
+    }
+}
+
 fn incoming(m: &motor_command_t) -> IncomingCommand {
     IncomingCommand {
         source_id: m.source_id,
@@ -317,20 +387,36 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
             us_since_wall(t)
         }
     };
-    let feed = |sup: &mut Supervisor, item: BusIn, answered: &mut bool, seq: i64| match item {
-        BusIn::Command(c) => {
-            let v = sup.on_command(&incoming(&c.msg), us_since(c.recv));
-            if v.is_accepted() && c.msg.state_seq == seq {
-                *answered = true;
+    let mut rtt = RoundTrip::new();
+    let mut jitter = UsHistogram::new(20_000);
+    let mut last_woke: Option<Instant> = None;
+    let feed =
+        |sup: &mut Supervisor, rtt: &mut RoundTrip, item: BusIn, answered: &mut bool, seq: i64| {
+            match item {
+                BusIn::Command(c) => {
+                    let v = sup.on_command(&incoming(&c.msg), us_since(c.recv));
+                    if v.is_accepted() {
+                        rtt.answered(c.msg.state_seq, c.recv);
+                        if c.msg.state_seq == seq {
+                            *answered = true;
+                        }
+                    }
+                }
+                BusIn::Estop { recv, asserted } => {
+                    sup.on_estop(asserted, us_since(recv));
+                }
             }
-        }
-        BusIn::Estop { recv, asserted } => {
-            sup.on_estop(asserted, us_since(recv));
-        }
-    };
+        };
 
     while !stopping(&stop) && deadline.is_none_or(|d| t_start.elapsed() < d) {
         let t_tick = ticker.wait();
+        // the actual wake-up (t_tick is the ideal deadline): period jitter
+        let woke = Instant::now();
+        if let Some(prev) = last_woke {
+            let p = woke - prev;
+            jitter.record(if p > period { p - period } else { period - p });
+        }
+        last_woke = Some(woke);
         stats.cycle_start(t_tick);
         tick += 1;
         sim_now_us.set(tick * period_us);
@@ -348,13 +434,14 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
         // 1. drain what arrived since the last tick
         let mut answered = false;
         while let Ok(item) = rx.try_recv() {
-            feed(&mut sup, item, &mut answered, seq);
+            feed(&mut sup, &mut rtt, item, &mut answered, seq);
         }
         // 2. publish the state of this tick
         seq += 1;
         let utime = wall0 + tick * period_us;
         let bits = if sup.status().mode.is_safe() { 0x08 } else { 0 };
         fill_state(&mut state_msg, &sample, utime, seq, bits);
+        rtt.published(seq, Instant::now());
         if publisher.publish(&ch.joint_state(), &state_msg).is_err() {
             publish_errors += 1;
         }
@@ -377,7 +464,7 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
                 break;
             }
             match rx.recv_timeout(left) {
-                Ok(item) => feed(&mut sup, item, &mut answered, seq),
+                Ok(item) => feed(&mut sup, &mut rtt, item, &mut answered, seq),
                 Err(RecvTimeoutError::Timeout) => break,
                 Err(RecvTimeoutError::Disconnected) => break,
             }
@@ -424,6 +511,7 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
             counters.push(("publish_errors", publish_errors as i64));
             counters.push(("backend_errors", backend_errors as i64));
             counters.push(("missed_ticks", ticker.missed as i64));
+            push_timing(&mut counters, &rtt.hist, &jitter);
             let report = stats.report();
             let health = Health {
                 mode: i8::try_from(st.mode.code()).unwrap_or(-1),
@@ -448,5 +536,22 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
         st.counters.accepted,
         st.mode.name()
     );
+    let mut timing = Vec::new();
+    push_timing(&mut timing, &rtt.hist, &jitter);
+    let fields: Vec<String> = timing.iter().map(|(n, v)| format!("{n}={v}")).collect();
+    eprintln!("{name}: timing {}", fields.join(" "));
     Ok(())
+}
+
+/// The round-trip (state published → answering command received) and period-jitter
+/// (|actual period − nominal|) figures, µs, cumulative over the run.
+fn push_timing(counters: &mut Vec<(&str, i64)>, rtt: &UsHistogram, jitter: &UsHistogram) {
+    let us = |v: u64| i64::try_from(v).unwrap_or(i64::MAX);
+    counters.push(("rtt_samples", us(rtt.n)));
+    counters.push(("rtt_p50_us", us(rtt.quantile_us(0.5))));
+    counters.push(("rtt_p99_us", us(rtt.quantile_us(0.99))));
+    counters.push(("rtt_max_us", us(rtt.max_us)));
+    counters.push(("period_jitter_p50_us", us(jitter.quantile_us(0.5))));
+    counters.push(("period_jitter_p99_us", us(jitter.quantile_us(0.99))));
+    counters.push(("period_jitter_max_us", us(jitter.max_us)));
 }

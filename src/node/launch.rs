@@ -13,7 +13,7 @@ use serde::Deserialize;
 
 use super::{shutdown_flag, stopping};
 use crate::analysis::{self, Run};
-use crate::msg::Channels;
+use crate::msg::{deputy_info_t, deputy_orders_t, deputy_proc_order_t, Channels};
 use crate::node::brain::Scenario;
 
 #[derive(clap::Args, Debug, Clone)]
@@ -101,16 +101,6 @@ impl LaunchFile {
             if p.args.is_empty() {
                 anyhow::bail!("{}: process {:?} has no args", path.display(), p.name);
             }
-            if let Some(h) = &p.host {
-                if h != "localhost" {
-                    anyhow::bail!(
-                        "{}: process {:?} is for host {h:?}; starting processes on other hosts \
-                         needs `spine deputy`, which is not available in this version",
-                        path.display(),
-                        p.name
-                    );
-                }
-            }
         }
         Ok(f)
     }
@@ -118,6 +108,10 @@ impl LaunchFile {
 
 struct Proc {
     spec: ProcessSpec,
+    /// Runs on another host, through that host's deputy.
+    remote: Option<String>,
+    /// Latest deputy report for a remote process: (running, starts, last_exit).
+    remote_state: Option<(bool, i32, String)>,
     child: Option<Child>,
     starts: u32,
     next_start: Option<Instant>,
@@ -200,18 +194,37 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         file.name,
         run_dir.display()
     );
+    let mut sheriff = Sheriff::new(&file.name, &run_dir)?;
     let mut procs: Vec<Proc> = Vec::new();
     for spec in &file.processes {
-        let child = spawn(&spine, spec, &run_dir)?;
-        println!(
-            "  started {:<12} pid {:>7}  spine {}",
-            spec.name,
-            child.id(),
-            spec.args.join(" ")
-        );
+        let remote = spec.host.clone().filter(|h| h != "localhost");
+        let child = match &remote {
+            Some(host) => {
+                sheriff.order(host, spec, true);
+                sheriff.publish()?;
+                println!(
+                    "  ordered {:<12} on host {host:<10} spine {}",
+                    spec.name,
+                    spec.args.join(" ")
+                );
+                None
+            }
+            None => {
+                let child = spawn(&spine, spec, &run_dir)?;
+                println!(
+                    "  started {:<12} pid {:>7}  spine {}",
+                    spec.name,
+                    child.id(),
+                    spec.args.join(" ")
+                );
+                Some(child)
+            }
+        };
         procs.push(Proc {
             spec: spec.clone(),
-            child: Some(child),
+            remote,
+            remote_state: None,
+            child,
             starts: 1,
             next_start: None,
             backoff: Duration::from_millis(250),
@@ -224,8 +237,24 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let mut last_progress = Instant::now();
     while started.elapsed().as_secs_f64() < duration && !stopping(&stop) {
-        std::thread::sleep(Duration::from_millis(20));
+        sheriff.pump(Duration::from_millis(20))?;
         for p in &mut procs {
+            if let Some(host) = &p.remote {
+                if let Some(now) = sheriff.state(host, &p.spec.name) {
+                    if let Some((_, starts, _)) = &p.remote_state {
+                        if now.1 > *starts {
+                            eprintln!(
+                                "spine launch: {} respawned on {host} (start {})",
+                                p.spec.name, now.1
+                            );
+                            p.exits
+                                .push(format!("respawned on {host} after: {}", now.2));
+                        }
+                    }
+                    p.remote_state = Some(now);
+                }
+                continue;
+            }
             if let Some(c) = &mut p.child {
                 if let Ok(Some(st)) = c.try_wait() {
                     let msg = format!(
@@ -255,7 +284,10 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         }
         if last_progress.elapsed() >= Duration::from_secs(2) {
             last_progress = Instant::now();
-            let alive = procs.iter().filter(|p| p.child.is_some()).count();
+            let alive = procs
+                .iter()
+                .filter(|p| p.child.is_some() || p.remote_state.as_ref().is_some_and(|r| r.0))
+                .count();
             println!(
                 "  t = {:>5.1} s / {duration:.1} s, {alive}/{} processes running",
                 started.elapsed().as_secs_f64(),
@@ -268,6 +300,24 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         timeout.as_secs_f64()
     );
     for p in procs.iter_mut().rev() {
+        if let Some(host) = p.remote.clone() {
+            sheriff.order(&host, &p.spec, false);
+            sheriff.publish()?;
+            let t = Instant::now();
+            let limit = timeout * 3 + Duration::from_secs(2);
+            let mut how = "no report from its deputy".to_string();
+            while t.elapsed() < limit {
+                sheriff.pump(Duration::from_millis(20))?;
+                if let Some((running, _, last_exit)) = sheriff.state(&host, &p.spec.name) {
+                    if !running {
+                        how = format!("stopped by its deputy on {host} ({last_exit})");
+                        break;
+                    }
+                }
+            }
+            println!("  {:<12} {how}", p.spec.name);
+            continue;
+        }
         if let Some(mut c) = p.child.take() {
             let how = stop_child(&mut c, timeout);
             println!("  {:<12} {how}", p.spec.name);
@@ -277,6 +327,108 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     summarize(&file, &run_dir, &procs)
+}
+
+/// The sheriff side of procman: full-state orders per host, about 1 Hz, and the
+/// deputies' latest reports.
+struct Sheriff {
+    lcm: crate::lcm::Lcm,
+    rx: crossbeam_channel::Receiver<crate::lcm::Received<deputy_info_t>>,
+    orders: std::collections::BTreeMap<String, deputy_orders_t>,
+    infos: std::collections::HashMap<String, deputy_info_t>,
+    channel: String,
+    last_publish: Instant,
+    source_id: i64,
+    name: String,
+    run_dir: PathBuf,
+}
+
+impl Sheriff {
+    fn new(name: &str, run_dir: &Path) -> anyhow::Result<Sheriff> {
+        let mut lcm = crate::lcm::Lcm::new(None).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let ch = Channels::for_robot("spine");
+        let (_sub, rx) = lcm
+            .subscribe_channel::<deputy_info_t>(&ch.deputy_info(), 256)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok(Sheriff {
+            lcm,
+            rx,
+            orders: Default::default(),
+            infos: Default::default(),
+            channel: ch.deputy_orders(),
+            last_publish: Instant::now(),
+            source_id: super::default_source_id(),
+            name: name.to_owned(),
+            run_dir: run_dir.to_owned(),
+        })
+    }
+
+    fn order(&mut self, host: &str, spec: &ProcessSpec, run: bool) {
+        let o = self
+            .orders
+            .entry(host.to_owned())
+            .or_insert_with(|| deputy_orders_t {
+                source_id: self.source_id,
+                sheriff: self.name.clone(),
+                host: host.to_owned(),
+                ..Default::default()
+            });
+        let args: Vec<String> = spec
+            .args
+            .iter()
+            .map(|a| a.replace("{run}", &self.run_dir.display().to_string()))
+            .collect();
+        let p = deputy_proc_order_t {
+            name: spec.name.clone(),
+            num_args: args.len() as i32,
+            args,
+            run,
+            respawn: spec.respawn,
+            generation: 0,
+        };
+        match o.procs.iter_mut().find(|x| x.name == spec.name) {
+            Some(x) => *x = p,
+            None => o.procs.push(p),
+        }
+        o.num_procs = o.procs.len() as i32;
+    }
+
+    /// Sends every host its full orders.
+    fn publish(&mut self) -> anyhow::Result<()> {
+        self.last_publish = Instant::now();
+        for o in self.orders.values_mut() {
+            o.utime = crate::timing::now_utime();
+            o.seq += 1;
+            self.lcm
+                .publish(&self.channel, &*o)
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        Ok(())
+    }
+
+    /// Handles reports for up to `wait`, and re-sends the orders every second.
+    fn pump(&mut self, wait: Duration) -> anyhow::Result<()> {
+        self.lcm
+            .handle_timeout(wait)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        while let Ok(r) = self.rx.try_recv() {
+            self.infos.insert(r.msg.host.clone(), r.msg);
+        }
+        if !self.orders.is_empty() && self.last_publish.elapsed() >= Duration::from_secs(1) {
+            self.publish()?;
+        }
+        Ok(())
+    }
+
+    /// (running, starts, last_exit) of a process as its deputy last reported it.
+    fn state(&self, host: &str, name: &str) -> Option<(bool, i32, String)> {
+        self.infos.get(host).and_then(|i| {
+            i.procs
+                .iter()
+                .find(|p| p.name == name)
+                .map(|p| (p.running, p.starts, p.last_exit.clone()))
+        })
+    }
 }
 
 fn chrono_stamp() -> String {

@@ -5,6 +5,7 @@
 pub mod brain;
 pub mod controller;
 pub mod demo;
+pub mod deputy;
 pub mod driver;
 pub mod launch;
 pub mod logger;

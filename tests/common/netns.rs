@@ -119,6 +119,40 @@ impl NetNs {
     }
 }
 
+/// Joins `hosts` through a bridge in the namespace `switch` (a private "Ethernet
+/// switch"), giving host i the address 10.<subnet>.0.<i+1>/24 and routing multicast over
+/// the link, so LCM with ttl=1 reaches every host. Addresses exist only in these namespaces.
+pub fn switch(switch: &NetNs, hosts: &[&NetNs], subnet: u8) {
+    switch.sh("ip link add br0 type bridge mcast_snooping 0 && ip link set br0 up");
+    for (i, h) in hosts.iter().enumerate() {
+        let n = COUNTER.fetch_add(1, Ordering::SeqCst);
+        let vh = format!("vh{}x{}", std::process::id() % 10000, n);
+        let vs = format!("vs{}x{}", std::process::id() % 10000, n);
+        run_ip(&[
+            "link",
+            "add",
+            &vh,
+            "netns",
+            &h.name,
+            "type",
+            "veth",
+            "peer",
+            "name",
+            &vs,
+            "netns",
+            &switch.name,
+        ]);
+        switch.sh(&format!(
+            "ip link set {vs} master br0 && ip link set {vs} up"
+        ));
+        h.sh(&format!(
+            "ip addr add 10.{subnet}.0.{}/24 dev {vh} && ip link set {vh} up && \
+             ip link set {vh} multicast on && ip route replace 224.0.0.0/4 dev {vh}",
+            i + 1
+        ));
+    }
+}
+
 impl Drop for NetNs {
     fn drop(&mut self) {
         // kill anything left inside, then delete

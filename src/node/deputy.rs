@@ -1,0 +1,346 @@
+//! `spine deputy`: one per host; starts, stops and respawns that host's processes on
+//! orders sent over LCM, in the style of libbot's procman. Orders are the FULL desired
+//! state of the host (stateless: a lost message costs nothing), sent about once a
+//! second; the deputy reports the full actual state about once a second, and keeps
+//! carrying out its last orders when the sheriff goes quiet. Stopping escalates SIGINT,
+//! SIGTERM, SIGKILL without blocking the loop.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use super::{shutdown_flag, stopping, CommonArgs};
+use crate::msg::{deputy_info_t, deputy_orders_t, deputy_proc_info_t, deputy_proc_order_t};
+use crate::timing::now_utime;
+
+#[derive(clap::Args, Debug, Clone)]
+#[command(after_help = "Examples:\n  \
+    spine deputy --host cerebellum\n  \
+    LCM_DEFAULT_URL='udpm://239.255.76.67:7667?ttl=1' spine deputy --host actuators --log-dir /var/log/spine\n\n\
+    Run one deputy on every computer of the robot; `spine launch` (the sheriff) sends each\n\
+    its orders. Orders and reports travel on <PREFIX>/DEPUTY/ORDERS and <PREFIX>/DEPUTY/INFO\n\
+    (PREFIX defaults to SPINE). Across machines the LCM URL needs ttl=1.")]
+pub struct DeputyArgs {
+    /// This host's name, as launch files refer to it.
+    #[arg(long)]
+    pub host: String,
+    /// Folder for each process's output (<name>.log); default: the deputy's own stderr.
+    #[arg(long, value_name = "DIR")]
+    pub log_dir: Option<PathBuf>,
+    /// Seconds between the stop signals SIGINT, SIGTERM and SIGKILL.
+    #[arg(long, default_value_t = 2.0, value_name = "SECONDS")]
+    pub stop_timeout_s: f64,
+    /// Report rate, Hz.
+    #[arg(long, default_value_t = 1.0, value_name = "HZ")]
+    pub report_hz: f64,
+    #[command(flatten)]
+    pub common: CommonArgs,
+}
+
+/// Initial and largest respawn backoff, and how long a process must run for the
+/// backoff to reset.
+const BACKOFF_MIN: Duration = Duration::from_millis(100);
+const BACKOFF_MAX: Duration = Duration::from_secs(5);
+const HEALTHY_RUN: Duration = Duration::from_secs(10);
+
+enum Stopping {
+    No,
+    /// Signal `stage` (0 = INT, 1 = TERM, 2 = KILL) was sent at this time.
+    Sent(usize, Instant),
+}
+
+struct Managed {
+    order: deputy_proc_order_t,
+    child: Option<Child>,
+    started_at: Option<Instant>,
+    starts: i32,
+    generation: i32,
+    last_exit: String,
+    next_start: Option<Instant>,
+    backoff: Duration,
+    stopping: Stopping,
+    /// Started at least once under the current generation.
+    started_this_generation: bool,
+    /// Named in the latest orders.
+    ordered: bool,
+}
+
+impl Managed {
+    fn new(order: deputy_proc_order_t) -> Managed {
+        Managed {
+            generation: order.generation,
+            order,
+            child: None,
+            started_at: None,
+            starts: 0,
+            last_exit: String::new(),
+            next_start: None,
+            backoff: BACKOFF_MIN,
+            stopping: Stopping::No,
+            started_this_generation: false,
+            ordered: true,
+        }
+    }
+}
+
+fn send(child: &Child, sig: &str) {
+    let _ = Command::new("kill")
+        .arg(format!("-{sig}"))
+        .arg(child.id().to_string())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status();
+}
+
+struct Deputy {
+    host: String,
+    spine: PathBuf,
+    log_dir: Option<PathBuf>,
+    stop_timeout: Duration,
+    procs: BTreeMap<String, Managed>,
+    orders_at: Option<Instant>,
+    last_orders: Option<(i64, i64)>,
+    changed: bool,
+}
+
+impl Deputy {
+    fn spawn(&self, m: &deputy_proc_order_t) -> std::io::Result<Child> {
+        let mut cmd = Command::new(&self.spine);
+        cmd.args(&m.args).stdin(Stdio::null());
+        if let Some(dir) = &self.log_dir {
+            std::fs::create_dir_all(dir)?;
+            let f = std::fs::File::options()
+                .create(true)
+                .append(true)
+                .open(dir.join(format!("{}.log", m.name)))?;
+            cmd.stdout(f.try_clone()?).stderr(f);
+        }
+        cmd.spawn()
+    }
+
+    /// Applies a full-state order for this host.
+    fn on_orders(&mut self, o: deputy_orders_t) {
+        if o.host != self.host {
+            return;
+        }
+        // Only newer orders from the same sheriff; a new sheriff (source) is taken at once.
+        if let Some((src, seq)) = self.last_orders {
+            if src == o.source_id && o.seq <= seq {
+                return;
+            }
+        }
+        self.last_orders = Some((o.source_id, o.seq));
+        self.orders_at = Some(Instant::now());
+        let wanted: BTreeMap<String, deputy_proc_order_t> =
+            o.procs.into_iter().map(|p| (p.name.clone(), p)).collect();
+        for (name, m) in &mut self.procs {
+            if !wanted.contains_key(name) {
+                m.order.run = false; // no longer ordered: stop, then forget
+                m.ordered = false;
+            }
+        }
+        for (name, order) in wanted {
+            match self.procs.get_mut(&name) {
+                Some(m) => {
+                    if m.order != order {
+                        self.changed = true;
+                    }
+                    m.order = order;
+                    m.ordered = true;
+                }
+                None => {
+                    self.changed = true;
+                    self.procs.insert(name, Managed::new(order));
+                }
+            }
+        }
+    }
+
+    /// One pass of the control loop: reap, stop, start.
+    fn reconcile(&mut self) {
+        let now = Instant::now();
+        let mut spawns = Vec::new();
+        for (name, m) in &mut self.procs {
+            // reap
+            if let Some(c) = &mut m.child {
+                if let Ok(Some(st)) = c.try_wait() {
+                    m.last_exit = st.to_string();
+                    eprintln!("deputy {}: {name} exited ({st})", self.host);
+                    let ran = m.started_at.map_or(Duration::ZERO, |t| now - t);
+                    if ran >= HEALTHY_RUN {
+                        m.backoff = BACKOFF_MIN;
+                    }
+                    m.child = None;
+                    m.stopping = Stopping::No;
+                    self.changed = true;
+                    if m.order.run && m.order.respawn {
+                        m.next_start = Some(now + m.backoff);
+                        m.backoff = (m.backoff * 2).min(BACKOFF_MAX);
+                    }
+                }
+            }
+            // a new generation restarts a running process
+            if m.generation != m.order.generation {
+                m.generation = m.order.generation;
+                m.started_this_generation = false;
+                m.next_start = None;
+            }
+            let must_stop = !m.order.run || !m.started_this_generation;
+            if let (true, Some(c)) = (must_stop, &m.child) {
+                let next_stage = match m.stopping {
+                    Stopping::No => Some(0),
+                    Stopping::Sent(s, t) if now - t >= self.stop_timeout && s < 2 => Some(s + 1),
+                    Stopping::Sent(_, _) => None,
+                };
+                if let Some(stage) = next_stage {
+                    send(c, ["INT", "TERM", "KILL"][stage]);
+                    m.stopping = Stopping::Sent(stage, now);
+                }
+                continue;
+            }
+            if m.order.run && m.child.is_none() {
+                let first = !m.started_this_generation;
+                let due = m.next_start.is_some_and(|t| now >= t);
+                if first || due {
+                    spawns.push(name.clone());
+                }
+            }
+        }
+        for name in spawns {
+            let Some(order) = self.procs.get(&name).map(|m| m.order.clone()) else {
+                continue;
+            };
+            let r = self.spawn(&order);
+            if let Some(m) = self.procs.get_mut(&name) {
+                m.started_this_generation = true;
+                m.next_start = None;
+                match r {
+                    Ok(c) => {
+                        eprintln!(
+                            "deputy {}: started {name} (pid {}): spine {}",
+                            self.host,
+                            c.id(),
+                            order.args.join(" ")
+                        );
+                        m.child = Some(c);
+                        m.started_at = Some(now);
+                        m.starts += 1;
+                    }
+                    Err(e) => {
+                        m.last_exit = format!("could not start: {e}");
+                        eprintln!("deputy {}: {name}: {}", self.host, m.last_exit);
+                        if m.order.respawn {
+                            m.next_start = Some(now + m.backoff);
+                            m.backoff = (m.backoff * 2).min(BACKOFF_MAX);
+                        }
+                    }
+                }
+                self.changed = true;
+            }
+        }
+        // forget stopped processes that are no longer ordered at all
+        self.procs.retain(|_, m| m.ordered || m.child.is_some());
+    }
+
+    fn info(&self, source_id: i64, seq: i64) -> deputy_info_t {
+        let procs: Vec<deputy_proc_info_t> = self
+            .procs
+            .values()
+            .map(|m| deputy_proc_info_t {
+                name: m.order.name.clone(),
+                pid: m
+                    .child
+                    .as_ref()
+                    .map_or(0, |c| i32::try_from(c.id()).unwrap_or(0)),
+                running: m.child.is_some(),
+                starts: m.starts,
+                generation: m.generation,
+                last_exit: m.last_exit.clone(),
+            })
+            .collect();
+        deputy_info_t {
+            utime: now_utime(),
+            seq,
+            source_id,
+            host: self.host.clone(),
+            orders_age_us: self.orders_at.map_or(-1, |t| {
+                i64::try_from(t.elapsed().as_micros()).unwrap_or(i64::MAX)
+            }),
+            num_procs: procs.len() as i32,
+            procs,
+        }
+    }
+
+    /// Stops everything, escalating, and waits (used when the deputy itself stops).
+    fn stop_all(&mut self) {
+        for m in self.procs.values_mut() {
+            m.order.run = false;
+        }
+        let t = Instant::now();
+        let limit = self.stop_timeout * 3 + Duration::from_secs(1);
+        while self.procs.values().any(|m| m.child.is_some()) && t.elapsed() < limit {
+            self.reconcile();
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
+    if args.host.is_empty() || args.host.contains('/') {
+        anyhow::bail!("--host must be a non-empty name without '/'");
+    }
+    if !(args.report_hz.is_finite() && args.report_hz > 0.0) {
+        anyhow::bail!("--report-hz must be positive");
+    }
+    let stop = shutdown_flag()?;
+    let ch = args.common.channels("spine");
+    let source_id = args.common.source_id();
+    let mut lcm = args.common.open_lcm()?;
+    let (_sub, rx) = lcm
+        .subscribe_channel::<deputy_orders_t>(&ch.deputy_orders(), 64)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut d = Deputy {
+        host: args.host.clone(),
+        spine: std::env::current_exe()?,
+        log_dir: args.log_dir.clone(),
+        stop_timeout: Duration::from_secs_f64(args.stop_timeout_s.clamp(0.05, 60.0)),
+        procs: BTreeMap::new(),
+        orders_at: None,
+        last_orders: None,
+        changed: false,
+    };
+    let report_every = Duration::from_secs_f64(1.0 / args.report_hz);
+    let mut last_report = Instant::now() - report_every;
+    let mut seq = 0i64;
+    let started = Instant::now();
+    let deadline = args.common.duration_s.map(Duration::from_secs_f64);
+    eprintln!(
+        "deputy {}: waiting for orders on {}",
+        d.host,
+        ch.deputy_orders()
+    );
+    while !stopping(&stop) && deadline.is_none_or(|t| started.elapsed() < t) {
+        lcm.handle_timeout(Duration::from_millis(20))
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        while let Ok(o) = rx.try_recv() {
+            d.on_orders(o.msg);
+        }
+        d.reconcile();
+        if d.changed || last_report.elapsed() >= report_every {
+            d.changed = false;
+            last_report = Instant::now();
+            seq += 1;
+            let info = d.info(source_id, seq);
+            if let Err(e) = lcm.publish(&ch.deputy_info(), &info) {
+                eprintln!("deputy {}: report failed: {e}", d.host);
+            }
+        }
+    }
+    eprintln!("deputy {}: stopping its processes", d.host);
+    d.stop_all();
+    seq += 1;
+    let info = d.info(source_id, seq);
+    let _ = lcm.publish(&ch.deputy_info(), &info);
+    Ok(())
+}
