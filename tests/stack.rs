@@ -471,3 +471,99 @@ fn three_hosts_through_deputies_balance_and_respawn() {
         "upright at the end"
     );
 }
+
+#[test]
+fn controller_first_then_driver_restarted_mid_run_recovers() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let ns = NetNs::new("order");
+    let dir = tempfile::tempdir().expect("tempdir").keep();
+    let log = dir.join("run.lcmlog");
+    let logger = spawn(
+        &ns,
+        &dir,
+        "logger",
+        &[
+            "logger",
+            "--out",
+            log.to_str().expect("utf8"),
+            "--duration-s",
+            "8",
+        ],
+    );
+    // controller and brain first: they wait for a driver
+    let controller = spawn(
+        &ns,
+        &dir,
+        "controller",
+        &[
+            "controller",
+            "lqr_derived",
+            "--robot",
+            "balancer",
+            "--duration-s",
+            "7.5",
+        ],
+    );
+    let brain = spawn(
+        &ns,
+        &dir,
+        "brain",
+        &["brain", "--robot", "balancer", "--duration-s", "7.5"],
+    );
+    std::thread::sleep(Duration::from_millis(1000));
+    let mut first = spawn(
+        &ns,
+        &dir,
+        "driver1",
+        &[
+            "driver",
+            "sim",
+            "--robot",
+            "balancer",
+            "--q0",
+            "0,0.1,0.1,0",
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(3000));
+    // the driver dies mid-run and comes back (a new session, from the initial tilt again)
+    first.kill().expect("SIGKILL the driver");
+    let _ = first.wait();
+    std::thread::sleep(Duration::from_millis(200));
+    let second = spawn(
+        &ns,
+        &dir,
+        "driver2",
+        &[
+            "driver",
+            "sim",
+            "--robot",
+            "balancer",
+            "--q0",
+            "0,0.1,0.1,0",
+            "--duration-s",
+            "3",
+        ],
+    );
+    wait_all(vec![second, controller, brain, logger], &dir);
+    let run = Run::from_log(&log, &Channels::for_robot("balancer")).expect("log");
+    let mut sessions: Vec<i64> = run.commands.iter().map(|(_, c)| c.session_id).collect();
+    sessions.dedup();
+    assert_eq!(sessions.len(), 2, "commands answered both driver sessions");
+    let second_session = sessions[1];
+    let answered_second = run
+        .commands
+        .iter()
+        .filter(|(_, c)| c.session_id == second_session)
+        .count();
+    assert!(
+        answered_second > 2500,
+        "the second driver was commanded ({answered_second})"
+    );
+    assert_eq!(run.counter("controller", "session_changes"), Some(1));
+    let last = run.states.last().expect("states");
+    assert!(
+        last.q[1].abs() < 0.01 && last.q[2].abs() < 0.01,
+        "upright again after the restart: {:?}",
+        last.q
+    );
+}
