@@ -47,6 +47,8 @@ enum Command {
     Experiment(cmd::experiment::ExperimentArgs),
     /// Record the bus to an lcm-logger-format file.
     Logger(spine::node::logger::LoggerArgs),
+    /// Benchmarks against C and raw baselines in the same run, one JSON object per line.
+    Bench(cmd::bench::BenchArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -68,6 +70,7 @@ fn main() {
         Command::Lqr(a) => cmd::lqr::run(a),
         Command::Experiment(a) => cmd::experiment::run(a),
         Command::Logger(a) => spine::node::logger::run(a),
+        Command::Bench(a) => cmd::bench::run(a),
     };
     if let Err(e) = r {
         eprintln!("spine: error: {e:#}");

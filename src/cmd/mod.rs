@@ -1,6 +1,7 @@
 //! Subcommand implementations that are tools rather than process roles: LCM type
 //! tools, LQR design and the papers' experiments.
 
+pub mod bench;
 pub mod experiment;
 pub mod lcm_gen;
 pub mod lqr;

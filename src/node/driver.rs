@@ -414,7 +414,7 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
         let woke = Instant::now();
         if let Some(prev) = last_woke {
             let p = woke - prev;
-            jitter.record(if p > period { p - period } else { period - p });
+            jitter.record(p.abs_diff(period));
         }
         last_woke = Some(woke);
         stats.cycle_start(t_tick);
@@ -554,4 +554,34 @@ fn push_timing(counters: &mut Vec<(&str, i64)>, rtt: &UsHistogram, jitter: &UsHi
     counters.push(("period_jitter_p50_us", us(jitter.quantile_us(0.5))));
     counters.push(("period_jitter_p99_us", us(jitter.quantile_us(0.99))));
     counters.push(("period_jitter_max_us", us(jitter.max_us)));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn histogram_quantiles_and_round_trip_pairing() {
+        let mut h = UsHistogram::new(100);
+        for us in 1..=100u64 {
+            h.record(Duration::from_micros(us));
+        }
+        h.record(Duration::from_millis(5)); // beyond the last bin: max stays exact
+        assert_eq!(h.n, 101);
+        assert_eq!(h.quantile_us(0.5), 51);
+        assert_eq!(h.quantile_us(0.0), 1);
+        assert_eq!(h.max_us, 5000);
+        assert_eq!(UsHistogram::new(10).quantile_us(0.99), 0);
+
+        let t0 = Instant::now();
+        let mut rt = RoundTrip::new();
+        rt.published(7, t0);
+        rt.answered(6, t0 + Duration::from_micros(50)); // answers no recorded state
+        rt.answered(7, t0 + Duration::from_micros(120));
+        rt.answered(7, t0 + Duration::from_micros(900)); // a second answer is not counted
+        rt.published(7 + 64, t0); // the ring slot is reused
+        rt.answered(7, t0 + Duration::from_micros(300)); // stale seq for that slot
+        assert_eq!(rt.hist.n, 1);
+        assert_eq!(rt.hist.max_us, 120);
+    }
 }

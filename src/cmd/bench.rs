@@ -1,0 +1,1324 @@
+//! `spine bench`: spine's figures against baselines measured in the same run, one JSON
+//! object per line (see BENCHMARKS.md for the method and the numbers).
+//!
+//! * `codec` — encode/decode ns per message of the generated Rust types against the C
+//!   that `/usr/bin/lcm-gen -c` generates, compiled here with `cc -O2` (bench/codec.c).
+//! * `transport` — publish → receive round trip through the safe wrapper against raw
+//!   liblcm (bench/pingpong.c) and raw UDP, 64 B … 64 KB.
+//! * `stack` — the driver → controller → driver round trip and the driver's period
+//!   jitter for each robot, against the C ping-pong with the same message sizes.
+//! * `laws`, `sim` — ns per control step, and the plants' real-time factors.
+//!
+//! Network benchmarks re-run this binary inside a private network namespace
+//! (`unshare -n`, loopback up with a multicast route) that they create, so nothing is
+//! ever sent outside it; they need root.
+
+use std::hint::black_box;
+use std::io::{BufRead, BufReader, Write};
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use serde_json::{json, Value};
+use spine::lcm::Lcm;
+use spine::msg::{joint_state_t, motor_command_t, Message};
+
+/// Set in the re-executed process that already runs inside the private namespace.
+const INSIDE_VAR: &str = "SPINE_BENCH_IN_NETNS";
+/// Loopback up with multicast routed on it (as tests/common/netns.rs).
+const LO_SETUP: &str =
+    "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo";
+/// Message sizes of the transport benchmark, bytes.
+const SIZES: [usize; 6] = [64, 256, 1024, 4096, 16384, 65536];
+/// Largest IPv4 UDP payload: raw UDP's 64 KB point is capped to it.
+const UDP_MAX: usize = 65507;
+/// Largest message the ping-pong programs send, bytes.
+const PING_MAX: usize = 1 << 20;
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Which {
+    /// codec, laws and sim here, then transport and stack in a private namespace.
+    All,
+    Codec,
+    Transport,
+    Stack,
+    Laws,
+    Sim,
+    /// transport then stack (what `all` runs inside the namespace).
+    #[value(hide = true)]
+    Net,
+    /// Internal: the spine side of the transport ping-pong (answers on the safe wrapper).
+    #[value(hide = true)]
+    PongLcm,
+    /// Internal: the raw-UDP side of the transport ping-pong.
+    #[value(hide = true)]
+    PongUdp,
+}
+
+#[derive(clap::Args, Debug)]
+#[command(after_help = "Examples:\n  \
+    spine bench                  everything (< 5 min on 2 cores; network parts need root)\n  \
+    spine bench codec --reps 15  codec only, more repetitions\n  \
+    spine bench stack --stack-s 10\n\n\
+    Each line is a JSON object: bench, case, unit, spine, baseline_name, baseline, ratio\n\
+    (spine / baseline), goal and met, plus details. Figures are medians of the\n\
+    repetitions (or of all round trips); *_best are best-of-N.")]
+pub struct BenchArgs {
+    /// Which benchmark.
+    #[arg(value_enum, default_value_t = Which::All)]
+    pub which: Which,
+    /// Encode (or decode) calls per timed repetition (codec).
+    #[arg(long, default_value_t = 100_000, value_name = "N")]
+    pub codec_iters: u64,
+    /// Timed repetitions per implementation (codec, laws, sim).
+    #[arg(long, default_value_t = 9, value_name = "N")]
+    pub reps: usize,
+    /// Round trips per message size and implementation (transport).
+    #[arg(long, default_value_t = 3000, value_name = "N")]
+    pub round_trips: usize,
+    /// How long each robot's stack runs, s (stack).
+    #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
+    pub stack_s: f64,
+    /// Control steps per timed repetition (laws).
+    #[arg(long, default_value_t = 200_000, value_name = "N")]
+    pub law_iters: usize,
+    /// Simulated seconds per timed repetition (sim).
+    #[arg(long, default_value_t = 20.0, value_name = "SECONDS")]
+    pub sim_s: f64,
+    /// Run the network benchmarks at normal priority (default: `chrt -f 50` where
+    /// allowed, as a robot's driver and controller would run).
+    #[arg(long)]
+    pub no_rt: bool,
+    /// Internal (pong-lcm): the LCM URL to answer on.
+    #[arg(long, hide = true)]
+    pub url: Option<String>,
+    /// Internal (pong-udp): the loopback port to answer on.
+    #[arg(long, hide = true, default_value_t = 7713)]
+    pub port: u16,
+}
+
+pub fn run(a: &BenchArgs) -> Result<()> {
+    if a.reps == 0 || a.codec_iters == 0 || a.law_iters == 0 || a.round_trips < 6 {
+        bail!("--reps, --codec-iters and --law-iters must be >= 1, --round-trips >= 6");
+    }
+    if !(a.stack_s.is_finite() && a.stack_s >= 1.0) {
+        bail!("--stack-s must be at least 1 s");
+    }
+    if !(a.sim_s.is_finite() && a.sim_s > 0.0) {
+        bail!("--sim-s must be positive");
+    }
+    match a.which {
+        Which::All => {
+            codec(a)?;
+            laws(a)?;
+            sim(a)?;
+            in_netns(a, "net")
+        }
+        Which::Codec => codec(a),
+        Which::Laws => laws(a),
+        Which::Sim => sim(a),
+        Which::Transport | Which::Stack | Which::Net => {
+            if std::env::var_os(INSIDE_VAR).is_none() {
+                let name = match a.which {
+                    Which::Transport => "transport",
+                    Which::Stack => "stack",
+                    _ => "net",
+                };
+                return in_netns(a, name);
+            }
+            let dir = BuildDir::new()?;
+            let pingpong = build_pingpong(&dir.0)?;
+            if a.which != Which::Stack {
+                transport(a, &pingpong)?;
+            }
+            if a.which != Which::Transport {
+                stack(a, &pingpong)?;
+            }
+            Ok(())
+        }
+        Which::PongLcm => pong_lcm(a.url.as_deref()),
+        Which::PongUdp => pong_udp(a.port),
+    }
+}
+
+// ---------------------------------------------------------------- plumbing
+
+/// The repository root (for bench/, lcmtypes/ and config/).
+fn root() -> PathBuf {
+    if Path::new("bench/pingpong.c").exists() {
+        return PathBuf::from(".");
+    }
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A scratch folder for the C builds, removed on drop.
+struct BuildDir(PathBuf);
+
+impl BuildDir {
+    fn new() -> Result<BuildDir> {
+        let d = std::env::temp_dir().join(format!("spine-bench-{}", std::process::id()));
+        std::fs::create_dir_all(&d).with_context(|| format!("creating {}", d.display()))?;
+        Ok(BuildDir(d))
+    }
+}
+
+impl Drop for BuildDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A child process killed (by its own pid) and reaped on drop.
+struct Reaped(Child);
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn run_checked(cmd: &mut Command) -> Result<()> {
+    let out = cmd.output().with_context(|| format!("running {cmd:?}"))?;
+    if !out.status.success() {
+        bail!(
+            "{cmd:?} failed ({}):\n{}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    Ok(())
+}
+
+/// bench/codec.c with the C that `/usr/bin/lcm-gen -c` generates, `cc -O2`, no liblcm.
+fn build_codec(dir: &Path) -> Result<PathBuf> {
+    let r = root();
+    run_checked(
+        Command::new("/usr/bin/lcm-gen")
+            .args(["-c", "--c-cpath"])
+            .arg(dir)
+            .arg("--c-hpath")
+            .arg(dir)
+            .arg(r.join("lcmtypes/joint_state_t.lcm"))
+            .arg(r.join("lcmtypes/motor_command_t.lcm")),
+    )?;
+    let exe = dir.join("codec");
+    run_checked(
+        Command::new("cc")
+            .args(["-O2", "-ffunction-sections", "-Wl,--gc-sections", "-I"])
+            .arg(dir)
+            .arg(r.join("bench/codec.c"))
+            .arg(dir.join("spine_joint_state_t.c"))
+            .arg(dir.join("spine_motor_command_t.c"))
+            .arg("-o")
+            .arg(&exe),
+    )?;
+    Ok(exe)
+}
+
+/// bench/pingpong.c against liblcm, `cc -O2 $(pkg-config --cflags --libs lcm)`.
+fn build_pingpong(dir: &Path) -> Result<PathBuf> {
+    let out = Command::new("pkg-config")
+        .args(["--cflags", "--libs", "lcm"])
+        .output()
+        .context("running pkg-config (install pkg-config and liblcm-dev)")?;
+    if !out.status.success() {
+        bail!("pkg-config does not know lcm (install liblcm-dev)");
+    }
+    let flags = String::from_utf8_lossy(&out.stdout).into_owned();
+    let exe = dir.join("pingpong");
+    run_checked(
+        Command::new("cc")
+            .arg("-O2")
+            .arg(root().join("bench/pingpong.c"))
+            .args(flags.split_whitespace())
+            .arg("-o")
+            .arg(&exe),
+    )?;
+    Ok(exe)
+}
+
+/// Re-runs `spine bench <which>` inside `unshare -n` with loopback multicast, at
+/// real-time priority unless `--no-rt` (or chrt is refused).
+fn in_netns(a: &BenchArgs, which: &str) -> Result<()> {
+    let exe = std::env::current_exe().context("locating the spine executable")?;
+    let rt = if a.no_rt {
+        "exec \"$0\" \"$@\"".to_owned()
+    } else {
+        "if chrt -f 50 true 2>/dev/null; then exec chrt -f 50 \"$0\" \"$@\"; else exec \"$0\" \"$@\"; fi"
+            .to_owned()
+    };
+    let script = format!("{LO_SETUP} && {rt}");
+    let mut fwd: Vec<String> = vec![
+        "bench".into(),
+        which.into(),
+        format!("--reps={}", a.reps),
+        format!("--round-trips={}", a.round_trips),
+        format!("--stack-s={}", a.stack_s),
+    ];
+    if a.no_rt {
+        fwd.push("--no-rt".into());
+    }
+    let st = Command::new("unshare")
+        .args(["-n", "--", "sh", "-c", &script])
+        .arg(&exe)
+        .args(&fwd)
+        .env(INSIDE_VAR, "1")
+        .stdin(Stdio::null())
+        .status()
+        .context("running unshare -n (the network benchmarks need root and util-linux)")?;
+    if !st.success() {
+        bail!("the network benchmarks failed inside their namespace ({st})");
+    }
+    Ok(())
+}
+
+/// Prints one JSON object per line, the common keys first.
+fn emit(v: &Value) {
+    const FIRST: [&str; 9] = [
+        "bench",
+        "case",
+        "unit",
+        "spine",
+        "baseline_name",
+        "baseline",
+        "ratio",
+        "goal",
+        "met",
+    ];
+    let line = match v.as_object() {
+        Some(m) => {
+            let keys = FIRST
+                .iter()
+                .copied()
+                .filter(|k| m.contains_key(*k))
+                .chain(m.keys().map(String::as_str).filter(|k| !FIRST.contains(k)));
+            let parts: Vec<String> = keys
+                .map(|k| format!("{}:{}", Value::from(k), m[k]))
+                .collect();
+            format!("{{{}}}", parts.join(","))
+        }
+        None => v.to_string(),
+    };
+    println!("{line}");
+    let _ = std::io::stdout().flush();
+}
+
+fn sorted(v: &[f64]) -> Vec<f64> {
+    let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    s.sort_by(f64::total_cmp);
+    s
+}
+
+/// Nearest-rank quantile of unsorted samples (NaN when empty).
+fn quantile(v: &[f64], q: f64) -> f64 {
+    let s = sorted(v);
+    if s.is_empty() {
+        return f64::NAN;
+    }
+    let k = ((q * s.len() as f64).ceil() as usize).clamp(1, s.len());
+    s[k - 1]
+}
+
+fn median(v: &[f64]) -> f64 {
+    quantile(v, 0.5)
+}
+
+fn best(v: &[f64]) -> f64 {
+    sorted(v).first().copied().unwrap_or(f64::NAN)
+}
+
+/// Rounds to 4 significant digits for the JSON (NaN becomes null).
+fn r3(x: f64) -> Value {
+    if !x.is_finite() {
+        return Value::Null;
+    }
+    if x == 0.0 {
+        return json!(0.0);
+    }
+    let scale = 10f64.powi(3 - x.abs().log10().floor() as i32);
+    json!((x * scale).round() / scale)
+}
+
+// ---------------------------------------------------------------- codec
+
+/// The values of bench/codec.c's `fill_js` (keep the two in step).
+fn fill_joint_state(n: usize) -> joint_state_t {
+    joint_state_t {
+        utime: 1_700_000_000_000_000,
+        seq: 42,
+        source_id: 7,
+        session_id: 99,
+        num_joints: n as i32,
+        names: (0..n).map(|i| format!("joint{i}")).collect(),
+        position: (0..n).map(|i| 0.25 * (i + 1) as f64).collect(),
+        velocity: (0..n).map(|i| -0.5 * (i + 1) as f64).collect(),
+        acceleration: (0..n).map(|i| 0.125 * i as f64).collect(),
+        effort: (0..n).map(|i| 1.5 * (i + 1) as f64).collect(),
+        status: (0..n).map(|i| (i & 1) as i32).collect(),
+    }
+}
+
+/// The values of bench/codec.c's `fill_mc`.
+fn fill_motor_command(n: usize) -> motor_command_t {
+    motor_command_t {
+        utime: 1_700_000_000_000_000,
+        seq: 42,
+        source_id: 7,
+        session_id: 99,
+        state_seq: 41,
+        mode: 6,
+        num_joints: n as i32,
+        value: (0..n).map(|i| 2.5 * (i + 1) as f64).collect(),
+        num_inner: n as i32,
+        k4: (0..n).map(|i| 0.75 * (i + 1) as f64).collect(),
+        qdd_ref: (0..n).map(|i| -0.25 * i as f64).collect(),
+    }
+}
+
+fn fnv1a(b: &[u8]) -> u64 {
+    b.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, x| {
+        (h ^ u64::from(*x)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// Per-repetition ns per encode and per decode (`decode_into`, reused buffers), and the
+/// encoded bytes.
+fn time_codec<T: Message + Clone>(
+    msg: &T,
+    set_seq: impl Fn(&mut T, i64),
+    iters: u64,
+    reps: usize,
+) -> Result<(Vec<f64>, Vec<f64>, Vec<u8>)> {
+    let mut m = msg.clone();
+    let mut buf = Vec::with_capacity(m.encoded_size());
+    let mut enc = Vec::with_capacity(reps);
+    for _ in 0..reps {
+        let t0 = Instant::now();
+        for k in 0..iters {
+            set_seq(&mut m, k as i64);
+            buf.clear();
+            if let Err(e) = black_box(&m).encode_into(&mut buf) {
+                bail!("encoding {}: {e}", T::TYPE_NAME);
+            }
+            black_box(&buf);
+        }
+        enc.push(t0.elapsed().as_nanos() as f64 / iters as f64);
+    }
+    let mut bytes = Vec::new();
+    msg.encode_into(&mut bytes)
+        .map_err(|e| anyhow!("encoding {}: {e}", T::TYPE_NAME))?;
+    let mut out = T::default();
+    let mut dec = Vec::with_capacity(reps);
+    for _ in 0..reps {
+        let t0 = Instant::now();
+        for _ in 0..iters {
+            if let Err(e) = out.decode_into(black_box(&bytes)) {
+                bail!("decoding {}: {e}", T::TYPE_NAME);
+            }
+            black_box(&out);
+        }
+        dec.push(t0.elapsed().as_nanos() as f64 / iters as f64);
+    }
+    Ok((enc, dec, bytes))
+}
+
+#[derive(Default)]
+struct CodecCase {
+    bytes: usize,
+    c_fnv: Option<u64>,
+    same_bytes: bool,
+    spine_enc: Vec<f64>,
+    spine_dec: Vec<f64>,
+    c_enc: Vec<f64>,
+    c_dec: Vec<f64>,
+}
+
+fn codec(a: &BenchArgs) -> Result<()> {
+    let dir = BuildDir::new()?;
+    let exe = build_codec(&dir.0)?;
+    const JOINTS: [usize; 3] = [3, 6, 32];
+    let names = ["joint_state_t", "motor_command_t"];
+    let mut cases: Vec<((&str, usize), CodecCase)> = Vec::new();
+    for n in JOINTS {
+        for t in names {
+            cases.push(((t, n), CodecCase::default()));
+        }
+    }
+    // Alternate C and Rust in three rounds so that the machine's load drifts over both.
+    let rounds = 3usize.min(a.reps);
+    let per_round = a.reps.div_ceil(rounds);
+    for _ in 0..rounds {
+        let out = Command::new(&exe)
+            .arg(a.codec_iters.to_string())
+            .arg(per_round.to_string())
+            .output()
+            .context("running the C codec benchmark")?;
+        if !out.status.success() {
+            bail!(
+                "the C codec benchmark failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        for line in String::from_utf8_lossy(&out.stdout).lines() {
+            let v: Value = serde_json::from_str(line)
+                .with_context(|| format!("reading the C benchmark's line {line:?}"))?;
+            let t = v["type"].as_str().unwrap_or("");
+            let n = v["joints"].as_u64().unwrap_or(0) as usize;
+            let Some((_, c)) = cases.iter_mut().find(|((ct, cn), _)| *ct == t && *cn == n) else {
+                continue;
+            };
+            let nums = |k: &str| -> Vec<f64> {
+                v[k].as_array()
+                    .map(|a| a.iter().filter_map(Value::as_f64).collect())
+                    .unwrap_or_default()
+            };
+            c.c_enc.extend(nums("encode_ns"));
+            c.c_dec.extend(nums("decode_ns"));
+            c.bytes = v["bytes"].as_u64().unwrap_or(0) as usize;
+            c.c_fnv = v["fnv"]
+                .as_str()
+                .and_then(|h| u64::from_str_radix(h, 16).ok());
+        }
+        for ((t, n), c) in cases.iter_mut() {
+            let (enc, dec, bytes) = if *t == "joint_state_t" {
+                time_codec(
+                    &fill_joint_state(*n),
+                    |m, k| m.seq = k,
+                    a.codec_iters,
+                    per_round,
+                )?
+            } else {
+                time_codec(
+                    &fill_motor_command(*n),
+                    |m, k| m.seq = k,
+                    a.codec_iters,
+                    per_round,
+                )?
+            };
+            // the Rust and C encoders must produce the same bytes for the same values
+            c.same_bytes = c.bytes == bytes.len() && c.c_fnv == Some(fnv1a(&bytes));
+            c.spine_enc.extend(enc);
+            c.spine_dec.extend(dec);
+        }
+    }
+    for ((t, n), c) in &cases {
+        for (op, s, b) in [
+            ("encode", &c.spine_enc, &c.c_enc),
+            ("decode", &c.spine_dec, &c.c_dec),
+        ] {
+            let ratio = median(s) / median(b);
+            emit(&json!({
+                "bench": "codec",
+                "case": format!("{t} {n} joints {op}"),
+                "unit": "ns/msg",
+                "spine": r3(median(s)),
+                "baseline_name": "lcm-gen -c, cc -O2",
+                "baseline": r3(median(b)),
+                "ratio": r3(ratio),
+                "goal": "ratio <= 1.0",
+                "met": ratio <= 1.0,
+                "spine_best": r3(best(s)),
+                "baseline_best": r3(best(b)),
+                "ratio_best": r3(best(s) / best(b)),
+                "bytes": c.bytes,
+                "same_bytes": c.same_bytes,
+                "reps": s.len(),
+                "iters_per_rep": a.codec_iters,
+            }));
+        }
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------- ping-pong
+
+/// The request header both ping-pong sides use: bytes 0..4 the sequence number, 4..8 the
+/// size of the answer wanted (big-endian u32).
+fn header(buf: &mut [u8], seq: u32, reply: usize) {
+    buf[..4].copy_from_slice(&seq.to_be_bytes());
+    buf[4..8].copy_from_slice(&(reply as u32).to_be_bytes());
+}
+
+fn read_u32(b: &[u8], at: usize) -> Option<u32> {
+    b.get(at..at + 4)
+        .and_then(|s| <[u8; 4]>::try_from(s).ok())
+        .map(u32::from_be_bytes)
+}
+
+/// `spine bench pong-lcm`: answers each request on PING through the safe wrapper.
+fn pong_lcm(url: Option<&str>) -> Result<()> {
+    let mut lcm = Lcm::new(url).map_err(|e| anyhow!("{e}"))?;
+    let publisher = lcm.publisher();
+    let mut out = vec![0u8; PING_MAX];
+    lcm.subscribe_raw("PING", move |m| {
+        let (Some(seq), Some(reply)) = (read_u32(m.data, 0), read_u32(m.data, 4)) else {
+            return;
+        };
+        let n = (reply as usize).clamp(8, PING_MAX);
+        header(&mut out, seq, 0);
+        let _ = publisher.publish_raw("PONG", &out[..n]);
+    })
+    .map_err(|e| anyhow!("{e}"))?;
+    loop {
+        lcm.handle().map_err(|e| anyhow!("{e}"))?;
+    }
+}
+
+/// `spine bench pong-udp`: answers each datagram on 127.0.0.1:port.
+fn pong_udp(port: u16) -> Result<()> {
+    let sock = UdpSocket::bind(("127.0.0.1", port)).context("binding the UDP ponger")?;
+    let mut buf = vec![0u8; 65536];
+    let mut out = vec![0u8; 65536];
+    loop {
+        let (n, from) = sock.recv_from(&mut buf).context("UDP receive")?;
+        let (Some(seq), Some(reply)) = (read_u32(&buf[..n], 0), read_u32(&buf[..n], 4)) else {
+            continue;
+        };
+        let len = (reply as usize).clamp(8, UDP_MAX);
+        header(&mut out, seq, 0);
+        let _ = sock.send_to(&out[..len], from);
+    }
+}
+
+/// One side of a round-trip measurement: `ping` returns the round trips in ns, NaN for
+/// an answer lost (1 s limit).
+trait Pinger {
+    fn ping(&mut self, size: usize, reply: usize, count: usize) -> Result<Vec<f64>>;
+}
+
+/// bench/pingpong.c's pinger, driven over its stdin.
+struct CPinger {
+    child: Reaped,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+    period_us: u64,
+}
+
+impl CPinger {
+    fn spawn(exe: &Path, url: &str, period_us: u64) -> Result<CPinger> {
+        let mut child = Command::new(exe)
+            .args(["ping", url, "PING", "PONG"])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .context("starting the C pinger")?;
+        let stdin = child.stdin.take().context("C pinger stdin")?;
+        let stdout = BufReader::new(child.stdout.take().context("C pinger stdout")?);
+        Ok(CPinger {
+            child: Reaped(child),
+            stdin,
+            stdout,
+            period_us,
+        })
+    }
+}
+
+impl Pinger for CPinger {
+    fn ping(&mut self, size: usize, reply: usize, count: usize) -> Result<Vec<f64>> {
+        writeln!(self.stdin, "{size} {reply} {count} {}", self.period_us)?;
+        self.stdin.flush()?;
+        let mut line = String::new();
+        self.stdout.read_line(&mut line)?;
+        if line.is_empty() {
+            let st = self.child.0.try_wait()?;
+            bail!("the C pinger stopped ({st:?})");
+        }
+        Ok(line
+            .split_whitespace()
+            .map(|x| match x.parse::<i64>() {
+                Ok(ns) if ns >= 0 => ns as f64,
+                _ => f64::NAN,
+            })
+            .collect())
+    }
+}
+
+/// The safe wrapper's pinger: `publish_raw`, then `handle_timeout` until the answer.
+struct SpinePinger {
+    lcm: Lcm,
+    got: Arc<AtomicU64>,
+    buf: Vec<u8>,
+    seq: u32,
+}
+
+impl SpinePinger {
+    fn new(url: &str) -> Result<SpinePinger> {
+        let mut lcm = Lcm::new(Some(url)).map_err(|e| anyhow!("{e}"))?;
+        let got = Arc::new(AtomicU64::new(u64::MAX));
+        let g = Arc::clone(&got);
+        lcm.subscribe_raw("PONG", move |m| {
+            if let Some(s) = read_u32(m.data, 0) {
+                g.store(u64::from(s), Ordering::Relaxed);
+            }
+        })
+        .map_err(|e| anyhow!("{e}"))?;
+        Ok(SpinePinger {
+            lcm,
+            got,
+            buf: (0..PING_MAX).map(|i| i as u8).collect(),
+            seq: 0,
+        })
+    }
+}
+
+impl Pinger for SpinePinger {
+    fn ping(&mut self, size: usize, reply: usize, count: usize) -> Result<Vec<f64>> {
+        let size = size.clamp(8, PING_MAX);
+        let mut v = Vec::with_capacity(count);
+        for _ in 0..count {
+            self.seq = self.seq.wrapping_add(1);
+            header(&mut self.buf, self.seq, reply);
+            let t0 = Instant::now();
+            self.lcm
+                .publish_raw("PING", &self.buf[..size])
+                .map_err(|e| anyhow!("{e}"))?;
+            let mut rtt = f64::NAN;
+            while self
+                .lcm
+                .handle_timeout(Duration::from_secs(1))
+                .map_err(|e| anyhow!("{e}"))?
+            {
+                if self.got.load(Ordering::Relaxed) == u64::from(self.seq) {
+                    rtt = t0.elapsed().as_nanos() as f64;
+                    break;
+                }
+            }
+            v.push(rtt);
+        }
+        Ok(v)
+    }
+}
+
+/// Raw UDP on loopback, one datagram each way.
+struct UdpPinger {
+    sock: UdpSocket,
+    buf: Vec<u8>,
+    rbuf: Vec<u8>,
+    seq: u32,
+}
+
+impl UdpPinger {
+    fn new(port: u16) -> Result<UdpPinger> {
+        let sock = UdpSocket::bind("127.0.0.1:0")?;
+        sock.connect(("127.0.0.1", port))?;
+        sock.set_read_timeout(Some(Duration::from_secs(1)))?;
+        Ok(UdpPinger {
+            sock,
+            buf: (0..65536).map(|i| i as u8).collect(),
+            rbuf: vec![0; 65536],
+            seq: 0,
+        })
+    }
+}
+
+impl Pinger for UdpPinger {
+    fn ping(&mut self, size: usize, reply: usize, count: usize) -> Result<Vec<f64>> {
+        let size = size.clamp(8, UDP_MAX);
+        let mut v = Vec::with_capacity(count);
+        for _ in 0..count {
+            self.seq = self.seq.wrapping_add(1);
+            header(&mut self.buf, self.seq, reply.min(UDP_MAX));
+            let t0 = Instant::now();
+            self.sock.send(&self.buf[..size])?;
+            let mut rtt = f64::NAN;
+            while let Ok(n) = self.sock.recv(&mut self.rbuf) {
+                if read_u32(&self.rbuf[..n], 0) == Some(self.seq) {
+                    rtt = t0.elapsed().as_nanos() as f64;
+                    break;
+                }
+            }
+            v.push(rtt);
+        }
+        Ok(v)
+    }
+}
+
+/// Waits until the other side answers (it may still be subscribing), then warms up.
+fn warm_up(p: &mut dyn Pinger, size: usize, reply: usize, what: &str) -> Result<()> {
+    for _ in 0..10 {
+        if p.ping(size, reply, 1)?.iter().all(|x| x.is_finite()) {
+            p.ping(size, reply, 50)?;
+            return Ok(());
+        }
+    }
+    bail!("{what}: no answer to 10 pings")
+}
+
+fn lost(v: &[f64]) -> usize {
+    v.iter().filter(|x| !x.is_finite()).count()
+}
+
+fn us(v: &[f64], q: f64) -> f64 {
+    quantile(v, q) / 1000.0
+}
+
+fn spawn_self(args: &[&str]) -> Result<Reaped> {
+    let exe = std::env::current_exe()?;
+    let c = Command::new(exe)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .context("starting a spine ponger")?;
+    Ok(Reaped(c))
+}
+
+// ---------------------------------------------------------------- transport
+
+fn transport(a: &BenchArgs, pingpong: &Path) -> Result<()> {
+    // One port per implementation: a multicast socket only sees its own port's traffic,
+    // so idle pongers do not add work to the measured pair.
+    let url_c = "udpm://239.255.76.67:7711?ttl=0";
+    let url_s = "udpm://239.255.76.67:7712?ttl=0";
+    let udp_port: u16 = 7713;
+    let _c_pong = Reaped(
+        Command::new(pingpong)
+            .args(["pong", url_c, "PING", "PONG"])
+            .stdin(Stdio::null())
+            .spawn()
+            .context("starting the C ponger")?,
+    );
+    let _s_pong = spawn_self(&["bench", "pong-lcm", "--url", url_s])?;
+    let port = udp_port.to_string();
+    let _u_pong = spawn_self(&["bench", "pong-udp", "--port", &port])?;
+    std::thread::sleep(Duration::from_millis(200));
+    let mut c = CPinger::spawn(pingpong, url_c, 0)?;
+    let mut s = SpinePinger::new(url_s)?;
+    let mut u = UdpPinger::new(udp_port)?;
+    let rounds = 6usize;
+    let per = a.round_trips.div_ceil(rounds);
+    for size in SIZES {
+        warm_up(&mut c, size, size, "C liblcm ping-pong")?;
+        warm_up(&mut s, size, size, "spine ping-pong")?;
+        warm_up(&mut u, size, size, "UDP ping-pong")?;
+        let (mut vc, mut vs, mut vu) = (Vec::new(), Vec::new(), Vec::new());
+        for r in 0..rounds {
+            // rotate the order so that no implementation always runs first
+            for k in 0..3 {
+                match (r + k) % 3 {
+                    0 => vc.extend(c.ping(size, size, per)?),
+                    1 => vs.extend(s.ping(size, size, per)?),
+                    _ => vu.extend(u.ping(size, size, per)?),
+                }
+            }
+        }
+        let ratio = us(&vs, 0.5) / us(&vc, 0.5);
+        emit(&json!({
+            "bench": "transport",
+            "case": format!("{size} B round trip"),
+            "unit": "us (median)",
+            "spine": r3(us(&vs, 0.5)),
+            "baseline_name": "raw liblcm ping-pong (C)",
+            "baseline": r3(us(&vc, 0.5)),
+            "ratio": r3(ratio),
+            "goal": "ratio <= 1.05",
+            "met": ratio <= 1.05,
+            "spine_p99": r3(us(&vs, 0.99)),
+            "baseline_p99": r3(us(&vc, 0.99)),
+            "spine_best": r3(us(&vs, 0.0)),
+            "baseline_best": r3(us(&vc, 0.0)),
+            "udp": r3(us(&vu, 0.5)),
+            "udp_p99": r3(us(&vu, 0.99)),
+            "udp_bytes": size.min(UDP_MAX),
+            "ratio_vs_udp": r3(us(&vs, 0.5) / us(&vu, 0.5)),
+            "lcm_c_vs_udp": r3(us(&vc, 0.5) / us(&vu, 0.5)),
+            "round_trips": vs.len(),
+            "lost": {"spine": lost(&vs), "c": lost(&vc), "udp": lost(&vu)},
+        }));
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------- stack
+
+/// Encoded sizes of the robot's joint_state_t and of its controller's motor_command_t.
+fn message_sizes(robot: &str) -> Result<(usize, usize)> {
+    let path = root().join("config/robots").join(robot).join("plant.toml");
+    let plant =
+        sim::config::plant_from_file(&path).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    let names = plant.joint_names().to_vec();
+    let n = names.len();
+    let js = joint_state_t {
+        num_joints: n as i32,
+        names,
+        position: vec![0.0; n],
+        velocity: vec![0.0; n],
+        acceleration: vec![0.0; n],
+        effort: vec![0.0; n],
+        status: vec![0; n],
+        ..Default::default()
+    };
+    let m = plant.actuator_count();
+    let mc = motor_command_t {
+        num_joints: m as i32,
+        value: vec![0.0; m],
+        ..Default::default()
+    };
+    Ok((js.encoded_size(), mc.encoded_size()))
+}
+
+/// Parses `key=value` integers from the driver's final `timing` line.
+fn timing_fields(stderr: &str) -> Vec<(String, i64)> {
+    stderr
+        .lines()
+        .rev()
+        .find_map(|l| l.split_once(": timing ").map(|(_, t)| t.to_owned()))
+        .map(|t| {
+            t.split_whitespace()
+                .filter_map(|kv| kv.split_once('='))
+                .filter_map(|(k, v)| v.parse().ok().map(|v| (k.to_owned(), v)))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// |actual period − nominal| of a bare 1 kHz `Ticker` loop (no work, no LCM), µs.
+fn bare_ticker_jitter(secs: f64) -> Vec<f64> {
+    let period = Duration::from_millis(1);
+    let mut t = spine::timing::Ticker::new(period);
+    let n = (secs * 1000.0) as usize;
+    let mut v = Vec::with_capacity(n);
+    let mut last: Option<Instant> = None;
+    for _ in 0..n {
+        t.wait();
+        let now = Instant::now();
+        if let Some(p) = last {
+            let d = (now - p).as_secs_f64() * 1e6 - 1000.0;
+            v.push(d.abs().floor());
+        }
+        last = Some(now);
+    }
+    v
+}
+
+fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
+    let url_c = "udpm://239.255.76.67:7721?ttl=0";
+    let url_stack = "udpm://239.255.76.67:7667?ttl=0";
+    let _c_pong = Reaped(
+        Command::new(pingpong)
+            .args(["pong", url_c, "PING", "PONG"])
+            .stdin(Stdio::null())
+            .spawn()
+            .context("starting the C ponger")?,
+    );
+    std::thread::sleep(Duration::from_millis(200));
+    // paced at 1 kHz like the driver, so both see the same idle time between round trips
+    let mut c = CPinger::spawn(pingpong, url_c, 1000)?;
+    let exe = std::env::current_exe()?;
+    let logs = BuildDir::new()?;
+    let c_count = 1500usize;
+    let answers = regex::Regex::new(r"(\d+) on time, (\d+) late")?;
+    let robots: [(&str, &str, Option<&str>); 3] = [
+        ("arm3", "pct", None),
+        ("arm2", "npd_plus", None),
+        ("balancer", "lqr_derived", Some("0,0.1,0.1,0")),
+    ];
+    for (robot, law, q0) in robots {
+        let (state_b, cmd_b) = message_sizes(robot)?;
+        warm_up(&mut c, state_b, cmd_b, "C liblcm ping-pong")?;
+        let mut vc = c.ping(state_b, cmd_b, c_count)?;
+        let others_s = format!("{}", a.stack_s + 1.5);
+        let drv_s = format!("{}", a.stack_s);
+        let spawn = |args: &[&str], log: &str| -> Result<Reaped> {
+            let f = std::fs::File::create(logs.0.join(log))?;
+            Ok(Reaped(
+                Command::new(&exe)
+                    .args(args)
+                    .args(["--lcm-url", url_stack])
+                    .current_dir(root())
+                    .stdin(Stdio::null())
+                    .stdout(Stdio::null())
+                    .stderr(f)
+                    .spawn()
+                    .context("starting a stack process")?,
+            ))
+        };
+        let mut ctl = spawn(
+            &[
+                "controller",
+                law,
+                "--robot",
+                robot,
+                "--duration-s",
+                &others_s,
+            ],
+            "controller.log",
+        )?;
+        let mut brain = spawn(
+            &["brain", "--robot", robot, "--duration-s", &others_s],
+            "brain.log",
+        )?;
+        std::thread::sleep(Duration::from_millis(300));
+        let mut dargs = vec!["driver", "sim", "--robot", robot, "--duration-s", &drv_s];
+        let q0a;
+        if let Some(q) = q0 {
+            q0a = format!("--q0={q}");
+            dargs.push(&q0a);
+        }
+        let mut drv = spawn(&dargs, "driver.log")?;
+        let st = drv.0.wait()?;
+        let _ = ctl.0.wait();
+        let _ = brain.0.wait();
+        let dlog = std::fs::read_to_string(logs.0.join("driver.log")).unwrap_or_default();
+        if !st.success() {
+            bail!("{robot}: the driver failed ({st}):\n{dlog}");
+        }
+        let f = timing_fields(&dlog);
+        let get = |k: &str| f.iter().find(|(n, _)| n == k).map(|(_, v)| *v);
+        let (Some(p50), Some(p99), Some(max)) =
+            (get("rtt_p50_us"), get("rtt_p99_us"), get("rtt_max_us"))
+        else {
+            bail!("{robot}: no timing line in the driver's output:\n{dlog}");
+        };
+        let (on_time, late) = answers
+            .captures(&dlog)
+            .map(|c| {
+                (
+                    c[1].parse::<u64>().unwrap_or(0),
+                    c[2].parse::<u64>().unwrap_or(0),
+                )
+            })
+            .unwrap_or((0, 0));
+        let jit = bare_ticker_jitter(2.0);
+        vc.extend(c.ping(state_b, cmd_b, c_count)?);
+        let ratio = p50 as f64 / us(&vc, 0.5);
+        let case = format!("{robot} {law}");
+        emit(&json!({
+            "bench": "stack",
+            "case": format!("{case} round trip driver→controller→driver"),
+            "unit": "us (median)",
+            "spine": p50,
+            "baseline_name": "raw liblcm ping-pong (C), same sizes, 1 kHz",
+            "baseline": r3(us(&vc, 0.5)),
+            "ratio": r3(ratio),
+            "goal": "ratio <= 1.15",
+            "met": ratio <= 1.15,
+            "spine_p99": p99,
+            "spine_max": max,
+            "baseline_p99": r3(us(&vc, 0.99)),
+            "baseline_max": r3(us(&vc, 1.0)),
+            "ratio_p99": r3(p99 as f64 / us(&vc, 0.99)),
+            "rtt_samples": get("rtt_samples"),
+            "answers_on_time": on_time,
+            "answers_late": late,
+            "state_bytes": state_b,
+            "command_bytes": cmd_b,
+            "baseline_lost": lost(&vc),
+        }));
+        let (j50, j99, jmax) = (
+            get("period_jitter_p50_us").unwrap_or(-1),
+            get("period_jitter_p99_us").unwrap_or(-1),
+            get("period_jitter_max_us").unwrap_or(-1),
+        );
+        emit(&json!({
+            "bench": "stack",
+            "case": format!("{case} driver 1 kHz period jitter |period-1000us|"),
+            "unit": "us (p99)",
+            "spine": j99,
+            "baseline_name": "bare Ticker loop, no work, no LCM",
+            "baseline": r3(quantile(&jit, 0.99)),
+            "ratio": r3(j99 as f64 / quantile(&jit, 0.99)),
+            "goal": null,
+            "met": null,
+            "spine_p50": j50,
+            "spine_max": jmax,
+            "baseline_p50": r3(quantile(&jit, 0.5)),
+            "baseline_max": r3(quantile(&jit, 1.0)),
+        }));
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------- laws
+
+use controllers::arm2::{PdPlus, Saturation, Shape};
+use controllers::arm3::{ComputedTorque, Pct, PctAcc, PctFull, PdGravity};
+use controllers::balancer::BalancerLqr;
+use controllers::{Law, Reference, State};
+use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
+
+fn command_sum<const N: usize>(c: &controllers::Command<N>) -> f64 {
+    match c {
+        controllers::Command::Torque(t) => t.sum(),
+        controllers::Command::AccelLoop { u0_nm, .. } => u0_nm.sum(),
+        controllers::Command::WheelAccel {
+            left_mps2,
+            right_mps2,
+        } => left_mps2 + right_mps2,
+    }
+}
+
+/// ns per `Law::step`, per repetition (the loop of controllers/benches/laws.rs).
+fn time_law<const N: usize>(law: &mut dyn Law<N>, iters: usize, reps: usize) -> Vec<f64> {
+    let base = SVector::<f64, N>::from_fn(|i, _| 0.3 + 0.1 * i as f64);
+    let r = Reference::new(base, base * 0.5, base * 0.2);
+    let mut acc = 0.0;
+    for k in 0..iters / 10 {
+        let x = State::new(base * (1.0 + 1e-9 * k as f64), base);
+        acc += command_sum(&law.step(black_box(&x), black_box(&r), 1e-3));
+    }
+    let mut v = Vec::with_capacity(reps);
+    for _ in 0..reps {
+        let t0 = Instant::now();
+        for k in 0..iters {
+            let x = State::new(base * (1.0 + 1e-9 * k as f64), base);
+            acc += command_sum(&law.step(black_box(&x), black_box(&r), 1e-3));
+        }
+        v.push(t0.elapsed().as_nanos() as f64 / iters as f64);
+    }
+    black_box(acc);
+    v
+}
+
+fn law_line(case: &str, s: &[f64], baseline_name: &str, b: &[f64], goal: Option<f64>) {
+    let ratio = median(s) / median(b);
+    emit(&json!({
+        "bench": "laws",
+        "case": case,
+        "unit": "ns/step",
+        "spine": r3(median(s)),
+        "baseline_name": baseline_name,
+        "baseline": r3(median(b)),
+        "ratio": r3(ratio),
+        "goal": goal.map(|g| format!("ratio < {g}")),
+        "met": goal.map(|g| ratio < g),
+        "spine_best": r3(best(s)),
+        "baseline_best": r3(best(b)),
+        "ratio_best": r3(best(s) / best(b)),
+    }));
+}
+
+fn laws(a: &BenchArgs) -> Result<()> {
+    let (it, reps) = (a.law_iters, a.reps);
+    let arm = sim::arm3::Arm3::paper();
+    let k2 = Matrix3::from_diagonal(&Vector3::new(230.0, 150.0, 40.0));
+    let k3 = Matrix3::from_diagonal(&Vector3::new(10.0, 10.0, 10.0));
+    // computed torque first and last: its median over both brackets the others
+    let mut ct = ComputedTorque {
+        model: arm.clone(),
+        kp: k2,
+        kd: k3,
+    };
+    let mut ct_v = time_law::<3>(&mut ct, it, reps.div_ceil(2));
+    let arm3: Vec<(&str, Vec<f64>)> = vec![
+        (
+            "arm3 pd_gravity (U1/U2)",
+            time_law::<3>(
+                &mut PdGravity {
+                    model: arm.clone(),
+                    k2,
+                    k3,
+                },
+                it,
+                reps,
+            ),
+        ),
+        (
+            "arm3 pct (eq. 28)",
+            time_law::<3>(
+                &mut Pct {
+                    model: arm.clone(),
+                    k2,
+                    k3,
+                },
+                it,
+                reps,
+            ),
+        ),
+        (
+            "arm3 pct_full (+ (dT/dy)*)",
+            time_law::<3>(
+                &mut PctFull {
+                    model: arm.clone(),
+                    k2,
+                    k3,
+                },
+                it,
+                reps,
+            ),
+        ),
+        (
+            "arm3 pct_acc (eq. 29)",
+            time_law::<3>(
+                &mut PctAcc {
+                    model: arm.clone(),
+                    k2,
+                    k3,
+                    k4: Vector3::new(25.0, 20.0, 10.0),
+                    gravity: true,
+                },
+                it,
+                reps,
+            ),
+        ),
+    ];
+    ct_v.extend(time_law::<3>(&mut ct, it, reps.div_ceil(2)));
+    for (case, v) in &arm3 {
+        // PCT's claim (seed 000): cheaper than computed torque
+        let goal = case.contains("pct").then_some(1.0);
+        law_line(case, v, "computed torque (arm3)", &ct_v, goal);
+    }
+    let kp = Matrix2::from_diagonal(&Vector2::new(150.0, 40.0));
+    let kd = Matrix2::from_diagonal(&Vector2::new(90.0, 20.0));
+    let mut arm2 = Vec::new();
+    for (name, shape) in [
+        ("arm2 pd_plus", Shape::Linear),
+        ("arm2 npd_plus", Shape::Saturated(Saturation::default())),
+        ("arm2 npd_plus_tanh", Shape::Tanh),
+    ] {
+        let v = time_law::<2>(
+            &mut PdPlus {
+                model: sim::arm2::Arm2::paper(),
+                kp,
+                kd,
+                shape,
+            },
+            it,
+            reps,
+        );
+        arm2.push((name, v));
+    }
+    for (name, v) in &arm2[1..] {
+        law_line(name, v, "arm2 pd_plus (linear)", &arm2[0].1, None);
+    }
+    let lqr = time_law::<4>(
+        &mut BalancerLqr {
+            k: SMatrix::<f64, 1, 6>::from_row_slice(&[1.0, 84.2, -153.5, 10.8, 2.8, -31.9]),
+            heading_kp: 16.0,
+            heading_kd: 8.0,
+            track_width_m: 0.36,
+            max_accel_mps2: f64::INFINITY,
+            feedforward: false,
+        },
+        it,
+        reps,
+    );
+    let budget = vec![1e6; 1];
+    law_line(
+        "balancer lqr + heading PD",
+        &lqr,
+        "the 1 kHz period (1e6 ns)",
+        &budget,
+        None,
+    );
+    Ok(())
+}
+
+// ---------------------------------------------------------------- sim
+
+/// On-CPU time of this thread, s (Linux schedstat); wall time elsewhere.
+fn cpu_time_s() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = s.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
+}
+
+/// Runs `f` and returns (wall s, on-CPU s).
+fn timed(f: impl FnOnce() -> Result<()>) -> Result<(f64, f64)> {
+    let c0 = cpu_time_s();
+    let t0 = Instant::now();
+    f()?;
+    let wall = t0.elapsed().as_secs_f64();
+    let cpu = match (c0, cpu_time_s()) {
+        (Some(a), Some(b)) => b - a,
+        _ => wall,
+    };
+    Ok((wall, cpu))
+}
+
+fn sim(a: &BenchArgs) -> Result<()> {
+    use sim::plants::{Arm2Plant, Arm3Plant, BalancerPlant};
+    use sim::SimPlant as _;
+    const DT_S: f64 = 1e-3;
+    let n = (a.sim_s / DT_S) as usize;
+    let err = |e: sim::PlantError| anyhow!("{e}");
+    // the loops of sim/benches/realtime.rs: 1 kHz control, the plant's RK4 substeps
+    let arm3 = || -> Result<()> {
+        let mut p = Arm3Plant::new(sim::arm3::Arm3::paper());
+        let q0 = Vector3::new(-0.88, 1.34, 0.33);
+        p.set_state(&q0, &Vector3::zeros()).map_err(err)?;
+        let g0 = p.model.gravity_trig(&sim::arm3::Arm3Trig::new(&q0));
+        let kp = Vector3::new(230.0, 150.0, 40.0);
+        let kd = Vector3::new(10.0, 10.0, 10.0);
+        for k in 0..n {
+            let t = k as f64 * DT_S;
+            let qs = q0 + Vector3::new(0.1, -0.1, 0.05) * t.sin();
+            let tau = g0 - kp.component_mul(&(p.q() - qs)) - kd.component_mul(&p.qd());
+            p.step_torque(&tau, DT_S).map_err(err)?;
+        }
+        black_box(p.q());
+        Ok(())
+    };
+    let arm2 = || -> Result<()> {
+        let mut p = Arm2Plant::new(sim::arm2::Arm2::paper());
+        p.set_state(&Vector2::new(1.0, 0.5), &Vector2::new(-1.0, 1.0))
+            .map_err(err)?;
+        for k in 0..n {
+            let t = k as f64 * DT_S;
+            let qd = Vector2::new(1.5 * (2.0 * t).sin(), (3.0 * t).sin());
+            let e = p.q() - qd;
+            let tau = Vector2::new(
+                -150.0 * e[0] - 90.0 * p.qd()[0],
+                -40.0 * e[1] - 20.0 * p.qd()[1],
+            );
+            p.step_torque(&tau, DT_S).map_err(err)?;
+        }
+        black_box(p.q());
+        Ok(())
+    };
+    let balancer = || -> Result<()> {
+        let mut p = BalancerPlant::new(sim::balancer::Balancer::paper());
+        for k in 0..n {
+            if k % 500 == 0 {
+                p.reset(&[0.0; 4], &[0.0; 4]).map_err(err)?;
+            }
+            let u = 0.5 * (k as f64 * DT_S * 7.0).sin();
+            p.step_wheel_accel([u + 0.01, u - 0.01], DT_S)
+                .map_err(err)?;
+        }
+        black_box(p.z());
+        Ok(())
+    };
+    timed(arm3)?; // warm-up
+    type Case<'a> = (&'a str, &'a dyn Fn() -> Result<()>, Option<f64>);
+    let cases: [Case; 3] = [
+        ("arm2 torque + Karnopp friction", &arm2, Some(20_000.0)),
+        ("arm3 torque", &arm3, Some(5_000.0)),
+        ("balancer wheel acceleration", &balancer, None),
+    ];
+    for (case, f, goal) in cases {
+        let mut wall = Vec::new();
+        let mut cpu = Vec::new();
+        for _ in 0..a.reps {
+            let (w, c) = timed(f)?;
+            wall.push(a.sim_s / w);
+            cpu.push(a.sim_s / c);
+        }
+        // best-of-N: the least-disturbed run on a shared machine; higher is better
+        let rtf_cpu = sorted(&cpu).last().copied().unwrap_or(f64::NAN);
+        let rtf_wall = sorted(&wall).last().copied().unwrap_or(f64::NAN);
+        let base = goal.unwrap_or(1.0);
+        emit(&json!({
+            "bench": "sim",
+            "case": format!("{case}, 1 kHz, RK4 substeps"),
+            "unit": "x real time (on-CPU, best of N)",
+            "spine": rtf_cpu.round(),
+            "baseline_name": if goal.is_some() { "goal" } else { "real time" },
+            "baseline": base,
+            "ratio": r3(rtf_cpu / base),
+            "goal": goal.map(|g| format!(">= {g}x")),
+            "met": goal.map(|g| rtf_cpu >= g),
+            "wall_best": rtf_wall.round(),
+            "cpu_median": median(&cpu).round(),
+            "ns_per_step_cpu": r3(1e9 * DT_S / rtf_cpu),
+            "reps": a.reps,
+            "sim_s_per_rep": a.sim_s,
+        }));
+    }
+    Ok(())
+}
