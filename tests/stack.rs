@@ -74,8 +74,10 @@ fn run_stack(
     let ns = NetNs::new("stack");
     let dir = tempfile::tempdir().expect("tempdir").keep();
     let log = dir.join("run.lcmlog");
-    let total = format!("{}", secs + 1.0);
-    let run = format!("{secs}");
+    // processes start in about a second; the run itself then lasts `secs` (t = 0 at the
+    // first command), so give every process that margin
+    let total = format!("{}", secs + 2.5);
+    let run = format!("{}", secs + 1.5);
     let logger = spawn(
         &ns,
         &dir,
@@ -249,6 +251,11 @@ fn arm_run(
     let run = run_stack(robot, law, scenario, &join(q0), &join(qd0), secs, true);
     let mut sc = Scenario::parse(robot, Some(scenario)).expect("scenario");
     let errs = run.tracking_errors(&mut sc).expect("errors");
+    let t_end = errs.last().map_or(0.0, |e| e.0);
+    assert!(
+        t_end >= secs - 0.05,
+        "the LCM run reached t = {t_end} s of {secs} s"
+    );
     let lcm_max = analysis::max_abs_err(&errs, t_from, secs - 0.05);
     let local = in_process(robot, law, scenario, q0, qd0, secs);
     let mut sc = Scenario::parse(robot, Some(scenario)).expect("scenario");
@@ -260,6 +267,11 @@ fn arm_run(
         })
         .collect();
     let local_max = analysis::max_abs_err(&local_errs, t_from, secs - 0.05);
+    if std::env::var_os("SPINE_DEBUG_STACK").is_some() {
+        for (a, b) in errs.iter().zip(&local_errs).step_by(50) {
+            eprintln!("t {:.3}/{:.3} lcm {:?} local {:?}", a.0, b.0, a.1, b.1);
+        }
+    }
     eprintln!("{robot} {law}: max |e| over LCM {lcm_max:.6?}, in-process {local_max:.6?}");
     for j in 0..lcm_max.len() {
         assert!(
@@ -282,6 +294,49 @@ fn arm3_pct_u4_over_lcm_matches_in_process() {
         &[-0.22, 0.89, -0.67],
         4.0,
         0.0,
+    );
+}
+
+#[test]
+fn arm3_pct_u5_perturbed_over_lcm_matches_in_process() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    arm_run(
+        "arm3",
+        "pct",
+        "line-u",
+        &[-1.08, 1.54, 0.13],
+        &[-0.40, 1.09, -0.87],
+        4.0,
+        0.0,
+    );
+}
+
+#[test]
+fn arm3_pct_acc_a2_over_lcm_matches_in_process() {
+    // the acceleration inner loop travels as MODE_ACCEL_LOOP with K4 and qdd*
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    arm_run(
+        "arm3",
+        "pct_acc",
+        "line-a",
+        &[-0.88, 1.34, 0.33],
+        &[0.0; 3],
+        1.05,
+        0.0,
+    );
+}
+
+#[test]
+fn arm2_pd_plus_over_lcm_matches_in_process() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    arm_run(
+        "arm2",
+        "pd_plus",
+        "sinusoid",
+        &[1.0, 0.5],
+        &[-1.0, 1.0],
+        5.0,
+        1.0,
     );
 }
 

@@ -282,6 +282,8 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     let dt = 1.0 / args.rate_hz;
+    // sample k is at k / rate exactly (not a running sum of steps)
+    let mut k: u64 = 0;
     let mut next_t = 0.0;
     let t_run = Instant::now();
     let mut ticker = Ticker::new(Duration::from_secs_f64(dt));
@@ -307,7 +309,8 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
                 .publish(&ch.setpoint(), &msg)
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
             sent += 1;
-            next_t += dt;
+            k += 1;
+            next_t = k as f64 / args.rate_hz;
         }
         ticker.wait();
         let now = now_utime();

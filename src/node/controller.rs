@@ -101,15 +101,25 @@ impl SetpointBuffer {
     /// The setpoint at trajectory time `t_s`, and whether it is stale (beyond the newest
     /// sample by more than the extrapolation limit).
     pub fn at(&self, t_s: f64) -> Option<(Setpoint, bool)> {
+        // the sample nearest in time (not merely the last one before: sample times are
+        // floating-point and may sit a hair after the state's time)
         let idx = self.samples.partition_point(|s| s.t_s <= t_s);
-        let s = if idx == 0 {
-            self.samples.front()?
-        } else {
-            &self.samples[idx - 1]
+        let before = idx.checked_sub(1).and_then(|i| self.samples.get(i));
+        let after = self.samples.get(idx);
+        let s = match (before, after) {
+            (Some(b), Some(a)) if (a.t_s - t_s) < (t_s - b.t_s) => a,
+            (Some(b), _) => b,
+            (None, Some(a)) => a,
+            (None, None) => return None,
         };
         let newest = self.samples.back()?;
         let stale = t_s > newest.t_s + MAX_EXTRAPOLATION_S;
-        let dt = (t_s - s.t_s).clamp(0.0, MAX_EXTRAPOLATION_S);
+        // before the first sample: the first sample, not extrapolated backwards
+        let dt = if before.is_none() {
+            0.0
+        } else {
+            (t_s - s.t_s).clamp(-MAX_EXTRAPOLATION_S, MAX_EXTRAPOLATION_S)
+        };
         let q = (0..s.q.len())
             .map(|i| s.q[i] + s.qd[i] * dt + 0.5 * s.qdd[i] * dt * dt)
             .collect();
