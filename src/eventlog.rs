@@ -55,6 +55,29 @@ impl std::fmt::Display for Damage {
     }
 }
 
+/// Parses an event header at the start of `b`: (eventnum, utime, chan_len, data_len).
+fn parse_header(b: &[u8]) -> Option<(i64, i64, usize, usize)> {
+    let h = b.get(..HEADER_LEN)?;
+    let magic = u32::from_be_bytes([h[0], h[1], h[2], h[3]]);
+    if magic != MAGIC {
+        return None;
+    }
+    let be64 = |s: &[u8]| {
+        let mut a = [0u8; 8];
+        a.copy_from_slice(s);
+        i64::from_be_bytes(a)
+    };
+    let be32 = |s: &[u8]| i32::from_be_bytes([s[0], s[1], s[2], s[3]]);
+    let eventnum = be64(&h[4..12]);
+    let utime = be64(&h[12..20]);
+    let chan_len = usize::try_from(be32(&h[20..24])).ok()?;
+    let data_len = usize::try_from(be32(&h[24..28])).ok()?;
+    if chan_len == 0 || chan_len > MAX_CHANNEL_LEN || data_len > MAX_DATA_LEN {
+        return None;
+    }
+    Some((eventnum, utime, chan_len, data_len))
+}
+
 /// Reads events from an lcm-logger file.
 pub struct LogReader<R: Read> {
     r: R,
@@ -147,25 +170,7 @@ impl<R: Read> LogReader<R> {
 
     /// Parses a header at the current position: (eventnum, utime, chan_len, data_len).
     fn header(&self) -> Option<(i64, i64, usize, usize)> {
-        let h = self.avail().get(..HEADER_LEN)?;
-        let magic = u32::from_be_bytes([h[0], h[1], h[2], h[3]]);
-        if magic != MAGIC {
-            return None;
-        }
-        let be64 = |s: &[u8]| {
-            let mut a = [0u8; 8];
-            a.copy_from_slice(s);
-            i64::from_be_bytes(a)
-        };
-        let be32 = |s: &[u8]| i32::from_be_bytes([s[0], s[1], s[2], s[3]]);
-        let eventnum = be64(&h[4..12]);
-        let utime = be64(&h[12..20]);
-        let chan_len = usize::try_from(be32(&h[20..24])).ok()?;
-        let data_len = usize::try_from(be32(&h[24..28])).ok()?;
-        if chan_len == 0 || chan_len > MAX_CHANNEL_LEN || data_len > MAX_DATA_LEN {
-            return None;
-        }
-        Some((eventnum, utime, chan_len, data_len))
+        parse_header(self.avail())
     }
 
     /// Skips forward to the next plausible header; records the garbage.
@@ -247,6 +252,32 @@ impl<R: Read> LogReader<R> {
                 self.damage.push(Damage::Truncated { offset });
                 return Ok(None);
             }
+            // A complete event must be followed by another event or the end of the file.
+            // If it is not, and a valid header starts inside its claimed extent, the event
+            // was cut short and something else follows (e.g. a log appended to after a
+            // crash): its header is garbage and reading resumes at that inner header.
+            self.fill(total + HEADER_LEN)?;
+            let m = MAGIC.to_be_bytes();
+            let followed_ok = self
+                .avail()
+                .get(total..total + 4)
+                .is_none_or(|next| next == m);
+            if !followed_ok {
+                let inner = (4..total).find(|&p| {
+                    self.avail()[p..].starts_with(&m) && parse_header(&self.avail()[p..]).is_some()
+                });
+                if let Some(p) = inner {
+                    self.damage.push(Damage::Garbage {
+                        offset: self.offset,
+                        skipped: p as u64,
+                    });
+                    if !self.resync {
+                        return Ok(None);
+                    }
+                    self.consume(p);
+                    continue;
+                }
+            }
             let body = &self.avail()[HEADER_LEN..total];
             let channel = match std::str::from_utf8(&body[..chan_len]) {
                 Ok(c) => c.to_owned(),
@@ -281,12 +312,16 @@ impl<R: Read> Iterator for LogReader<R> {
     }
 }
 
-/// Writes events in the lcm-logger format. Every event is written whole into the
-/// buffer; after a crash the file is readable up to the last flushed complete event.
+/// Writes events in the lcm-logger format. Every event is handed to the inner writer in
+/// one `write_all`; with a `BufWriter` (as [`LogWriter::create`] uses) the file therefore
+/// only ever ends on an event boundary, and after a crash it reads up to the last
+/// flushed complete event.
 pub struct LogWriter<W: Write> {
     w: W,
     next_eventnum: i64,
     bytes_written: u64,
+    /// The event being written, assembled whole.
+    scratch: Vec<u8>,
 }
 
 impl LogWriter<BufWriter<File>> {
@@ -303,6 +338,7 @@ impl<W: Write> LogWriter<W> {
             w,
             next_eventnum: 0,
             bytes_written: 0,
+            scratch: Vec::new(),
         }
     }
 
@@ -321,15 +357,21 @@ impl<W: Write> LogWriter<W> {
             .ok()
             .filter(|&n| (n as usize) <= MAX_DATA_LEN)
             .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "event data too large"))?;
-        let mut h = [0u8; HEADER_LEN];
-        h[0..4].copy_from_slice(&MAGIC.to_be_bytes());
-        h[4..12].copy_from_slice(&self.next_eventnum.to_be_bytes());
-        h[12..20].copy_from_slice(&utime.to_be_bytes());
-        h[20..24].copy_from_slice(&chan_len.to_be_bytes());
-        h[24..28].copy_from_slice(&data_len.to_be_bytes());
-        self.w.write_all(&h)?;
-        self.w.write_all(channel.as_bytes())?;
-        self.w.write_all(data)?;
+        // One contiguous write per event: a BufWriter then only ever hands the OS whole
+        // events (it flushes what it holds before taking an event that does not fit, and
+        // writes an event larger than its buffer in one call), so a file cut by kill -9
+        // ends on an event boundary.
+        let ev = &mut self.scratch;
+        ev.clear();
+        ev.reserve(HEADER_LEN + channel.len() + data.len());
+        ev.extend_from_slice(&MAGIC.to_be_bytes());
+        ev.extend_from_slice(&self.next_eventnum.to_be_bytes());
+        ev.extend_from_slice(&utime.to_be_bytes());
+        ev.extend_from_slice(&chan_len.to_be_bytes());
+        ev.extend_from_slice(&data_len.to_be_bytes());
+        ev.extend_from_slice(channel.as_bytes());
+        ev.extend_from_slice(data);
+        self.w.write_all(ev)?;
         self.next_eventnum += 1;
         self.bytes_written += (HEADER_LEN + channel.len() + data.len()) as u64;
         Ok(())
@@ -413,6 +455,28 @@ mod tests {
             &[Damage::Garbage {
                 offset: prefix as u64,
                 skipped: 37
+            }]
+        );
+    }
+
+    #[test]
+    fn an_event_cut_short_and_followed_by_more_events_is_garbage() {
+        // as after a crash and `lcm-logger --append`: event 5 is cut after 40 bytes and
+        // events 6.. follow directly; event 5's header claims bytes of event 6.
+        let bytes = sample_log(10);
+        let (p5, p6) = (sample_log(5).len(), sample_log(6).len());
+        let mut damaged = bytes[..p5 + 40.min(p6 - p5 - 1)].to_vec();
+        let cut_len = damaged.len() - p5;
+        damaged.extend_from_slice(&bytes[p6..]);
+        let mut r = LogReader::new(&damaged[..]);
+        let events: Vec<_> = r.by_ref().collect::<Result<_, _>>().expect("read");
+        let nums: Vec<i64> = events.iter().map(|e| e.eventnum).collect();
+        assert_eq!(nums, vec![0, 1, 2, 3, 4, 6, 7, 8, 9]);
+        assert_eq!(
+            r.damage(),
+            &[Damage::Garbage {
+                offset: p5 as u64,
+                skipped: cut_len as u64
             }]
         );
     }

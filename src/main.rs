@@ -49,12 +49,24 @@ enum Command {
     Logger(spine::node::logger::LoggerArgs),
     /// Benchmarks against C and raw baselines in the same run, one JSON object per line.
     Bench(cmd::bench::BenchArgs),
+    /// Log tools: info, dump (JSON lines / CSV), filter, plot.
+    #[command(subcommand)]
+    Log(cmd::log::LogCmd),
+    /// Play a log onto the bus, or (--offline) re-run a law on it and diff the commands.
+    Replay(spine::node::replay::ReplayArgs),
 }
 
 #[derive(Subcommand, Debug)]
 enum DemoCmd {
     /// Publish joint_state_t at a fixed rate and receive it in the same process.
     Pubsub(spine::node::demo::PubSubArgs),
+}
+
+/// Exits with a tool's nonzero result code (e.g. damaged log, diverged replay).
+fn exit_with(code: i32) {
+    if code != 0 {
+        std::process::exit(code);
+    }
 }
 
 fn main() {
@@ -71,6 +83,8 @@ fn main() {
         Command::Experiment(a) => cmd::experiment::run(a),
         Command::Logger(a) => spine::node::logger::run(a),
         Command::Bench(a) => cmd::bench::run(a),
+        Command::Log(c) => cmd::log::run(c).map(exit_with),
+        Command::Replay(a) => spine::node::replay::run(a).map(exit_with),
     };
     if let Err(e) = r {
         eprintln!("spine: error: {e:#}");

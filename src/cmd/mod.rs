@@ -4,4 +4,5 @@
 pub mod bench;
 pub mod experiment;
 pub mod lcm_gen;
+pub mod log;
 pub mod lqr;

@@ -9,6 +9,7 @@ pub mod deputy;
 pub mod driver;
 pub mod launch;
 pub mod logger;
+pub mod replay;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;

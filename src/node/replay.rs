@@ -126,7 +126,9 @@ impl Selection {
             match v {
                 None => Ok(dflt),
                 Some(s) if s.is_finite() && s >= 0.0 => Ok((s * 1e6).round() as i64),
-                Some(s) => anyhow::bail!("{name} must be a non-negative number of seconds, got {s}"),
+                Some(s) => {
+                    anyhow::bail!("{name} must be a non-negative number of seconds, got {s}")
+                }
             }
         };
         let start_us = secs("--start-s", start_s, 0)?;
@@ -363,13 +365,12 @@ impl ControllerModel {
     fn on_setpoint(&mut self, sp: setpoint_t) {
         let n = usize::try_from(sp.num_joints).unwrap_or(0);
         if sp.q.len() == n && sp.qd.len() == n && sp.qdd.len() == n {
-            let finite = sp
-                .q
-                .iter()
-                .chain(&sp.qd)
-                .chain(&sp.qdd)
-                .all(|x| x.is_finite())
-                && sp.t_s.is_finite();
+            let finite =
+                sp.q.iter()
+                    .chain(&sp.qd)
+                    .chain(&sp.qdd)
+                    .all(|x| x.is_finite())
+                    && sp.t_s.is_finite();
             if finite && n == self.law.joint_count() {
                 self.buf.push(Sample {
                     t_s: sp.t_s,
@@ -624,22 +625,21 @@ pub fn offline_replay(
         let outcome = {
             let ahead = &mut ahead;
             let sp_ch = &sp_ch;
-            let mut pull = |m: &mut ControllerModel| match ahead
-                .take_ahead(sp_ch, PULL_LOOKAHEAD_EVENTS)
-            {
-                Ok(evs) => {
-                    for e in evs {
-                        match setpoint_t::decode(&e.data) {
-                            Ok(sp) => {
-                                pulled += 1;
-                                m.on_setpoint(sp);
+            let mut pull =
+                |m: &mut ControllerModel| match ahead.take_ahead(sp_ch, PULL_LOOKAHEAD_EVENTS) {
+                    Ok(evs) => {
+                        for e in evs {
+                            match setpoint_t::decode(&e.data) {
+                                Ok(sp) => {
+                                    pulled += 1;
+                                    m.on_setpoint(sp);
+                                }
+                                Err(_) => undecodable += 1,
                             }
-                            Err(_) => undecodable += 1,
                         }
                     }
-                }
-                Err(e) => pull_err = Some(e),
-            };
+                    Err(e) => pull_err = Some(e),
+                };
             model.on_state(&s, first_answer, &mut pull)
         };
         if let Some(e) = pull_err {
@@ -736,10 +736,7 @@ pub fn offline_replay(
         rep.damage = tail_damage;
     }
     // Logged commands for states that are not in the log at all cannot be replayed.
-    let unreplayable = logged
-        .keys()
-        .filter(|k| !seen_states.contains(k))
-        .count() as u64;
+    let unreplayable = logged.keys().filter(|k| !seen_states.contains(k)).count() as u64;
     rep.missing_in_replay += unreplayable;
     Ok(rep)
 }
@@ -825,14 +822,8 @@ mod tests {
 
     #[test]
     fn selection_parses_and_rejects() {
-        let s = Selection::new(
-            "A/.*",
-            false,
-            &["A/X=B/Y".into()],
-            Some(1.0),
-            Some(2.0),
-        )
-        .expect("selection");
+        let s = Selection::new("A/.*", false, &["A/X=B/Y".into()], Some(1.0), Some(2.0))
+            .expect("selection");
         assert!(s.channel_selected("A/X"));
         assert!(!s.channel_selected("XA/X"));
         assert_eq!(s.name("A/X"), "B/Y");

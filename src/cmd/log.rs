@@ -1,0 +1,705 @@
+//! `spine log info|dump|filter|plot`: tools for lcm-logger-format logs. Messages are
+//! identified by their 8-byte fingerprint against spine's own types (`lcmtypes/`, built
+//! in) and any `--types FILE.lcm`, and decoded with lcmgen's runtime (dynamic) codec.
+//!
+//! Exit codes: 0 = done, the log is intact; [`EXIT_DAMAGED`] (2) = done, but the log is
+//! damaged (a cut-off last event or garbage between events; everything readable was
+//! used and each damage is printed on stderr); 1 = error (unreadable file, bad option).
+
+use std::collections::BTreeMap;
+use std::io::{BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use lcmgen::dynamic::{self, Value};
+use lcmgen::TypeDb;
+use serde_json::Value as Json;
+
+use spine::eventlog::{LogEvent, LogReader, LogWriter};
+use spine::node::replay::Selection;
+
+/// Exit code when a log was read up to damage (see the module docs).
+pub const EXIT_DAMAGED: i32 = 2;
+
+/// spine's own message types, built in so that the tools work anywhere.
+const SPINE_TYPES: &[(&str, &str)] = &[
+    (
+        "lcmtypes/joint_state_t.lcm",
+        include_str!("../../lcmtypes/joint_state_t.lcm"),
+    ),
+    (
+        "lcmtypes/motor_command_t.lcm",
+        include_str!("../../lcmtypes/motor_command_t.lcm"),
+    ),
+    (
+        "lcmtypes/setpoint_t.lcm",
+        include_str!("../../lcmtypes/setpoint_t.lcm"),
+    ),
+    (
+        "lcmtypes/status_t.lcm",
+        include_str!("../../lcmtypes/status_t.lcm"),
+    ),
+    (
+        "lcmtypes/encoder_t.lcm",
+        include_str!("../../lcmtypes/encoder_t.lcm"),
+    ),
+    (
+        "lcmtypes/estop_t.lcm",
+        include_str!("../../lcmtypes/estop_t.lcm"),
+    ),
+    (
+        "lcmtypes/deputy_t.lcm",
+        include_str!("../../lcmtypes/deputy_t.lcm"),
+    ),
+];
+
+#[derive(clap::Subcommand, Debug, Clone)]
+pub enum LogCmd {
+    /// Channels, message counts, rates, duration and types of a log; damage is reported.
+    #[command(after_help = "Examples:\n  \
+        spine log info run.lcmlog\n  \
+        spine log info run.lcmlog --types my_types/*.lcm\n\n\
+        Exit codes: 0 = intact log, 2 = damaged log (read up to / around the damage,\n\
+        which is printed), 1 = error.")]
+    Info(InfoArgs),
+    /// Decode events to JSON lines or CSV (undecodable ones as hex with a note).
+    #[command(after_help = "Examples:\n  \
+        spine log dump run.lcmlog --channel 'ARM3/JOINT_STATE'\n  \
+        spine log dump run.lcmlog --channel 'BALANCER/MOTOR_COMMAND' --format csv > cmd.csv\n  \
+        spine log dump run.lcmlog --types my_types/*.lcm\n\n\
+        Exit codes as for `spine log info`.")]
+    Dump(DumpArgs),
+    /// Copy the selected channels and time window of a log into a new log.
+    #[command(after_help = "Examples:\n  \
+        spine log filter run.lcmlog states.lcmlog --channels '.*/JOINT_STATE'\n  \
+        spine log filter run.lcmlog quiet.lcmlog --channels '.*/STATUS/.*' --invert\n  \
+        spine log filter run.lcmlog part.lcmlog --start-s 1.5 --end-s 3\n\n\
+        Exit codes as for `spine log info` (a damaged input still gives OUT).")]
+    Filter(FilterArgs),
+    /// Plot numeric fields of one channel against log time (PNG).
+    #[command(after_help = "Examples:\n  \
+        spine log plot run.lcmlog --channel ARM2/JOINT_STATE --field 'position[1]' -o q1.png\n  \
+        spine log plot run.lcmlog --channel ARM2/MOTOR_COMMAND --field 'value[0]' --field 'value[1]' -o u.png")]
+    Plot(PlotArgs),
+}
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct InfoArgs {
+    /// The log file.
+    pub log: PathBuf,
+    /// More LCM type files to identify messages by.
+    #[arg(long, value_name = "FILE.lcm", num_args = 1..)]
+    pub types: Vec<PathBuf>,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DumpFormat {
+    Jsonl,
+    Csv,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct DumpArgs {
+    /// The log file.
+    pub log: PathBuf,
+    /// Only channels matching this regex (whole name).
+    #[arg(long, default_value = ".*", value_name = "REGEX")]
+    pub channel: String,
+    /// Output format. CSV needs one column layout: select one channel.
+    #[arg(long, value_enum, default_value_t = DumpFormat::Jsonl)]
+    pub format: DumpFormat,
+    /// More LCM type files to decode with.
+    #[arg(long, value_name = "FILE.lcm", num_args = 1..)]
+    pub types: Vec<PathBuf>,
+    /// Write here instead of stdout.
+    #[arg(long, short, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct FilterArgs {
+    /// Input log.
+    pub input: PathBuf,
+    /// Output log (created or truncated).
+    pub output: PathBuf,
+    /// Keep channels matching this regex (whole name).
+    #[arg(long, default_value = ".*", value_name = "REGEX")]
+    pub channels: String,
+    /// Keep the channels that do NOT match --channels.
+    #[arg(long)]
+    pub invert: bool,
+    /// Keep events from this many seconds after the first event on.
+    #[arg(long, value_name = "SECONDS")]
+    pub start_s: Option<f64>,
+    /// Keep events up to this many seconds after the first event.
+    #[arg(long, value_name = "SECONDS")]
+    pub end_s: Option<f64>,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct PlotArgs {
+    /// The log file.
+    pub log: PathBuf,
+    /// The channel (exact name).
+    #[arg(long)]
+    pub channel: String,
+    /// A numeric field: `name`, `name[i]`, `a.b[i][j]` (repeatable).
+    #[arg(long, required = true)]
+    pub field: Vec<String>,
+    /// Output PNG.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// More LCM type files to decode with.
+    #[arg(long, value_name = "FILE.lcm", num_args = 1..)]
+    pub types: Vec<PathBuf>,
+}
+
+/// spine's types plus the given `.lcm` files.
+pub fn type_db(extra: &[PathBuf]) -> anyhow::Result<TypeDb> {
+    let mut texts: Vec<(String, String)> = SPINE_TYPES
+        .iter()
+        .map(|(n, s)| ((*n).to_owned(), (*s).to_owned()))
+        .collect();
+    for p in extra {
+        let s = std::fs::read_to_string(p)
+            .with_context(|| format!("reading type file {}", p.display()))?;
+        texts.push((p.display().to_string(), s));
+    }
+    let refs: Vec<(&str, &str)> = texts
+        .iter()
+        .map(|(a, b)| (a.as_str(), b.as_str()))
+        .collect();
+    TypeDb::from_sources(&refs).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+fn fingerprint(data: &[u8]) -> Option<u64> {
+    let b: [u8; 8] = data.get(..8)?.try_into().ok()?;
+    Some(u64::from_be_bytes(b))
+}
+
+/// Decodes one message: (type name, value), or the reason it could not be.
+pub fn decode(db: &TypeDb, data: &[u8]) -> Result<(String, Value), String> {
+    let fp = fingerprint(data)
+        .ok_or_else(|| format!("{} bytes: too short for a fingerprint", data.len()))?;
+    let candidates = db.all_by_fingerprint(fp);
+    if candidates.is_empty() {
+        return Err(format!("no known type has fingerprint {fp:#018x}"));
+    }
+    let mut last = String::new();
+    for c in candidates {
+        let name = c.full_name();
+        match dynamic::decode(db, &name, data) {
+            Ok(v) => return Ok((name, v)),
+            Err(e) => last = format!("as {name}: {e}"),
+        }
+    }
+    Err(last)
+}
+
+fn open(path: &Path) -> anyhow::Result<LogReader<std::io::BufReader<std::fs::File>>> {
+    LogReader::open(path).with_context(|| format!("opening log {}", path.display()))
+}
+
+fn damage_code<R: Read>(what: &str, path: &Path, r: &LogReader<R>) -> i32 {
+    let d: Vec<String> = r.damage().iter().map(ToString::to_string).collect();
+    damage_exit(what, path, &d)
+}
+
+/// Prints the damage on stderr and returns the exit code for it.
+fn damage_exit(what: &str, path: &Path, damage: &[String]) -> i32 {
+    if damage.is_empty() {
+        return 0;
+    }
+    for d in damage {
+        eprintln!("spine log {what}: {}: damaged: {d}", path.display());
+    }
+    eprintln!(
+        "spine log {what}: {}: {} damaged region(s); everything readable was used (exit code {EXIT_DAMAGED})",
+        path.display(),
+        damage.len()
+    );
+    EXIT_DAMAGED
+}
+
+/// Per-channel summary of a log.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ChannelInfo {
+    pub events: u64,
+    pub bytes: u64,
+    pub first_utime: i64,
+    pub last_utime: i64,
+    /// Fingerprints seen, with counts.
+    pub fingerprints: BTreeMap<u64, u64>,
+    /// Events shorter than a fingerprint.
+    pub short: u64,
+}
+
+impl ChannelInfo {
+    /// Messages per second between the first and last event.
+    pub fn rate_hz(&self) -> f64 {
+        if self.events < 2 || self.last_utime <= self.first_utime {
+            return 0.0;
+        }
+        (self.events - 1) as f64 / ((self.last_utime - self.first_utime) as f64 * 1e-6)
+    }
+}
+
+/// A whole log's summary.
+#[derive(Clone, Debug, Default)]
+pub struct LogInfo {
+    pub channels: BTreeMap<String, ChannelInfo>,
+    pub events: u64,
+    pub first_utime: Option<i64>,
+    pub last_utime: i64,
+    pub damage: Vec<String>,
+}
+
+impl LogInfo {
+    pub fn duration_s(&self) -> f64 {
+        self.first_utime
+            .map_or(0.0, |f| (self.last_utime - f) as f64 * 1e-6)
+    }
+}
+
+/// Reads a log's summary (without decoding messages).
+pub fn info(path: &Path) -> anyhow::Result<LogInfo> {
+    let mut r = open(path)?;
+    let mut out = LogInfo::default();
+    while let Some(ev) = r.next_event().context("reading the log")? {
+        out.events += 1;
+        out.first_utime.get_or_insert(ev.utime);
+        out.last_utime = ev.utime;
+        let c = out
+            .channels
+            .entry(ev.channel.clone())
+            .or_insert_with(|| ChannelInfo {
+                first_utime: ev.utime,
+                ..Default::default()
+            });
+        c.events += 1;
+        c.bytes += ev.data.len() as u64;
+        c.last_utime = ev.utime;
+        match fingerprint(&ev.data) {
+            Some(fp) => *c.fingerprints.entry(fp).or_insert(0) += 1,
+            None => c.short += 1,
+        }
+    }
+    out.damage = r.damage().iter().map(ToString::to_string).collect();
+    Ok(out)
+}
+
+fn type_names(db: &TypeDb, fp: u64) -> String {
+    let names: Vec<String> = db
+        .all_by_fingerprint(fp)
+        .iter()
+        .map(|s| s.full_name())
+        .collect();
+    if names.is_empty() {
+        format!("unknown ({fp:#018x})")
+    } else {
+        names.join(" | ")
+    }
+}
+
+fn run_info(a: &InfoArgs) -> anyhow::Result<i32> {
+    let db = type_db(&a.types)?;
+    let inf = info(&a.log)?;
+    let size = std::fs::metadata(&a.log).map(|m| m.len()).unwrap_or(0);
+    println!("log:      {} ({size} bytes)", a.log.display());
+    println!(
+        "events:   {} on {} channels, {:.3} s",
+        inf.events,
+        inf.channels.len(),
+        inf.duration_s()
+    );
+    let w = inf
+        .channels
+        .keys()
+        .map(String::len)
+        .max()
+        .unwrap_or(7)
+        .max(7);
+    println!(
+        "{:<w$}  {:>9}  {:>10}  {:>11}  type",
+        "channel", "events", "rate_hz", "bytes"
+    );
+    for (name, c) in &inf.channels {
+        let mut types: Vec<String> = c
+            .fingerprints
+            .iter()
+            .map(|(fp, n)| {
+                if c.fingerprints.len() > 1 || c.short > 0 {
+                    format!("{} x{n}", type_names(&db, *fp))
+                } else {
+                    type_names(&db, *fp)
+                }
+            })
+            .collect();
+        if c.short > 0 {
+            types.push(format!("too short for a fingerprint x{}", c.short));
+        }
+        println!(
+            "{name:<w$}  {:>9}  {:>10.2}  {:>11}  {}",
+            c.events,
+            c.rate_hz(),
+            c.bytes,
+            types.join(", ")
+        );
+    }
+    if inf.damage.is_empty() {
+        println!("damage:   none");
+        return Ok(0);
+    }
+    for d in &inf.damage {
+        println!("damage:   {d}");
+    }
+    Ok(damage_exit("info", &a.log, &inf.damage))
+}
+
+fn hex(data: &[u8]) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::with_capacity(data.len() * 2);
+    for b in data {
+        let _ = write!(s, "{b:02x}");
+    }
+    s
+}
+
+/// Flattens a JSON value into (column, text) pairs: `a.b[0][1]`.
+fn flatten(prefix: &str, j: &Json, out: &mut Vec<(String, String)>) {
+    match j {
+        Json::Object(m) => {
+            for (k, v) in m {
+                let p = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                flatten(&p, v, out);
+            }
+        }
+        Json::Array(a) => {
+            for (i, v) in a.iter().enumerate() {
+                flatten(&format!("{prefix}[{i}]"), v, out);
+            }
+        }
+        Json::String(s) => out.push((prefix.to_owned(), s.clone())),
+        Json::Null => out.push((prefix.to_owned(), String::new())),
+        other => out.push((prefix.to_owned(), other.to_string())),
+    }
+}
+
+fn event_json(db: &TypeDb, ev: &LogEvent) -> Json {
+    let mut m = serde_json::Map::new();
+    m.insert("eventnum".into(), Json::from(ev.eventnum));
+    m.insert("utime".into(), Json::from(ev.utime));
+    m.insert("channel".into(), Json::String(ev.channel.clone()));
+    match decode(db, &ev.data) {
+        Ok((t, v)) => {
+            m.insert("type".into(), Json::String(t));
+            m.insert("data".into(), v.to_json());
+        }
+        Err(why) => {
+            m.insert("type".into(), Json::Null);
+            m.insert("hex".into(), Json::String(hex(&ev.data)));
+            m.insert("note".into(), Json::String(format!("undecodable: {why}")));
+        }
+    }
+    Json::Object(m)
+}
+
+fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
+    let db = type_db(&a.types)?;
+    let sel = Selection::new(&a.channel, false, &[], None, None)?;
+    let sink: Box<dyn Write> = match &a.out {
+        Some(p) => {
+            Box::new(std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?)
+        }
+        None => Box::new(std::io::stdout().lock()),
+    };
+    let mut w = BufWriter::new(sink);
+    let mut r = open(&a.log)?;
+    let mut undecodable = 0u64;
+    let mut n = 0u64;
+    match a.format {
+        DumpFormat::Jsonl => {
+            while let Some(ev) = r.next_event().context("reading the log")? {
+                if !sel.channel_selected(&ev.channel) {
+                    continue;
+                }
+                let j = event_json(&db, &ev);
+                if j.get("type").is_some_and(Json::is_null) {
+                    undecodable += 1;
+                }
+                writeln!(w, "{j}").context("writing the dump")?;
+                n += 1;
+            }
+        }
+        DumpFormat::Csv => {
+            let mut cw = csv::Writer::from_writer(&mut w);
+            let mut header: Option<Vec<String>> = None;
+            while let Some(ev) = r.next_event().context("reading the log")? {
+                if !sel.channel_selected(&ev.channel) {
+                    continue;
+                }
+                let (t, v) = match decode(&db, &ev.data) {
+                    Ok(x) => x,
+                    Err(why) => {
+                        undecodable += 1;
+                        eprintln!(
+                            "spine log dump: event {} on {}: undecodable ({why}), hex {}",
+                            ev.eventnum,
+                            ev.channel,
+                            hex(&ev.data)
+                        );
+                        continue;
+                    }
+                };
+                let mut cols = vec![
+                    ("eventnum".to_owned(), ev.eventnum.to_string()),
+                    ("utime".to_owned(), ev.utime.to_string()),
+                    ("channel".to_owned(), ev.channel.clone()),
+                    ("type".to_owned(), t),
+                ];
+                flatten("", &v.to_json(), &mut cols);
+                let names: Vec<String> = cols.iter().map(|(k, _)| k.clone()).collect();
+                match &header {
+                    None => {
+                        cw.write_record(&names).context("writing CSV")?;
+                        header = Some(names);
+                    }
+                    Some(h) if *h != names => anyhow::bail!(
+                        "event {} on {}: its columns differ from the first row's (another type, \
+                         or arrays of another length); CSV needs one layout: select one channel \
+                         with --channel, or use --format jsonl",
+                        ev.eventnum,
+                        ev.channel
+                    ),
+                    Some(_) => {}
+                }
+                cw.write_record(cols.iter().map(|(_, v)| v.as_str()))
+                    .context("writing CSV")?;
+                n += 1;
+            }
+            cw.flush().context("writing CSV")?;
+        }
+    }
+    w.flush().context("writing the dump")?;
+    if undecodable > 0 {
+        eprintln!(
+            "spine log dump: {undecodable} of {n} events undecodable (written as hex with a note)"
+        );
+    }
+    Ok(damage_code("dump", &a.log, &r))
+}
+
+/// Copies the selected events; returns (kept, read) and the reader's damage.
+pub fn filter(
+    input: &Path,
+    output: &Path,
+    sel: &Selection,
+) -> anyhow::Result<(u64, u64, Vec<String>)> {
+    let mut r = open(input)?;
+    let mut w =
+        LogWriter::create(output).with_context(|| format!("creating log {}", output.display()))?;
+    let (mut kept, mut read) = (0u64, 0u64);
+    let mut first: Option<i64> = None;
+    while let Some(ev) = r.next_event().context("reading the log")? {
+        read += 1;
+        let rel = ev.utime - *first.get_or_insert(ev.utime);
+        if sel.past_end(rel) {
+            break;
+        }
+        if !sel.in_window(rel) || !sel.channel_selected(&ev.channel) {
+            continue;
+        }
+        w.write_event(ev.utime, sel.name(&ev.channel), &ev.data)
+            .with_context(|| format!("writing {}", output.display()))?;
+        kept += 1;
+    }
+    w.into_inner()
+        .with_context(|| format!("writing {}", output.display()))?;
+    Ok((
+        kept,
+        read,
+        r.damage().iter().map(ToString::to_string).collect(),
+    ))
+}
+
+fn run_filter(a: &FilterArgs) -> anyhow::Result<i32> {
+    if a.input == a.output {
+        anyhow::bail!("IN and OUT are the same file");
+    }
+    let sel = Selection::new(&a.channels, a.invert, &[], a.start_s, a.end_s)?;
+    let (kept, read, damage) = filter(&a.input, &a.output, &sel)?;
+    println!("{kept} of {read} events written to {}", a.output.display());
+    Ok(damage_exit("filter", &a.input, &damage))
+}
+
+/// A parsed field path: member names, each with indices.
+fn parse_field(s: &str) -> anyhow::Result<Vec<(String, Vec<usize>)>> {
+    let mut out = Vec::new();
+    for part in s.split('.') {
+        let (name, mut rest) = match part.find('[') {
+            Some(i) => (&part[..i], &part[i..]),
+            None => (part, ""),
+        };
+        if name.is_empty() {
+            anyhow::bail!("--field {s:?}: empty member name");
+        }
+        let mut idx = Vec::new();
+        while !rest.is_empty() {
+            let close = rest
+                .find(']')
+                .filter(|_| rest.starts_with('['))
+                .ok_or_else(|| anyhow::anyhow!("--field {s:?}: expected name[index]"))?;
+            let i: usize = rest[1..close]
+                .trim()
+                .parse()
+                .map_err(|_| anyhow::anyhow!("--field {s:?}: bad index {:?}", &rest[1..close]))?;
+            idx.push(i);
+            rest = &rest[close + 1..];
+        }
+        out.push((name.to_owned(), idx));
+    }
+    Ok(out)
+}
+
+fn field_value(v: &Value, path: &[(String, Vec<usize>)]) -> Option<f64> {
+    let mut cur = v;
+    for (name, idx) in path {
+        cur = cur.get(name)?;
+        for &i in idx {
+            match cur {
+                Value::Array(a) => cur = a.get(i)?,
+                _ => return None,
+            }
+        }
+    }
+    match cur {
+        Value::Int(i) => Some(*i as f64),
+        Value::Float(f) => Some(*f),
+        Value::Bool(b) => Some(f64::from(u8::from(*b))),
+        _ => None,
+    }
+}
+
+fn run_plot(a: &PlotArgs) -> anyhow::Result<i32> {
+    use experiments::plot::{thin, write_figure, Panel, Series};
+    let db = type_db(&a.types)?;
+    let paths: Vec<_> = a
+        .field
+        .iter()
+        .map(|f| parse_field(f))
+        .collect::<anyhow::Result<_>>()?;
+    let mut r = open(&a.log)?;
+    let mut series: Vec<Vec<(f64, f64)>> = vec![Vec::new(); paths.len()];
+    let mut first: Option<i64> = None;
+    let (mut seen, mut undecodable) = (0u64, 0u64);
+    let mut type_name = String::new();
+    while let Some(ev) = r.next_event().context("reading the log")? {
+        let t0 = *first.get_or_insert(ev.utime);
+        if ev.channel != a.channel {
+            continue;
+        }
+        seen += 1;
+        let Ok((t, v)) = decode(&db, &ev.data) else {
+            undecodable += 1;
+            continue;
+        };
+        type_name = t;
+        let x = (ev.utime - t0) as f64 * 1e-6;
+        for (k, p) in paths.iter().enumerate() {
+            if let Some(y) = field_value(&v, p) {
+                series[k].push((x, y));
+            }
+        }
+    }
+    if seen == 0 {
+        anyhow::bail!(
+            "no events on channel {:?} in {}",
+            a.channel,
+            a.log.display()
+        );
+    }
+    if seen == undecodable {
+        anyhow::bail!(
+            "none of the {seen} events on {:?} could be decoded (add --types FILE.lcm?)",
+            a.channel
+        );
+    }
+    for (k, s) in series.iter().enumerate() {
+        if s.is_empty() {
+            anyhow::bail!(
+                "--field {:?} is not a numeric field of {type_name}",
+                a.field[k]
+            );
+        }
+    }
+    let all: Vec<Series> = series
+        .iter()
+        .zip(&a.field)
+        .map(|(s, f)| Series::new(f.clone(), thin(s, 4000)))
+        .collect();
+    let panel = Panel::new(&a.channel, "log time (s)", &type_name, all);
+    write_figure(&a.out, &a.channel, &[panel], 1)?;
+    println!(
+        "{} points of {} field(s) from {seen} events written to {}",
+        series.iter().map(Vec::len).sum::<usize>(),
+        a.field.len(),
+        a.out.display()
+    );
+    Ok(damage_code("plot", &a.log, &r))
+}
+
+/// Runs a `spine log` subcommand; returns the process exit code.
+pub fn run(cmd: &LogCmd) -> anyhow::Result<i32> {
+    match cmd {
+        LogCmd::Info(a) => run_info(a),
+        LogCmd::Dump(a) => run_dump(a),
+        LogCmd::Filter(a) => run_filter(a),
+        LogCmd::Plot(a) => run_plot(a),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use spine::msg::{joint_state_t, Message};
+
+    #[test]
+    fn field_paths() {
+        let p = parse_field("position[1]").expect("path");
+        assert_eq!(p, vec![("position".to_owned(), vec![1])]);
+        let p = parse_field("a.b[2][3]").expect("path");
+        assert_eq!(p[1], ("b".to_owned(), vec![2, 3]));
+        for bad in ["", "x[", "x[a]", "x]1[", ".x", "x[1]y"] {
+            assert!(parse_field(bad).is_err(), "{bad:?} accepted");
+        }
+    }
+
+    #[test]
+    fn builtin_types_decode_generated_bytes() {
+        let db = type_db(&[]).expect("db");
+        let m = joint_state_t {
+            num_joints: 2,
+            names: vec!["a".into(), "b".into()],
+            position: vec![0.25, -1.5],
+            velocity: vec![0.0; 2],
+            acceleration: vec![0.0; 2],
+            effort: vec![0.0; 2],
+            status: vec![0; 2],
+            ..Default::default()
+        };
+        let bytes = m.encode().expect("encode");
+        let (t, v) = decode(&db, &bytes).expect("decode");
+        assert_eq!(t, "spine.joint_state_t");
+        let p = parse_field("position[1]").expect("path");
+        assert_eq!(field_value(&v, &p), Some(-1.5));
+        assert!(decode(&db, &bytes[..5]).is_err());
+        assert!(decode(&db, &[0u8; 16]).is_err());
+        let mut flat = Vec::new();
+        flatten("", &v.to_json(), &mut flat);
+        assert!(flat.contains(&("position[0]".to_owned(), "0.25".to_owned())));
+    }
+}
