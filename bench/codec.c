@@ -7,7 +7,8 @@
  * Build (done by `spine bench codec`):
  *   lcm-gen -c --c-cpath D --c-hpath D lcmtypes/joint_state_t.lcm lcmtypes/motor_command_t.lcm
  *   cc -O2 -ffunction-sections -Wl,--gc-sections -I D bench/codec.c D/spine_*.c -o codec
- * Usage: codec ITERS REPS
+ * Usage: codec ITERS REPS [TYPE JOINTS]   (TYPE joint_state_t or motor_command_t; by
+ *        default every type with 3, 6 and 32 joints)
  *
  * Decode is the generated API's: decode (which mallocs every array and string) then
  * decode_cleanup, as a C subscriber does for each message. */
@@ -162,8 +163,8 @@ static void bench_mc(int n, long iters, int reps) {
 }
 
 int main(int argc, char **argv) {
-    if (argc != 3) {
-        fprintf(stderr, "usage: %s ITERS REPS\n", argv[0]);
+    if (argc != 3 && argc != 5) {
+        fprintf(stderr, "usage: %s ITERS REPS [TYPE JOINTS]\n", argv[0]);
         return 2;
     }
     long iters = atol(argv[1]);
@@ -171,6 +172,23 @@ int main(int argc, char **argv) {
     if (iters < 1 || reps < 1 || reps > 64) {
         fprintf(stderr, "ITERS must be >= 1 and REPS in 1..64\n");
         return 2;
+    }
+    if (argc == 5) {
+        int n = atoi(argv[4]);
+        if (n < 1 || n > 64) {
+            fprintf(stderr, "JOINTS must be in 1..64\n");
+            return 2;
+        }
+        if (!strcmp(argv[3], "joint_state_t")) {
+            bench_js(n, iters, reps);
+        } else if (!strcmp(argv[3], "motor_command_t")) {
+            bench_mc(n, iters, reps);
+        } else {
+            fprintf(stderr, "unknown TYPE %s\n", argv[3]);
+            return 2;
+        }
+        fflush(stdout);
+        return 0;
     }
     static const int joints[] = {3, 6, 32};
     for (int j = 0; j < 3; j++) {

@@ -48,6 +48,8 @@ pub enum Which {
     Stack,
     Laws,
     Sim,
+    /// Render a file of result lines (--input) as a Markdown table.
+    Table,
     /// transport then stack (what `all` runs inside the namespace).
     #[value(hide = true)]
     Net,
@@ -75,7 +77,7 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 100_000, value_name = "N")]
     pub codec_iters: u64,
     /// Timed repetitions per implementation (codec, laws, sim).
-    #[arg(long, default_value_t = 9, value_name = "N")]
+    #[arg(long, default_value_t = 11, value_name = "N")]
     pub reps: usize,
     /// Round trips per message size and implementation (transport).
     #[arg(long, default_value_t = 3000, value_name = "N")]
@@ -93,6 +95,9 @@ pub struct BenchArgs {
     /// allowed, as a robot's driver and controller would run).
     #[arg(long)]
     pub no_rt: bool,
+    /// Result lines to render (table).
+    #[arg(long, value_name = "FILE")]
+    pub input: Option<PathBuf>,
     /// Internal (pong-lcm): the LCM URL to answer on.
     #[arg(long, hide = true)]
     pub url: Option<String>,
@@ -110,6 +115,11 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     }
     if !(a.sim_s.is_finite() && a.sim_s > 0.0) {
         bail!("--sim-s must be positive");
+    }
+    let top = std::env::var_os(INSIDE_VAR).is_none()
+        && !matches!(a.which, Which::Table | Which::PongLcm | Which::PongUdp);
+    if top {
+        emit_machine()?;
     }
     match a.which {
         Which::All => {
@@ -138,6 +148,13 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             if a.which != Which::Transport {
                 stack(a, &pingpong)?;
             }
+            Ok(())
+        }
+        Which::Table => {
+            let path = a.input.as_deref().context("table needs --input FILE")?;
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            print!("{}", markdown_table(&text)?);
             Ok(())
         }
         Which::PongLcm => pong_lcm(a.url.as_deref()),
@@ -278,7 +295,30 @@ fn in_netns(a: &BenchArgs, which: &str) -> Result<()> {
 }
 
 /// Prints one JSON object per line, the common keys first.
-fn emit(v: &Value) {
+/// A first line saying where the figures come from: cores, CPU model, kernel, load.
+fn emit_machine() -> Result<()> {
+    let read = |p: &str| std::fs::read_to_string(p).unwrap_or_default();
+    let cpuinfo = read("/proc/cpuinfo");
+    let cpu = cpuinfo
+        .lines()
+        .find(|l| l.starts_with("model name"))
+        .and_then(|l| l.split_once(':'))
+        .map_or("unknown", |(_, m)| m.trim());
+    let nproc = std::thread::available_parallelism().map_or(0, |n| n.get());
+    emit(&json!({
+            "machine": {
+                "nproc": nproc,
+                "cpu": cpu,
+                "kernel": read("/proc/sys/kernel/osrelease").trim(),
+                "loadavg": read("/proc/loadavg").trim(),
+                "utc_s": std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_secs()),
+            }
+    }))
+}
+
+fn emit(v: &Value) -> Result<()> {
     const FIRST: [&str; 9] = [
         "bench",
         "case",
@@ -304,8 +344,10 @@ fn emit(v: &Value) {
         }
         None => v.to_string(),
     };
-    println!("{line}");
-    let _ = std::io::stdout().flush();
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{line}")
+        .and_then(|()| out.flush())
+        .context("writing the results to stdout")
 }
 
 fn sorted(v: &[f64]) -> Vec<f64> {
@@ -342,6 +384,72 @@ fn r3(x: f64) -> Value {
     }
     let scale = 10f64.powi(3 - x.abs().log10().floor() as i32);
     json!((x * scale).round() / scale)
+}
+
+/// A cell: numbers as printed in the JSON, strings bare, null as "–".
+fn cell(v: &Value) -> String {
+    match v {
+        Value::Null => "–".into(),
+        Value::String(s) => s.replace('|', "\\|"),
+        Value::Bool(true) => "yes".into(),
+        Value::Bool(false) => "**no**".into(),
+        other => other.to_string(),
+    }
+}
+
+/// The Markdown table of BENCHMARKS.md from result lines (other lines are skipped).
+fn markdown_table(text: &str) -> Result<String> {
+    let mut out = String::from(
+        "| bench | case | unit | spine | baseline | baseline figure | ratio | goal | met | details |\n\
+         |---|---|---|---:|---|---:|---:|---|---|---|\n",
+    );
+    let detail_keys = [
+        "spine_p99",
+        "baseline_p99",
+        "spine_max",
+        "baseline_max",
+        "spine_p50",
+        "baseline_p50",
+        "ratio_best",
+        "ratio_paired_median",
+        "ratio_p99",
+        "udp",
+        "ratio_vs_udp",
+        "answers_late",
+        "wall_best",
+        "same_bytes",
+    ];
+    let mut n = 0;
+    for line in text.lines() {
+        let Ok(v) = serde_json::from_str::<Value>(line) else {
+            continue;
+        };
+        if !v.is_object() || v.get("bench").is_none() {
+            continue;
+        }
+        let details: Vec<String> = detail_keys
+            .iter()
+            .filter_map(|k| v.get(*k).map(|x| format!("{k} {}", cell(x))))
+            .collect();
+        out.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            cell(&v["bench"]),
+            cell(&v["case"]),
+            cell(&v["unit"]),
+            cell(&v["spine"]),
+            cell(&v["baseline_name"]),
+            cell(&v["baseline"]),
+            cell(&v["ratio"]),
+            cell(&v["goal"]),
+            cell(&v["met"]),
+            details.join(", ")
+        ));
+        n += 1;
+    }
+    if n == 0 {
+        bail!("no result lines found");
+    }
+    Ok(out)
 }
 
 // ---------------------------------------------------------------- codec
@@ -430,12 +538,47 @@ fn time_codec<T: Message + Clone>(
 #[derive(Default)]
 struct CodecCase {
     bytes: usize,
+    rust_bytes: usize,
     c_fnv: Option<u64>,
+    rust_fnv: Option<u64>,
     same_bytes: bool,
     spine_enc: Vec<f64>,
     spine_dec: Vec<f64>,
     c_enc: Vec<f64>,
     c_dec: Vec<f64>,
+}
+
+/// One repetition of bench/codec.c for one case, added to `c`.
+fn run_c_codec(exe: &Path, iters: u64, t: &str, n: usize, c: &mut CodecCase) -> Result<()> {
+    let out = Command::new(exe)
+        .arg(iters.to_string())
+        .arg("1")
+        .arg(t)
+        .arg(n.to_string())
+        .output()
+        .context("running the C codec benchmark")?;
+    if !out.status.success() {
+        bail!(
+            "the C codec benchmark failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().next().unwrap_or("");
+    let v: Value = serde_json::from_str(line)
+        .with_context(|| format!("reading the C benchmark's line {line:?}"))?;
+    let nums = |k: &str| -> Vec<f64> {
+        v[k].as_array()
+            .map(|a| a.iter().filter_map(Value::as_f64).collect())
+            .unwrap_or_default()
+    };
+    c.c_enc.extend(nums("encode_ns"));
+    c.c_dec.extend(nums("decode_ns"));
+    c.bytes = v["bytes"].as_u64().unwrap_or(0) as usize;
+    c.c_fnv = v["fnv"]
+        .as_str()
+        .and_then(|h| u64::from_str_radix(h, 16).ok());
+    Ok(())
 }
 
 fn codec(a: &BenchArgs) -> Result<()> {
@@ -449,62 +592,31 @@ fn codec(a: &BenchArgs) -> Result<()> {
             cases.push(((t, n), CodecCase::default()));
         }
     }
-    // Alternate C and Rust in three rounds so that the machine's load drifts over both.
-    let rounds = 3usize.min(a.reps);
-    let per_round = a.reps.div_ceil(rounds);
-    for _ in 0..rounds {
-        let out = Command::new(&exe)
-            .arg(a.codec_iters.to_string())
-            .arg(per_round.to_string())
-            .output()
-            .context("running the C codec benchmark")?;
-        if !out.status.success() {
-            bail!(
-                "the C codec benchmark failed: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        for line in String::from_utf8_lossy(&out.stdout).lines() {
-            let v: Value = serde_json::from_str(line)
-                .with_context(|| format!("reading the C benchmark's line {line:?}"))?;
-            let t = v["type"].as_str().unwrap_or("");
-            let n = v["joints"].as_u64().unwrap_or(0) as usize;
-            let Some((_, c)) = cases.iter_mut().find(|((ct, cn), _)| *ct == t && *cn == n) else {
-                continue;
-            };
-            let nums = |k: &str| -> Vec<f64> {
-                v[k].as_array()
-                    .map(|a| a.iter().filter_map(Value::as_f64).collect())
-                    .unwrap_or_default()
-            };
-            c.c_enc.extend(nums("encode_ns"));
-            c.c_dec.extend(nums("decode_ns"));
-            c.bytes = v["bytes"].as_u64().unwrap_or(0) as usize;
-            c.c_fnv = v["fnv"]
-                .as_str()
-                .and_then(|h| u64::from_str_radix(h, 16).ok());
-        }
+    // One repetition of each implementation per round, case by case, the order
+    // alternating between rounds: the machine's load drifts over both alike, and each
+    // round gives a same-moment ratio.
+    for round in 0..a.reps {
         for ((t, n), c) in cases.iter_mut() {
-            let (enc, dec, bytes) = if *t == "joint_state_t" {
-                time_codec(
-                    &fill_joint_state(*n),
-                    |m, k| m.seq = k,
-                    a.codec_iters,
-                    per_round,
-                )?
-            } else {
-                time_codec(
-                    &fill_motor_command(*n),
-                    |m, k| m.seq = k,
-                    a.codec_iters,
-                    per_round,
-                )?
-            };
-            // the Rust and C encoders must produce the same bytes for the same values
-            c.same_bytes = c.bytes == bytes.len() && c.c_fnv == Some(fnv1a(&bytes));
-            c.spine_enc.extend(enc);
-            c.spine_dec.extend(dec);
+            for side in 0..2 {
+                if (side + round) % 2 == 0 {
+                    run_c_codec(&exe, a.codec_iters, t, *n, c)?;
+                } else {
+                    let (enc, dec, bytes) = if *t == "joint_state_t" {
+                        time_codec(&fill_joint_state(*n), |m, k| m.seq = k, a.codec_iters, 1)?
+                    } else {
+                        time_codec(&fill_motor_command(*n), |m, k| m.seq = k, a.codec_iters, 1)?
+                    };
+                    c.rust_fnv = Some(fnv1a(&bytes));
+                    c.rust_bytes = bytes.len();
+                    c.spine_enc.extend(enc);
+                    c.spine_dec.extend(dec);
+                }
+            }
         }
+    }
+    for (_, c) in cases.iter_mut() {
+        // the Rust and C encoders must produce the same bytes for the same values
+        c.same_bytes = c.bytes == c.rust_bytes && c.c_fnv.is_some() && c.c_fnv == c.rust_fnv;
     }
     for ((t, n), c) in &cases {
         for (op, s, b) in [
@@ -512,6 +624,7 @@ fn codec(a: &BenchArgs) -> Result<()> {
             ("decode", &c.spine_dec, &c.c_dec),
         ] {
             let ratio = median(s) / median(b);
+            let paired: Vec<f64> = s.iter().zip(b.iter()).map(|(x, y)| x / y).collect();
             emit(&json!({
                 "bench": "codec",
                 "case": format!("{t} {n} joints {op}"),
@@ -525,11 +638,12 @@ fn codec(a: &BenchArgs) -> Result<()> {
                 "spine_best": r3(best(s)),
                 "baseline_best": r3(best(b)),
                 "ratio_best": r3(best(s) / best(b)),
+                "ratio_paired_median": r3(median(&paired)),
                 "bytes": c.bytes,
                 "same_bytes": c.same_bytes,
                 "reps": s.len(),
                 "iters_per_rep": a.codec_iters,
-            }));
+            }))?;
         }
     }
     Ok(())
@@ -829,7 +943,7 @@ fn transport(a: &BenchArgs, pingpong: &Path) -> Result<()> {
             "lcm_c_vs_udp": r3(us(&vc, 0.5) / us(&vu, 0.5)),
             "round_trips": vs.len(),
             "lost": {"spine": lost(&vs), "c": lost(&vc), "udp": lost(&vu)},
-        }));
+        }))?;
     }
     Ok(())
 }
@@ -1009,7 +1123,7 @@ fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
             "state_bytes": state_b,
             "command_bytes": cmd_b,
             "baseline_lost": lost(&vc),
-        }));
+        }))?;
         let (j50, j99, jmax) = (
             get("period_jitter_p50_us").unwrap_or(-1),
             get("period_jitter_p99_us").unwrap_or(-1),
@@ -1029,7 +1143,7 @@ fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
             "spine_max": jmax,
             "baseline_p50": r3(quantile(&jit, 0.5)),
             "baseline_max": r3(quantile(&jit, 1.0)),
-        }));
+        }))?;
     }
     Ok(())
 }
@@ -1075,7 +1189,53 @@ fn time_law<const N: usize>(law: &mut dyn Law<N>, iters: usize, reps: usize) -> 
     v
 }
 
-fn law_line(case: &str, s: &[f64], baseline_name: &str, b: &[f64], goal: Option<f64>) {
+/// ns per `DynLaw::step` of a law built from the robot's gains.toml, as the controller
+/// process calls it (slices in, an allocated `ActuatorCommand` out), per repetition.
+fn time_dyn_law(robot: &str, law: &str, iters: usize, reps: usize) -> Result<Vec<f64>> {
+    let path = root().join("config/robots").join(robot).join("gains.toml");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let mut l = controllers::build_law(robot, law, &text)
+        .map_err(|e| anyhow!("{}: {law}: {e}", path.display()))?;
+    let n = l.joint_count();
+    let base: Vec<f64> = (0..n).map(|i| 0.3 + 0.1 * i as f64).collect();
+    let mut x = sim::JointSample {
+        names: (0..n).map(|i| format!("q{i}")).collect(),
+        position: base.clone(),
+        velocity: base.clone(),
+        acceleration: vec![0.0; n],
+        effort: vec![0.0; n],
+    };
+    let sp = controllers::Setpoint {
+        q: base.iter().map(|b| b * 1.01).collect(),
+        qd: base.iter().map(|b| b * 0.5).collect(),
+        qdd: base.iter().map(|b| b * 0.2).collect(),
+    };
+    let mut v = Vec::with_capacity(reps);
+    for rep in 0..=reps {
+        let t0 = Instant::now();
+        for k in 0..iters {
+            x.position[0] = base[0] * (1.0 + 1e-9 * k as f64);
+            let c = l
+                .step(black_box(&x), black_box(&sp), 1e-3)
+                .map_err(|e| anyhow!("{robot} {law}: {e}"))?;
+            black_box(c);
+        }
+        // the first pass is the warm-up
+        if rep > 0 {
+            v.push(t0.elapsed().as_nanos() as f64 / iters as f64);
+        }
+    }
+    Ok(v)
+}
+
+fn law_line(
+    case: &str,
+    s: &[f64],
+    baseline_name: &str,
+    b: &[f64],
+    goal: Option<f64>,
+) -> Result<()> {
     let ratio = median(s) / median(b);
     emit(&json!({
         "bench": "laws",
@@ -1090,7 +1250,7 @@ fn law_line(case: &str, s: &[f64], baseline_name: &str, b: &[f64], goal: Option<
         "spine_best": r3(best(s)),
         "baseline_best": r3(best(b)),
         "ratio_best": r3(best(s) / best(b)),
-    }));
+    }))
 }
 
 fn laws(a: &BenchArgs) -> Result<()> {
@@ -1161,7 +1321,7 @@ fn laws(a: &BenchArgs) -> Result<()> {
     for (case, v) in &arm3 {
         // PCT's claim (seed 000): cheaper than computed torque
         let goal = case.contains("pct").then_some(1.0);
-        law_line(case, v, "computed torque (arm3)", &ct_v, goal);
+        law_line(case, v, "computed torque (arm3)", &ct_v, goal)?;
     }
     let kp = Matrix2::from_diagonal(&Vector2::new(150.0, 40.0));
     let kd = Matrix2::from_diagonal(&Vector2::new(90.0, 20.0));
@@ -1184,7 +1344,7 @@ fn laws(a: &BenchArgs) -> Result<()> {
         arm2.push((name, v));
     }
     for (name, v) in &arm2[1..] {
-        law_line(name, v, "arm2 pd_plus (linear)", &arm2[0].1, None);
+        law_line(name, v, "arm2 pd_plus (linear)", &arm2[0].1, None)?;
     }
     let lqr = time_law::<4>(
         &mut BalancerLqr {
@@ -1198,6 +1358,30 @@ fn laws(a: &BenchArgs) -> Result<()> {
         it,
         reps,
     );
+    // the laws as the controller process runs them (gains.toml, DynLaw over slices)
+    let dyn_it = it / 2;
+    let ct_dyn = time_dyn_law("arm3", "ct", dyn_it, reps)?;
+    let pct_dyn = time_dyn_law("arm3", "pct", dyn_it, reps)?;
+    law_line(
+        "arm3 pct as deployed (build_law, DynLaw)",
+        &pct_dyn,
+        "arm3 ct as deployed",
+        &ct_dyn,
+        Some(1.0),
+    )?;
+    for (robot, law, direct) in [
+        ("arm2", "npd_plus", &arm2[1].1),
+        ("balancer", "lqr_derived", &lqr),
+    ] {
+        let v = time_dyn_law(robot, law, dyn_it, reps)?;
+        law_line(
+            &format!("{robot} {law} as deployed (build_law, DynLaw)"),
+            &v,
+            "the same law called directly (Law<N>)",
+            direct,
+            None,
+        )?;
+    }
     let budget = vec![1e6; 1];
     law_line(
         "balancer lqr + heading PD",
@@ -1205,7 +1389,7 @@ fn laws(a: &BenchArgs) -> Result<()> {
         "the 1 kHz period (1e6 ns)",
         &budget,
         None,
-    );
+    )?;
     Ok(())
 }
 
@@ -1318,7 +1502,7 @@ fn sim(a: &BenchArgs) -> Result<()> {
             "ns_per_step_cpu": r3(1e9 * DT_S / rtf_cpu),
             "reps": a.reps,
             "sim_s_per_rep": a.sim_s,
-        }));
+        }))?;
     }
     Ok(())
 }
