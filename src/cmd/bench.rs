@@ -89,7 +89,7 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 200_000, value_name = "N")]
     pub law_iters: usize,
     /// Simulated seconds per timed repetition (sim).
-    #[arg(long, default_value_t = 20.0, value_name = "SECONDS")]
+    #[arg(long, default_value_t = 100.0, value_name = "SECONDS")]
     pub sim_s: f64,
     /// Run the network benchmarks at normal priority (default: `chrt -f 50` where
     /// allowed, as a robot's driver and controller would run).
@@ -416,7 +416,9 @@ fn markdown_table(text: &str) -> Result<String> {
         "udp",
         "ratio_vs_udp",
         "answers_late",
-        "wall_best",
+        "wall_median",
+        "ns_per_step",
+        "max_state_err_vs_16_substeps",
         "same_bytes",
     ];
     let mut n = 0;
@@ -1421,9 +1423,11 @@ fn sim(a: &BenchArgs) -> Result<()> {
     const DT_S: f64 = 1e-3;
     let n = (a.sim_s / DT_S) as usize;
     let err = |e: sim::PlantError| anyhow!("{e}");
-    // the loops of sim/benches/realtime.rs: 1 kHz control, the plant's RK4 substeps
-    let arm3 = || -> Result<()> {
-        let mut p = Arm3Plant::new(sim::arm3::Arm3::paper());
+    // the loops of sim/benches/realtime.rs: 1 kHz control, `sub` RK4 substeps per period;
+    // each returns the final position, to compare substep counts
+    let arm3 = |sub: usize, record: bool| -> Result<Vec<f64>> {
+        let mut traj = Vec::new();
+        let mut p = Arm3Plant::new(sim::arm3::Arm3::paper()).with_substeps(sub);
         let q0 = Vector3::new(-0.88, 1.34, 0.33);
         p.set_state(&q0, &Vector3::zeros()).map_err(err)?;
         let g0 = p.model.gravity_trig(&sim::arm3::Arm3Trig::new(&q0));
@@ -1434,12 +1438,18 @@ fn sim(a: &BenchArgs) -> Result<()> {
             let qs = q0 + Vector3::new(0.1, -0.1, 0.05) * t.sin();
             let tau = g0 - kp.component_mul(&(p.q() - qs)) - kd.component_mul(&p.qd());
             p.step_torque(&tau, DT_S).map_err(err)?;
+            if record {
+                traj.extend(p.q().iter());
+            }
         }
-        black_box(p.q());
-        Ok(())
+        if !record {
+            traj.extend(black_box(p.q()).iter());
+        }
+        Ok(traj)
     };
-    let arm2 = || -> Result<()> {
-        let mut p = Arm2Plant::new(sim::arm2::Arm2::paper());
+    let arm2 = |sub: usize, record: bool| -> Result<Vec<f64>> {
+        let mut traj = Vec::new();
+        let mut p = Arm2Plant::new(sim::arm2::Arm2::paper()).with_substeps(sub);
         p.set_state(&Vector2::new(1.0, 0.5), &Vector2::new(-1.0, 1.0))
             .map_err(err)?;
         for k in 0..n {
@@ -1451,12 +1461,18 @@ fn sim(a: &BenchArgs) -> Result<()> {
                 -40.0 * e[1] - 20.0 * p.qd()[1],
             );
             p.step_torque(&tau, DT_S).map_err(err)?;
+            if record {
+                traj.extend(p.q().iter());
+            }
         }
-        black_box(p.q());
-        Ok(())
+        if !record {
+            traj.extend(black_box(p.q()).iter());
+        }
+        Ok(traj)
     };
-    let balancer = || -> Result<()> {
-        let mut p = BalancerPlant::new(sim::balancer::Balancer::paper());
+    let balancer = |sub: usize, record: bool| -> Result<Vec<f64>> {
+        let mut traj = Vec::new();
+        let mut p = BalancerPlant::new(sim::balancer::Balancer::paper()).with_substeps(sub);
         for k in 0..n {
             if k % 500 == 0 {
                 p.reset(&[0.0; 4], &[0.0; 4]).map_err(err)?;
@@ -1464,42 +1480,70 @@ fn sim(a: &BenchArgs) -> Result<()> {
             let u = 0.5 * (k as f64 * DT_S * 7.0).sin();
             p.step_wheel_accel([u + 0.01, u - 0.01], DT_S)
                 .map_err(err)?;
+            if record {
+                traj.extend(p.z().iter());
+            }
         }
-        black_box(p.z());
-        Ok(())
+        if !record {
+            traj.extend(black_box(p.z()).iter());
+        }
+        Ok(traj)
     };
-    timed(arm3)?; // warm-up
-    type Case<'a> = (&'a str, &'a dyn Fn() -> Result<()>, Option<f64>);
-    let cases: [Case; 3] = [
-        ("arm2 torque + Karnopp friction", &arm2, Some(20_000.0)),
-        ("arm3 torque", &arm3, Some(5_000.0)),
-        ("balancer wheel acceleration", &balancer, None),
+    timed(|| arm3(4, false).map(drop))?; // warm-up
+    type Case<'a> = (
+        &'a str,
+        &'a dyn Fn(usize, bool) -> Result<Vec<f64>>,
+        Option<f64>,
+        usize,
+    );
+    let d = sim::plants::DEFAULT_SUBSTEPS;
+    let cases: [Case; 7] = [
+        ("arm2 torque + Karnopp friction", &arm2, Some(20_000.0), d),
+        ("arm3 torque", &arm3, Some(5_000.0), d),
+        ("balancer wheel acceleration", &balancer, None, d),
+        // what fewer substeps would buy, and what they cost in accuracy
+        ("arm2 torque + Karnopp friction", &arm2, Some(20_000.0), 2),
+        ("arm2 torque + Karnopp friction", &arm2, Some(20_000.0), 1),
+        ("arm3 torque", &arm3, Some(5_000.0), 2),
+        ("arm3 torque", &arm3, Some(5_000.0), 1),
     ];
-    for (case, f, goal) in cases {
+    for (case, f, goal, sub) in cases {
         let mut wall = Vec::new();
         let mut cpu = Vec::new();
         for _ in 0..a.reps {
-            let (w, c) = timed(f)?;
+            let (w, c) = timed(|| f(sub, false).map(drop))?;
             wall.push(a.sim_s / w);
             cpu.push(a.sim_s / c);
         }
-        // best-of-N: the least-disturbed run on a shared machine; higher is better
-        let rtf_cpu = sorted(&cpu).last().copied().unwrap_or(f64::NAN);
-        let rtf_wall = sorted(&wall).last().copied().unwrap_or(f64::NAN);
+        // accuracy: the largest deviation over the whole run from the same run with 16
+        // substeps (the reference solution)
+        let q_run = f(sub, true)?;
+        let q_ref = f(16, true)?;
+        let q_err = q_run
+            .iter()
+            .zip(&q_ref)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        // best-of-N wall clock: the least-disturbed run on a shared machine (higher is
+        // better). On-CPU time is only a cross-check: this kernel's schedstat advances in
+        // whole 4 ms scheduler ticks, too coarse for runs of tens of ms.
+        let rtf = sorted(&wall).last().copied().unwrap_or(f64::NAN);
         let base = goal.unwrap_or(1.0);
         emit(&json!({
             "bench": "sim",
-            "case": format!("{case}, 1 kHz, RK4 substeps"),
-            "unit": "x real time (on-CPU, best of N)",
-            "spine": rtf_cpu.round(),
+            "case": format!("{case}, 1 kHz, {sub} RK4 substeps"),
+            "unit": "x real time (wall, best of N)",
+            "spine": rtf.round(),
             "baseline_name": if goal.is_some() { "goal" } else { "real time" },
             "baseline": base,
-            "ratio": r3(rtf_cpu / base),
+            "ratio": r3(rtf / base),
             "goal": goal.map(|g| format!(">= {g}x")),
-            "met": goal.map(|g| rtf_cpu >= g),
-            "wall_best": rtf_wall.round(),
+            "met": goal.map(|g| rtf >= g),
+            "wall_median": median(&wall).round(),
             "cpu_median": median(&cpu).round(),
-            "ns_per_step_cpu": r3(1e9 * DT_S / rtf_cpu),
+            "ns_per_step": r3(1e9 * DT_S / rtf),
+            "max_state_err_vs_16_substeps": r3(q_err),
+            "substeps": sub,
             "reps": a.reps,
             "sim_s_per_rep": a.sim_s,
         }))?;
