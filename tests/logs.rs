@@ -572,6 +572,40 @@ fn log_dump_filter_and_plot() {
     let o = spine(&["log", "dump", ps, "--format", "csv"]);
     assert_eq!(o.status.code(), Some(1));
     assert!(text(&o).contains("CSV needs one layout"), "{}", text(&o));
+    // a type of the user's own, given with --types: named by info, decoded by dump
+    let types = dir.join("mine.lcm");
+    std::fs::write(
+        &types,
+        "package mine;\nstruct point_t { int64_t utime; double xy[2]; string label; }\n",
+    )
+    .expect("types");
+    let db = lcmgen::TypeDb::from_files(&[&types]).expect("type db");
+    let v = lcmgen::dynamic::from_json(
+        &db,
+        "mine.point_t",
+        &serde_json::json!({"utime": 5, "xy": [0.5, -2.0], "label": "p"}),
+    )
+    .expect("value");
+    let bytes = lcmgen::dynamic::encode(&db, "mine.point_t", &v).expect("encode");
+    let mine = dir.join("mine.lcmlog");
+    let mut w = LogWriter::create(&mine).expect("create");
+    w.write_event(1, "MINE/POINT", &bytes).expect("write");
+    w.into_inner().expect("flush");
+    let ms = mine.to_str().expect("utf8");
+    let ts = types.to_str().expect("utf8");
+    let t = text(&spine(&["log", "info", ms]));
+    assert!(t.contains("unknown (0x"), "{t}");
+    let t = text(&spine(&["log", "info", ms, "--types", ts]));
+    assert!(t.contains("mine.point_t"), "{t}");
+    let o = spine(&["log", "dump", ms, "--types", ts]);
+    let j: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).expect("json");
+    assert_eq!(j["type"], "mine.point_t");
+    assert_eq!(j["data"]["xy"], serde_json::json!([0.5, -2.0]));
+    assert_eq!(j["data"]["label"], "p");
+    let o = spine(&["log", "info", ms, "--types", "/nonexistent.lcm"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o).contains("/nonexistent.lcm"), "{}", text(&o));
     // filter: channels and a time window (events are 1 ms apart)
     let out = dir.join("out.lcmlog");
     let o = spine(&[
@@ -864,17 +898,52 @@ fn log_info_on_a_recorded_run() {
     eprintln!("{t}");
 }
 
+/// (seq of the first joint state after the first setpoint in log order, state_seq of the
+/// first command).
+fn clock_start(log: &Path) -> (Option<i64>, Option<i64>) {
+    let mut r = LogReader::open(log).expect("open");
+    let (mut setpoint_seen, mut first_after, mut first_cmd) = (false, None, None);
+    while let Some(ev) = r.next_event().expect("read") {
+        match ev.channel.as_str() {
+            "BALANCER/SETPOINT" => setpoint_seen = true,
+            "BALANCER/JOINT_STATE" if setpoint_seen && first_after.is_none() => {
+                first_after = Some(joint_state_t::decode(&ev.data).expect("state").seq);
+            }
+            "BALANCER/MOTOR_COMMAND" if first_cmd.is_none() => {
+                first_cmd = Some(motor_command_t::decode(&ev.data).expect("cmd").state_seq);
+            }
+            _ => {}
+        }
+    }
+    (first_after, first_cmd)
+}
+
 #[test]
 fn timed_replay_into_a_live_controller_reproduces_a_balancer_run() {
     let secs = 3.0;
-    let log1 = record(
-        "balancer",
-        "lqr_derived",
-        "stand:1,drive:0.3,turn:0.5",
-        "0,0.05,0.05,0",
-        secs,
-        false,
-    );
+    // The replayed controller starts its trajectory clock at the first state after the
+    // first setpoint in log order. The recorded controller did the same in its own
+    // receive order, which differs from the logger's only if the brain's first setpoint
+    // burst and a driver state crossed on the bus (then every command is one state
+    // period off in trajectory time). Such a recording is made again, and said so.
+    let mut log1 = PathBuf::new();
+    for attempt in 1..=3 {
+        log1 = record(
+            "balancer",
+            "lqr_derived",
+            "stand:1,drive:0.3,turn:0.5",
+            "0,0.05,0.05,0",
+            secs,
+            false,
+        );
+        match clock_start(&log1) {
+            (Some(a), Some(b)) if a == b => break,
+            other => eprintln!(
+                "attempt {attempt}: first answered state {:?} is not the first state after the first setpoint {:?} in log order; recording again",
+                other.1, other.0
+            ),
+        }
+    }
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let ns = NetNs::new("replay");
     let dir = tmpdir();
@@ -975,4 +1044,130 @@ fn timed_replay_into_a_live_controller_reproduces_a_balancer_run() {
         replay_s > 0.9 * log_span_s && replay_s < log_span_s + 1.5,
         "1x replay of {log_span_s} s took {replay_s} s"
     );
+}
+
+/// Runs `spine replay` with `args` on `log` and collects what it publishes:
+/// (channel, data) in arrival order, and the replay's wall time.
+fn replay_and_receive(lcm: &mut Lcm, log: &Path, args: &[&str]) -> (Vec<Event>, f64) {
+    let (sub, rx) = lcm.subscribe_raw_channel(".*", 100_000).expect("subscribe");
+    // liblcm keeps 30 messages per subscription by default; --speed 0 sends faster
+    lcm.set_queue_capacity(&sub, 100_000)
+        .expect("queue capacity");
+    let t = Instant::now();
+    let mut child = Command::new(spine_bin())
+        .arg("replay")
+        .arg(log)
+        .args(args)
+        .stdin(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn spine replay");
+    let status = loop {
+        lcm.handle_timeout(Duration::from_millis(5))
+            .expect("handle");
+        if let Some(st) = child.try_wait().expect("try_wait") {
+            break st;
+        }
+    };
+    let took = t.elapsed().as_secs_f64();
+    let end = Instant::now();
+    while end.elapsed() < Duration::from_millis(150) {
+        lcm.handle_timeout(Duration::from_millis(10))
+            .expect("handle");
+    }
+    lcm.unsubscribe(&sub);
+    assert!(status.success(), "spine replay {args:?}: {status}");
+    let got = rx.try_iter().map(|m| (m.channel, m.msg)).collect();
+    (got, took)
+}
+
+#[test]
+fn replay_speed_window_channels_remap_and_loop() {
+    if !reexec_in_private_netns("replay_speed_window_channels_remap_and_loop") {
+        return;
+    }
+    let dir = tmpdir();
+    let log = dir.join("in.lcmlog");
+    // 300 events 1 ms apart, on three channels
+    let evs: Vec<(i64, Event)> = (0..300i64)
+        .map(|i| {
+            let ch = ["A/X", "A/Y", "B/Z"][(i % 3) as usize];
+            (
+                1_000_000 + i * 1000,
+                (ch.to_owned(), i.to_be_bytes().to_vec()),
+            )
+        })
+        .collect();
+    let mut w = LogWriter::create(&log).expect("create");
+    for (t, (c, d)) in &evs {
+        w.write_event(*t, c, d).expect("write");
+    }
+    w.into_inner().expect("flush");
+    let mut lcm = Lcm::new(None).expect("lcm");
+    // as fast as possible, a channel selection and a remap
+    let (got, took) = replay_and_receive(
+        &mut lcm,
+        &log,
+        &["--speed", "0", "--channels", "A/.*", "--remap", "A/X=C/X"],
+    );
+    let want: Vec<Event> = evs
+        .iter()
+        .filter(|(_, (c, _))| c.starts_with("A/"))
+        .map(|(_, (c, d))| (c.replace("A/X", "C/X"), d.clone()))
+        .collect();
+    assert_eq!(got, want, "selected, remapped, in order");
+    eprintln!("--speed 0: 200 events in {took:.3} s (process start included)");
+    // 1x: takes the log's 0.299 s; --invert
+    let (got, took) = replay_and_receive(&mut lcm, &log, &["--channels", "B/.*", "--invert"]);
+    assert_eq!(got.len(), 200);
+    assert!(got.iter().all(|(c, _)| c != "B/Z"));
+    assert!(
+        (0.28..1.0).contains(&took),
+        "1x replay of 0.299 s took {took} s"
+    );
+    // a window at 2x: events 100..=200 (t = 0.1 .. 0.2 s), 0.05 s of playing
+    let (got, took) = replay_and_receive(
+        &mut lcm,
+        &log,
+        &["--start-s", "0.1", "--end-s", "0.2", "--speed", "2"],
+    );
+    let want: Vec<Event> = evs[100..=200].iter().map(|(_, e)| e.clone()).collect();
+    assert_eq!(got, want);
+    assert!(took < 0.5, "{took}");
+    // --loop until --duration-s: at 4x a pass of the 0.299 s log takes 75 ms
+    let (got, _) = replay_and_receive(
+        &mut lcm,
+        &log,
+        &[
+            "--loop",
+            "--speed",
+            "4",
+            "--channels",
+            "B/Z",
+            "--duration-s",
+            "0.6",
+        ],
+    );
+    let passes = got.len() as f64 / 100.0;
+    assert!(passes >= 3.0, "looped {passes} passes in 0.6 s");
+    assert!(got.iter().all(|(c, _)| c == "B/Z"));
+    assert_eq!(
+        got[100], got[0],
+        "the second pass starts again at the start"
+    );
+    // bad options are errors with exit code 1
+    for bad in [
+        &["--speed=-1"][..],
+        &["--remap", "nonsense"][..],
+        &["--channels", "("][..],
+        &["--start-s", "2", "--end-s", "1"][..],
+    ] {
+        let o = Command::new(spine_bin())
+            .arg("replay")
+            .arg(&log)
+            .args(bad)
+            .output()
+            .expect("spine replay");
+        assert_eq!(o.status.code(), Some(1), "{bad:?}");
+    }
 }
