@@ -839,6 +839,179 @@ mod tests {
         assert!(Selection::new(".*", false, &[], Some(2.0), Some(1.0)).is_err());
     }
 
+    fn arm2_law() -> Box<dyn DynLaw> {
+        let gains = include_str!("../../config/robots/arm2/gains.toml");
+        controllers::build_law("arm2", "npd_plus", gains).expect("arm2 law")
+    }
+
+    fn model() -> ControllerModel {
+        ControllerModel {
+            law: arm2_law(),
+            buf: SetpointBuffer::default(),
+            hold_without_setpoint: false,
+            hold: None,
+            sample: JointSample::default(),
+            session: None,
+            t0_utime: None,
+            last_state_utime: None,
+            cmd: motor_command_t::default(),
+            law_errors: 0,
+        }
+    }
+
+    enum Item {
+        State(joint_state_t),
+        Setpoint(setpoint_t),
+    }
+
+    fn state(k: i64) -> joint_state_t {
+        let x = k as f64 * 1e-3;
+        joint_state_t {
+            utime: 1_000_000 + k * 1000,
+            seq: k,
+            session_id: 99,
+            num_joints: 2,
+            names: vec!["q1".into(), "q2".into()],
+            position: vec![1.0 - x, 0.5 + x * x],
+            velocity: vec![-1.0, 2.0 * x],
+            acceleration: vec![0.0; 2],
+            effort: vec![0.0; 2],
+            status: vec![0; 2],
+            ..Default::default()
+        }
+    }
+
+    fn setpoint(k: i64) -> setpoint_t {
+        let t = k as f64 * 1e-3;
+        setpoint_t {
+            seq: k,
+            t_s: t,
+            num_joints: 2,
+            names: vec!["q1".into(), "q2".into()],
+            q: vec![t.sin(), t.cos()],
+            qd: vec![t.cos(), -t.sin()],
+            qdd: vec![-t.sin(), -t.cos()],
+            ..Default::default()
+        }
+    }
+
+    /// The controller process's view: (state seq, command) in its receive order.
+    fn controller_answers(order: &[Item]) -> Vec<(i64, motor_command_t)> {
+        let mut m = model();
+        let mut out = Vec::new();
+        for it in order {
+            match it {
+                Item::Setpoint(sp) => m.on_setpoint(sp.clone()),
+                Item::State(s) => {
+                    if let StateOutcome::Answered { .. } = m.on_state(s, None, &mut |_| {}) {
+                        out.push((s.seq, m.cmd.clone()));
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Writes what a logger saw: `order`, each answered state followed by its command.
+    fn write_log(order: &[Item], answers: &[(i64, motor_command_t)]) -> tempfile::NamedTempFile {
+        let f = tempfile::NamedTempFile::new().expect("temp file");
+        let mut w = crate::eventlog::LogWriter::create(f.path()).expect("create");
+        let ch = Channels::for_robot("arm2");
+        for (i, it) in order.iter().enumerate() {
+            let t = i as i64;
+            match it {
+                Item::Setpoint(sp) => w
+                    .write_event(t, &ch.setpoint(), &sp.encode().expect("sp"))
+                    .expect("write"),
+                Item::State(s) => {
+                    w.write_event(t, &ch.joint_state(), &s.encode().expect("state"))
+                        .expect("write");
+                    if let Some((_, c)) = answers.iter().find(|(q, _)| *q == s.seq) {
+                        w.write_event(t, &ch.motor_command(), &c.encode().expect("cmd"))
+                            .expect("write");
+                    }
+                }
+            }
+        }
+        w.into_inner().expect("flush");
+        f
+    }
+
+    /// States 0..200; the brain's burst of setpoints for t = 0..50 ms after state `burst_after`,
+    /// then one setpoint per state.
+    fn stream(burst_after: i64) -> Vec<Item> {
+        let mut v = Vec::new();
+        let mut next_sp = 0;
+        for k in 0..200 {
+            v.push(Item::State(state(k)));
+            if k == burst_after {
+                for j in 0..=50 {
+                    v.push(Item::Setpoint(setpoint(j)));
+                }
+                next_sp = 51;
+            } else if k > burst_after {
+                v.push(Item::Setpoint(setpoint(next_sp)));
+                next_sp += 1;
+            }
+        }
+        v
+    }
+
+    fn offline(f: &tempfile::NamedTempFile) -> OfflineReport {
+        offline_replay(
+            f.path(),
+            &Channels::for_robot("arm2"),
+            arm2_law(),
+            0.0,
+            false,
+        )
+        .expect("offline replay")
+    }
+
+    #[test]
+    fn offline_replay_reproduces_the_process_order() {
+        let order = stream(4);
+        let answers = controller_answers(&order);
+        assert_eq!(
+            answers.first().map(|a| a.0),
+            Some(5),
+            "first answer after the burst"
+        );
+        let rep = offline(&write_log(&order, &answers));
+        assert_eq!(rep.compared, answers.len() as u64);
+        assert_eq!(rep.max_abs_diff, vec![0.0, 0.0]);
+        assert!(rep.first_divergence.is_none(), "{:?}", rep.first_divergence);
+        assert_eq!(rep.setpoints_pulled_forward, 0);
+    }
+
+    #[test]
+    fn offline_replay_takes_the_first_answered_state_from_the_log() {
+        // The controller got the burst before state 5; the logger only after it.
+        let process = stream(4);
+        let answers = controller_answers(&process);
+        let rep = offline(&write_log(&stream(5), &answers));
+        assert!(rep.setpoints_pulled_forward > 0);
+        assert_eq!(rep.compared, answers.len() as u64);
+        assert!(rep.first_divergence.is_none(), "{:?}", rep.first_divergence);
+        // The controller got the burst after state 5; the logger before it.
+        let answers = controller_answers(&stream(5));
+        assert_eq!(answers.first().map(|a| a.0), Some(6));
+        let rep = offline(&write_log(&stream(4), &answers));
+        assert_eq!(rep.compared, answers.len() as u64);
+        assert_eq!(rep.missing_in_log, 0, "state 5 was not answered");
+        assert!(rep.first_divergence.is_none(), "{:?}", rep.first_divergence);
+        // A command changed in the log is found: seq, joint and values.
+        let mut answers = controller_answers(&process);
+        answers[100].1.value[1] += 1e-12;
+        let rep = offline(&write_log(&process, &answers));
+        let d = rep.first_divergence.expect("divergence");
+        assert_eq!(
+            (d.state_seq, d.joint, d.what.as_str()),
+            (answers[100].0, Some(1), "value")
+        );
+        assert!((rep.max_abs_diff[1] - 1e-12).abs() < 1e-13 && rep.max_abs_diff[0] == 0.0);
+    }
+
     #[test]
     fn absdiff_is_exact_and_nan_aware() {
         assert_eq!(absdiff(1.0, 1.0), 0.0);
