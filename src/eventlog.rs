@@ -7,7 +7,10 @@
 //!
 //! The reader never panics on a damaged file: a truncated tail or garbage between events
 //! is recorded as [`Damage`] and, by default, the reader scans forward to the next magic
-//! and carries on, so everything before and after the damage is still read.
+//! and carries on, so everything before and after the damage is still read. An event
+//! that is not followed by another event (or the end of the file) while a valid header
+//! starts inside its claimed extent was cut short (e.g. a log appended to after a
+//! crash): its header is reported as garbage and reading resumes at the inner header.
 
 use std::fs::File;
 use std::io::{self, BufReader, BufWriter, Read, Write};
