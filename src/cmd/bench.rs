@@ -85,6 +85,9 @@ pub struct BenchArgs {
     /// How long each robot's stack runs, s (stack).
     #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
     pub stack_s: f64,
+    /// Stack runs per robot, each followed by a C ping-pong segment (stack).
+    #[arg(long, default_value_t = 2, value_name = "N")]
+    pub stack_passes: usize,
     /// Control steps per timed repetition (laws).
     #[arg(long, default_value_t = 200_000, value_name = "N")]
     pub law_iters: usize,
@@ -109,6 +112,9 @@ pub struct BenchArgs {
 pub fn run(a: &BenchArgs) -> Result<()> {
     if a.reps == 0 || a.codec_iters == 0 || a.law_iters == 0 || a.round_trips < 6 {
         bail!("--reps, --codec-iters and --law-iters must be >= 1, --round-trips >= 6");
+    }
+    if a.stack_passes == 0 {
+        bail!("--stack-passes must be at least 1");
     }
     if !(a.stack_s.is_finite() && a.stack_s >= 1.0) {
         bail!("--stack-s must be at least 1 s");
@@ -276,6 +282,7 @@ fn in_netns(a: &BenchArgs, which: &str) -> Result<()> {
         format!("--reps={}", a.reps),
         format!("--round-trips={}", a.round_trips),
         format!("--stack-s={}", a.stack_s),
+        format!("--stack-passes={}", a.stack_passes),
     ];
     if a.no_rt {
         fwd.push("--no-rt".into());
@@ -1012,6 +1019,106 @@ fn bare_ticker_jitter(secs: f64) -> Vec<f64> {
     v
 }
 
+/// What one ~5 s stack run reports (the driver's final `timing` and `stopped` lines).
+struct StackPass {
+    rtt_p50_us: i64,
+    rtt_p99_us: i64,
+    rtt_max_us: i64,
+    rtt_samples: i64,
+    jitter_p50_us: i64,
+    jitter_p99_us: i64,
+    jitter_max_us: i64,
+    on_time: u64,
+    late: u64,
+}
+
+/// Runs controller, brain and driver of one robot for `secs` (driver) and reads the
+/// driver's figures.
+fn stack_pass(
+    robot: &str,
+    law: &str,
+    q0: Option<&str>,
+    secs: f64,
+    url: &str,
+    logs: &Path,
+) -> Result<StackPass> {
+    let exe = std::env::current_exe()?;
+    let others_s = format!("{}", secs + 1.5);
+    let drv_s = format!("{secs}");
+    let spawn = |args: &[&str], log: &str| -> Result<Reaped> {
+        let f = std::fs::File::create(logs.join(log))?;
+        Ok(Reaped(
+            Command::new(&exe)
+                .args(args)
+                .args(["--lcm-url", url])
+                .current_dir(root())
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(f)
+                .spawn()
+                .context("starting a stack process")?,
+        ))
+    };
+    let mut ctl = spawn(
+        &[
+            "controller",
+            law,
+            "--robot",
+            robot,
+            "--duration-s",
+            &others_s,
+        ],
+        "controller.log",
+    )?;
+    let mut brain = spawn(
+        &["brain", "--robot", robot, "--duration-s", &others_s],
+        "brain.log",
+    )?;
+    std::thread::sleep(Duration::from_millis(300));
+    let mut dargs = vec!["driver", "sim", "--robot", robot, "--duration-s", &drv_s];
+    let q0a;
+    if let Some(q) = q0 {
+        q0a = format!("--q0={q}");
+        dargs.push(&q0a);
+    }
+    let mut drv = spawn(&dargs, "driver.log")?;
+    let st = drv.0.wait()?;
+    let _ = ctl.0.wait();
+    let _ = brain.0.wait();
+    let dlog = std::fs::read_to_string(logs.join("driver.log")).unwrap_or_default();
+    if !st.success() {
+        bail!("{robot}: the driver failed ({st}):\n{dlog}");
+    }
+    let f = timing_fields(&dlog);
+    let get = |k: &str| f.iter().find(|(n, _)| n == k).map(|(_, v)| *v);
+    let (Some(p50), Some(p99), Some(max)) =
+        (get("rtt_p50_us"), get("rtt_p99_us"), get("rtt_max_us"))
+    else {
+        bail!("{robot}: no timing line in the driver's output:\n{dlog}");
+    };
+    let answers = regex::Regex::new(r"(\d+) on time, (\d+) late")?;
+    let (on_time, late) = answers
+        .captures(&dlog)
+        .map(|c| {
+            (
+                c[1].parse::<u64>().unwrap_or(0),
+                c[2].parse::<u64>().unwrap_or(0),
+            )
+        })
+        .unwrap_or((0, 0));
+    Ok(StackPass {
+        rtt_p50_us: p50,
+        rtt_p99_us: p99,
+        rtt_max_us: max,
+        rtt_samples: get("rtt_samples").unwrap_or(0),
+        jitter_p50_us: get("period_jitter_p50_us").unwrap_or(-1),
+        jitter_p99_us: get("period_jitter_p99_us").unwrap_or(-1),
+        jitter_max_us: get("period_jitter_max_us").unwrap_or(-1),
+        on_time,
+        late,
+    })
+}
+
 fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
     let url_c = "udpm://239.255.76.67:7721?ttl=0";
     let url_stack = "udpm://239.255.76.67:7667?ttl=0";
@@ -1025,10 +1132,8 @@ fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
     std::thread::sleep(Duration::from_millis(200));
     // paced at 1 kHz like the driver, so both see the same idle time between round trips
     let mut c = CPinger::spawn(pingpong, url_c, 1000)?;
-    let exe = std::env::current_exe()?;
     let logs = BuildDir::new()?;
-    let c_count = 1500usize;
-    let answers = regex::Regex::new(r"(\d+) on time, (\d+) late")?;
+    let c_count = 1000usize;
     let robots: [(&str, &str, Option<&str>); 3] = [
         ("arm3", "pct", None),
         ("arm2", "npd_plus", None),
@@ -1037,114 +1142,70 @@ fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
     for (robot, law, q0) in robots {
         let (state_b, cmd_b) = message_sizes(robot)?;
         warm_up(&mut c, state_b, cmd_b, "C liblcm ping-pong")?;
-        let mut vc = c.ping(state_b, cmd_b, c_count)?;
-        let others_s = format!("{}", a.stack_s + 1.5);
-        let drv_s = format!("{}", a.stack_s);
-        let spawn = |args: &[&str], log: &str| -> Result<Reaped> {
-            let f = std::fs::File::create(logs.0.join(log))?;
-            Ok(Reaped(
-                Command::new(&exe)
-                    .args(args)
-                    .args(["--lcm-url", url_stack])
-                    .current_dir(root())
-                    .stdin(Stdio::null())
-                    .stdout(Stdio::null())
-                    .stderr(f)
-                    .spawn()
-                    .context("starting a stack process")?,
-            ))
-        };
-        let mut ctl = spawn(
-            &[
-                "controller",
-                law,
-                "--robot",
-                robot,
-                "--duration-s",
-                &others_s,
-            ],
-            "controller.log",
-        )?;
-        let mut brain = spawn(
-            &["brain", "--robot", robot, "--duration-s", &others_s],
-            "brain.log",
-        )?;
-        std::thread::sleep(Duration::from_millis(300));
-        let mut dargs = vec!["driver", "sim", "--robot", robot, "--duration-s", &drv_s];
-        let q0a;
-        if let Some(q) = q0 {
-            q0a = format!("--q0={q}");
-            dargs.push(&q0a);
+        // C segment, stack pass, C segment, stack pass, …, C segment: each side's figure
+        // is the best (least disturbed) of its medians, from the same minutes
+        let mut c_segments = vec![c.ping(state_b, cmd_b, c_count)?];
+        let mut passes = Vec::new();
+        let mut bare = Vec::new();
+        for _ in 0..a.stack_passes {
+            passes.push(stack_pass(robot, law, q0, a.stack_s, url_stack, &logs.0)?);
+            bare.push(bare_ticker_jitter(1.0));
+            c_segments.push(c.ping(state_b, cmd_b, c_count)?);
         }
-        let mut drv = spawn(&dargs, "driver.log")?;
-        let st = drv.0.wait()?;
-        let _ = ctl.0.wait();
-        let _ = brain.0.wait();
-        let dlog = std::fs::read_to_string(logs.0.join("driver.log")).unwrap_or_default();
-        if !st.success() {
-            bail!("{robot}: the driver failed ({st}):\n{dlog}");
-        }
-        let f = timing_fields(&dlog);
-        let get = |k: &str| f.iter().find(|(n, _)| n == k).map(|(_, v)| *v);
-        let (Some(p50), Some(p99), Some(max)) =
-            (get("rtt_p50_us"), get("rtt_p99_us"), get("rtt_max_us"))
-        else {
-            bail!("{robot}: no timing line in the driver's output:\n{dlog}");
+        let c_all: Vec<f64> = c_segments.iter().flatten().copied().collect();
+        let c_medians: Vec<f64> = c_segments.iter().map(|v| us(v, 0.5)).collect();
+        let c_best = best(&c_medians);
+        let Some(bp) = passes.iter().min_by_key(|p| p.rtt_p50_us) else {
+            bail!("--stack-passes must be at least 1");
         };
-        let (on_time, late) = answers
-            .captures(&dlog)
-            .map(|c| {
-                (
-                    c[1].parse::<u64>().unwrap_or(0),
-                    c[2].parse::<u64>().unwrap_or(0),
-                )
-            })
-            .unwrap_or((0, 0));
-        let jit = bare_ticker_jitter(2.0);
-        vc.extend(c.ping(state_b, cmd_b, c_count)?);
-        let ratio = p50 as f64 / us(&vc, 0.5);
+        let ratio = bp.rtt_p50_us as f64 / c_best;
+        let pass_p50: Vec<i64> = passes.iter().map(|p| p.rtt_p50_us).collect();
         let case = format!("{robot} {law}");
         emit(&json!({
             "bench": "stack",
             "case": format!("{case} round trip driver→controller→driver"),
-            "unit": "us (median)",
-            "spine": p50,
+            "unit": "us (median, best of passes)",
+            "spine": bp.rtt_p50_us,
             "baseline_name": "raw liblcm ping-pong (C), same sizes, 1 kHz",
-            "baseline": r3(us(&vc, 0.5)),
+            "baseline": r3(c_best),
             "ratio": r3(ratio),
             "goal": "ratio <= 1.15",
             "met": ratio <= 1.15,
-            "spine_p99": p99,
-            "spine_max": max,
-            "baseline_p99": r3(us(&vc, 0.99)),
-            "baseline_max": r3(us(&vc, 1.0)),
-            "ratio_p99": r3(p99 as f64 / us(&vc, 0.99)),
-            "rtt_samples": get("rtt_samples"),
-            "answers_on_time": on_time,
-            "answers_late": late,
+            "spine_p99": bp.rtt_p99_us,
+            "spine_max": bp.rtt_max_us,
+            "baseline_p99": r3(us(&c_all, 0.99)),
+            "baseline_max": r3(us(&c_all, 1.0)),
+            "ratio_p99": r3(bp.rtt_p99_us as f64 / us(&c_all, 0.99)),
+            "spine_p50_per_pass": pass_p50,
+            "baseline_p50_per_segment": c_medians.iter().map(|x| r3(*x)).collect::<Vec<_>>(),
+            "rtt_samples": bp.rtt_samples,
+            "answers_on_time": bp.on_time,
+            "answers_late": bp.late,
             "state_bytes": state_b,
             "command_bytes": cmd_b,
-            "baseline_lost": lost(&vc),
+            "baseline_lost": lost(&c_all),
         }))?;
-        let (j50, j99, jmax) = (
-            get("period_jitter_p50_us").unwrap_or(-1),
-            get("period_jitter_p99_us").unwrap_or(-1),
-            get("period_jitter_max_us").unwrap_or(-1),
-        );
+        let Some(jp) = passes.iter().min_by_key(|p| p.jitter_p99_us) else {
+            bail!("--stack-passes must be at least 1");
+        };
+        let bare_p99: Vec<f64> = bare.iter().map(|v| quantile(v, 0.99)).collect();
+        let bare_best = best(&bare_p99);
+        let bare_all: Vec<f64> = bare.iter().flatten().copied().collect();
         emit(&json!({
             "bench": "stack",
             "case": format!("{case} driver 1 kHz period jitter |period-1000us|"),
-            "unit": "us (p99)",
-            "spine": j99,
+            "unit": "us (p99, best of passes)",
+            "spine": jp.jitter_p99_us,
             "baseline_name": "bare Ticker loop, no work, no LCM",
-            "baseline": r3(quantile(&jit, 0.99)),
-            "ratio": r3(j99 as f64 / quantile(&jit, 0.99)),
+            "baseline": r3(bare_best),
+            "ratio": r3(jp.jitter_p99_us as f64 / bare_best),
             "goal": null,
             "met": null,
-            "spine_p50": j50,
-            "spine_max": jmax,
-            "baseline_p50": r3(quantile(&jit, 0.5)),
-            "baseline_max": r3(quantile(&jit, 1.0)),
+            "spine_p50": jp.jitter_p50_us,
+            "spine_max": jp.jitter_max_us,
+            "baseline_p50": r3(quantile(&bare_all, 0.5)),
+            "baseline_max": r3(quantile(&bare_all, 1.0)),
+            "spine_p99_per_pass": passes.iter().map(|p| p.jitter_p99_us).collect::<Vec<_>>(),
         }))?;
     }
     Ok(())
