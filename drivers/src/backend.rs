@@ -2,8 +2,9 @@
 //!
 //! A driver process owns one [`Backend`]. Each period it calls [`Backend::read`], publishes
 //! the sample, asks the [`crate::Supervisor`] what to apply, and hands that to
-//! [`Backend::write`]. Real backends (serial motor board, Linux sysfs) will implement the
-//! same trait later; nothing here knows about LCM.
+//! [`Backend::write`]. The real backends implement the same trait: [`crate::serial`] (a
+//! motor-controller board over `spine-proto`) and [`crate::linux`] (counter/PWM sysfs and
+//! GPIO); nothing here knows about LCM.
 //!
 //! Life cycle: `Closed --open()--> Open --enable()--> Enabled --disable()--> Open`.
 //! While `Open` but not enabled, `write` applies zero torque whatever it is given (the
@@ -54,6 +55,12 @@ pub trait Backend: Send {
     /// (`ActuatorCommand::Disabled`) or, where configured, a stateless hold. It needs no
     /// state beyond what the backend last read, and is always finite.
     fn safe_command(&self) -> ActuatorCommand;
+    /// The backend's own fault and traffic counters (name, value), published by the
+    /// driver in `status_t` next to the supervisor's. Names are prefixed by the backend
+    /// kind (`serial_…`, `linux_…`). None for a simulation.
+    fn counters(&self) -> Vec<(&'static str, i64)> {
+        Vec::new()
+    }
 }
 
 /// A simulated backend: any `sim::SimPlant` behind the [`Backend`] trait.
