@@ -6,172 +6,18 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Stdio};
+use std::process::Stdio;
 use std::sync::Mutex;
 use std::time::Duration;
 
 use common::netns::NetNs;
 use common::spine_bin;
+use common::stack::{errors_of, in_process, root, run_stack, spawn, wait_all, StackSpec};
 use spine::analysis::{self, Run};
 use spine::msg::Channels;
 use spine::node::brain::Scenario;
 
 static SERIAL: Mutex<()> = Mutex::new(());
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn spawn(ns: &NetNs, dir: &Path, name: &str, args: &[&str]) -> Child {
-    let log = std::fs::File::create(dir.join(format!("{name}.log"))).expect("process log");
-    let err = log.try_clone().expect("clone");
-    // Real-time priority, as a robot's driver and controller would run; falls back to
-    // normal scheduling where chrt is refused.
-    ns.command("chrt")
-        .args(["-f", "50"])
-        .arg(spine_bin())
-        .args(args)
-        .current_dir(root())
-        .stdin(Stdio::null())
-        .stdout(log)
-        .stderr(err)
-        .spawn()
-        .expect("spawn spine")
-}
-
-fn wait_all(children: Vec<Child>, dir: &Path) {
-    for mut c in children {
-        let st = c.wait().expect("wait");
-        if !st.success() {
-            let logs: String = std::fs::read_dir(dir)
-                .expect("dir")
-                .filter_map(|e| e.ok())
-                .filter(|e| e.path().extension().is_some_and(|x| x == "log"))
-                .map(|e| {
-                    format!(
-                        "--- {}\n{}",
-                        e.path().display(),
-                        std::fs::read_to_string(e.path()).unwrap_or_default()
-                    )
-                })
-                .collect();
-            panic!("a stack process failed ({st}):\n{logs}");
-        }
-    }
-}
-
-/// Runs logger, driver, controller and brain for `secs` and returns the decoded log.
-fn run_stack(
-    robot: &str,
-    law: &str,
-    scenario: &str,
-    q0: &str,
-    qd0: &str,
-    secs: f64,
-    lockstep: bool,
-) -> Run {
-    let ns = NetNs::new("stack");
-    let dir = tempfile::tempdir().expect("tempdir").keep();
-    let log = dir.join("run.lcmlog");
-    // processes start in about a second; the run itself then lasts `secs` (t = 0 at the
-    // first command), so give every process that margin
-    let total = format!("{}", secs + 2.5);
-    let run = format!("{}", secs + 1.5);
-    let logger = spawn(
-        &ns,
-        &dir,
-        "logger",
-        &[
-            "logger",
-            "--out",
-            log.to_str().expect("utf8"),
-            "--duration-s",
-            &total,
-        ],
-    );
-    std::thread::sleep(Duration::from_millis(300));
-    let q0a = format!("--q0={q0}");
-    let qd0a = format!("--qd0={qd0}");
-    let mut dargs = vec![
-        "driver",
-        "sim",
-        "--robot",
-        robot,
-        &q0a,
-        &qd0a,
-        "--duration-s",
-        &run,
-    ];
-    if lockstep {
-        dargs.push("--lockstep");
-    }
-    let driver = spawn(&ns, &dir, "driver", &dargs);
-    let controller = spawn(
-        &ns,
-        &dir,
-        "controller",
-        &["controller", law, "--robot", robot, "--duration-s", &run],
-    );
-    let brain = spawn(
-        &ns,
-        &dir,
-        "brain",
-        &[
-            "brain",
-            "--robot",
-            robot,
-            "--scenario",
-            scenario,
-            "--duration-s",
-            &run,
-        ],
-    );
-    wait_all(vec![driver, controller, brain, logger], &dir);
-    let run = Run::from_log(&log, &Channels::for_robot(robot)).expect("read the run's log");
-    eprintln!(
-        "{robot}: driver answers on time {:?}, late {:?}, watchdog trips {:?}, clamped {:?}",
-        run.counter("driver", "answers_on_time"),
-        run.counter("driver", "answers_late"),
-        run.counter("driver", "watchdog_trips"),
-        run.counter("driver", "clamped")
-    );
-    run
-}
-
-/// The same law and plant stepped in-process at 1 kHz: (t, q) samples.
-fn in_process(
-    robot: &str,
-    law: &str,
-    scenario: &str,
-    q0: &[f64],
-    qd0: &[f64],
-    secs: f64,
-) -> Vec<(f64, Vec<f64>)> {
-    let cfg = root().join("config/robots").join(robot);
-    let mut plant = sim::config::plant_from_file(&cfg.join("plant.toml")).expect("plant");
-    plant.reset(q0, qd0).expect("reset");
-    let gains = std::fs::read_to_string(cfg.join("gains.toml")).expect("gains");
-    let mut law = controllers::build_law(robot, law, &gains).expect("law");
-    let mut sc = Scenario::parse(robot, Some(scenario)).expect("scenario");
-    let dt = 1e-3;
-    let mut out = Vec::new();
-    let steps = (secs / dt).round() as usize;
-    for k in 0..steps {
-        let t = k as f64 * dt;
-        let s = plant.sample();
-        out.push((t, s.position.clone()));
-        let r = sc.at(t).expect("setpoint");
-        let sp = controllers::Setpoint {
-            q: r.q,
-            qd: r.qd,
-            qdd: r.qdd,
-        };
-        let cmd = law.step(&s, &sp, dt).expect("law step");
-        plant.step(&cmd, dt).expect("plant step");
-    }
-    out
-}
 
 fn close(lcm: f64, local: f64, rel: f64, abs: f64) -> bool {
     (lcm - local).abs() <= rel * local.abs() + abs
@@ -181,16 +27,7 @@ fn close(lcm: f64, local: f64, rel: f64, abs: f64) -> bool {
 fn balancer_over_lcm_matches_in_process() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let secs = 4.0;
-    let run = run_stack(
-        "balancer",
-        "lqr_derived",
-        "stand",
-        "0,0.1,0.1,0",
-        "0,0,0,0",
-        secs,
-        false,
-    );
-    let local = in_process(
+    let spec = StackSpec::new(
         "balancer",
         "lqr_derived",
         "stand",
@@ -198,6 +35,8 @@ fn balancer_over_lcm_matches_in_process() {
         &[0.0; 4],
         secs,
     );
+    let (run, _) = run_stack(&spec);
+    let local = in_process(&spec);
     let (tilt, settle, _) = analysis::balancer_metrics(&run, 0.01);
     let local_tilt = local
         .iter()
@@ -242,13 +81,9 @@ fn arm_run(
     secs: f64,
     t_from: f64,
 ) {
-    let join = |v: &[f64]| {
-        v.iter()
-            .map(|x| x.to_string())
-            .collect::<Vec<_>>()
-            .join(",")
-    };
-    let run = run_stack(robot, law, scenario, &join(q0), &join(qd0), secs, true);
+    let mut spec = StackSpec::new(robot, law, scenario, q0, qd0, secs);
+    spec.lockstep = true;
+    let (run, _) = run_stack(&spec);
     let mut sc = Scenario::parse(robot, Some(scenario)).expect("scenario");
     let errs = run.tracking_errors(&mut sc).expect("errors");
     let t_end = errs.last().map_or(0.0, |e| e.0);
@@ -257,15 +92,7 @@ fn arm_run(
         "the LCM run reached t = {t_end} s of {secs} s"
     );
     let lcm_max = analysis::max_abs_err(&errs, t_from, secs - 0.05);
-    let local = in_process(robot, law, scenario, q0, qd0, secs);
-    let mut sc = Scenario::parse(robot, Some(scenario)).expect("scenario");
-    let local_errs: Vec<(f64, Vec<f64>)> = local
-        .iter()
-        .map(|(t, q)| {
-            let qr = sc.at(*t).expect("setpoint").q;
-            (*t, q.iter().zip(&qr).map(|(a, b)| a - b).collect())
-        })
-        .collect();
+    let local_errs = errors_of(&in_process(&spec), robot, scenario);
     let local_max = analysis::max_abs_err(&local_errs, t_from, secs - 0.05);
     if std::env::var_os("SPINE_DEBUG_STACK").is_some() {
         for (a, b) in errs.iter().zip(&local_errs).step_by(50) {

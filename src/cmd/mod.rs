@@ -2,6 +2,7 @@
 //! tools, LQR design and the papers' experiments.
 
 pub mod bench;
+pub mod chaos;
 pub mod experiment;
 pub mod lcm_gen;
 pub mod log;

@@ -16,9 +16,10 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use controllers::{DynLaw, Setpoint};
-use sim::{ActuatorCommand, JointSample};
+use controllers::Setpoint;
+use sim::ActuatorCommand;
 
+use super::control_core::{ControllerCore, StateOutcome};
 use super::{shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
 use crate::msg::{joint_state_t, motor_command_t, setpoint_t, Message};
 use crate::timing::{now_utime, LoopStats};
@@ -158,61 +159,24 @@ pub fn fill_command(m: &mut motor_command_t, cmd: &ActuatorCommand) {
     m.qdd_ref.resize(k4.len(), 0.0);
 }
 
-/// Everything the single dispatch thread of a controller owns.
+/// Everything the single dispatch thread of a controller owns: the bus side around the
+/// shared [`ControllerCore`].
 struct Ctl {
-    law: Box<dyn DynLaw>,
-    buf: SetpointBuffer,
-    hold_without_setpoint: bool,
-    hold: Option<Setpoint>,
+    core: ControllerCore,
     publisher: crate::lcm::Publisher,
     cmd_channel: String,
-    cmd: motor_command_t,
     state: joint_state_t,
-    sample: JointSample,
-    session: Option<i64>,
-    t0_utime: Option<i64>,
-    last_state_utime: Option<i64>,
     stats: LoopStats,
     n_states: i64,
     n_commands: i64,
     n_decode_errors: i64,
-    n_dim_errors: i64,
-    n_law_errors: i64,
-    n_stale_setpoints: i64,
-    n_waiting: i64,
-    n_session_changes: i64,
-    last_error: String,
 }
 
 impl Ctl {
     fn on_setpoint(&mut self, data: &[u8]) {
         match setpoint_t::decode(data) {
             Ok(sp) => {
-                let n = usize::try_from(sp.num_joints).unwrap_or(0);
-                if sp.q.len() == n && sp.qd.len() == n && sp.qdd.len() == n {
-                    let finite =
-                        sp.q.iter()
-                            .chain(&sp.qd)
-                            .chain(&sp.qdd)
-                            .all(|x| x.is_finite())
-                            && sp.t_s.is_finite();
-                    if finite && n == self.law.joint_count() {
-                        self.buf.push(Sample {
-                            t_s: sp.t_s,
-                            q: sp.q,
-                            qd: sp.qd,
-                            qdd: sp.qdd,
-                        });
-                        if self.buf.restarted {
-                            self.buf.restarted = false;
-                            self.t0_utime = None;
-                            self.law.reset();
-                        }
-                        return;
-                    }
-                }
-                self.n_dim_errors += 1;
-                self.last_error = "setpoint with wrong dimension or non-finite values".into();
+                self.core.on_setpoint(sp);
             }
             Err(_) => self.n_decode_errors += 1,
         }
@@ -225,74 +189,15 @@ impl Ctl {
         }
         self.stats.cycle_start(recv);
         self.n_states += 1;
-        let s = &self.state;
-        let n = self.law.joint_count();
-        let nj = usize::try_from(s.num_joints).unwrap_or(usize::MAX);
-        if nj != n || s.position.len() != n {
-            self.n_dim_errors += 1;
-            self.last_error = format!(
-                "joint state has {} joints, the law expects {n}",
-                s.num_joints
-            );
-            return;
+        if let StateOutcome::Answered { .. } = self.core.on_state(&self.state, &mut |_| true) {
+            let cmd = &mut self.core.cmd;
+            cmd.utime = now_utime();
+            cmd.seq += 1;
+            if self.publisher.publish(&self.cmd_channel, &*cmd).is_ok() {
+                self.n_commands += 1;
+            }
+            self.stats.compute(recv.elapsed());
         }
-        if self.session != Some(s.session_id) {
-            if self.session.is_some() {
-                self.n_session_changes += 1;
-            }
-            self.session = Some(s.session_id);
-            self.t0_utime = None;
-            self.law.reset();
-        }
-        self.sample.names.clone_from(&s.names);
-        self.sample.position.clone_from(&s.position);
-        self.sample.velocity.clone_from(&s.velocity);
-        self.sample.acceleration.clone_from(&s.acceleration);
-        self.sample.effort.clone_from(&s.effort);
-        let dt_s = match self.last_state_utime {
-            Some(prev) if s.utime > prev => ((s.utime - prev) as f64 * 1e-6).clamp(1e-4, 0.1),
-            _ => 1e-3,
-        };
-        self.last_state_utime = Some(s.utime);
-        let setpoint = if self.buf.is_empty() {
-            if !self.hold_without_setpoint {
-                self.n_waiting += 1;
-                return;
-            }
-            self.hold
-                .get_or_insert_with(|| Setpoint::hold(&self.sample.position))
-                .clone()
-        } else {
-            let t0 = *self.t0_utime.get_or_insert(s.utime);
-            let t = (s.utime - t0) as f64 * 1e-6;
-            self.buf.prune(t);
-            match self.buf.at(t) {
-                Some((sp, stale)) => {
-                    if stale {
-                        self.n_stale_setpoints += 1;
-                    }
-                    sp
-                }
-                None => return,
-            }
-        };
-        let cmd = match self.law.step(&self.sample, &setpoint, dt_s) {
-            Ok(c) => c,
-            Err(e) => {
-                self.n_law_errors += 1;
-                self.last_error = format!("law refused the step: {e}");
-                return; // no command: the driver's watchdog takes it to its safe mode
-            }
-        };
-        self.cmd.utime = now_utime();
-        self.cmd.seq += 1;
-        self.cmd.session_id = s.session_id;
-        self.cmd.state_seq = s.seq;
-        fill_command(&mut self.cmd, &cmd);
-        if self.publisher.publish(&self.cmd_channel, &self.cmd).is_ok() {
-            self.n_commands += 1;
-        }
-        self.stats.compute(recv.elapsed());
     }
 }
 
@@ -319,32 +224,17 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
         source_id,
         args.common.status_hz,
     );
+    let mut core = ControllerCore::new(law, args.hold_without_setpoint);
+    core.cmd.source_id = source_id;
     let ctl = Arc::new(Mutex::new(Ctl {
-        law,
-        buf: SetpointBuffer::default(),
-        hold_without_setpoint: args.hold_without_setpoint,
-        hold: None,
+        core,
         publisher,
         cmd_channel: ch.motor_command(),
-        cmd: motor_command_t {
-            source_id,
-            ..Default::default()
-        },
         state: joint_state_t::default(),
-        sample: JointSample::default(),
-        session: None,
-        t0_utime: None,
-        last_state_utime: None,
         stats: LoopStats::new(0.0),
         n_states: 0,
         n_commands: 0,
         n_decode_errors: 0,
-        n_dim_errors: 0,
-        n_law_errors: 0,
-        n_stale_setpoints: 0,
-        n_waiting: 0,
-        n_session_changes: 0,
-        last_error: String::new(),
     }));
     let (state_ch, sp_ch) = (ch.joint_state(), ch.setpoint());
     let c2 = Arc::clone(&ctl);
@@ -384,17 +274,19 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
                     "no joint state with a setpoint yet".to_string(),
                 )
             } else {
-                (1, "running", c.last_error.clone())
+                (1, "running", c.core.last_error.clone())
             };
+            let k = c.core.counters;
             let counters = [
                 ("states", c.n_states),
                 ("commands", c.n_commands),
                 ("decode_errors", c.n_decode_errors),
-                ("dimension_errors", c.n_dim_errors),
-                ("law_errors", c.n_law_errors),
-                ("stale_setpoints", c.n_stale_setpoints),
-                ("waiting_for_setpoint", c.n_waiting),
-                ("session_changes", c.n_session_changes),
+                ("dimension_errors", k.dimension_errors),
+                ("law_errors", k.law_errors),
+                ("stale_setpoints", k.stale_setpoints),
+                ("waiting_for_setpoint", k.waiting),
+                ("session_changes", k.session_changes),
+                ("states_missed", k.states_missed),
                 ("lcm_dropped", sub.stats().dropped() as i64),
             ];
             drop(c);
@@ -412,7 +304,7 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
         .map_err(|_| anyhow::anyhow!("controller state poisoned"))?;
     eprintln!(
         "{name}: stopped; {} states, {} commands, {} law errors, {} decode errors",
-        c.n_states, c.n_commands, c.n_law_errors, c.n_decode_errors
+        c.n_states, c.n_commands, c.core.counters.law_errors, c.n_decode_errors
     );
     let _ = stop.load(Ordering::Relaxed);
     Ok(())

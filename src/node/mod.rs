@@ -2,7 +2,9 @@
 //! common command-line options, shutdown on SIGINT/SIGTERM, source ids and the
 //! `status_t` heartbeat.
 
+pub mod board_emulator;
 pub mod brain;
+pub mod control_core;
 pub mod controller;
 pub mod demo;
 pub mod deputy;

@@ -2,7 +2,7 @@
 //! remapped, looped), or — with `--offline` — feeds a log's joint states and setpoints
 //! through a control law in-process and diffs the result against the logged commands.
 //!
-//! The offline model ([`ControllerModel`]) is the controller process of
+//! The offline model ([`ControllerCore`]) is the controller process of
 //! `src/node/controller.rs` step for step: the same setpoint buffer, trajectory time
 //! t = state.utime − utime of the first state answered in the driver session, dt from
 //! consecutive state stamps clamped to [1e-4, 0.1] s (1e-3 for the first), a law reset on
@@ -21,10 +21,9 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use controllers::{DynLaw, Setpoint};
-use sim::JointSample;
+use controllers::DynLaw;
 
-use super::controller::{fill_command, Sample, SetpointBuffer};
+use super::control_core::{ControllerCore, StateOutcome};
 use super::{shutdown_flag, stopping, CommonArgs};
 use crate::eventlog::{LogEvent, LogReader};
 use crate::msg::{joint_state_t, motor_command_t, setpoint_t, Channels, Message};
@@ -340,128 +339,6 @@ impl OfflineReport {
     }
 }
 
-/// The controller process of `controller.rs`, without the bus.
-struct ControllerModel {
-    law: Box<dyn DynLaw>,
-    buf: SetpointBuffer,
-    hold_without_setpoint: bool,
-    hold: Option<Setpoint>,
-    sample: JointSample,
-    session: Option<i64>,
-    t0_utime: Option<i64>,
-    last_state_utime: Option<i64>,
-    cmd: motor_command_t,
-    law_errors: u64,
-}
-
-/// What the model did with one state.
-enum StateOutcome {
-    Ignored,
-    Waiting,
-    Answered { t_s: f64 },
-}
-
-impl ControllerModel {
-    fn on_setpoint(&mut self, sp: setpoint_t) {
-        let n = usize::try_from(sp.num_joints).unwrap_or(0);
-        if sp.q.len() == n && sp.qd.len() == n && sp.qdd.len() == n {
-            let finite =
-                sp.q.iter()
-                    .chain(&sp.qd)
-                    .chain(&sp.qdd)
-                    .all(|x| x.is_finite())
-                    && sp.t_s.is_finite();
-            if finite && n == self.law.joint_count() {
-                self.buf.push(Sample {
-                    t_s: sp.t_s,
-                    q: sp.q,
-                    qd: sp.qd,
-                    qdd: sp.qdd,
-                });
-                if self.buf.restarted {
-                    self.buf.restarted = false;
-                    self.t0_utime = None;
-                    self.law.reset();
-                }
-            }
-        }
-    }
-
-    /// Steps on one state. `first_answer` decides, for the first answered state of a
-    /// session only, whether this state is answered (`None`: decide as the process would,
-    /// from the buffer). `pull` is called to bring setpoints forward when the log says
-    /// this state was answered but the buffer is still empty.
-    fn on_state(
-        &mut self,
-        s: &joint_state_t,
-        first_answer: Option<bool>,
-        pull: &mut dyn FnMut(&mut Self),
-    ) -> StateOutcome {
-        let n = self.law.joint_count();
-        let nj = usize::try_from(s.num_joints).unwrap_or(usize::MAX);
-        if nj != n || s.position.len() != n {
-            return StateOutcome::Ignored;
-        }
-        if self.session != Some(s.session_id) {
-            self.session = Some(s.session_id);
-            self.t0_utime = None;
-            self.law.reset();
-        }
-        self.sample.names.clone_from(&s.names);
-        self.sample.position.clone_from(&s.position);
-        self.sample.velocity.clone_from(&s.velocity);
-        self.sample.acceleration.clone_from(&s.acceleration);
-        self.sample.effort.clone_from(&s.effort);
-        let dt_s = match self.last_state_utime {
-            Some(prev) if s.utime > prev => ((s.utime - prev) as f64 * 1e-6).clamp(1e-4, 0.1),
-            _ => 1e-3,
-        };
-        self.last_state_utime = Some(s.utime);
-        if self.t0_utime.is_none() && !self.hold_without_setpoint {
-            match first_answer {
-                Some(false) => return StateOutcome::Waiting,
-                Some(true) if self.buf.is_empty() => {
-                    pull(self);
-                    if self.buf.is_empty() {
-                        return StateOutcome::Waiting;
-                    }
-                }
-                _ => {}
-            }
-        }
-        let (setpoint, t_s) = if self.buf.is_empty() {
-            if !self.hold_without_setpoint {
-                return StateOutcome::Waiting;
-            }
-            let sp = self
-                .hold
-                .get_or_insert_with(|| Setpoint::hold(&self.sample.position))
-                .clone();
-            (sp, f64::NAN)
-        } else {
-            let t0 = *self.t0_utime.get_or_insert(s.utime);
-            let t = (s.utime - t0) as f64 * 1e-6;
-            self.buf.prune(t);
-            match self.buf.at(t) {
-                Some((sp, _stale)) => (sp, t),
-                None => return StateOutcome::Waiting,
-            }
-        };
-        match self.law.step(&self.sample, &setpoint, dt_s) {
-            Ok(c) => {
-                self.cmd.session_id = s.session_id;
-                self.cmd.state_seq = s.seq;
-                fill_command(&mut self.cmd, &c);
-                StateOutcome::Answered { t_s }
-            }
-            Err(_) => {
-                self.law_errors += 1;
-                StateOutcome::Ignored
-            }
-        }
-    }
-}
-
 /// How far ahead (in events) the model may look for setpoints to pull forward.
 const PULL_LOOKAHEAD_EVENTS: usize = 512;
 
@@ -566,18 +443,7 @@ pub fn offline_replay(
         rep.damage = r.damage().iter().map(ToString::to_string).collect();
     }
     let mut seen_states: HashSet<(i64, i64)> = HashSet::new();
-    let mut model = ControllerModel {
-        law,
-        buf: SetpointBuffer::default(),
-        hold_without_setpoint,
-        hold: None,
-        sample: JointSample::default(),
-        session: None,
-        t0_utime: None,
-        last_state_utime: None,
-        cmd: motor_command_t::default(),
-        law_errors: 0,
-    };
+    let mut model = ControllerCore::new(law, hold_without_setpoint);
     let n = model.law.joint_count();
     rep.max_abs_diff = vec![0.0; n];
     // Sessions whose first answered state has been decided.
@@ -626,7 +492,7 @@ pub fn offline_replay(
             let ahead = &mut ahead;
             let sp_ch = &sp_ch;
             let mut pull =
-                |m: &mut ControllerModel| match ahead.take_ahead(sp_ch, PULL_LOOKAHEAD_EVENTS) {
+                |m: &mut ControllerCore| match ahead.take_ahead(sp_ch, PULL_LOOKAHEAD_EVENTS) {
                     Ok(evs) => {
                         for e in evs {
                             match setpoint_t::decode(&e.data) {
@@ -640,7 +506,17 @@ pub fn offline_replay(
                     }
                     Err(e) => pull_err = Some(e),
                 };
-            model.on_state(&s, first_answer, &mut pull)
+            // Only for a session's first answered state: answer exactly the state the
+            // log says the process answered, pulling setpoints forward if needed.
+            let mut gate = |m: &mut ControllerCore| match first_answer {
+                Some(false) => false,
+                Some(true) if m.buf.is_empty() => {
+                    pull(m);
+                    !m.buf.is_empty()
+                }
+                _ => true,
+            };
+            model.on_state(&s, &mut gate)
         };
         if let Some(e) = pull_err {
             return Err(e);
@@ -730,7 +606,7 @@ pub fn offline_replay(
             }
         }
     }
-    rep.law_errors = model.law_errors;
+    rep.law_errors = model.counters.law_errors as u64;
     let tail_damage: Vec<String> = ahead.r.damage().iter().map(ToString::to_string).collect();
     if tail_damage.len() > rep.damage.len() {
         rep.damage = tail_damage;
@@ -844,19 +720,8 @@ mod tests {
         controllers::build_law("arm2", "npd_plus", gains).expect("arm2 law")
     }
 
-    fn model() -> ControllerModel {
-        ControllerModel {
-            law: arm2_law(),
-            buf: SetpointBuffer::default(),
-            hold_without_setpoint: false,
-            hold: None,
-            sample: JointSample::default(),
-            session: None,
-            t0_utime: None,
-            last_state_utime: None,
-            cmd: motor_command_t::default(),
-            law_errors: 0,
-        }
+    fn model() -> ControllerCore {
+        ControllerCore::new(arm2_law(), false)
     }
 
     enum Item {
@@ -901,9 +766,11 @@ mod tests {
         let mut out = Vec::new();
         for it in order {
             match it {
-                Item::Setpoint(sp) => m.on_setpoint(sp.clone()),
+                Item::Setpoint(sp) => {
+                    m.on_setpoint(sp.clone());
+                }
                 Item::State(s) => {
-                    if let StateOutcome::Answered { .. } = m.on_state(s, None, &mut |_| {}) {
+                    if let StateOutcome::Answered { .. } = m.on_state(s, &mut |_| true) {
                         out.push((s.seq, m.cmd.clone()));
                     }
                 }

@@ -1,0 +1,312 @@
+//! `spine chaos`: fault injection for testing a stack's failure handling. It publishes
+//! malformed traffic (garbage bytes, wrong fingerprints, truncated bodies, huge declared
+//! lengths), or acts as a faulty controller (NaN/Inf/out-of-range commands, a stray
+//! source, duplicated, reordered or time-warped commands). Only for test benches: run
+//! it inside a private network namespace.
+
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use spine::msg::{joint_state_t, motor_command_t, setpoint_t, Message};
+use spine::node::CommonArgs;
+use spine::timing::{now_utime, Ticker};
+
+#[derive(clap::Args, Debug, Clone)]
+#[command(after_help = "Examples (inside a test namespace):\n  \
+    spine chaos garbage --robot balancer --rate-hz 10000 --duration-s 10\n  \
+    spine chaos command --robot arm3 --values nan,0,0 --duration-s 2\n  \
+    spine chaos command --robot arm3 --values 0,0,0 --duplicate --reorder --clock-jump-s -5")]
+pub struct ChaosArgs {
+    #[command(subcommand)]
+    pub mode: ChaosMode,
+}
+
+#[derive(clap::Subcommand, Debug, Clone)]
+pub enum ChaosMode {
+    /// Malformed messages on every channel of the robot.
+    Garbage(GarbageArgs),
+    /// A faulty controller answering every joint state with fixed values.
+    Command(CommandArgs),
+    /// A faulty planner: setpoints with the given values (NaN allowed).
+    Setpoint(SetpointArgs),
+}
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct GarbageArgs {
+    #[arg(long)]
+    pub robot: String,
+    /// Messages per second, over all channels.
+    #[arg(long, default_value_t = 10_000.0, value_name = "HZ")]
+    pub rate_hz: f64,
+    /// Seed of the pseudo-random generator.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[command(flatten)]
+    pub common: CommonArgs,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct CommandArgs {
+    #[arg(long)]
+    pub robot: String,
+    /// Command values (e.g. nan,inf,1e9); one per actuator.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        required = true
+    )]
+    pub values: Vec<f64>,
+    /// motor_command_t mode number (1 = torque, 5 = acceleration).
+    #[arg(long, default_value_t = 1)]
+    pub mode: i8,
+    /// Send every command twice.
+    #[arg(long)]
+    pub duplicate: bool,
+    /// Swap each pair of consecutive commands (the later seq goes first).
+    #[arg(long)]
+    pub reorder: bool,
+    /// Offset the commands' utime by this much, s (a clock jump; negative = backwards).
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        allow_hyphen_values = true,
+        value_name = "SECONDS"
+    )]
+    pub clock_jump_s: f64,
+    #[command(flatten)]
+    pub common: CommonArgs,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct SetpointArgs {
+    #[arg(long)]
+    pub robot: String,
+    /// Setpoint positions (e.g. nan,0,0).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        required = true
+    )]
+    pub values: Vec<f64>,
+    #[arg(long, default_value_t = 100.0, value_name = "HZ")]
+    pub rate_hz: f64,
+    #[command(flatten)]
+    pub common: CommonArgs,
+}
+
+/// xorshift64*: deterministic, dependency-free randomness for garbage.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> u64 {
+        let mut x = self.0;
+        x ^= x >> 12;
+        x ^= x << 25;
+        x ^= x >> 27;
+        self.0 = x;
+        x.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n.max(1)
+    }
+}
+
+fn valid_samples() -> Vec<Vec<u8>> {
+    let js = joint_state_t {
+        num_joints: 2,
+        names: vec!["a".into(), "b".into()],
+        position: vec![0.1, 0.2],
+        velocity: vec![0.0; 2],
+        acceleration: vec![0.0; 2],
+        effort: vec![0.0; 2],
+        status: vec![0; 2],
+        ..Default::default()
+    };
+    let mc = motor_command_t {
+        mode: motor_command_t::MODE_TORQUE,
+        num_joints: 2,
+        value: vec![1.0, 2.0],
+        ..Default::default()
+    };
+    let sp = setpoint_t {
+        num_joints: 1,
+        names: vec!["a".into()],
+        q: vec![0.0],
+        qd: vec![0.0],
+        qdd: vec![0.0],
+        ..Default::default()
+    };
+    [js.encode(), mc.encode(), sp.encode()]
+        .into_iter()
+        .filter_map(Result::ok)
+        .collect()
+}
+
+/// One malformed message of kind `k % 4`.
+fn garbage(rng: &mut Rng, k: u64, samples: &[Vec<u8>]) -> Vec<u8> {
+    let base = &samples[rng.below(samples.len() as u64) as usize];
+    match k % 4 {
+        // random bytes
+        0 => (0..rng.below(300)).map(|_| rng.next() as u8).collect(),
+        // a wrong fingerprint on a valid body
+        1 => {
+            let mut v = base.clone();
+            for b in v.iter_mut().take(8) {
+                *b = rng.next() as u8;
+            }
+            v
+        }
+        // a valid fingerprint with a truncated body
+        2 => {
+            let cut = 8 + rng.below((base.len() - 8) as u64) as usize;
+            base[..cut].to_vec()
+        }
+        // a valid fingerprint and a huge declared length: the 32-bit count after the
+        // fixed header fields is replaced by a large value
+        _ => {
+            let mut v = base.clone();
+            let at = 8 + 8 * 3; // utime, seq, source_id
+            if v.len() >= at + 4 {
+                let huge: i32 = [i32::MAX, 1 << 28, -1, 100_000][rng.below(4) as usize];
+                v[at..at + 4].copy_from_slice(&huge.to_be_bytes());
+            }
+            v
+        }
+    }
+}
+
+fn run_garbage(a: &GarbageArgs) -> anyhow::Result<()> {
+    if !(a.rate_hz.is_finite() && a.rate_hz > 0.0 && a.rate_hz <= 100_000.0) {
+        anyhow::bail!("--rate-hz must be in (0, 100000]");
+    }
+    let ch = a.common.channels(&a.robot);
+    let channels = [
+        ch.joint_state(),
+        ch.motor_command(),
+        ch.setpoint(),
+        ch.estop(),
+        ch.encoder(),
+        ch.status("driver"),
+    ];
+    let lcm = a.common.open_lcm()?;
+    let samples = valid_samples();
+    let mut rng = Rng(a.seed.max(1));
+    let started = Instant::now();
+    let deadline = Duration::from_secs_f64(a.common.duration_s.unwrap_or(10.0));
+    // publish in bursts every 1 ms to reach high rates without a 100 µs timer
+    let per_ms = (a.rate_hz / 1000.0).max(0.0);
+    let mut owed = 0.0;
+    let mut sent = 0u64;
+    let mut ticker = Ticker::new(Duration::from_millis(1));
+    while started.elapsed() < deadline {
+        ticker.wait();
+        owed += per_ms;
+        while owed >= 1.0 {
+            owed -= 1.0;
+            let c = &channels[(sent % channels.len() as u64) as usize];
+            let msg = garbage(&mut rng, sent / channels.len() as u64, &samples);
+            lcm.publish_raw(c, &msg)
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            sent += 1;
+        }
+    }
+    eprintln!(
+        "chaos garbage: {sent} malformed messages on {} channels",
+        channels.len()
+    );
+    Ok(())
+}
+
+fn run_command(a: &CommandArgs) -> anyhow::Result<()> {
+    let ch = a.common.channels(&a.robot);
+    let source_id = a.common.source_id();
+    let mut lcm = a.common.open_lcm()?;
+    let (_s, rx) = lcm
+        .subscribe_channel::<joint_state_t>(&ch.joint_state(), 64)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let started = Instant::now();
+    let deadline = Duration::from_secs_f64(a.common.duration_s.unwrap_or(5.0));
+    let mut seq = 0i64;
+    let mut held: Option<motor_command_t> = None;
+    let mut sent = 0u64;
+    let jump_us = (a.clock_jump_s * 1e6) as i64;
+    while started.elapsed() < deadline {
+        lcm.handle_timeout(Duration::from_millis(10))
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        while let Ok(s) = rx.try_recv() {
+            seq += 1;
+            let m = motor_command_t {
+                utime: now_utime() + jump_us,
+                seq,
+                source_id,
+                session_id: s.msg.session_id,
+                state_seq: s.msg.seq,
+                mode: a.mode,
+                num_joints: a.values.len() as i32,
+                value: a.values.clone(),
+                ..Default::default()
+            };
+            let mut out = Vec::new();
+            if a.reorder {
+                match held.take() {
+                    None => held = Some(m),
+                    Some(prev) => {
+                        out.push(m);
+                        out.push(prev);
+                    }
+                }
+            } else {
+                out.push(m);
+            }
+            for m in out {
+                let n = if a.duplicate { 2 } else { 1 };
+                for _ in 0..n {
+                    lcm.publish(&ch.motor_command(), &m)
+                        .map_err(|e| anyhow::anyhow!("{e}"))?;
+                    sent += 1;
+                }
+            }
+        }
+    }
+    eprintln!("chaos command: {sent} commands sent as source {source_id}");
+    Ok(())
+}
+
+fn run_setpoint(a: &SetpointArgs) -> anyhow::Result<()> {
+    let ch = a.common.channels(&a.robot);
+    let mut lcm = a.common.open_lcm()?;
+    let n = a.values.len();
+    let mut m = setpoint_t {
+        source_id: a.common.source_id(),
+        num_joints: n as i32,
+        names: (0..n).map(|i| format!("j{i}")).collect(),
+        q: a.values.clone(),
+        qd: vec![0.0; n],
+        qdd: vec![0.0; n],
+        ..Default::default()
+    };
+    let started = Instant::now();
+    let deadline = Duration::from_secs_f64(a.common.duration_s.unwrap_or(5.0));
+    let mut t = Ticker::new(Duration::from_secs_f64(
+        1.0 / a.rate_hz.clamp(1.0, 10_000.0),
+    ));
+    while started.elapsed() < deadline {
+        t.wait();
+        m.utime = now_utime();
+        m.seq += 1;
+        m.t_s = started.elapsed().as_secs_f64();
+        lcm.publish(&ch.setpoint(), &m)
+            .map_err(|e| anyhow::anyhow!("{e}"))
+            .context("publishing a setpoint")?;
+    }
+    Ok(())
+}
+
+pub fn run(a: &ChaosArgs) -> anyhow::Result<()> {
+    match &a.mode {
+        ChaosMode::Garbage(g) => run_garbage(g),
+        ChaosMode::Command(c) => run_command(c),
+        ChaosMode::Setpoint(s) => run_setpoint(s),
+    }
+}

@@ -1,0 +1,236 @@
+//! Running a whole stack (logger, driver, controller, brain) as separate processes inside
+//! a private network namespace, and the same law and plant stepped in-process, for the
+//! integration tests to compare.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Stdio};
+use std::time::Duration;
+
+use super::netns::NetNs;
+use super::spine_bin;
+use spine::analysis::Run;
+use spine::msg::Channels;
+use spine::node::brain::Scenario;
+
+/// The repository root (tests run processes from there so config/ is found).
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Starts `spine ARGS` inside `ns` at real-time priority (as a robot's processes would
+/// run), with its output in `dir/<name>.log`.
+pub fn spawn(ns: &NetNs, dir: &Path, name: &str, args: &[&str]) -> Child {
+    let log = std::fs::File::create(dir.join(format!("{name}.log"))).expect("process log");
+    let err = log.try_clone().expect("clone");
+    ns.command("chrt")
+        .args(["-f", "50"])
+        .arg(spine_bin())
+        .args(args)
+        .current_dir(root())
+        .stdin(Stdio::null())
+        .stdout(log)
+        .stderr(err)
+        .spawn()
+        .expect("spawn spine")
+}
+
+/// Every `.log` in `dir`, for failure messages.
+pub fn logs(dir: &Path) -> String {
+    std::fs::read_dir(dir)
+        .map(|rd| {
+            rd.filter_map(|e| e.ok())
+                .filter(|e| e.path().extension().is_some_and(|x| x == "log"))
+                .map(|e| {
+                    format!(
+                        "--- {}\n{}",
+                        e.path().display(),
+                        std::fs::read_to_string(e.path()).unwrap_or_default()
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Waits for every child; panics with all logs if one failed.
+pub fn wait_all(children: Vec<Child>, dir: &Path) {
+    for mut c in children {
+        let st = c.wait().expect("wait");
+        if !st.success() {
+            panic!("a stack process failed ({st}):\n{}", logs(dir));
+        }
+    }
+}
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct StackSpec<'a> {
+    pub robot: &'a str,
+    pub law: &'a str,
+    pub scenario: &'a str,
+    pub q0: &'a [f64],
+    pub qd0: &'a [f64],
+    /// Length of the commanded run, s (processes get a start-up margin on top).
+    pub secs: f64,
+    /// Simulated driver on simulated time (`--lockstep`).
+    pub lockstep: bool,
+    /// Shell commands run inside the namespace before the processes start (e.g. nft).
+    pub setup: Option<&'a str>,
+    /// Extra `spine` processes started with the stack: (name, args).
+    pub extra: Vec<(&'a str, Vec<String>)>,
+}
+
+impl<'a> StackSpec<'a> {
+    pub fn new(
+        robot: &'a str,
+        law: &'a str,
+        scenario: &'a str,
+        q0: &'a [f64],
+        qd0: &'a [f64],
+        secs: f64,
+    ) -> Self {
+        StackSpec {
+            robot,
+            law,
+            scenario,
+            q0,
+            qd0,
+            secs,
+            lockstep: false,
+            setup: None,
+            extra: Vec::new(),
+        }
+    }
+}
+
+fn join(v: &[f64]) -> String {
+    v.iter()
+        .map(|x| x.to_string())
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// Runs the stack and returns the decoded log and the folder holding the logs.
+pub fn run_stack(spec: &StackSpec<'_>) -> (Run, PathBuf) {
+    let ns = NetNs::new("stack");
+    if let Some(script) = spec.setup {
+        ns.sh(script);
+    }
+    let dir = tempfile::tempdir().expect("tempdir").keep();
+    let log = dir.join("run.lcmlog");
+    // processes start in about a second; the run itself then lasts `secs` (t = 0 at the
+    // first command), so give every process that margin
+    let total = format!("{}", spec.secs + 2.5);
+    let run = format!("{}", spec.secs + 1.5);
+    let logger = spawn(
+        &ns,
+        &dir,
+        "logger",
+        &[
+            "logger",
+            "--out",
+            log.to_str().expect("utf8"),
+            "--duration-s",
+            &total,
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let q0a = format!("--q0={}", join(spec.q0));
+    let qd0a = format!("--qd0={}", join(spec.qd0));
+    let mut dargs = vec![
+        "driver",
+        "sim",
+        "--robot",
+        spec.robot,
+        &q0a,
+        &qd0a,
+        "--duration-s",
+        &run,
+    ];
+    if spec.lockstep {
+        dargs.push("--lockstep");
+    }
+    let mut children = vec![spawn(&ns, &dir, "driver", &dargs)];
+    children.push(spawn(
+        &ns,
+        &dir,
+        "controller",
+        &[
+            "controller",
+            spec.law,
+            "--robot",
+            spec.robot,
+            "--duration-s",
+            &run,
+        ],
+    ));
+    children.push(spawn(
+        &ns,
+        &dir,
+        "brain",
+        &[
+            "brain",
+            "--robot",
+            spec.robot,
+            "--scenario",
+            spec.scenario,
+            "--duration-s",
+            &run,
+        ],
+    ));
+    for (name, args) in &spec.extra {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        children.push(spawn(&ns, &dir, name, &a));
+    }
+    children.push(logger);
+    wait_all(children, &dir);
+    let run = Run::from_log(&log, &Channels::for_robot(spec.robot)).expect("read the run's log");
+    eprintln!(
+        "{}: driver answers on time {:?}, late {:?}, watchdog trips {:?}, clamped {:?}",
+        spec.robot,
+        run.counter("driver", "answers_on_time"),
+        run.counter("driver", "answers_late"),
+        run.counter("driver", "watchdog_trips"),
+        run.counter("driver", "clamped")
+    );
+    (run, dir)
+}
+
+/// The same law and plant stepped in-process at 1 kHz: (t, q) samples.
+pub fn in_process(spec: &StackSpec<'_>) -> Vec<(f64, Vec<f64>)> {
+    let cfg = root().join("config/robots").join(spec.robot);
+    let mut plant = sim::config::plant_from_file(&cfg.join("plant.toml")).expect("plant");
+    plant.reset(spec.q0, spec.qd0).expect("reset");
+    let gains = std::fs::read_to_string(cfg.join("gains.toml")).expect("gains");
+    let mut law = controllers::build_law(spec.robot, spec.law, &gains).expect("law");
+    let mut sc = Scenario::parse(spec.robot, Some(spec.scenario)).expect("scenario");
+    let dt = 1e-3;
+    let mut out = Vec::new();
+    let steps = (spec.secs / dt).round() as usize;
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let s = plant.sample();
+        out.push((t, s.position.clone()));
+        let r = sc.at(t).expect("setpoint");
+        let sp = controllers::Setpoint {
+            q: r.q,
+            qd: r.qd,
+            qdd: r.qdd,
+        };
+        let cmd = law.step(&s, &sp, dt).expect("law step");
+        plant.step(&cmd, dt).expect("plant step");
+    }
+    out
+}
+
+/// Tracking errors of in-process samples against the scenario.
+pub fn errors_of(samples: &[(f64, Vec<f64>)], robot: &str, scenario: &str) -> Vec<(f64, Vec<f64>)> {
+    let mut sc = Scenario::parse(robot, Some(scenario)).expect("scenario");
+    samples
+        .iter()
+        .map(|(t, q)| {
+            let qr = sc.at(*t).expect("setpoint").q;
+            (*t, q.iter().zip(&qr).map(|(a, b)| a - b).collect())
+        })
+        .collect()
+}
