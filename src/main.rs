@@ -31,6 +31,8 @@ enum Command {
     /// Run a driver process: the robot's actuators and sensors.
     #[command(subcommand)]
     Driver(spine::node::driver::DriverKind),
+    /// Emulate a motor-controller board (sim models) on a pseudo-terminal.
+    BoardEmulator(spine::node::board_emulator::BoardEmulatorArgs),
     /// Run a controller process: one control law, event-driven on joint states.
     Controller(spine::node::controller::ControllerArgs),
     /// Run the planner: stream setpoints for a scenario.
@@ -76,6 +78,7 @@ fn main() {
     let r = match &cli.command {
         Command::Demo(DemoCmd::Pubsub(a)) => spine::node::demo::pubsub(a),
         Command::Driver(k) => spine::node::driver::run(k),
+        Command::BoardEmulator(a) => spine::node::board_emulator::run(a),
         Command::Controller(a) => spine::node::controller::run(a),
         Command::Brain(a) => spine::node::brain::run(a),
         Command::Deputy(a) => spine::node::deputy::run(a),

@@ -1,9 +1,12 @@
-//! `spine driver sim`: the actuator process. A fixed-rate loop reads the backend,
-//! publishes `joint_state_t` and `encoder_t`, gives the controller part of the period to
-//! answer (Franka-FCI style lock-step: a command answering this state is applied over
-//! this period if it arrives in time, otherwise the latest accepted one is), and applies
-//! what the safety supervisor decides. Every safety decision lives in
-//! `drivers::Supervisor`; this module only moves messages and time.
+//! `spine driver sim|serial|linux`: the actuator process. A fixed-rate loop reads the
+//! backend, publishes `joint_state_t` and `encoder_t`, gives the controller part of the
+//! period to answer (Franka-FCI style lock-step: a command answering this state is
+//! applied over this period if it arrives in time, otherwise the latest accepted one
+//! is), and applies what the safety supervisor decides. The loop is the same for every
+//! backend (`Box<dyn drivers::Backend>`): a simulated plant, a motor-controller board on
+//! a serial port (`spine-proto`), or Linux counter/PWM/GPIO devices. Every safety
+//! decision lives in `drivers::Supervisor`; this module only moves messages and time.
+//! The backend's own counters (protocol faults, I/O errors) go into `status_t` too.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -11,7 +14,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use crossbeam_channel::RecvTimeoutError;
-use drivers::{Backend, Dims, IncomingCommand, SafetyConfig, SimBackend, Supervisor};
+use drivers::link::SerialLink;
+use drivers::{
+    Backend, Dims, HardwareConfig, IncomingCommand, LinuxBackend, SafetyConfig, SerialBackend,
+    SimBackend, Supervisor,
+};
 use sim::{ActuatorCommand, JointSample};
 
 use super::{session_nonce, shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
@@ -22,6 +29,71 @@ use crate::timing::{now_utime, LoopStats, Ticker};
 pub enum DriverKind {
     /// A simulated robot: plant, actuators and sensors from `sim`.
     Sim(SimDriverArgs),
+    /// A motor-controller board on a serial port, speaking spine-proto (proto/README.md).
+    Serial(SerialDriverArgs),
+    /// Linux counter-subsystem encoders, sysfs PWM and GPIO (a board running Linux).
+    Linux(LinuxDriverArgs),
+}
+
+/// Loop options every driver kind takes.
+#[derive(clap::Args, Debug, Clone)]
+pub struct LoopArgs {
+    /// Loop rate, Hz.
+    #[arg(long, default_value_t = 1000.0, value_name = "HZ")]
+    pub rate_hz: f64,
+    /// Fraction of the period to wait for the command answering the state just published.
+    #[arg(long, default_value_t = 0.6, value_name = "FRACTION")]
+    pub answer_wait: f64,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+#[command(after_help = "Examples:\n  \
+    spine driver serial --robot balancer --port /dev/ttyACM0\n  \
+    spine board-emulator --pty --robot balancer --link /tmp/board &\n  \
+    spine driver serial --robot balancer --port /tmp/board\n\n\
+    The hardware description (channels, actuators, [serial]) is read from --hw, default\n\
+    config/hardware/<robot>-serial.toml; safety.toml from --config DIR.")]
+pub struct SerialDriverArgs {
+    /// Which robot (names the channels and the default files).
+    #[arg(long)]
+    pub robot: String,
+    /// Serial device (a pseudo-terminal for the emulator). Default: [serial].port.
+    #[arg(long, value_name = "PATH")]
+    pub port: Option<String>,
+    /// Baud rate. Default: [serial].baud.
+    #[arg(long, value_name = "BAUD")]
+    pub baud: Option<u32>,
+    /// Robot configuration folder holding safety.toml (default config/robots/<robot>).
+    #[arg(long, value_name = "DIR")]
+    pub config: Option<PathBuf>,
+    /// Hardware description (default config/hardware/<robot>-serial.toml).
+    #[arg(long, value_name = "FILE")]
+    pub hw: Option<PathBuf>,
+    #[command(flatten)]
+    pub lp: LoopArgs,
+    #[command(flatten)]
+    pub common: CommonArgs,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+#[command(after_help = "Examples:\n  \
+    spine driver linux --robot arm2 --config config/hardware/arm2-linux.toml\n\n\
+    The file's [linux] section names the counter, PWM and GPIO roots and lines;\n\
+    safety.toml comes from --safety DIR (default config/robots/<robot>).")]
+pub struct LinuxDriverArgs {
+    /// Which robot.
+    #[arg(long)]
+    pub robot: String,
+    /// Hardware description with a [linux] section.
+    #[arg(long, value_name = "FILE")]
+    pub config: PathBuf,
+    /// Robot configuration folder holding safety.toml (default config/robots/<robot>).
+    #[arg(long, value_name = "DIR")]
+    pub safety: Option<PathBuf>,
+    #[command(flatten)]
+    pub lp: LoopArgs,
+    #[command(flatten)]
+    pub common: CommonArgs,
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -79,7 +151,16 @@ pub struct SimDriverArgs {
 
 /// Where the driver finds its robot configuration by default.
 pub fn default_config_dir(robot: &str) -> PathBuf {
-    let rel = PathBuf::from("config/robots").join(robot);
+    repo_path(PathBuf::from("config/robots").join(robot))
+}
+
+/// The default hardware description of a robot's backend kind
+/// (`config/hardware/<robot>-<kind>.toml`).
+pub fn default_hw_file(robot: &str, kind: &str) -> PathBuf {
+    repo_path(PathBuf::from("config/hardware").join(format!("{robot}-{kind}.toml")))
+}
+
+fn repo_path(rel: PathBuf) -> PathBuf {
     if rel.exists() {
         return rel;
     }
@@ -247,19 +328,132 @@ fn parse_vec(v: &Option<Vec<f64>>, n: usize, what: &str) -> anyhow::Result<Vec<f
 pub fn run(kind: &DriverKind) -> anyhow::Result<()> {
     match kind {
         DriverKind::Sim(a) => run_sim(a),
+        DriverKind::Serial(a) => run_serial(a),
+        DriverKind::Linux(a) => run_linux(a),
     }
 }
 
-fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
-    if !(args.rate_hz.is_finite() && args.rate_hz >= 10.0 && args.rate_hz <= 20_000.0) {
-        anyhow::bail!(
-            "--rate-hz must be between 10 and 20000, got {}",
-            args.rate_hz
-        );
+fn check_loop_args(rate_hz: f64, answer_wait: f64) -> anyhow::Result<()> {
+    if !(rate_hz.is_finite() && (10.0..=20_000.0).contains(&rate_hz)) {
+        anyhow::bail!("--rate-hz must be between 10 and 20000, got {rate_hz}");
     }
-    if !(0.0..=0.95).contains(&args.answer_wait) {
+    if !(0.0..=0.95).contains(&answer_wait) {
         anyhow::bail!("--answer-wait must be a fraction in [0, 0.95]");
     }
+    Ok(())
+}
+
+fn load_hw(path: &std::path::Path, robot: &str) -> anyhow::Result<HardwareConfig> {
+    let hw = HardwareConfig::from_file(path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    if hw.robot != robot {
+        anyhow::bail!(
+            "{} describes robot {:?}, not {robot:?}",
+            path.display(),
+            hw.robot
+        );
+    }
+    Ok(hw)
+}
+
+fn run_serial(args: &SerialDriverArgs) -> anyhow::Result<()> {
+    check_loop_args(args.lp.rate_hz, args.lp.answer_wait)?;
+    let dir = args
+        .config
+        .clone()
+        .unwrap_or_else(|| default_config_dir(&args.robot));
+    let hw_path = args
+        .hw
+        .clone()
+        .unwrap_or_else(|| default_hw_file(&args.robot, "serial"));
+    let mut hw = load_hw(&hw_path, &args.robot)?;
+    let sec = hw
+        .serial
+        .as_mut()
+        .ok_or_else(|| anyhow::anyhow!("{} has no [serial] section", hw_path.display()))?;
+    if let Some(b) = args.baud {
+        sec.baud = b;
+    }
+    let port = args
+        .port
+        .clone()
+        .or_else(|| sec.port.clone())
+        .ok_or_else(|| anyhow::anyhow!("no --port given and no [serial].port in the config"))?;
+    let link = SerialLink::open(&port, sec.baud).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let backend = SerialBackend::new(hw, Box::new(link)).map_err(|e| anyhow::anyhow!("{e}"))?;
+    run_loop(
+        Box::new(backend),
+        &LoopSpec {
+            robot: &args.robot,
+            kind: "serial",
+            rate_hz: args.lp.rate_hz,
+            answer_wait: args.lp.answer_wait,
+            lockstep: None,
+            freeze_before_command: false,
+            safety_path: dir.join("safety.toml"),
+            common: &args.common,
+        },
+    )
+}
+
+fn run_linux(args: &LinuxDriverArgs) -> anyhow::Result<()> {
+    check_loop_args(args.lp.rate_hz, args.lp.answer_wait)?;
+    let hw = load_hw(&args.config, &args.robot)?;
+    let sec = hw
+        .linux
+        .clone()
+        .ok_or_else(|| anyhow::anyhow!("{} has no [linux] section", args.config.display()))?;
+    let gpio: Box<dyn drivers::gpio::Gpio> = match &sec.gpio_chip {
+        #[cfg(feature = "gpio-cdev")]
+        Some(chip) => {
+            Box::new(drivers::gpio::CdevGpio::open(chip).map_err(|e| anyhow::anyhow!("{e}"))?)
+        }
+        #[cfg(not(feature = "gpio-cdev"))]
+        Some(chip) => anyhow::bail!(
+            "{}: gpio_chip = {} needs spine built with --features gpio-cdev; \
+             remove it to use sysfs GPIO under gpio_root",
+            args.config.display(),
+            chip.display()
+        ),
+        None => Box::new(drivers::gpio::SysfsGpio::new(sec.gpio_root.clone())),
+    };
+    let backend = LinuxBackend::new(hw, gpio).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let dir = args
+        .safety
+        .clone()
+        .unwrap_or_else(|| default_config_dir(&args.robot));
+    run_loop(
+        Box::new(backend),
+        &LoopSpec {
+            robot: &args.robot,
+            kind: "linux",
+            rate_hz: args.lp.rate_hz,
+            answer_wait: args.lp.answer_wait,
+            lockstep: None,
+            freeze_before_command: false,
+            safety_path: dir.join("safety.toml"),
+            common: &args.common,
+        },
+    )
+}
+
+/// What the fixed-rate loop needs besides its backend.
+struct LoopSpec<'a> {
+    robot: &'a str,
+    /// "sim", "serial", "linux": names the process in its heartbeat.
+    kind: &'a str,
+    rate_hz: f64,
+    answer_wait: f64,
+    /// Lock-step simulated time with this wall-clock limit per answer (sim only).
+    lockstep: Option<Duration>,
+    /// Do not write to the backend before the first valid command (a simulated plant
+    /// then stays frozen at its initial state). Real backends get the safe command.
+    freeze_before_command: bool,
+    safety_path: PathBuf,
+    common: &'a CommonArgs,
+}
+
+fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
+    check_loop_args(args.rate_hz, args.answer_wait)?;
     let dir = args
         .config
         .clone()
@@ -278,18 +472,37 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
     let n_joints = plant.joint_names().len();
     let q0 = parse_vec(&args.q0, n_joints, "q0")?;
     let qd0 = parse_vec(&args.qd0, n_joints, "qd0")?;
-    let mut backend: Box<dyn Backend> =
-        Box::new(SimBackend::new(plant).with_initial_state(q0, qd0));
+    let backend: Box<dyn Backend> = Box::new(SimBackend::new(plant).with_initial_state(q0, qd0));
+    run_loop(
+        backend,
+        &LoopSpec {
+            robot: &args.robot,
+            kind: "sim",
+            rate_hz: args.rate_hz,
+            answer_wait: args.answer_wait,
+            lockstep: args
+                .lockstep
+                .then(|| Duration::from_millis(args.lockstep_timeout_ms)),
+            freeze_before_command: !args.run_before_command,
+            safety_path: dir.join("safety.toml"),
+            common: &args.common,
+        },
+    )
+}
+
+/// The driver loop, the same for every backend.
+fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Result<()> {
+    let name = format!("driver-{}-{}", spec.kind, spec.robot);
     backend
         .open()
-        .map_err(|e| anyhow::anyhow!("opening the simulated robot: {e}"))?;
-
-    let safety_path = dir.join("safety.toml");
+        .map_err(|e| anyhow::anyhow!("opening {}: {e}", backend.name()))?;
+    let n_joints = backend.joint_names().len();
+    let safety_path = spec.safety_path.clone();
     let text = std::fs::read_to_string(&safety_path)
         .with_context(|| format!("reading {}", safety_path.display()))?;
     let mut cfg = SafetyConfig::from_toml_str(&text)
         .map_err(|e| anyhow::anyhow!("{}: {e}", safety_path.display()))?;
-    let period_us = (1e6 / args.rate_hz).round() as i64;
+    let period_us = (1e6 / spec.rate_hz).round() as i64;
     cfg.period_us = period_us;
     let dims = Dims {
         actuators: backend.actuator_count(),
@@ -303,9 +516,9 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("enabling: {e}"))?;
 
     let stop = shutdown_flag()?;
-    let ch = args.common.channels(&args.robot);
-    let source_id = args.common.source_id();
-    let mut lcm = args.common.open_lcm()?;
+    let ch = spec.common.channels(spec.robot);
+    let source_id = spec.common.source_id();
+    let mut lcm = spec.common.open_lcm()?;
     let publisher = lcm.publisher();
     let (tx, rx) = crossbeam_channel::bounded::<BusIn>(4096);
     let tx2 = tx.clone();
@@ -340,21 +553,20 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
             ))
         })?;
 
-    let name = format!("driver-sim-{}", args.robot);
     let mut hb = Heartbeat::new(
         publisher.clone(),
         &ch,
         "driver",
         &name,
         source_id,
-        args.common.status_hz,
+        spec.common.status_hz,
     );
     let period = Duration::from_micros(period_us as u64);
     let dt_s = period_us as f64 * 1e-6;
-    let answer_wait = period.mul_f64(args.answer_wait);
+    let answer_wait = period.mul_f64(spec.answer_wait);
     let t_start = Instant::now();
     // The supervisor's clock: monotonic µs since start, or simulated time in lock-step.
-    let lockstep = args.lockstep;
+    let lockstep = spec.lockstep.is_some();
     let sim_now_us = std::cell::Cell::new(0i64);
     let us_since_wall =
         |t: Instant| -> i64 { (t.saturating_duration_since(t_start)).as_micros() as i64 };
@@ -371,13 +583,14 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     let mut seq: i64 = 0;
-    let mut frozen = !args.run_before_command;
+    let mut frozen = spec.freeze_before_command;
     let mut late_answers: u64 = 0;
     let mut on_time_answers: u64 = 0;
     let mut publish_errors: u64 = 0;
     let mut backend_errors: u64 = 0;
+    let mut read_fail_streak: u64 = 0;
     let mut last_reason = String::new();
-    let deadline = args.common.duration_s.map(Duration::from_secs_f64);
+    let deadline = spec.common.duration_s.map(Duration::from_secs_f64);
     let mut tick: i64 = 0;
 
     let us_since = |t: Instant| -> i64 {
@@ -422,74 +635,85 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
         sim_now_us.set(tick * period_us);
         let work_start = Instant::now();
         let sample = match backend.read() {
-            Ok(s) => s,
+            Ok(s) => {
+                if read_fail_streak > 0 {
+                    eprintln!("{name}: reads recovered after {read_fail_streak} failed ticks");
+                }
+                read_fail_streak = 0;
+                Some(s)
+            }
             Err(e) => {
                 backend_errors += 1;
-                eprintln!("{name}: read failed: {e}; applying the safe command");
+                if read_fail_streak == 0 {
+                    eprintln!("{name}: read failed: {e}; applying the safe command");
+                }
+                read_fail_streak += 1;
                 let safe = backend.safe_command();
                 let _ = backend.write(&safe, dt_s);
-                continue;
+                None
             }
         };
-        // 1. drain what arrived since the last tick
-        let mut answered = false;
-        while let Ok(item) = rx.try_recv() {
-            feed(&mut sup, &mut rtt, item, &mut answered, seq);
-        }
-        // 2. publish the state of this tick
-        seq += 1;
-        let utime = wall0 + tick * period_us;
-        let bits = if sup.status().mode.is_safe() { 0x08 } else { 0 };
-        fill_state(&mut state_msg, &sample, utime, seq, bits);
-        rtt.published(seq, Instant::now());
-        if publisher.publish(&ch.joint_state(), &state_msg).is_err() {
-            publish_errors += 1;
-        }
-        sup.on_state_published(seq, us_since(Instant::now()));
-        fill_encoder(&mut enc_msg, &sample, utime);
-        if publisher.publish(&ch.encoder(), &enc_msg).is_err() {
-            publish_errors += 1;
-        }
-        let mut busy = work_start.elapsed();
-        // 3. give the controller part of the period to answer this state
-        let wait_until = if lockstep {
-            Instant::now() + Duration::from_millis(args.lockstep_timeout_ms)
-        } else {
-            t_tick + answer_wait
-        };
-        answered = false;
-        while !answered {
-            let left = wait_until.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                break;
+        if let Some(sample) = sample {
+            // 1. drain what arrived since the last tick
+            let mut answered = false;
+            while let Ok(item) = rx.try_recv() {
+                feed(&mut sup, &mut rtt, item, &mut answered, seq);
             }
-            match rx.recv_timeout(left) {
-                Ok(item) => feed(&mut sup, &mut rtt, item, &mut answered, seq),
-                Err(RecvTimeoutError::Timeout) => break,
-                Err(RecvTimeoutError::Disconnected) => break,
+            // 2. publish the state of this tick
+            seq += 1;
+            let utime = wall0 + tick * period_us;
+            let bits = if sup.status().mode.is_safe() { 0x08 } else { 0 };
+            fill_state(&mut state_msg, &sample, utime, seq, bits);
+            rtt.published(seq, Instant::now());
+            if publisher.publish(&ch.joint_state(), &state_msg).is_err() {
+                publish_errors += 1;
             }
-        }
-        if answered {
-            on_time_answers += 1;
-        } else {
-            late_answers += 1;
-        }
-        // 4. decide and apply
-        let decide_start = Instant::now();
-        let applied = sup.tick(us_since(Instant::now()), &sample);
-        let step = !(frozen && applied.mode == drivers::Mode::Startup);
-        if step {
-            frozen = false;
-            if let Err(e) = backend.write(&applied.command, dt_s) {
-                backend_errors += 1;
-                if backend_errors == 1 {
-                    eprintln!("{name}: write failed: {e}; applying the safe command");
+            sup.on_state_published(seq, us_since(Instant::now()));
+            fill_encoder(&mut enc_msg, &sample, utime);
+            if publisher.publish(&ch.encoder(), &enc_msg).is_err() {
+                publish_errors += 1;
+            }
+            let mut busy = work_start.elapsed();
+            // 3. give the controller part of the period to answer this state
+            let wait_until = if let Some(limit) = spec.lockstep {
+                Instant::now() + limit
+            } else {
+                t_tick + answer_wait
+            };
+            answered = false;
+            while !answered {
+                let left = wait_until.saturating_duration_since(Instant::now());
+                if left.is_zero() {
+                    break;
                 }
-                let _ = backend.write(&ActuatorCommand::Disabled, 0.0);
+                match rx.recv_timeout(left) {
+                    Ok(item) => feed(&mut sup, &mut rtt, item, &mut answered, seq),
+                    Err(RecvTimeoutError::Timeout) => break,
+                    Err(RecvTimeoutError::Disconnected) => break,
+                }
             }
+            if answered {
+                on_time_answers += 1;
+            } else {
+                late_answers += 1;
+            }
+            // 4. decide and apply
+            let decide_start = Instant::now();
+            let applied = sup.tick(us_since(Instant::now()), &sample);
+            let step = !(frozen && applied.mode == drivers::Mode::Startup);
+            if step {
+                frozen = false;
+                if let Err(e) = backend.write(&applied.command, dt_s) {
+                    backend_errors += 1;
+                    if backend_errors == 1 {
+                        eprintln!("{name}: write failed: {e}; applying the safe command");
+                    }
+                    let _ = backend.write(&ActuatorCommand::Disabled, 0.0);
+                }
+            }
+            busy += decide_start.elapsed();
+            stats.compute(busy);
         }
-        busy += decide_start.elapsed();
-        stats.compute(busy);
         // 5. heartbeat
         let now = now_utime();
         if hb.due(now) {
@@ -511,6 +735,7 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
             counters.push(("publish_errors", publish_errors as i64));
             counters.push(("backend_errors", backend_errors as i64));
             counters.push(("missed_ticks", ticker.missed as i64));
+            counters.extend(backend.counters());
             push_timing(&mut counters, &rtt.hist, &jitter);
             let report = stats.report();
             let health = Health {

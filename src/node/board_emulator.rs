@@ -1,0 +1,304 @@
+//! `spine board-emulator --pty`: a motor-controller board made of `sim`'s models
+//! (`drivers::board::EmulatedBoard`: plant, actuators, wrapping quadrature counters)
+//! behind a pseudo-terminal, speaking spine-proto in real time, so that
+//! `spine driver serial --port <slave>` runs the serial path end to end without
+//! hardware. Faults are injected from flags or, while running, from a control file
+//! (one command per line: `drop N`, `corrupt N`, `garbage N`, `lose N`, `reset`,
+//! `silence MS`, `clear`; the file is consumed and deleted).
+//!
+//! The pty comes from nix's safe `openpty`; the slave side is put in raw mode here so
+//! that no line discipline (echo, CR/LF mapping) touches the bytes, and the emulator
+//! keeps it open so the path stays valid between driver runs.
+
+use std::fs::File;
+use std::io::{Read, Write};
+use std::os::fd::AsRawFd;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use drivers::board::{EmulatedBoard, FaultPlan};
+use drivers::HardwareConfig;
+
+use super::driver::{default_config_dir, default_hw_file};
+use super::{shutdown_flag, stopping};
+
+#[derive(clap::Args, Debug, Clone)]
+#[command(after_help = "Examples:\n  \
+    spine board-emulator --pty --robot balancer --link /tmp/board --q0 0,0.1,0.1,0\n  \
+    spine driver serial --robot balancer --port /tmp/board\n  \
+    spine board-emulator --pty --robot balancer --corrupt-every 50 --reset-at-s 5\n  \
+    echo 'silence 200' > /tmp/board.ctl    # with --control /tmp/board.ctl")]
+pub struct BoardEmulatorArgs {
+    /// Create a pseudo-terminal pair and serve on its master side (the only transport).
+    #[arg(long)]
+    pub pty: bool,
+    /// Which robot's plant to emulate.
+    #[arg(long, default_value = "balancer")]
+    pub robot: String,
+    /// Make a symlink at PATH to the slave device (replacing an old symlink).
+    #[arg(long, value_name = "PATH")]
+    pub link: Option<PathBuf>,
+    /// Robot configuration folder holding plant.toml (default config/robots/<robot>).
+    #[arg(long, value_name = "DIR")]
+    pub config: Option<PathBuf>,
+    /// Hardware description (default config/hardware/<robot>-serial.toml).
+    #[arg(long, value_name = "FILE")]
+    pub hw: Option<PathBuf>,
+    /// Initial joint positions (plant order). Default: zero.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "Q"
+    )]
+    pub q0: Option<Vec<f64>>,
+    /// Initial joint velocities. Default: zero.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "QD"
+    )]
+    pub qd0: Option<Vec<f64>>,
+    /// Board control period, µs.
+    #[arg(long, default_value_t = 1000, value_name = "US")]
+    pub period_us: u32,
+    /// Let the plant move before the first setpoint (default: frozen until then).
+    #[arg(long)]
+    pub run_before_command: bool,
+    /// Drop one byte from every Nth frame sent.
+    #[arg(long, value_name = "N")]
+    pub drop_every: Option<u64>,
+    /// Flip a bit in every Nth frame sent.
+    #[arg(long, value_name = "N")]
+    pub corrupt_every: Option<u64>,
+    /// Send a burst of garbage before every Nth frame.
+    #[arg(long, value_name = "N")]
+    pub garbage_every: Option<u64>,
+    /// Lose every Nth whole frame.
+    #[arg(long, value_name = "N")]
+    pub lose_every: Option<u64>,
+    /// Reset the board this many seconds after the first setpoint.
+    #[arg(long, value_name = "S")]
+    pub reset_at_s: Option<f64>,
+    /// Go silent this many seconds after the first setpoint …
+    #[arg(long, value_name = "S")]
+    pub silence_at_s: Option<f64>,
+    /// … for this long, ms.
+    #[arg(long, default_value_t = 200, value_name = "MS")]
+    pub silence_ms: u64,
+    /// Control file polled every 50 ms for fault commands (see the module doc).
+    #[arg(long, value_name = "FILE")]
+    pub control: Option<PathBuf>,
+    /// Stop after this many seconds.
+    #[arg(long, value_name = "SECONDS")]
+    pub duration_s: Option<f64>,
+}
+
+fn vec_or_zero(v: &Option<Vec<f64>>, n: usize, what: &str) -> anyhow::Result<Vec<f64>> {
+    match v {
+        None => Ok(vec![0.0; n]),
+        Some(x) if x.len() != n => anyhow::bail!("--{what} needs {n} values, got {}", x.len()),
+        Some(x) if x.iter().any(|a| !a.is_finite()) => anyhow::bail!("--{what}: finite numbers"),
+        Some(x) => Ok(x.clone()),
+    }
+}
+
+/// Applies one control-file line; returns a description or an error for a bad line.
+fn control_line(
+    board: &mut EmulatedBoard,
+    plan: &mut FaultPlan,
+    line: &str,
+) -> Result<String, String> {
+    let mut it = line.split_whitespace();
+    let Some(cmd) = it.next() else {
+        return Ok(String::new());
+    };
+    let arg = it.next().map(str::parse::<u64>);
+    let n = || match arg.clone() {
+        Some(Ok(v)) => Ok(v),
+        _ => Err(format!("{cmd:?} needs a number")),
+    };
+    match cmd {
+        "drop" => plan.drop_every = Some(n()?),
+        "corrupt" => plan.corrupt_every = Some(n()?),
+        "garbage" => plan.garbage_every = Some(n()?),
+        "lose" => plan.lose_every = Some(n()?),
+        "clear" => *plan = FaultPlan::default(),
+        "reset" => board.reset(),
+        "silence" => board.silence_ms(n()?),
+        other => return Err(format!("unknown control command {other:?}")),
+    }
+    board.set_faults(plan.clone());
+    Ok(line.trim().to_string())
+}
+
+fn poll_control(path: &Path, board: &mut EmulatedBoard, plan: &mut FaultPlan) {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return;
+    };
+    let _ = std::fs::remove_file(path);
+    for line in text.lines() {
+        match control_line(board, plan, line) {
+            Ok(s) if !s.is_empty() => eprintln!("board-emulator: control: {s}"),
+            Ok(_) => {}
+            Err(e) => eprintln!("board-emulator: control: {e}"),
+        }
+    }
+}
+
+pub fn run(args: &BoardEmulatorArgs) -> anyhow::Result<()> {
+    if !args.pty {
+        anyhow::bail!("only the pseudo-terminal transport exists: pass --pty");
+    }
+    let dir = args
+        .config
+        .clone()
+        .unwrap_or_else(|| default_config_dir(&args.robot));
+    let plant_path = dir.join("plant.toml");
+    let plant = sim::config::plant_from_file(&plant_path)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", plant_path.display()))?;
+    let hw_path = args
+        .hw
+        .clone()
+        .unwrap_or_else(|| default_hw_file(&args.robot, "serial"));
+    let hw = HardwareConfig::from_file(&hw_path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let n = plant.joint_names().len();
+    let q0 = vec_or_zero(&args.q0, n, "q0")?;
+    let qd0 = vec_or_zero(&args.qd0, n, "qd0")?;
+    let mut board = EmulatedBoard::new(plant, &hw, &q0, &qd0, args.period_us)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    board.set_run_before_command(args.run_before_command);
+    let mut plan = FaultPlan {
+        drop_every: args.drop_every,
+        corrupt_every: args.corrupt_every,
+        garbage_every: args.garbage_every,
+        lose_every: args.lose_every,
+    };
+    board.set_faults(plan.clone());
+
+    // the pseudo-terminal: raw slave, non-blocking master
+    let pty = nix::pty::openpty(None, None).context("openpty")?;
+    let mut tio = nix::sys::termios::tcgetattr(&pty.slave).context("tcgetattr on the pty slave")?;
+    nix::sys::termios::cfmakeraw(&mut tio);
+    nix::sys::termios::tcsetattr(&pty.slave, nix::sys::termios::SetArg::TCSANOW, &tio)
+        .context("tcsetattr on the pty slave")?;
+    let slave_path = nix::unistd::ttyname(pty.slave.as_raw_fd()).context("ttyname")?;
+    let flags = nix::fcntl::fcntl(pty.master.as_raw_fd(), nix::fcntl::FcntlArg::F_GETFL)
+        .context("fcntl F_GETFL")?;
+    let flags = nix::fcntl::OFlag::from_bits_truncate(flags) | nix::fcntl::OFlag::O_NONBLOCK;
+    nix::fcntl::fcntl(pty.master.as_raw_fd(), nix::fcntl::FcntlArg::F_SETFL(flags))
+        .context("fcntl F_SETFL O_NONBLOCK")?;
+    let mut master = File::from(pty.master);
+    let _slave_keepalive = pty.slave;
+    if let Some(link) = &args.link {
+        if link.symlink_metadata().is_ok() {
+            std::fs::remove_file(link).with_context(|| format!("replacing {}", link.display()))?;
+        }
+        std::os::unix::fs::symlink(&slave_path, link)
+            .with_context(|| format!("symlink {} → {}", link.display(), slave_path.display()))?;
+    }
+    println!("{}", slave_path.display());
+    std::io::stdout().flush().ok();
+    eprintln!(
+        "board-emulator: {} board on {}{} ({} channels, {} actuators, period {} µs)",
+        args.robot,
+        slave_path.display(),
+        args.link
+            .as_ref()
+            .map(|l| format!(" (link {})", l.display()))
+            .unwrap_or_default(),
+        hw.channels.len(),
+        hw.actuators.len(),
+        args.period_us
+    );
+
+    let stop = shutdown_flag()?;
+    let period = Duration::from_micros(u64::from(args.period_us));
+    let t0 = Instant::now();
+    let deadline = args.duration_s.map(Duration::from_secs_f64);
+    let mut next = Instant::now();
+    let mut buf = [0u8; 4096];
+    let mut first_setpoint: Option<Instant> = None;
+    let mut reset_done = false;
+    let mut silence_done = false;
+    let mut last_poll = Instant::now();
+    let mut tx_overruns: u64 = 0;
+    let mut pending: Vec<u8> = Vec::new();
+    while !stopping(&stop) && deadline.is_none_or(|d| t0.elapsed() < d) {
+        loop {
+            match master.read(&mut buf) {
+                Ok(0) => break,
+                Ok(k) => board.receive(&buf[..k]),
+                // EAGAIN: nothing there; EIO: no slave reader attached right now
+                Err(_) => break,
+            }
+        }
+        if first_setpoint.is_none() && board.counters().setpoints > 0 {
+            first_setpoint = Some(Instant::now());
+        }
+        if let Some(t) = first_setpoint {
+            let since = t.elapsed().as_secs_f64();
+            if !reset_done && args.reset_at_s.is_some_and(|r| since >= r) {
+                reset_done = true;
+                eprintln!("board-emulator: injecting a board reset");
+                board.reset();
+            }
+            if !silence_done && args.silence_at_s.is_some_and(|r| since >= r) {
+                silence_done = true;
+                eprintln!("board-emulator: going silent for {} ms", args.silence_ms);
+                board.silence_ms(args.silence_ms);
+            }
+        }
+        if let Some(c) = &args.control {
+            if last_poll.elapsed() >= Duration::from_millis(50) {
+                last_poll = Instant::now();
+                poll_control(c, &mut board, &mut plan);
+            }
+        }
+        board.step();
+        pending.extend(board.take_output());
+        // a UART that nobody drains drops data: keep at most ~8 frames queued
+        if pending.len() > 1024 {
+            let cut = pending.len() - 1024;
+            pending.drain(..cut);
+            tx_overruns += 1;
+        }
+        match master.write(&pending) {
+            Ok(k) => {
+                pending.drain(..k);
+            }
+            Err(_) => tx_overruns += 1,
+        }
+        next += period;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        } else if now - next > period * 50 {
+            next = now; // far behind (suspended): do not try to catch up
+        }
+    }
+    let c = board.counters();
+    eprintln!(
+        "board-emulator: stopped; rx {} frames ({} bad, {} host seq gaps), {} setpoints ({} refused, {} clamped), {} watchdog trips, {} resets; tx {} frames, injected drops {} corruptions {} garbage {} losses {}, silenced {}, tx overruns {tx_overruns}",
+        c.frames_rx,
+        c.bad_frames_rx,
+        c.host_seq_gaps,
+        c.setpoints,
+        c.refused,
+        c.clamped,
+        c.watchdog_trips,
+        c.resets,
+        c.frames_tx,
+        c.injected_drops,
+        c.injected_corruptions,
+        c.injected_garbage,
+        c.injected_losses,
+        c.silenced_frames
+    );
+    if let Some(link) = &args.link {
+        let _ = std::fs::remove_file(link);
+    }
+    Ok(())
+}
