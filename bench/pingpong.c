@@ -7,9 +7,11 @@
  *       (big-endian u32) and whose bytes 0..4 echo the request's sequence number.
  *       Runs until killed.
  *   pingpong ping URL PING_CHANNEL PONG_CHANNEL
- *       reads lines "SIZE REPLY_SIZE COUNT PERIOD_US" from stdin; for each, sends COUNT
- *       requests of SIZE bytes one at a time (one per PERIOD_US on an absolute schedule,
- *       as a 1 kHz driver does, or back to back when PERIOD_US is 0), waits for the matching answer (lcm_handle_timeout, which
+ *       reads lines "SIZE REPLY_SIZE COUNT PERIOD_US [EXTRA_SIZE]" from stdin; for each,
+ *       sends COUNT requests of SIZE bytes one at a time (one per PERIOD_US on an absolute
+ *       schedule, as a 1 kHz driver does, or back to back when PERIOD_US is 0), each
+ *       followed at once by an EXTRA_SIZE-byte message on channel EXTRA that nobody answers
+ *       when EXTRA_SIZE > 0 (what the driver's encoder_t publish after each state costs), waits for the matching answer (lcm_handle_timeout, which
  *       is poll + lcm_handle; 1 s limit) and prints one line: COUNT round-trip times in ns,
  *       publish start to lcm_handle return, -1 for a lost answer. Exits at end of input.
  *
@@ -85,8 +87,14 @@ int main(int argc, char **argv) {
     lcm_subscribe(lcm, argv[4], on_pong, NULL);
     static uint8_t ping[MAX_SIZE];
     uint32_t seq = 0;
-    long size, reply, count, period_us;
-    while (scanf("%ld %ld %ld %ld", &size, &reply, &count, &period_us) == 4) {
+    long size, reply, count, period_us, extra;
+    char line[256];
+    while (fgets(line, sizeof line, stdin)) {
+        extra = 0;
+        if (sscanf(line, "%ld %ld %ld %ld %ld", &size, &reply, &count, &period_us, &extra) < 4)
+            continue;
+        if (extra < 0) extra = 0;
+        if (extra > MAX_SIZE) extra = MAX_SIZE;
         struct timespec next;
         clock_gettime(CLOCK_MONOTONIC, &next);
         if (size < 8) size = 8;
@@ -107,6 +115,7 @@ int main(int argc, char **argv) {
             got = 0;
             int64_t t0 = now_ns();
             lcm_publish(lcm, argv[3], ping, (unsigned)size);
+            if (extra > 0) lcm_publish(lcm, "EXTRA", out_buf, (unsigned)extra);
             int64_t rtt = -1;
             for (;;) {
                 int rc = lcm_handle_timeout(lcm, 1000);

@@ -423,6 +423,7 @@ fn markdown_table(text: &str) -> Result<String> {
         "udp",
         "ratio_vs_udp",
         "answers_late",
+        "baseline_with_encoder_msg",
         "wall_median",
         "ns_per_step",
         "max_state_err_vs_16_substeps",
@@ -720,6 +721,8 @@ struct CPinger {
     stdin: ChildStdin,
     stdout: BufReader<ChildStdout>,
     period_us: u64,
+    /// Bytes of an unanswered message published right after each request (0: none).
+    extra_bytes: usize,
 }
 
 impl CPinger {
@@ -737,13 +740,18 @@ impl CPinger {
             stdin,
             stdout,
             period_us,
+            extra_bytes: 0,
         })
     }
 }
 
 impl Pinger for CPinger {
     fn ping(&mut self, size: usize, reply: usize, count: usize) -> Result<Vec<f64>> {
-        writeln!(self.stdin, "{size} {reply} {count} {}", self.period_us)?;
+        writeln!(
+            self.stdin,
+            "{size} {reply} {count} {} {}",
+            self.period_us, self.extra_bytes
+        )?;
         self.stdin.flush()?;
         let mut line = String::new();
         self.stdout.read_line(&mut line)?;
@@ -959,8 +967,9 @@ fn transport(a: &BenchArgs, pingpong: &Path) -> Result<()> {
 
 // ---------------------------------------------------------------- stack
 
-/// Encoded sizes of the robot's joint_state_t and of its controller's motor_command_t.
-fn message_sizes(robot: &str) -> Result<(usize, usize)> {
+/// Encoded sizes of the robot's joint_state_t, of its controller's motor_command_t and
+/// of the driver's encoder_t.
+fn message_sizes(robot: &str) -> Result<(usize, usize, usize)> {
     let path = root().join("config/robots").join(robot).join("plant.toml");
     let plant =
         sim::config::plant_from_file(&path).map_err(|e| anyhow!("{}: {e}", path.display()))?;
@@ -982,7 +991,22 @@ fn message_sizes(robot: &str) -> Result<(usize, usize)> {
         value: vec![0.0; m],
         ..Default::default()
     };
-    Ok((js.encoded_size(), mc.encoded_size()))
+    let enc = encoder_of_size(&js.names);
+    Ok((js.encoded_size(), mc.encoded_size(), enc.encoded_size()))
+}
+
+fn encoder_of_size(names: &[String]) -> spine::msg::encoder_t {
+    let n = names.len();
+    spine::msg::encoder_t {
+        counter_bits: 32,
+        num_channels: n as i32,
+        names: names.to_vec(),
+        raw_count: vec![0; n],
+        wraps: vec![0; n],
+        counts_per_rev: vec![16384; n],
+        gear_ratio: vec![1.0; n],
+        ..Default::default()
+    }
 }
 
 /// Parses `key=value` integers from the driver's final `timing` line.
@@ -1012,7 +1036,7 @@ fn bare_ticker_jitter(secs: f64) -> Vec<f64> {
         let now = Instant::now();
         if let Some(p) = last {
             let d = (now - p).as_secs_f64() * 1e6 - 1000.0;
-            v.push(d.abs().floor());
+            v.push(d.abs());
         }
         last = Some(now);
     }
@@ -1140,7 +1164,7 @@ fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
         ("balancer", "lqr_derived", Some("0,0.1,0.1,0")),
     ];
     for (robot, law, q0) in robots {
-        let (state_b, cmd_b) = message_sizes(robot)?;
+        let (state_b, cmd_b, enc_b) = message_sizes(robot)?;
         warm_up(&mut c, state_b, cmd_b, "C liblcm ping-pong")?;
         // C segment, stack pass, C segment, stack pass, …, C segment: each side's figure
         // is the best (least disturbed) of its medians, from the same minutes
@@ -1152,6 +1176,11 @@ fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
             bare.push(bare_ticker_jitter(1.0));
             c_segments.push(c.ping(state_b, cmd_b, c_count)?);
         }
+        // diagnostic: the same C ping-pong with an encoder_t-sized message published
+        // right after each request, as the driver does
+        c.extra_bytes = enc_b;
+        let c_extra = c.ping(state_b, cmd_b, c_count)?;
+        c.extra_bytes = 0;
         let c_all: Vec<f64> = c_segments.iter().flatten().copied().collect();
         let c_medians: Vec<f64> = c_segments.iter().map(|v| us(v, 0.5)).collect();
         let c_best = best(&c_medians);
@@ -1184,6 +1213,8 @@ fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
             "state_bytes": state_b,
             "command_bytes": cmd_b,
             "baseline_lost": lost(&c_all),
+            "baseline_with_encoder_msg": r3(us(&c_extra, 0.5)),
+            "encoder_bytes": enc_b,
         }))?;
         let Some(jp) = passes.iter().min_by_key(|p| p.jitter_p99_us) else {
             bail!("--stack-passes must be at least 1");
