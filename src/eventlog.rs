@@ -333,6 +333,13 @@ impl LogWriter<BufWriter<File>> {
         let f = File::create(path)?;
         Ok(LogWriter::new(BufWriter::with_capacity(1 << 16, f)))
     }
+
+    /// Opens a log for appending (creating it if missing). Event numbers continue from
+    /// 0 in the appended part, which readers of the format accept.
+    pub fn append(path: &Path) -> io::Result<Self> {
+        let f = File::options().create(true).append(true).open(path)?;
+        Ok(LogWriter::new(BufWriter::with_capacity(1 << 16, f)))
+    }
 }
 
 impl<W: Write> LogWriter<W> {

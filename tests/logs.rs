@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 
 use common::netns::{reexec_in_private_netns, NetNs};
 use common::spine_bin;
+use common::stack::{spawn, wait_all};
 use spine::eventlog::{Damage, LogReader, LogWriter};
 use spine::lcm::Lcm;
 use spine::msg::{joint_state_t, motor_command_t, setpoint_t, status_t, Channels, Message};
@@ -669,40 +670,6 @@ fn log_dump_filter_and_plot() {
 
 // ---- recorded stack runs ----------------------------------------------------------
 
-fn spawn(ns: &NetNs, dir: &Path, name: &str, args: &[&str]) -> Child {
-    let log = std::fs::File::create(dir.join(format!("{name}.log"))).expect("process log");
-    let err = log.try_clone().expect("clone");
-    ns.command(spine_bin())
-        .args(args)
-        .current_dir(root())
-        .stdin(Stdio::null())
-        .stdout(log)
-        .stderr(err)
-        .spawn()
-        .expect("spawn spine")
-}
-
-fn wait_all(children: Vec<Child>, dir: &Path) {
-    for mut c in children {
-        let st = c.wait().expect("wait");
-        if !st.success() {
-            let logs: String = std::fs::read_dir(dir)
-                .expect("dir")
-                .filter_map(|e| e.ok())
-                .filter(|e| e.path().extension().is_some_and(|x| x == "log"))
-                .map(|e| {
-                    format!(
-                        "--- {}\n{}",
-                        e.path().display(),
-                        std::fs::read_to_string(e.path()).unwrap_or_default()
-                    )
-                })
-                .collect();
-            panic!("a stack process failed ({st}):\n{logs}");
-        }
-    }
-}
-
 /// Records logger + driver + controller + brain for `secs`; returns the log path.
 fn record(robot: &str, law: &str, scenario: &str, q0: &str, secs: f64, lockstep: bool) -> PathBuf {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
@@ -975,7 +942,9 @@ fn timed_replay_into_a_live_controller_reproduces_a_balancer_run() {
             &format!("{}", secs + 2.5),
         ],
     );
-    std::thread::sleep(Duration::from_millis(500));
+    // the controller must be subscribed before the first replayed state (a loaded
+    // machine can take a while to start it)
+    std::thread::sleep(Duration::from_millis(1500));
     let t = Instant::now();
     let replay = spawn(
         &ns,

@@ -29,6 +29,13 @@ pub struct LoggerArgs {
     /// Output file. With --split-mb or --rotate-s, files are OUT.000, OUT.001, …
     #[arg(long, short, value_name = "FILE")]
     pub out: PathBuf,
+    /// Append to OUT if it exists (a respawned logger continues its run's log).
+    #[arg(long, conflicts_with = "force")]
+    pub append: bool,
+    /// Overwrite OUT if it exists. Without --append or --force an existing OUT is kept
+    /// and the log goes to the first free OUT.1, OUT.2, … (as lcm-logger's --increment).
+    #[arg(long)]
+    pub force: bool,
     /// Record only channels matching this regex (matched against the whole name).
     #[arg(long, default_value = ".*", value_name = "REGEX")]
     pub channels: String,
@@ -66,6 +73,7 @@ pub struct LoggerCounters {
 
 struct Rotation {
     base: PathBuf,
+    existing: Existing,
     split_bytes: Option<u64>,
     rotate: Option<Duration>,
     index: u32,
@@ -88,14 +96,57 @@ impl Rotation {
     }
 }
 
-fn open(path: &Path) -> anyhow::Result<LogWriter<std::io::BufWriter<std::fs::File>>> {
+/// What to do with an output file that already exists.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Existing {
+    Append,
+    Overwrite,
+    Increment,
+}
+
+/// The first of `path`, `path.1`, `path.2`, … that does not exist.
+fn free_name(path: &Path) -> PathBuf {
+    if !path.exists() {
+        return path.to_owned();
+    }
+    (1u32..)
+        .map(|i| {
+            let mut s = path.as_os_str().to_owned();
+            s.push(format!(".{i}"));
+            PathBuf::from(s)
+        })
+        .find(|p| !p.exists())
+        .unwrap_or_else(|| path.to_owned())
+}
+
+fn open(
+    path: &Path,
+    existing: Existing,
+) -> anyhow::Result<(PathBuf, LogWriter<std::io::BufWriter<std::fs::File>>)> {
     if let Some(dir) = path.parent() {
         if !dir.as_os_str().is_empty() {
             std::fs::create_dir_all(dir)
                 .with_context(|| format!("creating log folder {}", dir.display()))?;
         }
     }
-    LogWriter::create(path).with_context(|| format!("creating log file {}", path.display()))
+    let (p, w) = match existing {
+        Existing::Append => (path.to_owned(), LogWriter::append(path)),
+        Existing::Overwrite => (path.to_owned(), LogWriter::create(path)),
+        Existing::Increment => {
+            let p = free_name(path);
+            if p != path {
+                eprintln!(
+                    "spine logger: {} exists; writing {} (use --append or --force)",
+                    path.display(),
+                    p.display()
+                );
+            }
+            let w = LogWriter::create(&p);
+            (p, w)
+        }
+    };
+    let w = w.with_context(|| format!("opening log file {}", p.display()))?;
+    Ok((p, w))
 }
 
 /// The writer loop: runs until the queue is closed and drained.
@@ -104,11 +155,12 @@ fn writer_loop(
     filter: regex::Regex,
     invert: bool,
     mut rot: Rotation,
+    first: (PathBuf, LogWriter<std::io::BufWriter<std::fs::File>>),
     flush: Duration,
     counters: Arc<LoggerCounters>,
 ) -> anyhow::Result<Vec<PathBuf>> {
-    let mut paths = vec![rot.next_path()];
-    let mut w = open(&paths[0])?;
+    let mut paths = vec![first.0];
+    let mut w = first.1;
     counters.files.store(1, Ordering::Relaxed);
     let mut file_started = Instant::now();
     let mut last_flush = Instant::now();
@@ -127,7 +179,8 @@ fn writer_loop(
                 if need_rotate {
                     w.flush().context("flushing log before rotation")?;
                     let p = rot.next_path();
-                    w = open(&p)?;
+                    let (p, nw) = open(&p, rot.existing)?;
+                    w = nw;
                     paths.push(p);
                     counters.files.fetch_add(1, Ordering::Relaxed);
                     file_started = Instant::now();
@@ -192,18 +245,29 @@ pub fn run(args: &LoggerArgs) -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("{e}"))?;
 
     let counters = Arc::new(LoggerCounters::default());
-    let rot = Rotation {
+    let existing = if args.append {
+        Existing::Append
+    } else if args.force {
+        Existing::Overwrite
+    } else {
+        Existing::Increment
+    };
+    let mut rot = Rotation {
         base: args.out.clone(),
+        existing,
         split_bytes,
         rotate,
         index: 0,
     };
+    // open the first file now, so that a bad path fails before anything is recorded
+    let first_path = rot.next_path();
+    let first = open(&first_path, existing)?;
     let flush = Duration::from_millis(args.flush_ms.max(1));
     let wc = Arc::clone(&counters);
     let invert = args.invert;
     let writer = std::thread::Builder::new()
         .name("logger-writer".into())
-        .spawn(move || writer_loop(rx, filter, invert, rot, flush, wc))?;
+        .spawn(move || writer_loop(rx, filter, invert, rot, first, flush, wc))?;
 
     let channels = args.common.channels(&args.robot);
     let mut hb = Heartbeat::new(
