@@ -163,7 +163,7 @@ fn balancer_balances_through_the_serial_board() {
 fn line_faults_are_counted_in_status_and_the_balancer_still_stands() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     // every 40th frame corrupted, every 97th loses a byte, garbage before every 131st,
-    // a board reset 1.5 s into the run
+    // every 211th lost whole, a board reset 1.5 s into the run, 60 ms of silence at 2.5 s
     let (run, dir) = run_serial_stack(
         4.0,
         &[
@@ -173,8 +173,14 @@ fn line_faults_are_counted_in_status_and_the_balancer_still_stands() {
             "97",
             "--garbage-every",
             "131",
+            "--lose-every",
+            "211",
             "--reset-at-s",
             "1.5",
+            "--silence-at-s",
+            "2.5",
+            "--silence-ms",
+            "60",
         ],
     );
     let crc = driver_counter(&run, &dir, "serial_crc_errors");
@@ -192,6 +198,10 @@ fn line_faults_are_counted_in_status_and_the_balancer_still_stands() {
     assert!(crc + framing >= 120, "bad frames {}", crc + framing);
     assert!(gaps >= 100, "every rejected frame is also a gap: {gaps}");
     assert_eq!(resets, 1);
+    // the silence: one timeout episode, during which reads failed and the driver applied
+    // its safe command
+    assert_eq!(driver_counter(&run, &dir, "serial_timeouts"), 1);
+    assert!(driver_counter(&run, &dir, "backend_errors") >= 30);
     assert_eq!(driver_counter(&run, &dir, "serial_handshake_failures"), 0);
     assert!(
         th1 < 0.01 && th2 < 0.01,

@@ -337,9 +337,14 @@ fn fault_board_silence_times_out_to_the_safe_command_then_recovers() {
     board.ctl.send(Ctl::Silence(150)).expect("ctl");
     let (ok, bad) = run_ms(&mut b, 300);
     assert_eq!(counter(&b, "serial_timeouts"), 1, "one timeout episode");
-    // 150 ms silent, minus the 50 ms timeout: ~100 failed reads, each answered with the
+    // 150 ms silent, minus the timeout: that many failed reads, each answered with the
     // safe command (zero output) by run_ms, as the driver loop does
-    assert!((70..=130).contains(&bad), "bad reads {bad}");
+    let timeout_ms = hw().serial.expect("[serial]").timeout_ms as i64;
+    let want = 150 - timeout_ms;
+    assert!(
+        (want - 30..=want + 30).contains(&(bad as i64)),
+        "bad reads {bad}, expected ~{want}"
+    );
     assert!(ok >= 150);
     assert!(b.read().is_ok(), "recovered when telemetry resumed");
     board.finish();
