@@ -61,6 +61,26 @@ pub trait Backend: Send {
     fn counters(&self) -> Vec<(&'static str, i64)> {
         Vec::new()
     }
+    /// The encoder channels as counted by the hardware (for `encoder_t`), in joint order;
+    /// `None` when the backend has no counters of its own (a simulation).
+    fn encoder_readings(&self) -> Option<Vec<EncoderReading>> {
+        None
+    }
+}
+
+/// One encoder channel as the hardware counted it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EncoderReading {
+    /// Joint the channel measures.
+    pub joint: String,
+    /// Running count since the reference, unwrapped from the hardware counter.
+    pub running_count: i64,
+    /// Width of the hardware counter, bits.
+    pub counter_bits: u32,
+    /// Counts per encoder-shaft revolution after decoding.
+    pub counts_per_rev: u32,
+    /// Encoder-shaft revolutions per joint revolution.
+    pub gear_ratio: f64,
 }
 
 /// A simulated backend: any `sim::SimPlant` behind the [`Backend`] trait.

@@ -425,6 +425,17 @@ impl ChannelState {
         self.total
     }
 
+    /// This channel as an [`crate::backend::EncoderReading`].
+    pub fn reading(&self) -> crate::backend::EncoderReading {
+        crate::backend::EncoderReading {
+            joint: self.cfg.joint.clone(),
+            running_count: self.total,
+            counter_bits: self.cfg.counter_bits,
+            counts_per_rev: self.cfg.counts_per_rev,
+            gear_ratio: self.cfg.gear_ratio,
+        }
+    }
+
     /// Joint position for the current running count, rad (or m).
     pub fn position(&self) -> f64 {
         self.cfg.offset_rad + (self.total - self.reference) as f64 * self.scale

@@ -26,7 +26,7 @@ pub mod safety;
 pub mod serial;
 pub mod units;
 
-pub use backend::{Backend, Lifecycle, SimBackend};
+pub use backend::{Backend, EncoderReading, Lifecycle, SimBackend};
 pub use error::DriverError;
 pub use hardware::{HardwareConfig, HwConfigError};
 pub use linux::LinuxBackend;

@@ -369,6 +369,10 @@ impl Backend for LinuxBackend {
         ActuatorCommand::Disabled
     }
 
+    fn encoder_readings(&self) -> Option<Vec<crate::backend::EncoderReading>> {
+        Some(self.channels.iter().map(ChannelState::reading).collect())
+    }
+
     fn counters(&self) -> Vec<(&'static str, i64)> {
         let v = |x: u64| i64::try_from(x).unwrap_or(i64::MAX);
         vec![

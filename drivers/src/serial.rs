@@ -699,6 +699,10 @@ impl Backend for SerialBackend {
         ActuatorCommand::Disabled
     }
 
+    fn encoder_readings(&self) -> Option<Vec<crate::backend::EncoderReading>> {
+        Some(self.channels.iter().map(ChannelState::reading).collect())
+    }
+
     fn counters(&self) -> Vec<(&'static str, i64)> {
         self.counters.named()
     }

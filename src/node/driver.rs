@@ -293,6 +293,39 @@ fn fill_encoder(e: &mut encoder_t, s: &JointSample, utime: i64) {
     }
 }
 
+/// `encoder_t` from a real backend's counters. The message has one counter width for
+/// all channels: when the channels share one, `raw_count`/`wraps` are that register and
+/// its overflows; when they differ (the balancer: a 16-bit wheel counter, 32-bit angle
+/// counters) they are given as a 32-bit register. Either way
+/// `wraps · 2^bits + raw_count` is the running count.
+fn fill_encoder_readings(e: &mut encoder_t, r: &[drivers::EncoderReading], utime: i64) {
+    let n = r.len();
+    e.utime = utime;
+    e.seq += 1;
+    e.sample_utime = utime;
+    let bits = match r.first() {
+        Some(f) if r.iter().all(|c| c.counter_bits == f.counter_bits) => f.counter_bits,
+        _ => 32,
+    };
+    e.counter_bits = i8::try_from(bits).unwrap_or(32);
+    e.num_channels = n as i32;
+    if e.names.len() != n {
+        e.names = r.iter().map(|c| c.joint.clone()).collect();
+        e.counts_per_rev = r
+            .iter()
+            .map(|c| i32::try_from(c.counts_per_rev).unwrap_or(i32::MAX))
+            .collect();
+        e.gear_ratio = r.iter().map(|c| c.gear_ratio).collect();
+    }
+    e.raw_count.resize(n, 0);
+    e.wraps.resize(n, 0);
+    let modulus = 1i64 << bits.min(62);
+    for (i, c) in r.iter().enumerate() {
+        e.raw_count[i] = c.running_count.rem_euclid(modulus);
+        e.wraps[i] = i32::try_from(c.running_count.div_euclid(modulus)).unwrap_or(0);
+    }
+}
+
 fn fill_state(m: &mut joint_state_t, s: &JointSample, utime: i64, seq: i64, status_bits: i32) {
     let n = s.position.len();
     m.utime = utime;
@@ -669,7 +702,10 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
                 publish_errors += 1;
             }
             sup.on_state_published(seq, us_since(Instant::now()));
-            fill_encoder(&mut enc_msg, &sample, utime);
+            match backend.encoder_readings() {
+                Some(r) => fill_encoder_readings(&mut enc_msg, &r, utime),
+                None => fill_encoder(&mut enc_msg, &sample, utime),
+            }
             if publisher.publish(&ch.encoder(), &enc_msg).is_err() {
                 publish_errors += 1;
             }
@@ -784,6 +820,31 @@ fn push_timing(counters: &mut Vec<(&str, i64)>, rtt: &UsHistogram, jitter: &UsHi
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn encoder_message_from_hardware_counts() {
+        let ch = |joint: &str, running_count: i64, counter_bits: u32| drivers::EncoderReading {
+            joint: joint.into(),
+            running_count,
+            counter_bits,
+            counts_per_rev: 2000,
+            gear_ratio: 26.0,
+        };
+        let mut e = encoder_t::default();
+        // a shared 16-bit width: the register and its wraps
+        fill_encoder_readings(&mut e, &[ch("x", 3 * 65536 + 5, 16), ch("y", -1, 16)], 7);
+        assert_eq!(e.counter_bits, 16);
+        assert_eq!(e.raw_count, vec![5, 65535]);
+        assert_eq!(e.wraps, vec![3, -1]);
+        assert_eq!(e.counts_per_rev, vec![2000, 2000]);
+        // mixed widths: a 32-bit register for all
+        let mut e = encoder_t::default();
+        fill_encoder_readings(&mut e, &[ch("x", -70_000, 16), ch("t", 1 << 33, 32)], 7);
+        assert_eq!(e.counter_bits, 32);
+        for (i, want) in [-70_000i64, 1 << 33].iter().enumerate() {
+            assert_eq!(i64::from(e.wraps[i]) * (1 << 32) + e.raw_count[i], *want);
+        }
+    }
 
     #[test]
     fn histogram_quantiles_and_round_trip_pairing() {
