@@ -193,8 +193,14 @@ pub fn run(args: &BoardEmulatorArgs) -> anyhow::Result<()> {
     let mut master = File::from(pty.master);
     let _slave_keepalive = pty.slave;
     if let Some(link) = &args.link {
-        if link.symlink_metadata().is_ok() {
-            std::fs::remove_file(link).with_context(|| format!("replacing {}", link.display()))?;
+        match link.symlink_metadata() {
+            Ok(m) if m.file_type().is_symlink() => std::fs::remove_file(link)
+                .with_context(|| format!("replacing the old link {}", link.display()))?,
+            Ok(_) => anyhow::bail!(
+                "--link {}: exists and is not a symlink; refusing to replace it",
+                link.display()
+            ),
+            Err(_) => {}
         }
         std::os::unix::fs::symlink(&slave_path, link)
             .with_context(|| format!("symlink {} → {}", link.display(), slave_path.display()))?;
@@ -301,4 +307,51 @@ pub fn run(args: &BoardEmulatorArgs) -> anyhow::Result<()> {
         let _ = std::fs::remove_file(link);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn board() -> EmulatedBoard {
+        let dir = default_config_dir("balancer");
+        let plant = sim::config::plant_from_file(&dir.join("plant.toml")).expect("plant");
+        let hw = HardwareConfig::from_file(&default_hw_file("balancer", "serial")).expect("hw");
+        EmulatedBoard::new(plant, &hw, &[0.0; 4], &[0.0; 4], 1000).expect("board")
+    }
+
+    #[test]
+    fn control_lines_set_faults_and_bad_lines_are_errors() {
+        let mut b = board();
+        let mut plan = FaultPlan::default();
+        assert!(control_line(&mut b, &mut plan, "corrupt 7").is_ok());
+        assert!(control_line(&mut b, &mut plan, "drop 3").is_ok());
+        assert_eq!(plan.corrupt_every, Some(7));
+        assert_eq!(plan.drop_every, Some(3));
+        let boot = b.boot_id();
+        assert!(control_line(&mut b, &mut plan, "reset").is_ok());
+        assert_ne!(b.boot_id(), boot);
+        assert!(control_line(&mut b, &mut plan, "silence 20").is_ok());
+        b.step();
+        assert!(b.take_output().is_empty(), "silent");
+        assert!(control_line(&mut b, &mut plan, "clear").is_ok());
+        assert_eq!(plan, FaultPlan::default());
+        assert!(control_line(&mut b, &mut plan, "").is_ok());
+        assert!(control_line(&mut b, &mut plan, "drop").is_err());
+        assert!(control_line(&mut b, &mut plan, "drop x").is_err());
+        assert!(control_line(&mut b, &mut plan, "explode 1").is_err());
+    }
+
+    #[test]
+    fn control_file_is_consumed() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let f = dir.path().join("ctl");
+        std::fs::write(&f, "lose 5\nnonsense\n").expect("write");
+        let mut b = board();
+        let mut plan = FaultPlan::default();
+        poll_control(&f, &mut b, &mut plan);
+        assert_eq!(plan.lose_every, Some(5));
+        assert!(!f.exists());
+        poll_control(&f, &mut b, &mut plan); // absent: nothing happens
+    }
 }
