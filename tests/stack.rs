@@ -231,22 +231,36 @@ fn killed_controller_puts_the_driver_in_safe_mode_within_3_periods() {
     let _ = controller.wait();
     wait_all(vec![driver, brain, logger], &dir);
     let run = Run::from_log(&log, &Channels::for_robot("arm3")).expect("log");
-    let (last_cmd_us, _) = *run.commands.last().expect("commands before the kill");
-    // the first joint state after the last command whose status bits say safe mode
+    // Count in control periods, from the states' own sequence numbers. The last command
+    // answers state j and is applied over period j (from tick j to tick j+1). A state's
+    // status bits report the mode applied over the period that ended at its tick, so the
+    // first state s with the safe bit means safe mode from period s-1 on.
+    let (_, last) = run.commands.last().expect("commands before the kill");
+    let j = last.state_seq;
+    let s = run
+        .states
+        .iter()
+        .filter(|st| st.seq > j && st.safe_mode)
+        .map(|st| st.seq)
+        .next()
+        .expect("the driver reported safe mode after the controller died");
+    let periods = s - 1 - j;
+    // wall-clock view of the same, from the log's receive stamps
+    let (last_cmd_us, _) = run.commands.last().expect("commands");
     let safe_us = run
         .states
         .iter()
         .zip(&run.state_log_utime)
-        .filter(|(s, t)| **t > last_cmd_us && s.safe_mode)
-        .map(|(_, t)| *t)
-        .next()
-        .expect("the driver reported safe mode after the controller died");
-    // A state's bits report the mode applied over the period that ended at its tick, so
-    // safe mode began one period before that state was published.
-    let entered_us = safe_us - 1000;
-    let periods = (entered_us - last_cmd_us) as f64 / 1000.0;
-    eprintln!("safe mode {periods:.2} periods after the last command");
-    assert!(periods <= 3.0, "safe mode after {periods} periods");
+        .find(|(st, _)| st.seq == s)
+        .map_or(0, |(_, t)| *t);
+    eprintln!(
+        "safe mode from the {periods}th period after the last command's ({:.2} ms from its receipt to the first safe state)",
+        (safe_us - last_cmd_us) as f64 / 1000.0
+    );
+    assert!(
+        (1..=3).contains(&periods),
+        "safe mode {periods} periods after the last command"
+    );
     let driver_status = run
         .last_status
         .values()

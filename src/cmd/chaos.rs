@@ -112,7 +112,9 @@ impl Rng {
     }
 }
 
-fn valid_samples() -> Vec<Vec<u8>> {
+/// Valid encodings of a few types, each with the byte offset of its first array-length
+/// field (after the fingerprint and the fixed-size fields before it).
+fn valid_samples() -> Vec<(Vec<u8>, usize)> {
     let js = joint_state_t {
         num_joints: 2,
         names: vec!["a".into(), "b".into()],
@@ -137,15 +139,22 @@ fn valid_samples() -> Vec<Vec<u8>> {
         qdd: vec![0.0],
         ..Default::default()
     };
-    [js.encode(), mc.encode(), sp.encode()]
-        .into_iter()
-        .filter_map(Result::ok)
-        .collect()
+    // joint_state_t: utime, seq, source_id, session_id, then num_joints
+    // motor_command_t: utime, seq, source_id, session_id, state_seq, mode, then num_joints
+    // setpoint_t: utime, seq, source_id, mode, t_s, then num_joints
+    [
+        (js.encode(), 8 + 32),
+        (mc.encode(), 8 + 41),
+        (sp.encode(), 8 + 33),
+    ]
+    .into_iter()
+    .filter_map(|(e, at)| e.ok().map(|b| (b, at)))
+    .collect()
 }
 
 /// One malformed message of kind `k % 4`.
-fn garbage(rng: &mut Rng, k: u64, samples: &[Vec<u8>]) -> Vec<u8> {
-    let base = &samples[rng.below(samples.len() as u64) as usize];
+fn garbage(rng: &mut Rng, k: u64, samples: &[(Vec<u8>, usize)]) -> Vec<u8> {
+    let (base, len_at) = &samples[rng.below(samples.len() as u64) as usize];
     match k % 4 {
         // random bytes
         0 => (0..rng.below(300)).map(|_| rng.next() as u8).collect(),
@@ -162,11 +171,10 @@ fn garbage(rng: &mut Rng, k: u64, samples: &[Vec<u8>]) -> Vec<u8> {
             let cut = 8 + rng.below((base.len() - 8) as u64) as usize;
             base[..cut].to_vec()
         }
-        // a valid fingerprint and a huge declared length: the 32-bit count after the
-        // fixed header fields is replaced by a large value
+        // a valid fingerprint and a huge (or negative) declared array length
         _ => {
             let mut v = base.clone();
-            let at = 8 + 8 * 3; // utime, seq, source_id
+            let at = *len_at;
             if v.len() >= at + 4 {
                 let huge: i32 = [i32::MAX, 1 << 28, -1, 100_000][rng.below(4) as usize];
                 v[at..at + 4].copy_from_slice(&huge.to_be_bytes());
@@ -308,5 +316,24 @@ pub fn run(a: &ChaosArgs) -> anyhow::Result<()> {
         ChaosMode::Garbage(g) => run_garbage(g),
         ChaosMode::Command(c) => run_command(c),
         ChaosMode::Setpoint(s) => run_setpoint(s),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_garbage_kind_fails_to_decode() {
+        let samples = valid_samples();
+        assert_eq!(samples.len(), 3);
+        let mut rng = Rng(7);
+        for k in 0..4000u64 {
+            let g = garbage(&mut rng, k, &samples);
+            let ok = joint_state_t::decode(&g).is_ok()
+                || motor_command_t::decode(&g).is_ok()
+                || setpoint_t::decode(&g).is_ok();
+            assert!(!ok, "garbage kind {} decoded: {g:?}", k % 4);
+        }
     }
 }

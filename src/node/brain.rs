@@ -288,6 +288,7 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
     let t_run = Instant::now();
     let mut ticker = Ticker::new(Duration::from_secs_f64(dt));
     let mut sent: i64 = 0;
+    let mut send_errors: i64 = 0;
     eprintln!(
         "brain: streaming {} setpoints on {}",
         args.robot,
@@ -305,10 +306,19 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
             msg.qd = sp.qd;
             msg.qdd = sp.qdd;
             msg.target = sp.target;
-            publisher
-                .publish(&ch.setpoint(), &msg)
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
-            sent += 1;
+            // a failed send (e.g. a firewall drop: EPERM) is counted, not fatal: the
+            // controller extrapolates over a missing sample
+            match publisher.publish(&ch.setpoint(), &msg) {
+                Ok(()) => sent += 1,
+                Err(e) => {
+                    if send_errors == 0 {
+                        eprintln!(
+                            "brain: publishing a setpoint failed ({e}); counting further failures"
+                        );
+                    }
+                    send_errors += 1;
+                }
+            }
             k += 1;
             next_t = k as f64 / args.rate_hz;
         }
@@ -319,7 +329,7 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
                 now,
                 &Health::ok(1, "streaming"),
                 &LoopReport::default(),
-                &[("setpoints_sent", sent)],
+                &[("setpoints_sent", sent), ("send_errors", send_errors)],
             );
         }
     }

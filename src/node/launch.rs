@@ -399,9 +399,10 @@ impl Sheriff {
         for o in self.orders.values_mut() {
             o.utime = crate::timing::now_utime();
             o.seq += 1;
-            self.lcm
-                .publish(&self.channel, &*o)
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            // orders are re-sent every second, so a failed send is only reported
+            if let Err(e) = self.lcm.publish(&self.channel, &*o) {
+                eprintln!("spine launch: sending orders to {} failed: {e}", o.host);
+            }
         }
         Ok(())
     }

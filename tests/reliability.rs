@@ -1,0 +1,522 @@
+//! Fault injection against the whole stack, each run inside a private network namespace:
+//! packet loss (nftables), garbage on every channel, NaN/Inf/out-of-range commands and
+//! setpoints, a stray controller, and duplicated, reordered and time-warped commands.
+//! No motor may move on bad data, no process may crash, and the status says why.
+
+mod common;
+
+use std::sync::Mutex;
+use std::time::Duration;
+
+use common::netns::NetNs;
+use common::stack::{errors_of, in_process, run_stack, spawn, wait_all, StackSpec};
+use spine::analysis::{self, Run};
+use spine::msg::Channels;
+use spine::node::brain::Scenario;
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+/// nftables rules dropping `percent` % of LCM's packets at random inside the namespace.
+fn loss_rules(percent: u32) -> String {
+    let modulus = 100 / percent;
+    format!(
+        "nft add table inet chaos && \
+         nft add chain inet chaos out '{{ type filter hook output priority 0; }}' && \
+         nft add rule inet chaos out udp dport 7667 numgen random mod {modulus} 0 drop"
+    )
+}
+
+fn counter(run: &Run, who: &str, name: &str) -> i64 {
+    run.counter(who, name).unwrap_or(-1)
+}
+
+/// Largest |theta| after `t_from` s, and whether the run was commanded that long.
+fn tilt_after(run: &Run, t_from: f64) -> (f64, f64) {
+    let mut m = 0.0f64;
+    let mut t_end = 0.0f64;
+    for s in run.active().filter(|s| s.t_s >= t_from) {
+        m = m.max(s.q[1].abs()).max(s.q[2].abs());
+        t_end = t_end.max(s.t_s);
+    }
+    (m, t_end)
+}
+
+fn balancer_under_loss(percent: u32) {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let rules = loss_rules(percent);
+    let mut spec = StackSpec::new(
+        "balancer",
+        "lqr_derived",
+        "stand",
+        &[0.0, 0.1, 0.1, 0.0],
+        &[0.0; 4],
+        30.0,
+    );
+    spec.setup = Some(&rules);
+    let (run, _) = run_stack(&spec);
+    let (tilt, t_end) = tilt_after(&run, 3.0);
+    let missed = counter(&run, "controller", "states_missed");
+    let late = counter(&run, "driver", "answers_late");
+    eprintln!(
+        "{percent} % loss: max |theta| after 3 s {tilt:.4} rad over {t_end:.1} s; controller missed {missed} states, driver {late} late answers, {} watchdog trips",
+        counter(&run, "driver", "watchdog_trips")
+    );
+    assert!(t_end >= 29.9, "the run lasted 30 s ({t_end} s)");
+    assert!(
+        tilt < 0.05,
+        "upright under {percent} % loss: max tilt {tilt}"
+    );
+    // the loss shows in status_t
+    assert!(missed > 0 && late > 0, "status reports the loss");
+}
+
+#[test]
+fn balancer_stays_upright_for_30_s_at_5_percent_loss() {
+    balancer_under_loss(5);
+}
+
+#[test]
+fn balancer_stays_upright_for_30_s_at_20_percent_loss() {
+    balancer_under_loss(20);
+}
+
+fn arm_under_loss(
+    robot: &str,
+    law: &str,
+    scenario: &str,
+    q0: &[f64],
+    qd0: &[f64],
+    secs: f64,
+    t_from: f64,
+) {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let rules = loss_rules(5);
+    let max_err = |spec: &StackSpec<'_>| {
+        let (run, _) = run_stack(spec);
+        let mut sc = Scenario::parse(robot, Some(scenario)).expect("scenario");
+        let errs = run.tracking_errors(&mut sc).expect("errors");
+        (
+            analysis::max_abs_err(&errs, t_from, secs - 0.05),
+            counter(&run, "controller", "states_missed"),
+        )
+    };
+    // nominal: the same stack, in real time, without the loss
+    let mut spec = StackSpec::new(robot, law, scenario, q0, qd0, secs);
+    let (nominal, _) = max_err(&spec);
+    spec.setup = Some(&rules);
+    let (lossy, missed) = max_err(&spec);
+    let in_proc = analysis::max_abs_err(
+        &errors_of(&in_process(&spec), robot, scenario),
+        t_from,
+        secs - 0.05,
+    );
+    eprintln!(
+        "{robot} {law} at 5 % loss: max |e| {lossy:.5?} rad; nominal over LCM {nominal:.5?}, in-process {in_proc:.5?}; {missed} states missed"
+    );
+    assert!(missed > 0, "status reports the loss");
+    for j in 0..nominal.len() {
+        assert!(
+            lossy[j] <= 2.0 * nominal[j] + 1e-3,
+            "joint {j}: {} > 2 x {}",
+            lossy[j],
+            nominal[j]
+        );
+    }
+}
+
+#[test]
+fn arm3_tracks_within_twice_nominal_at_5_percent_loss() {
+    arm_under_loss(
+        "arm3",
+        "pct",
+        "line-u",
+        &[-0.88, 1.34, 0.33],
+        &[-0.22, 0.89, -0.67],
+        4.0,
+        0.0,
+    );
+}
+
+#[test]
+fn arm2_tracks_within_twice_nominal_at_5_percent_loss() {
+    arm_under_loss(
+        "arm2",
+        "npd_plus",
+        "sinusoid",
+        &[1.0, 0.5],
+        &[-1.0, 1.0],
+        5.0,
+        1.0,
+    );
+}
+
+#[test]
+fn garbage_on_every_channel_at_10_khz_while_balancing() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let mut spec = StackSpec::new(
+        "balancer",
+        "lqr_derived",
+        "stand",
+        &[0.0, 0.1, 0.1, 0.0],
+        &[0.0; 4],
+        11.0,
+    );
+    spec.extra.push((
+        "chaos",
+        [
+            "chaos",
+            "garbage",
+            "--robot",
+            "balancer",
+            "--rate-hz",
+            "10000",
+            "--duration-s",
+            "10",
+        ]
+        .iter()
+        .map(|s| (*s).to_owned())
+        .collect(),
+    ));
+    // run_stack asserts that every process, chaos included, exited 0: nothing crashed
+    let (run, dir) = run_stack(&spec);
+    let (tilt, _) = tilt_after(&run, 3.0);
+    let driver_log = std::fs::read_to_string(dir.join("driver.log")).unwrap_or_default();
+    let rejected = counter(&run, "controller", "decode_errors")
+        + counter(&run, "controller", "dimension_errors");
+    eprintln!(
+        "garbage: max tilt after 3 s {tilt:.4}; controller rejected {rejected}; {} undecodable logged; driver: {}",
+        run.undecodable,
+        driver_log.lines().last().unwrap_or("")
+    );
+    assert!(tilt < 0.01, "balanced through the garbage: {tilt}");
+    assert!(
+        rejected > 10_000,
+        "the controller counted the garbage it rejected ({rejected})"
+    );
+    // every command the driver accepted came from the controller, decoded and valid
+    let accepted = counter(&run, "driver", "accepted");
+    let valid = run
+        .commands
+        .iter()
+        .filter(|(_, c)| c.value.iter().all(|v| v.is_finite()))
+        .count() as i64;
+    assert!(
+        accepted > 0 && accepted <= valid + 50,
+        "accepted {accepted} of {valid} valid commands"
+    );
+    // the driver reports what it could not decode
+    let undecodable: i64 = driver_log
+        .rsplit("accepted, ")
+        .next()
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(-1);
+    assert!(
+        undecodable > 1000,
+        "driver counted undecodable commands: {driver_log}"
+    );
+}
+
+/// Runs an arm3 driver with `chaos command VALUES` as its only controller.
+fn arm3_with_bad_controller(values: &str, extra: &[&str]) -> (Run, String) {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let ns = NetNs::new("bad");
+    let dir = tempfile::tempdir().expect("tempdir").keep();
+    let log = dir.join("run.lcmlog");
+    let logger = spawn(
+        &ns,
+        &dir,
+        "logger",
+        &[
+            "logger",
+            "--out",
+            log.to_str().expect("utf8"),
+            "--duration-s",
+            "3.5",
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let driver = spawn(
+        &ns,
+        &dir,
+        "driver",
+        &[
+            "driver",
+            "sim",
+            "--robot",
+            "arm3",
+            "--q0=-0.88,1.34,0.33",
+            "--duration-s",
+            "2.5",
+        ],
+    );
+    let vals = format!("--values={values}");
+    let mut args = vec![
+        "chaos",
+        "command",
+        "--robot",
+        "arm3",
+        &vals,
+        "--duration-s",
+        "2",
+    ];
+    args.extend_from_slice(extra);
+    let chaos = spawn(&ns, &dir, "chaos", &args);
+    wait_all(vec![driver, chaos, logger], &dir);
+    let run = Run::from_log(&log, &Channels::for_robot("arm3")).expect("log");
+    let dlog = std::fs::read_to_string(dir.join("driver.log")).unwrap_or_default();
+    (run, dlog)
+}
+
+fn driver_modes(run: &Run) -> Vec<String> {
+    let mut v: Vec<String> = run
+        .status_modes
+        .iter()
+        .filter(|(_, n, _)| n.starts_with("driver"))
+        .map(|(_, _, m)| m.clone())
+        .collect();
+    v.dedup();
+    v
+}
+
+#[test]
+fn nan_and_inf_commands_never_reach_the_motors() {
+    for values in ["nan,0,0", "0,inf,0", "0,0,-inf"] {
+        let (run, dlog) = arm3_with_bad_controller(values, &[]);
+        let modes = driver_modes(&run);
+        eprintln!(
+            "{values}: driver modes {modes:?}; {}",
+            dlog.lines().last().unwrap_or("")
+        );
+        assert!(
+            counter(&run, "driver", "rejected_nan") > 1000,
+            "NaN/Inf counted"
+        );
+        assert_eq!(counter(&run, "driver", "accepted"), 0);
+        assert!(
+            !modes.iter().any(|m| m == "active"),
+            "never active: {modes:?}"
+        );
+        // the robot did not move: the sim stays frozen at its initial state until a
+        // valid command, and every logged effort is finite
+        for s in &run.states {
+            assert!(s.effort.iter().all(|e| e.is_finite()));
+            assert!((s.q[0] + 0.88).abs() < 1e-9, "no motion: {:?}", s.q);
+        }
+        let last = run
+            .last_status
+            .values()
+            .find(|s| s.role == "driver")
+            .expect("status");
+        assert!(
+            last.reason.contains("no valid command"),
+            "status says why: {}",
+            last.reason
+        );
+    }
+}
+
+#[test]
+fn out_of_range_commands_are_clamped_to_the_effort_limit() {
+    let (run, _) = arm3_with_bad_controller("1e9,-1e9,0", &[]);
+    assert!(counter(&run, "driver", "clamped") > 1000);
+    let limit = [600.0, 400.0, 150.0]; // config/robots/arm3/safety.toml
+    let mut saw_active = false;
+    for s in run.states.iter().filter(|s| !s.safe_mode) {
+        saw_active = true;
+        for (e, l) in s.effort.iter().zip(limit) {
+            assert!(e.abs() <= l + 1e-9, "effort {e} within {l}");
+        }
+    }
+    assert!(saw_active);
+}
+
+#[test]
+fn nan_setpoints_are_rejected_by_the_controller() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let ns = NetNs::new("nansp");
+    let dir = tempfile::tempdir().expect("tempdir").keep();
+    let log = dir.join("run.lcmlog");
+    let logger = spawn(
+        &ns,
+        &dir,
+        "logger",
+        &[
+            "logger",
+            "--out",
+            log.to_str().expect("utf8"),
+            "--duration-s",
+            "3.5",
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let driver = spawn(
+        &ns,
+        &dir,
+        "driver",
+        &[
+            "driver",
+            "sim",
+            "--robot",
+            "arm3",
+            "--q0=-0.88,1.34,0.33",
+            "--duration-s",
+            "2.5",
+        ],
+    );
+    let ctl = spawn(
+        &ns,
+        &dir,
+        "controller",
+        &[
+            "controller",
+            "pct",
+            "--robot",
+            "arm3",
+            "--duration-s",
+            "2.5",
+        ],
+    );
+    let bad = spawn(
+        &ns,
+        &dir,
+        "chaos",
+        &[
+            "chaos",
+            "setpoint",
+            "--robot",
+            "arm3",
+            "--values=nan,1.34,0.33",
+            "--duration-s",
+            "2",
+        ],
+    );
+    wait_all(vec![driver, ctl, bad, logger], &dir);
+    let run = Run::from_log(&log, &Channels::for_robot("arm3")).expect("log");
+    assert!(
+        counter(&run, "controller", "dimension_errors") > 50,
+        "NaN setpoints counted"
+    );
+    assert_eq!(run.commands.len(), 0, "no command from a NaN setpoint");
+    assert!(!driver_modes(&run).iter().any(|m| m == "active"));
+}
+
+#[test]
+fn a_stray_controller_makes_the_driver_go_safe_instead_of_mixing() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let ns = NetNs::new("stray");
+    let dir = tempfile::tempdir().expect("tempdir").keep();
+    let log = dir.join("run.lcmlog");
+    let logger = spawn(
+        &ns,
+        &dir,
+        "logger",
+        &[
+            "logger",
+            "--out",
+            log.to_str().expect("utf8"),
+            "--duration-s",
+            "5",
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let driver = spawn(
+        &ns,
+        &dir,
+        "driver",
+        &[
+            "driver",
+            "sim",
+            "--robot",
+            "arm3",
+            "--q0=-0.88,1.34,0.33",
+            "--duration-s",
+            "4",
+        ],
+    );
+    let ctl = spawn(
+        &ns,
+        &dir,
+        "controller",
+        &[
+            "controller",
+            "pct",
+            "--robot",
+            "arm3",
+            "--source-id",
+            "1",
+            "--duration-s",
+            "4",
+        ],
+    );
+    let brain = spawn(
+        &ns,
+        &dir,
+        "brain",
+        &["brain", "--robot", "arm3", "--duration-s", "4"],
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    let stray = spawn(
+        &ns,
+        &dir,
+        "stray",
+        &[
+            "controller",
+            "pct",
+            "--robot",
+            "arm3",
+            "--source-id",
+            "2",
+            "--duration-s",
+            "1",
+        ],
+    );
+    wait_all(vec![driver, ctl, brain, stray, logger], &dir);
+    let run = Run::from_log(&log, &Channels::for_robot("arm3")).expect("log");
+    let modes = driver_modes(&run);
+    eprintln!(
+        "stray controller: driver modes {modes:?}, conflicts {}",
+        counter(&run, "driver", "conflicts")
+    );
+    assert!(counter(&run, "driver", "conflicts") >= 1);
+    assert!(
+        modes.iter().any(|m| m == "safe-conflict"),
+        "status shows the conflict: {modes:?}"
+    );
+    // while in conflict the driver applied its safe command, not a mix: no active state
+    // between the stray's first and last command
+    let stray_cmds: Vec<i64> = run
+        .commands
+        .iter()
+        .filter(|(_, c)| c.source_id == 2)
+        .map(|(t, _)| *t)
+        .collect();
+    let (first, last) = (stray_cmds[0], *stray_cmds.last().expect("stray commands"));
+    let mixed = run
+        .states
+        .iter()
+        .zip(&run.state_log_utime)
+        .filter(|(s, t)| **t > first + 3_000 && **t < last && !s.safe_mode)
+        .count();
+    assert_eq!(mixed, 0, "no state was driven by mixed commands");
+}
+
+#[test]
+fn duplicated_reordered_and_time_warped_commands_are_handled() {
+    let (run, dlog) =
+        arm3_with_bad_controller("0,0,0", &["--duplicate", "--reorder", "--clock-jump-s=-5"]);
+    eprintln!(
+        "dup/reorder/clock jump: {}",
+        dlog.lines().last().unwrap_or("")
+    );
+    // every duplicate and every late half of a swapped pair is dropped as stale
+    let stale = counter(&run, "driver", "rejected_stale");
+    let accepted = counter(&run, "driver", "accepted");
+    assert!(stale > 1000, "stale commands counted ({stale})");
+    assert!(accepted > 500, "fresh commands still accepted ({accepted})");
+    // a clock 5 s behind does not matter: the watchdog runs on receipt time
+    assert!(driver_modes(&run).iter().any(|m| m == "active"));
+    for s in &run.states {
+        assert!(s.effort.iter().all(|e| e.is_finite() && e.abs() <= 600.0));
+    }
+}
