@@ -78,6 +78,9 @@ int main(int argc, char **argv) {
         return 1;
     }
     pong_channel = argv[4];
+    /* Write every byte of the answer buffer: untouched BSS maps the kernel's shared zero
+     * page, from which sendmsg copies far faster than from real message memory. */
+    for (long i = 0; i < MAX_SIZE; i++) out_buf[i] = (uint8_t)(i * 7 + 1);
     if (!strcmp(argv[1], "pong")) {
         lcm_subscribe(lcm, argv[3], on_ping, lcm);
         for (;;) {

@@ -678,7 +678,9 @@ fn read_u32(b: &[u8], at: usize) -> Option<u32> {
 fn pong_lcm(url: Option<&str>) -> Result<()> {
     let mut lcm = Lcm::new(url).map_err(|e| anyhow!("{e}"))?;
     let publisher = lcm.publisher();
-    let mut out = vec![0u8; PING_MAX];
+    // every byte written, as in bench/pingpong.c: a zeroed allocation maps the kernel's
+    // zero page, and sendmsg copies from it at a speed no real message sees
+    let mut out: Vec<u8> = (0..PING_MAX).map(|i| (i * 7 + 1) as u8).collect();
     lcm.subscribe_raw("PING", move |m| {
         let (Some(seq), Some(reply)) = (read_u32(m.data, 0), read_u32(m.data, 4)) else {
             return;
@@ -697,7 +699,7 @@ fn pong_lcm(url: Option<&str>) -> Result<()> {
 fn pong_udp(port: u16) -> Result<()> {
     let sock = UdpSocket::bind(("127.0.0.1", port)).context("binding the UDP ponger")?;
     let mut buf = vec![0u8; 65536];
-    let mut out = vec![0u8; 65536];
+    let mut out: Vec<u8> = (0..65536).map(|i| (i * 7 + 1) as u8).collect();
     loop {
         let (n, from) = sock.recv_from(&mut buf).context("UDP receive")?;
         let (Some(seq), Some(reply)) = (read_u32(&buf[..n], 0), read_u32(&buf[..n], 4)) else {
@@ -928,15 +930,21 @@ fn transport(a: &BenchArgs, pingpong: &Path) -> Result<()> {
         warm_up(&mut s, size, size, "spine ping-pong")?;
         warm_up(&mut u, size, size, "UDP ping-pong")?;
         let (mut vc, mut vs, mut vu) = (Vec::new(), Vec::new(), Vec::new());
+        // spine / C of each round's medians: a same-moment ratio per round
+        let mut paired = Vec::new();
         for r in 0..rounds {
+            let (mut rc, mut rs) = (Vec::new(), Vec::new());
             // rotate the order so that no implementation always runs first
             for k in 0..3 {
                 match (r + k) % 3 {
-                    0 => vc.extend(c.ping(size, size, per)?),
-                    1 => vs.extend(s.ping(size, size, per)?),
+                    0 => rc = c.ping(size, size, per)?,
+                    1 => rs = s.ping(size, size, per)?,
                     _ => vu.extend(u.ping(size, size, per)?),
                 }
             }
+            paired.push(median(&rs) / median(&rc));
+            vc.extend(rc);
+            vs.extend(rs);
         }
         let ratio = us(&vs, 0.5) / us(&vc, 0.5);
         emit(&json!({
@@ -956,6 +964,8 @@ fn transport(a: &BenchArgs, pingpong: &Path) -> Result<()> {
             "udp": r3(us(&vu, 0.5)),
             "udp_p99": r3(us(&vu, 0.99)),
             "udp_bytes": size.min(UDP_MAX),
+            "ratio_paired_median": r3(median(&paired)),
+            "ratio_per_round": paired.iter().map(|x| r3(*x)).collect::<Vec<_>>(),
             "ratio_vs_udp": r3(us(&vs, 0.5) / us(&vu, 0.5)),
             "lcm_c_vs_udp": r3(us(&vc, 0.5) / us(&vu, 0.5)),
             "round_trips": vs.len(),
