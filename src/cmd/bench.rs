@@ -1652,3 +1652,59 @@ fn sim(a: &BenchArgs) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_rank_quantiles_skip_lost_samples() {
+        let v = [5.0, 1.0, f64::NAN, 3.0, 2.0, 4.0];
+        assert_eq!(median(&v), 3.0);
+        assert_eq!(quantile(&v, 0.99), 5.0);
+        assert_eq!(best(&v), 1.0);
+        assert!(median(&[]).is_nan());
+        assert_eq!(lost(&v), 1);
+    }
+
+    #[test]
+    fn fnv1a_matches_the_reference_vectors() {
+        assert_eq!(fnv1a(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a(b"a"), 0xaf63_dc4c_8601_ec8c);
+    }
+
+    #[test]
+    fn reads_the_drivers_final_timing_line() {
+        let log = "driver-sim-arm2: stopped after 5000 states; 4990 on time, 10 late\n\
+                   driver-sim-arm2: timing rtt_samples=4990 rtt_p50_us=112 rtt_p99_us=230 \
+                   rtt_max_us=900 period_jitter_p99_us=7 junk\n";
+        let f = timing_fields(log);
+        let get = |k: &str| f.iter().find(|(n, _)| n == k).map(|(_, v)| *v);
+        assert_eq!(get("rtt_p50_us"), Some(112));
+        assert_eq!(get("rtt_max_us"), Some(900));
+        assert_eq!(get("period_jitter_p99_us"), Some(7));
+        assert_eq!(get("junk"), None);
+        assert!(timing_fields("no such line").is_empty());
+    }
+
+    #[test]
+    fn table_renders_result_lines_and_rejects_none() {
+        let text = "{\"machine\":{\"nproc\":2}}\n\
+            {\"bench\":\"codec\",\"case\":\"a|b\",\"unit\":\"ns\",\"spine\":2.0,\
+             \"baseline_name\":\"c\",\"baseline\":1.0,\"ratio\":2.0,\"goal\":null,\"met\":false}\n";
+        let t = markdown_table(text).expect("one row");
+        assert_eq!(t.lines().count(), 3);
+        assert!(t.contains("a\\|b") && t.contains("**no**"));
+        assert!(markdown_table("{\"machine\":{}}\nnot json\n").is_err());
+    }
+
+    #[test]
+    fn codec_values_are_the_c_drivers() {
+        // the first bytes after the fingerprint: utime, seq as in bench/codec.c
+        let mut b = Vec::new();
+        fill_motor_command(3).encode_into(&mut b).expect("encodes");
+        assert_eq!(&b[8..16], &1_700_000_000_000_000i64.to_be_bytes());
+        assert_eq!(&b[16..24], &42i64.to_be_bytes());
+        assert_eq!(b.len(), fill_motor_command(3).encoded_size());
+    }
+}
