@@ -28,18 +28,14 @@ impl Ticker {
             missed: 0,
         }
     }
-    /// Sleeps until the next deadline and returns it. After an overrun of more than a
+    /// Sleeps until the next deadline (hrtimer precision, tens of µs) and returns it. After an overrun of more than a
     /// whole period the schedule restarts from now and the overrun is counted.
     pub fn wait(&mut self) -> Instant {
         let now = Instant::now();
         if now < self.next {
-            let left = self.next - now;
-            if left > Duration::from_micros(200) {
-                std::thread::sleep(left - Duration::from_micros(100));
-            }
-            while Instant::now() < self.next {
-                std::hint::spin_loop();
-            }
+            // Sleep, never spin: a spinning loop at real-time priority would keep the
+            // other processes of the stack (the controller answering us) off the CPU.
+            std::thread::sleep(self.next - now);
         } else if now - self.next > self.period {
             self.missed += 1;
             self.next = now;

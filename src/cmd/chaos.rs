@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use spine::msg::{joint_state_t, motor_command_t, setpoint_t, Message};
-use spine::node::CommonArgs;
+use spine::node::{shutdown_flag, stopping, CommonArgs};
 use spine::timing::{now_utime, Ticker};
 
 #[derive(clap::Args, Debug, Clone)]
@@ -207,7 +207,8 @@ fn run_garbage(a: &GarbageArgs) -> anyhow::Result<()> {
     let mut owed = 0.0;
     let mut sent = 0u64;
     let mut ticker = Ticker::new(Duration::from_millis(1));
-    while started.elapsed() < deadline {
+    let stop = shutdown_flag()?;
+    while started.elapsed() < deadline && !stopping(&stop) {
         ticker.wait();
         owed += per_ms;
         while owed >= 1.0 {
@@ -239,7 +240,8 @@ fn run_command(a: &CommandArgs) -> anyhow::Result<()> {
     let mut held: Option<motor_command_t> = None;
     let mut sent = 0u64;
     let jump_us = (a.clock_jump_s * 1e6) as i64;
-    while started.elapsed() < deadline {
+    let stop = shutdown_flag()?;
+    while started.elapsed() < deadline && !stopping(&stop) {
         lcm.handle_timeout(Duration::from_millis(10))
             .map_err(|e| anyhow::anyhow!("{e}"))?;
         while let Ok(s) = rx.try_recv() {
@@ -299,7 +301,8 @@ fn run_setpoint(a: &SetpointArgs) -> anyhow::Result<()> {
     let mut t = Ticker::new(Duration::from_secs_f64(
         1.0 / a.rate_hz.clamp(1.0, 10_000.0),
     ));
-    while started.elapsed() < deadline {
+    let stop = shutdown_flag()?;
+    while started.elapsed() < deadline && !stopping(&stop) {
         t.wait();
         m.utime = now_utime();
         m.seq += 1;

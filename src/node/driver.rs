@@ -131,6 +131,10 @@ pub struct SimDriverArgs {
     /// Fraction of the period to wait for the command answering the state just published.
     #[arg(long, default_value_t = 0.6, value_name = "FRACTION")]
     pub answer_wait: f64,
+    /// Stop after this much simulated time has run since the first valid command, s
+    /// (the run's length whatever the start-up took; --duration-s still bounds wall time).
+    #[arg(long, value_name = "SECONDS")]
+    pub run_s: Option<f64>,
     /// Lock-step simulation: the driver runs on simulated time and waits for the answer
     /// to every state (up to --lockstep-timeout-ms of wall time), as Gazebo's lockstep
     /// mode does. Reproduces an in-process run exactly whatever the machine's load; the
@@ -422,6 +426,7 @@ fn run_serial(args: &SerialDriverArgs) -> anyhow::Result<()> {
             answer_wait: args.lp.answer_wait,
             lockstep: None,
             freeze_before_command: false,
+            run_periods: None,
             safety_path: dir.join("safety.toml"),
             common: &args.common,
         },
@@ -463,6 +468,7 @@ fn run_linux(args: &LinuxDriverArgs) -> anyhow::Result<()> {
             answer_wait: args.lp.answer_wait,
             lockstep: None,
             freeze_before_command: false,
+            run_periods: None,
             safety_path: dir.join("safety.toml"),
             common: &args.common,
         },
@@ -481,6 +487,8 @@ struct LoopSpec<'a> {
     /// Do not write to the backend before the first valid command (a simulated plant
     /// then stays frozen at its initial state). Real backends get the safe command.
     freeze_before_command: bool,
+    /// Stop after this many stepped (unfrozen) periods.
+    run_periods: Option<u64>,
     safety_path: PathBuf,
     common: &'a CommonArgs,
 }
@@ -517,6 +525,11 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
                 .lockstep
                 .then(|| Duration::from_millis(args.lockstep_timeout_ms)),
             freeze_before_command: !args.run_before_command,
+            run_periods: match args.run_s {
+                Some(t) if t.is_finite() && t > 0.0 => Some((t * args.rate_hz).round() as u64),
+                Some(t) => anyhow::bail!("--run-s must be a positive number of seconds, got {t}"),
+                None => None,
+            },
             safety_path: dir.join("safety.toml"),
             common: &args.common,
         },
@@ -654,7 +667,11 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
             }
         };
 
-    while !stopping(&stop) && deadline.is_none_or(|d| t_start.elapsed() < d) {
+    let mut stepped: u64 = 0;
+    while !stopping(&stop)
+        && deadline.is_none_or(|d| t_start.elapsed() < d)
+        && spec.run_periods.is_none_or(|n| stepped < n)
+    {
         let t_tick = ticker.wait();
         // the actual wake-up (t_tick is the ideal deadline): period jitter
         let woke = Instant::now();
@@ -739,6 +756,7 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
             let step = !(frozen && applied.mode == drivers::Mode::Startup);
             if step {
                 frozen = false;
+                stepped += 1;
                 if let Err(e) = backend.write(&applied.command, dt_s) {
                     backend_errors += 1;
                     if backend_errors == 1 {

@@ -17,15 +17,21 @@ pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// Starts `spine ARGS` inside `ns` at real-time priority (as a robot's processes would
-/// run), with its output in `dir/<name>.log`.
+/// Starts `spine ARGS` inside `ns`, with its output in `dir/<name>.log`. Drivers and
+/// controllers run at real-time priority, as on a robot; every other role at normal
+/// priority, so that it cannot keep them off the CPU.
 pub fn spawn(ns: &NetNs, dir: &Path, name: &str, args: &[&str]) -> Child {
     let log = std::fs::File::create(dir.join(format!("{name}.log"))).expect("process log");
     let err = log.try_clone().expect("clone");
-    ns.command("chrt")
-        .args(["-f", "50"])
-        .arg(spine_bin())
-        .args(args)
+    let realtime = matches!(args.first(), Some(&"driver") | Some(&"controller"));
+    let mut cmd = if realtime {
+        let mut c = ns.command("chrt");
+        c.args(["-f", "50"]).arg(spine_bin());
+        c
+    } else {
+        ns.command(spine_bin())
+    };
+    cmd.args(args)
         .current_dir(root())
         .stdin(Stdio::null())
         .stdout(log)
@@ -50,6 +56,13 @@ pub fn logs(dir: &Path) -> String {
                 .collect()
         })
         .unwrap_or_default()
+}
+
+/// Sends SIGINT (a clean stop) to a child.
+pub fn interrupt(c: &Child) {
+    let _ = std::process::Command::new("kill")
+        .args(["-INT", &c.id().to_string()])
+        .status();
 }
 
 /// Waits for every child; panics with all logs if one failed.
@@ -120,8 +133,10 @@ pub fn run_stack(spec: &StackSpec<'_>) -> (Run, PathBuf) {
     let log = dir.join("run.lcmlog");
     // processes start in about a second; the run itself then lasts `secs` (t = 0 at the
     // first command), so give every process that margin
-    let total = format!("{}", spec.secs + 2.5);
-    let run = format!("{}", spec.secs + 1.5);
+    // The driver stops after `secs` of simulated time since its first valid command
+    // (--run-s), however long the start-up took; the wall-clock limits are only a bound.
+    let bound = format!("{}", spec.secs + 30.0);
+    let run_s = format!("{}", spec.secs + 0.05);
     let logger = spawn(
         &ns,
         &dir,
@@ -131,7 +146,7 @@ pub fn run_stack(spec: &StackSpec<'_>) -> (Run, PathBuf) {
             "--out",
             log.to_str().expect("utf8"),
             "--duration-s",
-            &total,
+            &bound,
         ],
     );
     std::thread::sleep(Duration::from_millis(300));
@@ -144,14 +159,16 @@ pub fn run_stack(spec: &StackSpec<'_>) -> (Run, PathBuf) {
         spec.robot,
         &q0a,
         &qd0a,
+        "--run-s",
+        &run_s,
         "--duration-s",
-        &run,
+        &bound,
     ];
     if spec.lockstep {
         dargs.push("--lockstep");
     }
-    let mut children = vec![spawn(&ns, &dir, "driver", &dargs)];
-    children.push(spawn(
+    let driver = spawn(&ns, &dir, "driver", &dargs);
+    let mut others = vec![spawn(
         &ns,
         &dir,
         "controller",
@@ -161,10 +178,10 @@ pub fn run_stack(spec: &StackSpec<'_>) -> (Run, PathBuf) {
             "--robot",
             spec.robot,
             "--duration-s",
-            &run,
+            &bound,
         ],
-    ));
-    children.push(spawn(
+    )];
+    others.push(spawn(
         &ns,
         &dir,
         "brain",
@@ -175,15 +192,23 @@ pub fn run_stack(spec: &StackSpec<'_>) -> (Run, PathBuf) {
             "--scenario",
             spec.scenario,
             "--duration-s",
-            &run,
+            &bound,
         ],
     ));
     for (name, args) in &spec.extra {
         let a: Vec<&str> = args.iter().map(String::as_str).collect();
-        children.push(spawn(&ns, &dir, name, &a));
+        others.push(spawn(&ns, &dir, name, &a));
     }
-    children.push(logger);
-    wait_all(children, &dir);
+    wait_all(vec![driver], &dir);
+    // then stop the rest cleanly, the logger last
+    std::thread::sleep(Duration::from_millis(100));
+    for c in &others {
+        interrupt(c);
+    }
+    wait_all(others, &dir);
+    std::thread::sleep(Duration::from_millis(200));
+    interrupt(&logger);
+    wait_all(vec![logger], &dir);
     let run = Run::from_log(&log, &Channels::for_robot(spec.robot)).expect("read the run's log");
     eprintln!(
         "{}: driver answers on time {:?}, late {:?}, watchdog trips {:?}, clamped {:?}",
