@@ -520,3 +520,102 @@ fn duplicated_reordered_and_time_warped_commands_are_handled() {
         assert!(s.effort.iter().all(|e| e.is_finite() && e.abs() <= 600.0));
     }
 }
+
+#[test]
+fn sigkill_each_role_in_turn_recovers_and_loses_no_logged_data() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let ns = NetNs::new("kill");
+    let dir = tempfile::tempdir().expect("tempdir").keep();
+    let run_dir = dir.join("run");
+    let out = std::fs::File::create(dir.join("launch.log")).expect("log");
+    let err = out.try_clone().expect("clone");
+    let mut launch = ns
+        .command(common::spine_bin())
+        .args(["launch", "tests/launch/kill-in-turn.toml", "--run-folder"])
+        .arg(&run_dir)
+        .current_dir(common::stack::root())
+        .stdin(std::process::Stdio::null())
+        .stdout(out)
+        .stderr(err)
+        .spawn()
+        .expect("launch");
+    let kill = |pattern: &str| {
+        let st = std::process::Command::new("pkill")
+            .args(["-9", "-f", pattern])
+            .status()
+            .expect("pkill");
+        assert!(st.success(), "{pattern} was running");
+    };
+    let log = run_dir.join("run.lcmlog");
+    let ch = Channels::for_robot("balancer");
+    std::thread::sleep(Duration::from_secs(3));
+    kill("spine controller lqr_derived --robot balancer");
+    std::thread::sleep(Duration::from_secs(2));
+    kill("spine brain --robot balancer");
+    std::thread::sleep(Duration::from_secs(2));
+    // what the logger wrote before its death must survive it
+    let before = Run::from_log(&log, &ch).expect("log before the logger's kill");
+    kill("spine logger --out");
+    std::thread::sleep(Duration::from_secs(2));
+    kill("spine driver sim --robot balancer");
+    let st = launch.wait().expect("launch");
+    let text = std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default();
+    assert!(st.success(), "launch:\n{text}");
+    for role in ["controller", "brain", "logger", "driver"] {
+        assert!(
+            text.contains(&format!("respawned {role}")),
+            "{role} respawned:\n{text}"
+        );
+    }
+    let after = Run::from_log(&log, &ch).expect("log after");
+    assert!(
+        after.damage.is_empty(),
+        "the log is intact: {:?}",
+        after.damage
+    );
+    // no data from before the logger's kill was lost: the same events lead the final log
+    assert!(before.states.len() > 5000);
+    for (a, b) in before.states.iter().zip(&after.states) {
+        assert_eq!((a.seq, &a.q), (b.seq, &b.q));
+    }
+    // the first controller's death: safe mode from the 3rd period after its last command
+    let first_src = after.commands[0].1.source_id;
+    let last = after
+        .commands
+        .iter()
+        .filter(|(_, c)| c.source_id == first_src)
+        .last()
+        .map(|(_, c)| c.state_seq)
+        .expect("first controller's commands");
+    let safe = after
+        .states
+        .iter()
+        .find(|s| s.seq > last && s.safe_mode)
+        .map(|s| s.seq)
+        .expect("safe after the controller died");
+    assert!(
+        safe - 1 - last <= 3,
+        "safe mode {} periods after",
+        safe - 1 - last
+    );
+    // recovery was automatic: new controller and driver sessions took over
+    let mut sources: Vec<i64> = after.commands.iter().map(|(_, c)| c.source_id).collect();
+    sources.dedup();
+    let mut sessions: Vec<i64> = after.commands.iter().map(|(_, c)| c.session_id).collect();
+    sessions.dedup();
+    assert!(
+        sources.len() >= 2 && sessions.len() >= 2,
+        "sources {sources:?}, sessions {sessions:?}"
+    );
+    let end = after.states.last().expect("states");
+    eprintln!(
+        "kill in turn: final tilt {:?}; {} states logged",
+        &end.q[1..3],
+        after.states.len()
+    );
+    assert!(
+        end.q[1].abs() < 0.01 && end.q[2].abs() < 0.01,
+        "upright at the end: {:?}",
+        end.q
+    );
+}

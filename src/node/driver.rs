@@ -719,13 +719,6 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
                 publish_errors += 1;
             }
             sup.on_state_published(seq, us_since(Instant::now()));
-            match backend.encoder_readings() {
-                Some(r) => fill_encoder_readings(&mut enc_msg, &r, utime),
-                None => fill_encoder(&mut enc_msg, &sample, utime),
-            }
-            if publisher.publish(&ch.encoder(), &enc_msg).is_err() {
-                publish_errors += 1;
-            }
             let mut busy = work_start.elapsed();
             // 3. give the controller part of the period to answer this state
             let wait_until = if let Some(limit) = spec.lockstep {
@@ -765,10 +758,19 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
                     let _ = backend.write(&ActuatorCommand::Disabled, 0.0);
                 }
             }
+            // 5. the raw encoder counts, after the command is applied: they are not on
+            // the sensor-to-command path, so the controller never handles them first
+            match backend.encoder_readings() {
+                Some(r) => fill_encoder_readings(&mut enc_msg, &r, utime),
+                None => fill_encoder(&mut enc_msg, &sample, utime),
+            }
+            if publisher.publish(&ch.encoder(), &enc_msg).is_err() {
+                publish_errors += 1;
+            }
             busy += decide_start.elapsed();
             stats.compute(busy);
         }
-        // 5. heartbeat
+        // 6. heartbeat
         let now = now_utime();
         if hb.due(now) {
             let st = sup.status();

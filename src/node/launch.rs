@@ -227,7 +227,7 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
             child,
             starts: 1,
             next_start: None,
-            backoff: Duration::from_millis(250),
+            backoff: Duration::from_millis(100),
             exits: Vec::new(),
         });
         if spec.start_delay_s > 0.0 && spec.start_delay_s.is_finite() {
@@ -267,7 +267,7 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
                     p.child = None;
                     if p.spec.respawn {
                         p.next_start = Some(Instant::now() + p.backoff);
-                        p.backoff = (p.backoff * 2).min(Duration::from_secs(8));
+                        p.backoff = (p.backoff * 2).min(Duration::from_secs(5));
                     }
                 }
             } else if p.next_start.is_some_and(|t| Instant::now() >= t) {
