@@ -51,6 +51,8 @@ enum Command {
     Logger(spine::node::logger::LoggerArgs),
     /// Benchmarks against C and raw baselines in the same run, one JSON object per line.
     Bench(cmd::bench::BenchArgs),
+    /// Live view of the bus: rates, jitter, sizes and the latest message decoded.
+    Spy(cmd::spy::SpyArgs),
     /// Fault injection for test benches: malformed traffic or a faulty controller.
     Chaos(cmd::chaos::ChaosArgs),
     /// Log tools: info, dump (JSON lines / CSV), filter, plot.
@@ -89,6 +91,7 @@ fn main() {
         Command::Logger(a) => spine::node::logger::run(a),
         Command::Bench(a) => cmd::bench::run(a),
         Command::Chaos(a) => cmd::chaos::run(a),
+        Command::Spy(a) => cmd::spy::run(a),
         Command::Log(c) => cmd::log::run(c).map(exit_with),
         Command::Replay(a) => spine::node::replay::run(a).map(exit_with),
     };

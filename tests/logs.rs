@@ -1140,3 +1140,55 @@ fn replay_speed_window_channels_remap_and_loop() {
         assert_eq!(o.status.code(), Some(1), "{bad:?}");
     }
 }
+
+#[test]
+fn spy_shows_rates_sizes_and_decoded_latest_messages() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let ns = NetNs::new("spy");
+    let dir = tmpdir();
+    let driver = spawn(
+        &ns,
+        &dir,
+        "driver",
+        &["driver", "sim", "--robot", "balancer", "--duration-s", "4"],
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let out = ns
+        .command(spine_bin())
+        .args([
+            "spy",
+            "--once",
+            "--duration-s",
+            "2.5",
+            "--channels",
+            "BALANCER/.*",
+            "--width",
+            "400",
+        ])
+        .output()
+        .expect("spy");
+    wait_all(vec![driver], &dir);
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("BALANCER/JOINT_STATE "))
+        .unwrap_or_else(|| panic!("no joint-state row:\n{text}"));
+    let cols: Vec<&str> = line.split_whitespace().collect();
+    let count: u64 = cols[1].parse().expect("count");
+    let rate: f64 = cols[2].parse().expect("rate");
+    assert!(count > 2000, "count {count}");
+    assert!(
+        (900.0..=1100.0).contains(&rate),
+        "rate {rate} Hz for a 1 kHz driver"
+    );
+    assert!(
+        line.contains("spine.joint_state_t") && line.contains("theta1"),
+        "decoded: {line}"
+    );
+    assert!(text.contains("BALANCER/STATUS/driver"), "{text}");
+}

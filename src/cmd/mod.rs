@@ -7,3 +7,4 @@ pub mod experiment;
 pub mod lcm_gen;
 pub mod log;
 pub mod lqr;
+pub mod spy;

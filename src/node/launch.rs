@@ -79,6 +79,10 @@ pub struct ProcessSpec {
     /// Wait this long after starting it before starting the next process, s.
     #[serde(default)]
     pub start_delay_s: f64,
+    /// Run it with SCHED_FIFO at this priority (1-99), as drivers and controllers should
+    /// run on a robot. Needs root (or CAP_SYS_NICE); without it the process runs at
+    /// normal priority and launch says so. Local processes only.
+    pub rt_priority: Option<u8>,
 }
 
 impl LaunchFile {
@@ -119,6 +123,24 @@ struct Proc {
     exits: Vec<String>,
 }
 
+/// Whether SCHED_FIFO can be had here (root or CAP_SYS_NICE, and chrt installed).
+fn realtime_available() -> bool {
+    use std::sync::OnceLock;
+    static OK: OnceLock<bool> = OnceLock::new();
+    *OK.get_or_init(|| {
+        let ok = Command::new("chrt")
+            .args(["-f", "1", "true"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            eprintln!("spine launch: real-time priority refused here (needs root or CAP_SYS_NICE); rt_priority ignored");
+        }
+        ok
+    })
+}
+
 fn spawn(spine: &Path, spec: &ProcessSpec, run: &Path) -> anyhow::Result<Child> {
     let args: Vec<String> = spec
         .args
@@ -130,8 +152,15 @@ fn spawn(spine: &Path, spec: &ProcessSpec, run: &Path) -> anyhow::Result<Child> 
         .append(true)
         .open(run.join(format!("{}.log", spec.name)))?;
     let err = out.try_clone()?;
-    Command::new(spine)
-        .args(&args)
+    let mut cmd = match spec.rt_priority {
+        Some(p) if realtime_available() => {
+            let mut c = Command::new("chrt");
+            c.args(["-f", &p.clamp(1, 99).to_string()]).arg(spine);
+            c
+        }
+        _ => Command::new(spine),
+    };
+    cmd.args(&args)
         .stdin(Stdio::null())
         .stdout(out)
         .stderr(err)
