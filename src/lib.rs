@@ -5,6 +5,7 @@
 //! types ([`msg`]), and one module per process role ([`node`]).
 
 pub mod analysis;
+pub mod auth;
 pub mod eventlog;
 pub mod lcm;
 pub mod msg;

@@ -60,6 +60,9 @@ enum Command {
     Log(cmd::log::LogCmd),
     /// Play a log onto the bus, or (--offline) re-run a law on it and diff the commands.
     Replay(spine::node::replay::ReplayArgs),
+    /// Key files for authenticated command channels: generate, fingerprint, rotate.
+    #[command(subcommand)]
+    Keys(cmd::keys::KeysCmd),
 }
 
 #[derive(Subcommand, Debug)]
@@ -94,6 +97,7 @@ fn main() {
         Command::Spy(a) => cmd::spy::run(a),
         Command::Log(c) => cmd::log::run(c).map(exit_with),
         Command::Replay(a) => spine::node::replay::run(a).map(exit_with),
+        Command::Keys(c) => cmd::keys::run(c),
     };
     if let Err(e) = r {
         eprintln!("spine: error: {e:#}");

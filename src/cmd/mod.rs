@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod chaos;
 pub mod experiment;
+pub mod keys;
 pub mod lcm_gen;
 pub mod log;
 pub mod lqr;
