@@ -9,7 +9,7 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 use common::netns::NetNs;
-use common::stack::{errors_of, in_process, run_stack, spawn, wait_all, StackSpec};
+use common::stack::{errors_of, in_process, run_stack, Session, StackSpec};
 use spine::analysis::{self, Run};
 use spine::msg::Channels;
 use spine::node::brain::Scenario;
@@ -220,36 +220,9 @@ fn garbage_on_every_channel_at_10_khz_while_balancing() {
 /// Runs an arm3 driver with `chaos command VALUES` as its only controller.
 fn arm3_with_bad_controller(values: &str, extra: &[&str]) -> (Run, String) {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let ns = NetNs::new("bad");
-    let dir = tempfile::tempdir().expect("tempdir").keep();
-    let log = dir.join("run.lcmlog");
-    let logger = spawn(
-        &ns,
-        &dir,
-        "logger",
-        &[
-            "logger",
-            "--out",
-            log.to_str().expect("utf8"),
-            "--duration-s",
-            "3.5",
-        ],
-    );
-    std::thread::sleep(Duration::from_millis(300));
-    let driver = spawn(
-        &ns,
-        &dir,
-        "driver",
-        &[
-            "driver",
-            "sim",
-            "--robot",
-            "arm3",
-            "--q0=-0.88,1.34,0.33",
-            "--duration-s",
-            "2.5",
-        ],
-    );
+    let sess = Session::new("bad");
+    let logger = sess.logger("3.5");
+    let driver = sess.arm3_driver("2.5");
     let vals = format!("--values={values}");
     let mut args = vec![
         "chaos",
@@ -261,10 +234,10 @@ fn arm3_with_bad_controller(values: &str, extra: &[&str]) -> (Run, String) {
         "2",
     ];
     args.extend_from_slice(extra);
-    let chaos = spawn(&ns, &dir, "chaos", &args);
-    wait_all(vec![driver, chaos, logger], &dir);
-    let run = Run::from_log(&log, &Channels::for_robot("arm3")).expect("log");
-    let dlog = std::fs::read_to_string(dir.join("driver.log")).unwrap_or_default();
+    let chaos = sess.spawn("chaos", &args);
+    sess.wait(vec![driver, chaos, logger]);
+    let run = sess.read("arm3");
+    let dlog = std::fs::read_to_string(sess.dir.join("driver.log")).unwrap_or_default();
     (run, dlog)
 }
 
@@ -334,39 +307,10 @@ fn out_of_range_commands_are_clamped_to_the_effort_limit() {
 #[test]
 fn nan_setpoints_are_rejected_by_the_controller() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let ns = NetNs::new("nansp");
-    let dir = tempfile::tempdir().expect("tempdir").keep();
-    let log = dir.join("run.lcmlog");
-    let logger = spawn(
-        &ns,
-        &dir,
-        "logger",
-        &[
-            "logger",
-            "--out",
-            log.to_str().expect("utf8"),
-            "--duration-s",
-            "3.5",
-        ],
-    );
-    std::thread::sleep(Duration::from_millis(300));
-    let driver = spawn(
-        &ns,
-        &dir,
-        "driver",
-        &[
-            "driver",
-            "sim",
-            "--robot",
-            "arm3",
-            "--q0=-0.88,1.34,0.33",
-            "--duration-s",
-            "2.5",
-        ],
-    );
-    let ctl = spawn(
-        &ns,
-        &dir,
+    let sess = Session::new("nansp");
+    let logger = sess.logger("3.5");
+    let driver = sess.arm3_driver("2.5");
+    let ctl = sess.spawn(
         "controller",
         &[
             "controller",
@@ -377,9 +321,7 @@ fn nan_setpoints_are_rejected_by_the_controller() {
             "2.5",
         ],
     );
-    let bad = spawn(
-        &ns,
-        &dir,
+    let bad = sess.spawn(
         "chaos",
         &[
             "chaos",
@@ -391,8 +333,8 @@ fn nan_setpoints_are_rejected_by_the_controller() {
             "2",
         ],
     );
-    wait_all(vec![driver, ctl, bad, logger], &dir);
-    let run = Run::from_log(&log, &Channels::for_robot("arm3")).expect("log");
+    sess.wait(vec![driver, ctl, bad, logger]);
+    let run = sess.read("arm3");
     assert!(
         counter(&run, "controller", "dimension_errors") > 50,
         "NaN setpoints counted"
@@ -404,39 +346,10 @@ fn nan_setpoints_are_rejected_by_the_controller() {
 #[test]
 fn a_stray_controller_makes_the_driver_go_safe_instead_of_mixing() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let ns = NetNs::new("stray");
-    let dir = tempfile::tempdir().expect("tempdir").keep();
-    let log = dir.join("run.lcmlog");
-    let logger = spawn(
-        &ns,
-        &dir,
-        "logger",
-        &[
-            "logger",
-            "--out",
-            log.to_str().expect("utf8"),
-            "--duration-s",
-            "5",
-        ],
-    );
-    std::thread::sleep(Duration::from_millis(300));
-    let driver = spawn(
-        &ns,
-        &dir,
-        "driver",
-        &[
-            "driver",
-            "sim",
-            "--robot",
-            "arm3",
-            "--q0=-0.88,1.34,0.33",
-            "--duration-s",
-            "4",
-        ],
-    );
-    let ctl = spawn(
-        &ns,
-        &dir,
+    let sess = Session::new("stray");
+    let logger = sess.logger("5");
+    let driver = sess.arm3_driver("4");
+    let ctl = sess.spawn(
         "controller",
         &[
             "controller",
@@ -449,16 +362,9 @@ fn a_stray_controller_makes_the_driver_go_safe_instead_of_mixing() {
             "4",
         ],
     );
-    let brain = spawn(
-        &ns,
-        &dir,
-        "brain",
-        &["brain", "--robot", "arm3", "--duration-s", "4"],
-    );
+    let brain = sess.spawn("brain", &["brain", "--robot", "arm3", "--duration-s", "4"]);
     std::thread::sleep(Duration::from_millis(1500));
-    let stray = spawn(
-        &ns,
-        &dir,
+    let stray = sess.spawn(
         "stray",
         &[
             "controller",
@@ -471,8 +377,8 @@ fn a_stray_controller_makes_the_driver_go_safe_instead_of_mixing() {
             "1",
         ],
     );
-    wait_all(vec![driver, ctl, brain, stray, logger], &dir);
-    let run = Run::from_log(&log, &Channels::for_robot("arm3")).expect("log");
+    sess.wait(vec![driver, ctl, brain, stray, logger]);
+    let run = sess.read("arm3");
     let modes = driver_modes(&run);
     eprintln!(
         "stray controller: driver modes {modes:?}, conflicts {}",

@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use common::netns::NetNs;
 use common::spine_bin;
-use common::stack::{errors_of, in_process, root, run_stack, spawn, wait_all, StackSpec};
+use common::stack::{errors_of, in_process, root, run_stack, Session, StackSpec};
 use spine::analysis::{self, Run};
 use spine::msg::Channels;
 use spine::node::brain::Scenario;
@@ -184,53 +184,16 @@ fn arm2_npd_plus_over_lcm_matches_in_process() {
 #[test]
 fn killed_controller_puts_the_driver_in_safe_mode_within_3_periods() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let ns = NetNs::new("kill");
-    let dir = tempfile::tempdir().expect("tempdir").keep();
-    let log = dir.join("run.lcmlog");
-    let logger = spawn(
-        &ns,
-        &dir,
-        "logger",
-        &[
-            "logger",
-            "--out",
-            log.to_str().expect("utf8"),
-            "--duration-s",
-            "4",
-        ],
-    );
-    std::thread::sleep(Duration::from_millis(300));
-    let driver = spawn(
-        &ns,
-        &dir,
-        "driver",
-        &[
-            "driver",
-            "sim",
-            "--robot",
-            "arm3",
-            "--q0=-0.88,1.34,0.33",
-            "--duration-s",
-            "3",
-        ],
-    );
-    let mut controller = spawn(
-        &ns,
-        &dir,
-        "controller",
-        &["controller", "pct", "--robot", "arm3"],
-    );
-    let brain = spawn(
-        &ns,
-        &dir,
-        "brain",
-        &["brain", "--robot", "arm3", "--duration-s", "3"],
-    );
+    let sess = Session::new("kill");
+    let logger = sess.logger("4");
+    let driver = sess.arm3_driver("3");
+    let mut controller = sess.spawn("controller", &["controller", "pct", "--robot", "arm3"]);
+    let brain = sess.spawn("brain", &["brain", "--robot", "arm3", "--duration-s", "3"]);
     std::thread::sleep(Duration::from_millis(1500));
     controller.kill().expect("SIGKILL the controller");
     let _ = controller.wait();
-    wait_all(vec![driver, brain, logger], &dir);
-    let run = Run::from_log(&log, &Channels::for_robot("arm3")).expect("log");
+    sess.wait(vec![driver, brain, logger]);
+    let run = sess.read("arm3");
     // Count in control periods, from the states' own sequence numbers. The last command
     // answers state j and is applied over period j (from tick j to tick j+1). A state's
     // status bits report the mode applied over the period that ended at its tick, so the
@@ -371,25 +334,10 @@ fn three_hosts_through_deputies_balance_and_respawn() {
 #[test]
 fn controller_first_then_driver_restarted_mid_run_recovers() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let ns = NetNs::new("order");
-    let dir = tempfile::tempdir().expect("tempdir").keep();
-    let log = dir.join("run.lcmlog");
-    let logger = spawn(
-        &ns,
-        &dir,
-        "logger",
-        &[
-            "logger",
-            "--out",
-            log.to_str().expect("utf8"),
-            "--duration-s",
-            "8",
-        ],
-    );
+    let sess = Session::new("order");
+    let logger = sess.logger("8");
     // controller and brain first: they wait for a driver
-    let controller = spawn(
-        &ns,
-        &dir,
+    let controller = sess.spawn(
         "controller",
         &[
             "controller",
@@ -400,16 +348,12 @@ fn controller_first_then_driver_restarted_mid_run_recovers() {
             "7.5",
         ],
     );
-    let brain = spawn(
-        &ns,
-        &dir,
+    let brain = sess.spawn(
         "brain",
         &["brain", "--robot", "balancer", "--duration-s", "7.5"],
     );
     std::thread::sleep(Duration::from_millis(1000));
-    let mut first = spawn(
-        &ns,
-        &dir,
+    let mut first = sess.spawn(
         "driver1",
         &[
             "driver",
@@ -425,9 +369,7 @@ fn controller_first_then_driver_restarted_mid_run_recovers() {
     first.kill().expect("SIGKILL the driver");
     let _ = first.wait();
     std::thread::sleep(Duration::from_millis(200));
-    let second = spawn(
-        &ns,
-        &dir,
+    let second = sess.spawn(
         "driver2",
         &[
             "driver",
@@ -440,8 +382,8 @@ fn controller_first_then_driver_restarted_mid_run_recovers() {
             "3",
         ],
     );
-    wait_all(vec![second, controller, brain, logger], &dir);
-    let run = Run::from_log(&log, &Channels::for_robot("balancer")).expect("log");
+    sess.wait(vec![second, controller, brain, logger]);
+    let run = sess.read("balancer");
     let mut sessions: Vec<i64> = run.commands.iter().map(|(_, c)| c.session_id).collect();
     sessions.dedup();
     assert_eq!(sessions.len(), 2, "commands answered both driver sessions");

@@ -259,3 +259,67 @@ pub fn errors_of(samples: &[(f64, Vec<f64>)], robot: &str, scenario: &str) -> Ve
         })
         .collect()
 }
+
+/// One test's private namespace, folder and log, with a logger already recording.
+pub struct Session {
+    pub ns: NetNs,
+    pub dir: PathBuf,
+    pub log: PathBuf,
+}
+
+impl Session {
+    /// A new namespace and folder.
+    pub fn new(tag: &str) -> Session {
+        let ns = NetNs::new(tag);
+        let dir = tempfile::tempdir().expect("tempdir").keep();
+        let log = dir.join("run.lcmlog");
+        Session { ns, dir, log }
+    }
+
+    /// Starts a logger into `self.log` for `secs` and gives it time to subscribe.
+    pub fn logger(&self, secs: &str) -> Child {
+        let c = self.spawn(
+            "logger",
+            &[
+                "logger",
+                "--out",
+                self.log.to_str().expect("utf8"),
+                "--duration-s",
+                secs,
+            ],
+        );
+        std::thread::sleep(Duration::from_millis(300));
+        c
+    }
+
+    /// Starts `spine ARGS` in the namespace (see [`spawn`]).
+    pub fn spawn(&self, name: &str, args: &[&str]) -> Child {
+        spawn(&self.ns, &self.dir, name, args)
+    }
+
+    /// A simulated arm3 driver at the paper's start q = (-0.88, 1.34, 0.33), for `secs`.
+    pub fn arm3_driver(&self, secs: &str) -> Child {
+        self.spawn(
+            "driver",
+            &[
+                "driver",
+                "sim",
+                "--robot",
+                "arm3",
+                "--q0=-0.88,1.34,0.33",
+                "--duration-s",
+                secs,
+            ],
+        )
+    }
+
+    /// Waits for the children (see [`wait_all`]).
+    pub fn wait(&self, children: Vec<Child>) {
+        wait_all(children, &self.dir);
+    }
+
+    /// The run recorded for `robot`.
+    pub fn read(&self, robot: &str) -> Run {
+        Run::from_log(&self.log, &Channels::for_robot(robot)).expect("read the run's log")
+    }
+}
