@@ -489,8 +489,7 @@ fn sigkill_each_role_in_turn_recovers_and_loses_no_logged_data() {
     let last = after
         .commands
         .iter()
-        .filter(|(_, c)| c.source_id == first_src)
-        .last()
+        .rfind(|(_, c)| c.source_id == first_src)
         .map(|(_, c)| c.state_seq)
         .expect("first controller's commands");
     let safe = after
