@@ -539,6 +539,25 @@ fn key_files_round_trip_with_mode_0600_and_loose_modes_are_refused() {
 }
 
 #[test]
+fn key_files_of_another_user_are_refused() {
+    use std::os::unix::fs::MetadataExt;
+    let me = std::fs::metadata("/proc/self").unwrap().uid();
+    if me != 0 {
+        eprintln!("not root: cannot chown a file to another user; skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("k.key");
+    keys::write_key_file(&p, &[key("controller", 1)], false).unwrap();
+    std::os::unix::fs::chown(&p, Some(65534), None).unwrap();
+    let e = keys::load_key_file(&p).unwrap_err();
+    assert!(matches!(e, KeyError::Owner { owner: 65534, .. }), "{e}");
+    // root's files are accepted (as ssh does)
+    std::os::unix::fs::chown(&p, Some(0), None).unwrap();
+    assert!(keys::load_key_file(&p).is_ok());
+}
+
+#[test]
 fn bad_key_files_give_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let write = |name: &str, text: &str| {

@@ -41,17 +41,18 @@ pub const MAX_KEY_FILE_LEN: u64 = 1 << 20;
 /// Errors loading, parsing or writing keys.
 #[derive(Debug, thiserror::Error)]
 pub enum KeyError {
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error("{path}: {err}")]
+    Io { path: PathBuf, err: std::io::Error },
     #[error(
         "{path}: permissions {mode:04o} are too open: a key file must not be readable or \
          writable by group or other (like ssh's private keys). Fix with: chmod 600 {path}"
     )]
     Permissions { path: PathBuf, mode: u32 },
+    #[error(
+        "{path}: owned by uid {owner}, but this process runs as uid {me}: a key file must \
+         belong to the user that runs spine (or root), like ssh's private keys"
+    )]
+    Owner { path: PathBuf, owner: u32, me: u32 },
     #[error("{path}: not a regular file")]
     NotAFile { path: PathBuf },
     #[error("{path}: larger than {MAX_KEY_FILE_LEN} bytes; not a key file")]
@@ -393,12 +394,13 @@ pub fn format_key_file(keys: &[Key]) -> String {
     s
 }
 
-/// Reads a key file, refusing one that group or other may read or write (mode & 0o077),
-/// like ssh does for private keys. The mode is checked on the opened file.
+/// Reads a key file, refusing one that group or other may read or write (mode & 0o077)
+/// or that belongs to another user than this process's (root's files are accepted), like
+/// ssh does for private keys. Mode and owner are checked on the opened file.
 pub fn load_key_file(path: &Path) -> Result<Vec<Key>, KeyError> {
-    let io = |source| KeyError::Io {
+    let io = |err| KeyError::Io {
         path: path.to_owned(),
-        source,
+        err,
     };
     let mut f = std::fs::File::open(path).map_err(io)?;
     let meta = f.metadata().map_err(io)?;
@@ -414,6 +416,15 @@ pub fn load_key_file(path: &Path) -> Result<Vec<Key>, KeyError> {
             mode,
         });
     }
+    if let Some(me) = effective_uid() {
+        if meta.uid() != me && meta.uid() != 0 {
+            return Err(KeyError::Owner {
+                path: path.to_owned(),
+                owner: meta.uid(),
+                me,
+            });
+        }
+    }
     if meta.size() > MAX_KEY_FILE_LEN {
         return Err(KeyError::TooLarge {
             path: path.to_owned(),
@@ -427,13 +438,19 @@ pub fn load_key_file(path: &Path) -> Result<Vec<Key>, KeyError> {
     parse_key_file(&text, path)
 }
 
+/// This process's effective uid, from the owner of `/proc/self` (Linux; `None` elsewhere,
+/// and then the owner check is skipped).
+fn effective_uid() -> Option<u32> {
+    std::fs::metadata("/proc/self").ok().map(|m| m.uid())
+}
+
 /// Writes a key file with mode 0600 (through a temporary file in the same folder, then a
 /// rename, so a reader never sees half a file). Refuses to replace an existing file unless
 /// `overwrite`.
 pub fn write_key_file(path: &Path, keys: &[Key], overwrite: bool) -> Result<(), KeyError> {
-    let io = |source| KeyError::Io {
+    let io = |err| KeyError::Io {
         path: path.to_owned(),
-        source,
+        err,
     };
     if !overwrite && path.exists() {
         return Err(KeyError::Exists {
@@ -447,9 +464,9 @@ pub fn write_key_file(path: &Path, keys: &[Key], overwrite: bool) -> Result<(), 
     tmp_name.push(file_name);
     tmp_name.push(format!(".tmp-{}", std::process::id()));
     let tmp = path.with_file_name(tmp_name);
-    let tmp_io = |source| KeyError::Io {
+    let tmp_io = |err| KeyError::Io {
         path: tmp.clone(),
-        source,
+        err,
     };
     let mut f = std::fs::OpenOptions::new()
         .write(true)

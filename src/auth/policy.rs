@@ -21,12 +21,8 @@ pub const DEFAULT_MAX_SOURCES: usize = 1024;
 /// Errors reading a policy.
 #[derive(Debug, thiserror::Error)]
 pub enum PolicyError {
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error("{path}: {err}")]
+    Io { path: String, err: std::io::Error },
     #[error("{path}: invalid policy: {message}")]
     Parse { path: String, message: String },
 }
@@ -165,9 +161,9 @@ impl Policy {
     /// Reads a policy file. Policies are not secret, but should be writable only by the
     /// deployment's owner.
     pub fn load(path: &Path) -> Result<Policy, PolicyError> {
-        let text = std::fs::read_to_string(path).map_err(|source| PolicyError::Io {
+        let text = std::fs::read_to_string(path).map_err(|err| PolicyError::Io {
             path: path.display().to_string(),
-            source,
+            err,
         })?;
         Policy::from_toml_str(&text, &path.display().to_string())
     }
