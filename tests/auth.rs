@@ -451,6 +451,24 @@ proptest! {
 }
 
 #[test]
+fn authentic_but_undecodable_payloads_are_malformed() {
+    let (c, _, _) = all_keys();
+    let mut s = signer(&c, CONTROLLER_SRC);
+    let mut v = driver_verifier();
+    // a motor_command_t fingerprint followed by too few bytes
+    let mut junk = motor_command_t::FINGERPRINT.to_be_bytes().to_vec();
+    junk.extend_from_slice(&[0; 5]);
+    let env = s.sign(CMD, T0, &junk).unwrap().encode().unwrap();
+    assert_eq!(open(&mut v, CMD, &env, T0), Err(Reject::Malformed));
+    // a valid setpoint_t on the command channel
+    let sp = setpoint_t::default();
+    let env = s.sign_message(CMD, T0, &sp).unwrap();
+    assert_eq!(open(&mut v, CMD, &env, T0), Err(Reject::Malformed));
+    // the signer refuses a payload without a fingerprint
+    assert!(s.sign(CMD, T0, &[1, 2, 3]).is_err());
+}
+
+#[test]
 fn trailing_bytes_are_malformed() {
     let (c, _, _) = all_keys();
     let mut s = signer(&c, CONTROLLER_SRC);
@@ -880,7 +898,9 @@ fn keys_cli_generates_fingerprints_and_rotates() {
     assert!(ok && out.contains("generate") && out.contains("rotate"));
 }
 
-/// Cost of sign + verify of a 6-joint `motor_command_t`, ns per message. Run with
+/// Cost of sign + verify of a 6-joint `motor_command_t`, ns per message: 15 batches of
+/// 20 000, reporting the fastest and the median batch (the machine is shared, so the
+/// fastest batch is the code's cost and the median what a loaded host sees). Run with
 /// `cargo test -p spine --test auth -- --ignored --nocapture sign_verify_cost`.
 #[test]
 #[ignore]
@@ -889,32 +909,46 @@ fn sign_verify_cost() {
     let mut s = signer(&c, CONTROLLER_SRC);
     let mut v = driver_verifier();
     let cmd = command(1);
-    let n = 200_000;
-    let mut frames = Vec::with_capacity(n);
-    let t = std::time::Instant::now();
-    for i in 0..n {
-        frames.push(s.sign_message(CMD, T0 + i as i64, &cmd).unwrap());
-    }
-    let sign_ns = t.elapsed().as_nanos() as f64 / n as f64;
-    let t = std::time::Instant::now();
-    for (i, f) in frames.iter().enumerate() {
-        let o = v.open::<motor_command_t>(CMD, f, T0 + i as i64).unwrap();
-        std::hint::black_box(o);
-    }
-    let verify_ns = t.elapsed().as_nanos() as f64 / n as f64;
-    // the MAC alone, for comparison (what an envelope costs above encoding/decoding)
     let env = s.sign(CMD, T0, &cmd.encode().unwrap()).unwrap();
-    let t = std::time::Instant::now();
-    for _ in 0..n {
-        std::hint::black_box(compute_mac(&c, CMD, std::hint::black_box(&env)));
+    let n = 20_000;
+    let mut frames = Vec::with_capacity(n);
+    let (mut sign, mut verify, mut mac) = (Vec::new(), Vec::new(), Vec::new());
+    let mut utime = T0;
+    for _ in 0..15 {
+        frames.clear();
+        let t = std::time::Instant::now();
+        for i in 0..n {
+            frames.push(s.sign_message(CMD, utime + i as i64, &cmd).unwrap());
+        }
+        sign.push(t.elapsed().as_nanos() as f64 / n as f64);
+        let t = std::time::Instant::now();
+        for (i, f) in frames.iter().enumerate() {
+            let o = v.open::<motor_command_t>(CMD, f, utime + i as i64).unwrap();
+            std::hint::black_box(o);
+        }
+        verify.push(t.elapsed().as_nanos() as f64 / n as f64);
+        utime += n as i64;
+        // the MAC alone, for comparison (the rest is encoding, decoding and checks)
+        let t = std::time::Instant::now();
+        for _ in 0..n {
+            std::hint::black_box(compute_mac(&c, CMD, std::hint::black_box(&env)));
+        }
+        mac.push(t.elapsed().as_nanos() as f64 / n as f64);
     }
-    let mac_ns = t.elapsed().as_nanos() as f64 / n as f64;
+    let stats = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        (v[0], v[v.len() / 2])
+    };
+    let ((s_min, s_med), (v_min, v_med), (m_min, m_med)) =
+        (stats(&mut sign), stats(&mut verify), stats(&mut mac));
     println!(
-        "auth cost, 6-joint motor_command_t ({} B payload, {} B envelope): sign {sign_ns:.0} ns, \
-         verify+decode {verify_ns:.0} ns, total {:.0} ns; HMAC alone {mac_ns:.0} ns",
+        "auth cost, 6-joint motor_command_t ({} B payload, {} B envelope), ns/message, \
+         fastest batch / median batch: sign {s_min:.0} / {s_med:.0}, verify+decode \
+         {v_min:.0} / {v_med:.0}, total {:.0} / {:.0}; HMAC alone {m_min:.0} / {m_med:.0}",
         cmd.encoded_size(),
         frames[0].len(),
-        sign_ns + verify_ns
+        s_min + v_min,
+        s_med + v_med
     );
-    assert_eq!(v.counters().accepted, n as u64);
+    assert_eq!(v.counters().accepted, 15 * n as u64);
 }

@@ -100,8 +100,14 @@ fn arm_under_loss(
             counter(&run, "controller", "states_missed"),
         )
     };
-    // nominal: the same stack, in real time, without the loss
+    // Both runs in lock-step simulated time, so that the packet loss is the only thing that
+    // differs between them (not the machine's load): a state or command that does not
+    // arrive within 20 ms is lost, and the driver applies its previous command, then its
+    // safe mode after 3 periods, exactly as in real time. The balancer tests above show
+    // the same loss in real time.
     let mut spec = StackSpec::new(robot, law, scenario, q0, qd0, secs);
+    spec.lockstep = true;
+    spec.lockstep_timeout_ms = Some(20);
     let (nominal, _) = max_err(&spec);
     spec.setup = Some(&rules);
     let (lossy, missed) = max_err(&spec);
@@ -111,7 +117,7 @@ fn arm_under_loss(
         secs - 0.05,
     );
     eprintln!(
-        "{robot} {law} at 5 % loss: max |e| {lossy:.5?} rad; nominal over LCM {nominal:.5?}, in-process {in_proc:.5?}; {missed} states missed"
+        "{robot} {law} at 5 % loss: max |e| {lossy:.5?} rad; without loss {nominal:.5?}, in-process {in_proc:.5?}; {missed} states missed"
     );
     assert!(missed > 0, "status reports the loss");
     for j in 0..nominal.len() {

@@ -87,6 +87,9 @@ pub struct StackSpec<'a> {
     pub secs: f64,
     /// Simulated driver on simulated time (`--lockstep`).
     pub lockstep: bool,
+    /// With `lockstep`: how long the driver waits for an answer before it counts it
+    /// lost and applies the previous command (`--lockstep-timeout-ms`).
+    pub lockstep_timeout_ms: Option<u64>,
     /// Shell commands run inside the namespace before the processes start (e.g. nft).
     pub setup: Option<&'a str>,
     /// Extra `spine` processes started with the stack: (name, args).
@@ -110,6 +113,7 @@ impl<'a> StackSpec<'a> {
             qd0,
             secs,
             lockstep: false,
+            lockstep_timeout_ms: None,
             setup: None,
             extra: Vec::new(),
         }
@@ -164,8 +168,14 @@ pub fn run_stack(spec: &StackSpec<'_>) -> (Run, PathBuf) {
         "--duration-s",
         &bound,
     ];
+    let timeout = spec
+        .lockstep_timeout_ms
+        .map(|ms| format!("--lockstep-timeout-ms={ms}"));
     if spec.lockstep {
         dargs.push("--lockstep");
+        if let Some(t) = &timeout {
+            dargs.push(t);
+        }
     }
     let driver = spawn(&ns, &dir, "driver", &dargs);
     let mut others = vec![spawn(
