@@ -466,12 +466,13 @@ impl Verifier {
         if env.payload_fingerprint as u64 != T::FINGERPRINT {
             return Err(Reject::Malformed);
         }
-        // the payload is checked before the replay state is touched
-        let msg = T::decode(&env.payload).map_err(|_| Reject::Malformed)?;
-        if msg.encoded_size() != env.payload.len() {
+        // authenticate before parsing the payload; an authentic but undecodable payload
+        // still uses up its sequence number (the sender's bug, not an attack)
+        let v = self.verify_uncounted(channel, &env, recv_us)?;
+        let msg = T::decode(v.payload).map_err(|_| Reject::Malformed)?;
+        if msg.encoded_size() != v.payload.len() {
             return Err(Reject::Malformed);
         }
-        let v = self.verify_uncounted(channel, &env, recv_us)?;
         Ok(Opened {
             msg,
             source_id: v.source_id,
