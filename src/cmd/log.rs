@@ -51,6 +51,10 @@ const SPINE_TYPES: &[(&str, &str)] = &[
         "lcmtypes/deputy_t.lcm",
         include_str!("../../lcmtypes/deputy_t.lcm"),
     ),
+    (
+        "lcmtypes/signed_t.lcm",
+        include_str!("../../lcmtypes/signed_t.lcm"),
+    ),
 ];
 
 #[derive(clap::Subcommand, Debug, Clone)]
@@ -664,6 +668,23 @@ pub fn run(cmd: &LogCmd) -> anyhow::Result<i32> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn spine_types_cover_every_lcm_file() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("lcmtypes");
+        for e in std::fs::read_dir(&dir).expect("lcmtypes/") {
+            let name = format!(
+                "lcmtypes/{}",
+                e.expect("entry").file_name().to_string_lossy()
+            );
+            if name.ends_with(".lcm") {
+                assert!(
+                    super::SPINE_TYPES.iter().any(|(n, _)| *n == name),
+                    "{name} is missing from SPINE_TYPES"
+                );
+            }
+        }
+    }
+
     use super::*;
     use spine::msg::{joint_state_t, Message};
 
