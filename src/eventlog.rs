@@ -142,7 +142,9 @@ impl<R: Read> LogReader<R> {
                 self.start = 0;
             }
             let old = self.buf.len();
-            let want = (n - (old - self.start)).max(1 << 16);
+            // Grow by at most 1 MiB per read: a header may claim up to MAX_DATA_LEN bytes,
+            // and zero-filling that much up front let a 28-byte file cost 256 MiB (fuzzing).
+            let want = (n - (old - self.start)).clamp(1 << 16, 1 << 20);
             self.buf.resize(old + want, 0);
             let got = loop {
                 match self.r.read(&mut self.buf[old..]) {
