@@ -38,7 +38,7 @@ fn header_claiming_max_data_len_does_not_allocate_it() {
     };
     let mut r = LogReader::new(&mut probe);
     let mut events = 0;
-    while let Some(ev) = r.next() {
+    for ev in r.by_ref() {
         assert!(ev.is_ok());
         events += 1;
     }
