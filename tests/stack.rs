@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use common::netns::NetNs;
 use common::spine_bin;
-use common::stack::{errors_of, in_process, root, run_stack, Session, StackSpec};
+use common::stack::{errors_of, in_process, interrupt, root, run_stack, Session, StackSpec};
 use spine::analysis::{self, Run};
 use spine::msg::Channels;
 use spine::node::brain::Scenario;
@@ -335,7 +335,7 @@ fn three_hosts_through_deputies_balance_and_respawn() {
 fn controller_first_then_driver_restarted_mid_run_recovers() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let sess = Session::new("order");
-    let logger = sess.logger("8");
+    let logger = sess.logger("30");
     // controller and brain first: they wait for a driver
     let controller = sess.spawn(
         "controller",
@@ -345,12 +345,12 @@ fn controller_first_then_driver_restarted_mid_run_recovers() {
             "--robot",
             "balancer",
             "--duration-s",
-            "7.5",
+            "30",
         ],
     );
     let brain = sess.spawn(
         "brain",
-        &["brain", "--robot", "balancer", "--duration-s", "7.5"],
+        &["brain", "--robot", "balancer", "--duration-s", "30"],
     );
     std::thread::sleep(Duration::from_millis(1000));
     let mut first = sess.spawn(
@@ -378,11 +378,20 @@ fn controller_first_then_driver_restarted_mid_run_recovers() {
             "balancer",
             "--q0",
             "0,0.1,0.1,0",
-            "--duration-s",
+            "--run-s",
             "3",
+            "--duration-s",
+            "20",
         ],
     );
-    sess.wait(vec![second, controller, brain, logger]);
+    // 3 s of commanded run after the restart, then a clean stop of the rest
+    sess.wait(vec![second]);
+    interrupt(&controller);
+    interrupt(&brain);
+    sess.wait(vec![controller, brain]);
+    std::thread::sleep(Duration::from_millis(200));
+    interrupt(&logger);
+    sess.wait(vec![logger]);
     let run = sess.read("balancer");
     let mut sessions: Vec<i64> = run.commands.iter().map(|(_, c)| c.session_id).collect();
     sessions.dedup();
