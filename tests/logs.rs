@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use common::netns::{reexec_in_private_netns, NetNs};
 use common::spine_bin;
-use common::stack::{spawn, wait_all};
+use common::stack::{interrupt, spawn, wait_all, Session};
 use spine::eventlog::{Damage, LogReader, LogWriter};
 use spine::lcm::Lcm;
 use spine::msg::{joint_state_t, motor_command_t, setpoint_t, status_t, Channels, Message};
@@ -673,47 +673,32 @@ fn log_dump_filter_and_plot() {
 /// Records logger + driver + controller + brain for `secs`; returns the log path.
 fn record(robot: &str, law: &str, scenario: &str, q0: &str, secs: f64, lockstep: bool) -> PathBuf {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let ns = NetNs::new("logs");
-    let dir = tmpdir();
-    let log = dir.join("run.lcmlog");
-    let total = format!("{}", secs + 1.0);
-    let run = format!("{secs}");
-    let logger = spawn(
-        &ns,
-        &dir,
-        "logger",
-        &[
-            "logger",
-            "--out",
-            log.to_str().expect("utf8"),
-            "--duration-s",
-            &total,
-        ],
-    );
-    std::thread::sleep(Duration::from_millis(300));
+    let sess = Session::new("logs");
+    let logger = sess.logger("60");
+    // the driver stops after `secs` of commanded simulated time, whatever the start-up
+    // took; the other processes are then stopped cleanly, the logger last
     let q0a = format!("--q0={q0}");
+    let run_s = format!("{secs}");
     let mut dargs = vec![
         "driver",
         "sim",
         "--robot",
         robot,
         &q0a,
+        "--run-s",
+        &run_s,
         "--duration-s",
-        &run,
+        "60",
     ];
     if lockstep {
         dargs.push("--lockstep");
     }
-    let driver = spawn(&ns, &dir, "driver", &dargs);
-    let controller = spawn(
-        &ns,
-        &dir,
+    let driver = sess.spawn("driver", &dargs);
+    let controller = sess.spawn(
         "controller",
-        &["controller", law, "--robot", robot, "--duration-s", &run],
+        &["controller", law, "--robot", robot, "--duration-s", "60"],
     );
-    let brain = spawn(
-        &ns,
-        &dir,
+    let brain = sess.spawn(
         "brain",
         &[
             "brain",
@@ -722,11 +707,18 @@ fn record(robot: &str, law: &str, scenario: &str, q0: &str, secs: f64, lockstep:
             "--scenario",
             scenario,
             "--duration-s",
-            &run,
+            "60",
         ],
     );
-    wait_all(vec![driver, controller, brain, logger], &dir);
-    log
+    sess.wait(vec![driver]);
+    std::thread::sleep(Duration::from_millis(100));
+    interrupt(&controller);
+    interrupt(&brain);
+    sess.wait(vec![controller, brain]);
+    std::thread::sleep(Duration::from_millis(200));
+    interrupt(&logger);
+    sess.wait(vec![logger]);
+    sess.log.clone()
 }
 
 fn arm2_log() -> &'static Path {
