@@ -48,6 +48,8 @@ pub enum Which {
     Stack,
     Laws,
     Sim,
+    /// spine logger against /usr/bin/lcm-logger on the same stream (private namespace).
+    Logger,
     /// Render a file of result lines (--input) as a Markdown table.
     Table,
     /// transport then stack (what `all` runs inside the namespace).
@@ -91,6 +93,9 @@ pub struct BenchArgs {
     /// Control steps per timed repetition (laws).
     #[arg(long, default_value_t = 200_000, value_name = "N")]
     pub law_iters: usize,
+    /// How long the first logger run (10 channels x 1 kHz) lasts, s (logger).
+    #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
+    pub logger_s: f64,
     /// Simulated seconds per timed repetition (sim).
     #[arg(long, default_value_t = 100.0, value_name = "SECONDS")]
     pub sim_s: f64,
@@ -122,6 +127,9 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     if !(a.sim_s.is_finite() && a.sim_s > 0.0) {
         bail!("--sim-s must be positive");
     }
+    if !(a.logger_s.is_finite() && a.logger_s >= 1.0) {
+        bail!("--logger-s must be at least 1 s");
+    }
     let top = std::env::var_os(INSIDE_VAR).is_none()
         && !matches!(a.which, Which::Table | Which::PongLcm | Which::PongUdp);
     if top {
@@ -137,14 +145,18 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         Which::Codec => codec(a),
         Which::Laws => laws(a),
         Which::Sim => sim(a),
-        Which::Transport | Which::Stack | Which::Net => {
+        Which::Transport | Which::Stack | Which::Net | Which::Logger => {
             if std::env::var_os(INSIDE_VAR).is_none() {
                 let name = match a.which {
                     Which::Transport => "transport",
                     Which::Stack => "stack",
+                    Which::Logger => "logger",
                     _ => "net",
                 };
                 return in_netns(a, name);
+            }
+            if a.which == Which::Logger {
+                return super::bench_logger::logger(a.logger_s, &emit);
             }
             let dir = BuildDir::new()?;
             let pingpong = build_pingpong(&dir.0)?;
@@ -153,6 +165,9 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             }
             if a.which != Which::Transport {
                 stack(a, &pingpong)?;
+            }
+            if a.which == Which::Net {
+                super::bench_logger::logger(a.logger_s, &emit)?;
             }
             Ok(())
         }
@@ -283,6 +298,7 @@ fn in_netns(a: &BenchArgs, which: &str) -> Result<()> {
         format!("--round-trips={}", a.round_trips),
         format!("--stack-s={}", a.stack_s),
         format!("--stack-passes={}", a.stack_passes),
+        format!("--logger-s={}", a.logger_s),
     ];
     if a.no_rt {
         fwd.push("--no-rt".into());

@@ -2,6 +2,7 @@
 //! tools, LQR design and the papers' experiments.
 
 pub mod bench;
+pub mod bench_logger;
 pub mod chaos;
 pub mod experiment;
 pub mod keys;
