@@ -194,10 +194,12 @@ fn killed_controller_puts_the_driver_in_safe_mode_within_3_periods() {
     let _ = controller.wait();
     sess.wait(vec![driver, brain, logger]);
     let run = sess.read("arm3");
-    // Count in control periods, from the states' own sequence numbers. The last command
-    // answers state j and is applied over period j (from tick j to tick j+1). A state's
-    // status bits report the mode applied over the period that ended at its tick, so the
-    // first state s with the safe bit means safe mode from period s-1 on.
+    // Count in control periods, from the states' own sequence numbers. A state's status
+    // bits and effort report the period that ended at its tick. The last command answers
+    // state j; it is first applied in the period whose closing state carries its torques
+    // (period j, or j+1 when it arrived after the answer window). Safe mode starts in the
+    // period closed by the first state s with the safe bit. The last command is then in
+    // force for (s - 1) - (a - 1) = s - a periods.
     let (_, last) = run.commands.last().expect("commands before the kill");
     let j = last.state_seq;
     let s = run
@@ -207,7 +209,12 @@ fn killed_controller_puts_the_driver_in_safe_mode_within_3_periods() {
         .map(|st| st.seq)
         .next()
         .expect("the driver reported safe mode after the controller died");
-    let periods = s - 1 - j;
+    let a = run
+        .states
+        .iter()
+        .find(|st| st.seq > j && st.effort == last.value)
+        .map_or(j + 1, |st| st.seq);
+    let periods = s - a;
     // wall-clock view of the same, from the log's receive stamps
     let (last_cmd_us, _) = run.commands.last().expect("commands");
     let safe_us = run
@@ -217,7 +224,7 @@ fn killed_controller_puts_the_driver_in_safe_mode_within_3_periods() {
         .find(|(st, _)| st.seq == s)
         .map_or(0, |(_, t)| *t);
     eprintln!(
-        "safe mode from the {periods}th period after the last command's ({:.2} ms from its receipt to the first safe state)",
+        "the last command was in force for {periods} periods, then safe mode ({:.2} ms from its receipt to the first safe state)",
         (safe_us - last_cmd_us) as f64 / 1000.0
     );
     assert!(
