@@ -9,10 +9,9 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 use common::netns::NetNs;
-use common::stack::{errors_of, in_process, run_stack, Session, StackSpec};
+use common::stack::{errors_of, in_process, max_tracking_err, run_stack, Session, StackSpec};
 use spine::analysis::{self, Run};
 use spine::msg::Channels;
-use spine::node::brain::Scenario;
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -93,10 +92,8 @@ fn arm_under_loss(
     let rules = loss_rules(5);
     let max_err = |spec: &StackSpec<'_>| {
         let (run, _) = run_stack(spec);
-        let mut sc = Scenario::parse(robot, Some(scenario)).expect("scenario");
-        let errs = run.tracking_errors(&mut sc).expect("errors");
         (
-            analysis::max_abs_err(&errs, t_from, secs - 0.05),
+            max_tracking_err(&run, robot, scenario, t_from, secs - 0.05),
             counter(&run, "controller", "states_missed"),
         )
     };

@@ -5,7 +5,7 @@
 //! rate spine logs without loss.
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
@@ -13,6 +13,7 @@ use serde_json::json;
 
 use spine::eventlog::LogReader;
 use spine::lcm::Lcm;
+use spine::node::launch::stop_child;
 use spine::timing::Ticker;
 
 const CHANNELS: usize = 10;
@@ -27,22 +28,6 @@ fn count(path: &Path) -> Result<u64> {
         }
     }
     Ok(n)
-}
-
-fn interrupt(c: &mut Child) -> Result<()> {
-    let _ = Command::new("kill")
-        .args(["-INT", &c.id().to_string()])
-        .status();
-    let t = Instant::now();
-    while t.elapsed() < Duration::from_secs(5) {
-        if c.try_wait()?.is_some() {
-            return Ok(());
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let _ = c.kill();
-    let _ = c.wait();
-    Ok(())
 }
 
 /// One run at `per_channel_hz` for `secs`: (sent, spine logged, lcm-logger logged).
@@ -87,8 +72,8 @@ fn one_run(dir: &Path, per_channel_hz: u32, secs: f64) -> Result<(u64, u64, u64)
         }
     }
     std::thread::sleep(Duration::from_millis(700));
-    interrupt(&mut spine)?;
-    interrupt(&mut c)?;
+    stop_child(&mut spine, Duration::from_secs(5));
+    stop_child(&mut c, Duration::from_secs(5));
     Ok((sent, count(&spine_log)?, count(&c_log)?))
 }
 

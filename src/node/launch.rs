@@ -178,7 +178,7 @@ fn signal(child: &Child, sig: &str) {
 }
 
 /// Stops a child: SIGINT, wait, SIGTERM, wait, SIGKILL. Returns how it ended.
-fn stop_child(child: &mut Child, timeout: Duration) -> String {
+pub fn stop_child(child: &mut Child, timeout: Duration) -> String {
     for sig in ["INT", "TERM"] {
         if let Ok(Some(st)) = child.try_wait() {
             return format!("exited ({st}) before SIG{sig}");

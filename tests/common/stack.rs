@@ -333,3 +333,10 @@ impl Session {
         Run::from_log(&self.log, &Channels::for_robot(robot)).expect("read the run's log")
     }
 }
+
+/// Largest |q - q*| per joint over [t0, t1] of a run, against its scenario.
+pub fn max_tracking_err(run: &Run, robot: &str, scenario: &str, t0: f64, t1: f64) -> Vec<f64> {
+    let mut sc = Scenario::parse(robot, Some(scenario)).expect("scenario");
+    let errs = run.tracking_errors(&mut sc).expect("errors");
+    spine::analysis::max_abs_err(&errs, t0, t1)
+}
