@@ -78,11 +78,15 @@ pub enum Reject {
     /// Authentic, but the replay table is full of live sources (see `max_sources`).
     #[error("too many live sources to track")]
     ReplayTableFull,
+    /// Authentic, but the wrapped message names another source id than the envelope
+    /// (a key holder relabelling its commands as another process's).
+    #[error("the wrapped message's source id differs from the envelope's")]
+    SourceMismatch,
 }
 
 impl Reject {
     /// Every reason, in counter order.
-    pub const ALL: [Reject; 9] = [
+    pub const ALL: [Reject; 10] = [
         Reject::Unsigned,
         Reject::Malformed,
         Reject::UnknownKey,
@@ -92,6 +96,7 @@ impl Reject {
         Reject::NotAuthorised,
         Reject::Replayed,
         Reject::ReplayTableFull,
+        Reject::SourceMismatch,
     ];
 
     /// The `status_t` counter name, e.g. `auth_rejected_bad_mac`.
@@ -106,6 +111,7 @@ impl Reject {
             Reject::NotAuthorised => "auth_rejected_not_authorised",
             Reject::Replayed => "auth_rejected_replayed",
             Reject::ReplayTableFull => "auth_rejected_replay_table_full",
+            Reject::SourceMismatch => "auth_rejected_source_mismatch",
         }
     }
 
@@ -119,25 +125,34 @@ impl Reject {
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct AuthCounters {
     pub accepted: u64,
-    pub rejected: [u64; 9],
+    pub rejected: [u64; Reject::ALL.len()],
     pub estop_asserts_unauthenticated: u64,
+    /// The most recent reject reason.
+    pub last_reject: Option<Reject>,
 }
 
 impl AuthCounters {
     pub fn count(&mut self, r: Result<(), Reject>) {
         match r {
             Ok(()) => self.accepted += 1,
-            Err(e) => self.rejected[e.index()] += 1,
+            Err(e) => {
+                self.rejected[e.index()] += 1;
+                self.last_reject = Some(e);
+            }
         }
     }
     /// How many were rejected for `r`.
     pub fn rejected_for(&self, r: Reject) -> u64 {
         self.rejected[r.index()]
     }
+    /// All rejects, whatever the reason.
+    pub fn rejected_total(&self) -> u64 {
+        self.rejected.iter().sum()
+    }
     /// `(name, value)` pairs in the shape `status_t` counters are pushed in.
     pub fn status_counters(&self) -> Vec<(&'static str, i64)> {
         let c = |v: u64| i64::try_from(v).unwrap_or(i64::MAX);
-        let mut v = Vec::with_capacity(11);
+        let mut v = Vec::with_capacity(Reject::ALL.len() + 2);
         v.push(("auth_accepted", c(self.accepted)));
         for r in Reject::ALL {
             v.push((r.counter_name(), c(self.rejected_for(r))));
@@ -204,6 +219,16 @@ pub fn decode_envelope(data: &[u8]) -> Result<signed_t, Reject> {
     Ok(env)
 }
 
+/// The message inside bytes read from a log or the bus, **without verifying** anything:
+/// a `signed_t`'s payload, or the bytes themselves when they are not an envelope. For
+/// offline tools (analysis, dumps, replay comparisons); never for deciding to obey.
+pub fn payload_of(data: &[u8]) -> std::borrow::Cow<'_, [u8]> {
+    match decode_envelope(data) {
+        Ok(env) => std::borrow::Cow::Owned(env.payload),
+        Err(_) => std::borrow::Cow::Borrowed(data),
+    }
+}
+
 // ---------------------------------------------------------------------------------------
 // Signing.
 
@@ -259,6 +284,19 @@ impl Signer {
             next_seq: first_seq,
             buf: Vec::with_capacity(256),
         })
+    }
+
+    /// Swaps in re-read key files (SIGHUP after a rotation), keeping the sequence
+    /// numbers. Refused, keeping the old ring, when the new one has no key of this role.
+    pub fn replace_ring(&mut self, ring: KeyRing) -> Result<(), SignError> {
+        if !ring.keys().iter().any(|k| k.role == self.role) {
+            return Err(SignError::NoKey {
+                role: self.role.clone(),
+                at: "any time (no key of this role in the re-read key files)".into(),
+            });
+        }
+        self.ring = ring;
+        Ok(())
     }
 
     pub fn role(&self) -> &str {
@@ -421,6 +459,13 @@ impl Verifier {
         }
     }
 
+    /// Swaps in re-read key files and policy (SIGHUP after a rotation). The replay state
+    /// and the counters are kept, so nothing accepted before can be replayed after.
+    pub fn replace_keys(&mut self, ring: KeyRing, policy: Policy) {
+        self.ring = ring;
+        self.policy = policy;
+    }
+
     pub fn policy(&self) -> &Policy {
         &self.policy
     }
@@ -452,6 +497,29 @@ impl Verifier {
         recv_us: i64,
     ) -> Result<Opened<T>, Reject> {
         let r = self.open_uncounted::<T>(channel, data, recv_us);
+        self.counters.count(r.as_ref().map(|_| ()).map_err(|e| *e));
+        r
+    }
+
+    /// As [`Verifier::open`], and the message's own source id (`source_of`) must be the
+    /// envelope's: a holder of the controller key cannot pass its commands off as another
+    /// controller's ([`Reject::SourceMismatch`], checked after the replay step).
+    pub fn open_from<T: Message>(
+        &mut self,
+        channel: &str,
+        data: &[u8],
+        recv_us: i64,
+        source_of: impl Fn(&T) -> i64,
+    ) -> Result<Opened<T>, Reject> {
+        let r = self
+            .open_uncounted::<T>(channel, data, recv_us)
+            .and_then(|o| {
+                if source_of(&o.msg) == o.source_id {
+                    Ok(o)
+                } else {
+                    Err(Reject::SourceMismatch)
+                }
+            });
         self.counters.count(r.as_ref().map(|_| ()).map_err(|e| *e));
         r
     }

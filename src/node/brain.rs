@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 use controllers::trajectory::{arm2_reference, Arm3Line, BalancerProfile, LineCase, Trapezoid};
 
+use super::secure::{self, AuthArgs, ReloadSignal};
 use super::{shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
 use crate::msg::{joint_state_t, setpoint_t};
 use crate::timing::{now_utime, LoopReport, Ticker};
@@ -36,6 +37,12 @@ pub struct BrainArgs {
     /// Start streaming at once instead of waiting for the driver's first joint state.
     #[arg(long)]
     pub no_wait: bool,
+    /// With --keys: sign setpoints with a key of this role (the policy must allow it on
+    /// <PREFIX>/SETPOINT).
+    #[arg(long, default_value = "brain", value_name = "ROLE")]
+    pub sign_as: String,
+    #[command(flatten)]
+    pub auth: AuthArgs,
     #[command(flatten)]
     pub common: CommonArgs,
 }
@@ -247,6 +254,9 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
     let source_id = args.common.source_id();
     let mut lcm = args.common.open_lcm()?;
     let publisher = lcm.publisher();
+    let mut signer = args.auth.signer(&args.sign_as, source_id)?;
+    let reload = ReloadSignal::register()?;
+    let (mut reloads, mut reload_errors) = (0i64, 0i64);
     let mut hb = Heartbeat::new(
         publisher.clone(),
         &ch,
@@ -308,7 +318,7 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
             msg.target = sp.target;
             // a failed send (e.g. a firewall drop: EPERM) is counted, not fatal: the
             // controller extrapolates over a missing sample
-            match publisher.publish(&ch.setpoint(), &msg) {
+            match secure::publish(&publisher, signer.as_mut(), &ch.setpoint(), &msg) {
                 Ok(()) => sent += 1,
                 Err(e) => {
                     if send_errors == 0 {
@@ -323,13 +333,26 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
             next_t = k as f64 / args.rate_hz;
         }
         ticker.wait();
+        if reload.take() {
+            let r = match signer.as_mut() {
+                Some(s) => args.auth.reload_signer(s),
+                None => Err(anyhow::anyhow!("no --keys to re-read")),
+            };
+            secure::report_reload("brain", r, &mut reloads, &mut reload_errors);
+        }
         let now = now_utime();
         if hb.due(now) {
             let _ = hb.publish(
                 now,
                 &Health::ok(1, "streaming"),
                 &LoopReport::default(),
-                &[("setpoints_sent", sent), ("send_errors", send_errors)],
+                &[
+                    ("setpoints_sent", sent),
+                    ("send_errors", send_errors),
+                    ("setpoints_signed", i64::from(signer.is_some())),
+                    ("auth_reloads", reloads),
+                    ("auth_reload_errors", reload_errors),
+                ],
             );
         }
     }

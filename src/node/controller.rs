@@ -20,7 +20,9 @@ use controllers::Setpoint;
 use sim::ActuatorCommand;
 
 use super::control_core::{ControllerCore, StateOutcome};
+use super::secure::{self, AuthArgs, ReloadSignal};
 use super::{shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
+use crate::auth::{Signer, Verifier};
 use crate::msg::{joint_state_t, motor_command_t, setpoint_t, Message};
 use crate::timing::{now_utime, LoopStats};
 
@@ -42,6 +44,11 @@ pub struct ControllerArgs {
     /// Without setpoints, hold the first state received (default: wait for the brain).
     #[arg(long)]
     pub hold_without_setpoint: bool,
+    /// With --keys: sign motor commands with a key of this role.
+    #[arg(long, default_value = "controller", value_name = "ROLE")]
+    pub sign_as: String,
+    #[command(flatten)]
+    pub auth: AuthArgs,
     #[command(flatten)]
     pub common: CommonArgs,
 }
@@ -170,15 +177,28 @@ struct Ctl {
     n_states: i64,
     n_commands: i64,
     n_decode_errors: i64,
+    n_publish_errors: i64,
+    /// Signs commands (with --keys).
+    signer: Option<Signer>,
+    /// Checks setpoints (with --keys): only the brain's role may move the target.
+    gate: Option<Verifier>,
 }
 
 impl Ctl {
-    fn on_setpoint(&mut self, data: &[u8]) {
-        match setpoint_t::decode(data) {
+    fn on_setpoint(&mut self, channel: &str, data: &[u8], recv_utime: i64) {
+        let sp = match &mut self.gate {
+            None => setpoint_t::decode(data).map_err(|_| ()),
+            Some(v) => v
+                .open_from::<setpoint_t>(channel, data, recv_utime, |s| s.source_id)
+                .map(|o| o.msg)
+                .map_err(|_| ()), // counted by the verifier
+        };
+        match sp {
             Ok(sp) => {
                 self.core.on_setpoint(sp);
             }
-            Err(_) => self.n_decode_errors += 1,
+            Err(()) if self.gate.is_none() => self.n_decode_errors += 1,
+            Err(()) => {}
         }
     }
 
@@ -193,8 +213,19 @@ impl Ctl {
             let cmd = &mut self.core.cmd;
             cmd.utime = now_utime();
             cmd.seq += 1;
-            if self.publisher.publish(&self.cmd_channel, &*cmd).is_ok() {
-                self.n_commands += 1;
+            match secure::publish(
+                &self.publisher,
+                self.signer.as_mut(),
+                &self.cmd_channel,
+                &*cmd,
+            ) {
+                Ok(()) => self.n_commands += 1,
+                Err(e) => {
+                    if self.n_publish_errors == 0 {
+                        eprintln!("controller: publishing a command failed ({e}); counting further failures");
+                    }
+                    self.n_publish_errors += 1;
+                }
             }
             self.stats.compute(recv.elapsed());
         }
@@ -226,6 +257,14 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
     );
     let mut core = ControllerCore::new(law, args.hold_without_setpoint);
     core.cmd.source_id = source_id;
+    let signer = args.auth.signer(&args.sign_as, source_id)?;
+    let gate = args.auth.verifier("setpoints")?;
+    let reload = ReloadSignal::register()?;
+    let (mut reloads, mut reload_errors) = (0i64, 0i64);
+    let mut rejected_seen = 0u64;
+    if signer.is_none() {
+        eprintln!("{name}: commands go out unsigned and setpoints are taken unchecked (no --keys)");
+    }
     let ctl = Arc::new(Mutex::new(Ctl {
         core,
         publisher,
@@ -235,6 +274,9 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
         n_states: 0,
         n_commands: 0,
         n_decode_errors: 0,
+        n_publish_errors: 0,
+        signer,
+        gate,
     }));
     let (state_ch, sp_ch) = (ch.joint_state(), ch.setpoint());
     let c2 = Arc::clone(&ctl);
@@ -246,7 +288,7 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
                 if m.channel == state_ch {
                     c.on_state(m.data, recv);
                 } else {
-                    c.on_setpoint(m.data);
+                    c.on_setpoint(m.channel, m.data, m.recv_utime);
                 }
             }
         })
@@ -263,6 +305,21 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
     while !stopping(&stop) && deadline.is_none_or(|d| started.elapsed() < d) {
         lcm.handle_timeout(Duration::from_millis(20))
             .map_err(|e| anyhow::anyhow!("{e}"))?;
+        if reload.take() {
+            let Ok(mut c) = ctl.lock() else { break };
+            let c = &mut *c;
+            let mut r = Ok(());
+            if let Some(s) = c.signer.as_mut() {
+                r = args.auth.reload_signer(s);
+            }
+            if let (Ok(()), Some(v)) = (&r, c.gate.as_mut()) {
+                r = args.auth.reload_verifier(v);
+            }
+            if c.signer.is_none() {
+                r = Err(anyhow::anyhow!("no --keys to re-read"));
+            }
+            secure::report_reload(&name, r, &mut reloads, &mut reload_errors);
+        }
         let now = now_utime();
         if hb.due(now) {
             let Ok(mut c) = ctl.lock() else { break };
@@ -276,8 +333,13 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
             } else {
                 (1, "running", c.core.last_error.clone())
             };
+            let auth_counters = c.gate.as_ref().map(|v| v.counters().clone());
+            let reason = secure::with_note(
+                reason,
+                secure::status_note("setpoints", auth_counters.as_ref(), &mut rejected_seen),
+            );
             let k = c.core.counters;
-            let counters = [
+            let mut counters = vec![
                 ("states", c.n_states),
                 ("commands", c.n_commands),
                 ("decode_errors", c.n_decode_errors),
@@ -288,7 +350,12 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
                 ("session_changes", k.session_changes),
                 ("states_missed", k.states_missed),
                 ("lcm_dropped", sub.stats().dropped() as i64),
+                ("publish_errors", c.n_publish_errors),
+                ("commands_signed", i64::from(c.signer.is_some())),
+                ("auth_reloads", reloads),
+                ("auth_reload_errors", reload_errors),
             ];
+            counters.extend(secure::status_counters(auth_counters.as_ref()));
             drop(c);
             let health = Health {
                 mode,

@@ -9,7 +9,7 @@
 //! The backend's own counters (protocol faults, I/O errors) go into `status_t` too.
 
 use std::path::PathBuf;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
@@ -21,7 +21,9 @@ use drivers::{
 };
 use sim::{ActuatorCommand, JointSample};
 
+use super::secure::{self, AuthArgs, ReloadSignal};
 use super::{session_nonce, shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
+use crate::auth;
 use crate::msg::{encoder_t, estop_t, joint_state_t, motor_command_t};
 use crate::timing::{now_utime, LoopStats, Ticker};
 
@@ -72,6 +74,8 @@ pub struct SerialDriverArgs {
     #[command(flatten)]
     pub lp: LoopArgs,
     #[command(flatten)]
+    pub auth: AuthArgs,
+    #[command(flatten)]
     pub common: CommonArgs,
 }
 
@@ -92,6 +96,8 @@ pub struct LinuxDriverArgs {
     pub safety: Option<PathBuf>,
     #[command(flatten)]
     pub lp: LoopArgs,
+    #[command(flatten)]
+    pub auth: AuthArgs,
     #[command(flatten)]
     pub common: CommonArgs,
 }
@@ -149,6 +155,8 @@ pub struct SimDriverArgs {
     /// processes start in).
     #[arg(long)]
     pub run_before_command: bool,
+    #[command(flatten)]
+    pub auth: AuthArgs,
     #[command(flatten)]
     pub common: CommonArgs,
 }
@@ -428,6 +436,7 @@ fn run_serial(args: &SerialDriverArgs) -> anyhow::Result<()> {
             freeze_before_command: false,
             run_periods: None,
             safety_path: dir.join("safety.toml"),
+            auth: &args.auth,
             common: &args.common,
         },
     )
@@ -470,6 +479,7 @@ fn run_linux(args: &LinuxDriverArgs) -> anyhow::Result<()> {
             freeze_before_command: false,
             run_periods: None,
             safety_path: dir.join("safety.toml"),
+            auth: &args.auth,
             common: &args.common,
         },
     )
@@ -490,6 +500,7 @@ struct LoopSpec<'a> {
     /// Stop after this many stepped (unfrozen) periods.
     run_periods: Option<u64>,
     safety_path: PathBuf,
+    auth: &'a AuthArgs,
     common: &'a CommonArgs,
 }
 
@@ -531,6 +542,7 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
                 None => None,
             },
             safety_path: dir.join("safety.toml"),
+            auth: &args.auth,
             common: &args.common,
         },
     )
@@ -568,22 +580,65 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
     let publisher = lcm.publisher();
     let (tx, rx) = crossbeam_channel::bounded::<BusIn>(4096);
     let tx2 = tx.clone();
-    let cmd_sub = lcm
-        .subscribe::<motor_command_t, _>(&ch.motor_command(), move |_, msg| {
-            let _ = tx.try_send(BusIn::Command(Stamped {
-                recv: Instant::now(),
-                msg,
-            }));
-        })
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let estop_sub = lcm
-        .subscribe::<estop_t, _>(&ch.estop(), move |_, msg| {
-            let _ = tx2.try_send(BusIn::Estop {
-                recv: Instant::now(),
-                asserted: msg.asserted,
-            });
-        })
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    // With --keys every command and e-stop release must come in a valid signed_t from a
+    // role the policy allows; rejects never reach the supervisor (they are counted), so
+    // without authentic commands the watchdog keeps or puts the driver in its safe state.
+    let gate = spec
+        .auth
+        .verifier("motor commands and e-stop releases")?
+        .map(|v| Arc::new(Mutex::new(v)));
+    if gate.is_none() {
+        eprintln!("{name}: commands are unauthenticated (no --keys): any host on the bus can command this robot");
+    }
+    let (cmd_sub, estop_sub) = match &gate {
+        None => (
+            lcm.subscribe::<motor_command_t, _>(&ch.motor_command(), move |_, msg| {
+                let _ = tx.try_send(BusIn::Command(Stamped {
+                    recv: Instant::now(),
+                    msg,
+                }));
+            }),
+            lcm.subscribe::<estop_t, _>(&ch.estop(), move |_, msg| {
+                let _ = tx2.try_send(BusIn::Estop {
+                    recv: Instant::now(),
+                    asserted: msg.asserted,
+                });
+            }),
+        ),
+        Some(g) => {
+            let (g1, g2) = (Arc::clone(g), Arc::clone(g));
+            (
+                lcm.subscribe_raw(&regex::escape(&ch.motor_command()), move |m| {
+                    let recv = Instant::now();
+                    let Ok(mut v) = g1.lock() else { return };
+                    let opened =
+                        v.open_from::<motor_command_t>(m.channel, m.data, m.recv_utime, |c| {
+                            c.source_id
+                        });
+                    drop(v);
+                    if let Ok(o) = opened {
+                        let _ = tx.try_send(BusIn::Command(Stamped { recv, msg: o.msg }));
+                    }
+                }),
+                lcm.subscribe_raw(&regex::escape(&ch.estop()), move |m| {
+                    let recv = Instant::now();
+                    let Ok(mut v) = g2.lock() else { return };
+                    let asserted = match v.estop(m.channel, m.data, m.recv_utime) {
+                        auth::EstopDecision::Assert { .. } => true,
+                        auth::EstopDecision::Release { .. } => false,
+                        auth::EstopDecision::Reject(_) => return,
+                    };
+                    drop(v);
+                    let _ = tx2.try_send(BusIn::Estop { recv, asserted });
+                }),
+            )
+        }
+    };
+    let cmd_sub = cmd_sub.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let estop_sub = estop_sub.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let reload = ReloadSignal::register()?;
+    let (mut reloads, mut reload_errors) = (0i64, 0i64);
+    let mut rejected_seen = 0u64;
     // A dispatch thread owns the Lcm; the loop below only publishes.
     let stop_d = Arc::clone(&stop);
     let dispatch = std::thread::Builder::new()
@@ -771,10 +826,24 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
             stats.compute(busy);
         }
         // 6. heartbeat
+        if reload.take() {
+            let r = match &gate {
+                Some(g) => g
+                    .lock()
+                    .map_err(|_| anyhow::anyhow!("verifier poisoned"))
+                    .and_then(|mut v| spec.auth.reload_verifier(&mut v)),
+                None => Err(anyhow::anyhow!("no --keys to re-read")),
+            };
+            secure::report_reload(&name, r, &mut reloads, &mut reload_errors);
+        }
         let now = now_utime();
         if hb.due(now) {
             let st = sup.status();
-            let reason = st.reason();
+            let auth_counters = gate
+                .as_ref()
+                .and_then(|g| g.lock().ok().map(|v| v.counters().clone()));
+            let note = secure::status_note("commands", auth_counters.as_ref(), &mut rejected_seen);
+            let reason = secure::with_note(st.reason(), note);
             if reason != last_reason {
                 eprintln!("{name}: {} — {reason}", st.mode.name());
                 last_reason = reason.clone();
@@ -792,6 +861,9 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
             counters.push(("backend_errors", backend_errors as i64));
             counters.push(("missed_ticks", ticker.missed as i64));
             counters.extend(backend.counters());
+            counters.extend(secure::status_counters(auth_counters.as_ref()));
+            counters.push(("auth_reloads", reloads));
+            counters.push(("auth_reload_errors", reload_errors));
             push_timing(&mut counters, &rtt.hist, &jitter);
             let report = stats.report();
             let health = Health {
@@ -817,6 +889,22 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
         st.counters.accepted,
         st.mode.name()
     );
+    if let Some(c) = gate
+        .as_ref()
+        .and_then(|g| g.lock().ok().map(|v| v.counters().clone()))
+    {
+        eprintln!(
+            "{name}: auth: {} commands accepted, {} rejected ({})",
+            c.accepted,
+            c.rejected_total(),
+            c.status_counters()
+                .iter()
+                .filter(|(n, v)| *v > 0 && n.starts_with("auth_rejected"))
+                .map(|(n, v)| format!("{}={v}", n.trim_start_matches("auth_rejected_")))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+    }
     let mut timing = Vec::new();
     push_timing(&mut timing, &rtt.hist, &jitter);
     let fields: Vec<String> = timing.iter().map(|(n, v)| format!("{n}={v}")).collect();

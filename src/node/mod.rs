@@ -12,6 +12,7 @@ pub mod driver;
 pub mod launch;
 pub mod logger;
 pub mod replay;
+pub mod secure;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;

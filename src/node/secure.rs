@@ -1,0 +1,192 @@
+//! The process side of authenticated channels (SECURITY.md): the `--keys`/`--policy`
+//! options, loading them with errors that name the file, re-reading them on SIGHUP (key
+//! rotation without a restart), publishing signed or plain messages through one call,
+//! and the `auth_*` counters and status note every commanded process reports.
+//! The checks themselves live in `crate::auth`, which knows nothing about processes.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use crate::auth::{AuthCounters, KeyRing, Policy, Signer, Verifier};
+use crate::lcm::Publisher;
+use crate::msg::Message;
+use crate::timing::now_utime;
+
+/// Key and policy options of a process that signs or checks command channels.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct AuthArgs {
+    /// Key file (repeat, or separate with commas, for several roles; mode 0600, made by
+    /// `spine keys generate`). With keys, this process signs what it commands and checks
+    /// what commands it. Re-read on SIGHUP, e.g. after `spine keys rotate`.
+    #[arg(long = "keys", value_name = "FILE", value_delimiter = ',')]
+    pub keys: Vec<PathBuf>,
+    /// Access policy (TOML; example config/auth/policy.toml): which roles and source ids
+    /// may send on which channels. Required with --keys by processes that receive
+    /// commands (driver, controller, deputy). Re-read on SIGHUP.
+    #[arg(long, value_name = "FILE")]
+    pub policy: Option<PathBuf>,
+}
+
+impl AuthArgs {
+    pub fn enabled(&self) -> bool {
+        !self.keys.is_empty()
+    }
+
+    fn ring(&self) -> anyhow::Result<KeyRing> {
+        KeyRing::load(&self.keys).map_err(|e| anyhow::anyhow!("{e}"))
+    }
+
+    fn load_policy(&self) -> anyhow::Result<Option<Policy>> {
+        self.policy
+            .as_deref()
+            .map(|p| Policy::load(p).map_err(|e| anyhow::anyhow!("{e}")))
+            .transpose()
+    }
+
+    /// The verifier of a process that receives commands (`what` names them for the
+    /// error), or `None` when no keys are configured (unauthenticated, as before).
+    pub fn verifier(&self, what: &str) -> anyhow::Result<Option<Verifier>> {
+        if !self.enabled() {
+            if let Some(p) = &self.policy {
+                anyhow::bail!(
+                    "--policy {} without --keys: there is nothing to check {what} with \
+                     (give the key files of the roles that send them)",
+                    p.display()
+                );
+            }
+            return Ok(None);
+        }
+        let Some(policy) = self.load_policy()? else {
+            anyhow::bail!(
+                "--keys needs --policy FILE: this process checks {what}, and the policy says \
+                 who may send them (example: config/auth/policy.toml)"
+            );
+        };
+        Ok(Some(Verifier::new(self.ring()?, policy)))
+    }
+
+    /// The signer of `role`, or `None` when no keys are configured.
+    pub fn signer(&self, role: &str, source_id: i64) -> anyhow::Result<Option<Signer>> {
+        if !self.enabled() {
+            return Ok(None);
+        }
+        let ring = self.ring()?;
+        Signer::new(ring, role, source_id)
+            .map(Some)
+            .map_err(|e| anyhow::anyhow!("--keys {}: {e}", self.describe()))
+    }
+
+    /// Re-reads the key files and the policy into `v`; on error the old ones stay.
+    pub fn reload_verifier(&self, v: &mut Verifier) -> anyhow::Result<()> {
+        let ring = self.ring()?;
+        let policy = self
+            .load_policy()?
+            .ok_or_else(|| anyhow::anyhow!("no --policy to re-read"))?;
+        v.replace_keys(ring, policy);
+        Ok(())
+    }
+
+    /// Re-reads the key files into `s`; on error the old ones stay.
+    pub fn reload_signer(&self, s: &mut Signer) -> anyhow::Result<()> {
+        let ring = self.ring()?;
+        s.replace_ring(ring)
+            .map_err(|e| anyhow::anyhow!("--keys {}: {e}", self.describe()))
+    }
+
+    fn describe(&self) -> String {
+        let v: Vec<String> = self.keys.iter().map(|p| p.display().to_string()).collect();
+        v.join(",")
+    }
+}
+
+/// Set when SIGHUP arrives: the process should re-read its key files and policy.
+pub struct ReloadSignal(Arc<AtomicBool>);
+
+impl ReloadSignal {
+    pub fn register() -> anyhow::Result<ReloadSignal> {
+        let flag = Arc::new(AtomicBool::new(false));
+        signal_hook::flag::register(signal_hook::consts::SIGHUP, Arc::clone(&flag))?;
+        Ok(ReloadSignal(flag))
+    }
+    /// True once per SIGHUP.
+    pub fn take(&self) -> bool {
+        self.0.swap(false, Ordering::Relaxed)
+    }
+}
+
+/// Prints the outcome of a reload attempt for process `name`.
+pub fn report_reload(name: &str, r: anyhow::Result<()>, reloads: &mut i64, errors: &mut i64) {
+    match r {
+        Ok(()) => {
+            *reloads += 1;
+            eprintln!("{name}: SIGHUP: re-read the key files and policy");
+        }
+        Err(e) => {
+            *errors += 1;
+            eprintln!("{name}: SIGHUP: keeping the old keys: {e}");
+        }
+    }
+}
+
+/// Publishes `msg` on `channel`: inside a `signed_t` when a signer is given, plain
+/// otherwise. The envelope is stamped with the wall clock now.
+pub fn publish<T: Message>(
+    publisher: &Publisher,
+    signer: Option<&mut Signer>,
+    channel: &str,
+    msg: &T,
+) -> anyhow::Result<()> {
+    match signer {
+        Some(s) => {
+            let bytes = s
+                .sign_message(channel, now_utime(), msg)
+                .map_err(|e| anyhow::anyhow!("signing for {channel}: {e}"))?;
+            publisher
+                .publish_raw(channel, &bytes)
+                .map_err(|e| anyhow::anyhow!("{e}"))
+        }
+        None => publisher
+            .publish(channel, msg)
+            .map_err(|e| anyhow::anyhow!("{e}")),
+    }
+}
+
+/// The `auth_*` status counters of a commanded process: `auth_enabled` and, with a
+/// verifier, every accept/reject count.
+pub fn status_counters(counters: Option<&AuthCounters>) -> Vec<(&'static str, i64)> {
+    let mut v = vec![("auth_enabled", i64::from(counters.is_some()))];
+    if let Some(c) = counters {
+        v.extend(c.status_counters());
+    }
+    v
+}
+
+/// What a commanded process adds to its status reason: that it is unauthenticated, or
+/// that it rejected commands since the last heartbeat (`rejected_before` is the total
+/// then; updated).
+pub fn status_note(
+    what: &str,
+    counters: Option<&AuthCounters>,
+    rejected_before: &mut u64,
+) -> Option<String> {
+    let Some(c) = counters else {
+        return Some(format!("{what} are unauthenticated (no --keys)"));
+    };
+    let total = c.rejected_total();
+    let grew = total > *rejected_before;
+    *rejected_before = total;
+    match (grew, c.last_reject) {
+        (true, Some(r)) => Some(format!("rejecting {what} (latest: {r})")),
+        _ => None,
+    }
+}
+
+/// `reason` with `note` appended ("; " between).
+pub fn with_note(reason: String, note: Option<String>) -> String {
+    match note {
+        None => reason,
+        Some(n) if reason.is_empty() => n,
+        Some(n) => format!("{reason}; {n}"),
+    }
+}
