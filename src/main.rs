@@ -63,6 +63,8 @@ enum Command {
     /// Key files for authenticated command channels: generate, fingerprint, rotate.
     #[command(subcommand)]
     Keys(cmd::keys::KeysCmd),
+    /// Emergency stop: assert (no key needed) or release (signed when drivers check keys).
+    Estop(cmd::estop::EstopArgs),
 }
 
 #[derive(Subcommand, Debug)]
@@ -98,6 +100,7 @@ fn main() {
         Command::Log(c) => cmd::log::run(c).map(exit_with),
         Command::Replay(a) => spine::node::replay::run(a).map(exit_with),
         Command::Keys(c) => cmd::keys::run(c),
+        Command::Estop(a) => cmd::estop::run(a),
     };
     if let Err(e) = r {
         eprintln!("spine: error: {e:#}");

@@ -1,13 +1,17 @@
 //! `spine chaos`: fault injection for testing a stack's failure handling. It publishes
 //! malformed traffic (garbage bytes, wrong fingerprints, truncated bodies, huge declared
 //! lengths), or acts as a faulty controller (NaN/Inf/out-of-range commands, a stray
-//! source, duplicated, reordered or time-warped commands). Only for test benches: run
-//! it inside a private network namespace.
+//! source, duplicated, reordered or time-warped commands), optionally signed with a
+//! given key and role (a wrong key, another role's key), or re-publishes what others
+//! send (a live replay attack on signed channels). Only for test benches: run it inside
+//! a private network namespace.
 
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use spine::auth::signed_t;
 use spine::msg::{joint_state_t, motor_command_t, setpoint_t, Message};
+use spine::node::secure::{self, AuthArgs};
 use spine::node::{shutdown_flag, stopping, CommonArgs};
 use spine::timing::{now_utime, Ticker};
 
@@ -15,7 +19,9 @@ use spine::timing::{now_utime, Ticker};
 #[command(after_help = "Examples (inside a test namespace):\n  \
     spine chaos garbage --robot balancer --rate-hz 10000 --duration-s 10\n  \
     spine chaos command --robot arm3 --values nan,0,0 --duration-s 2\n  \
-    spine chaos command --robot arm3 --values 0,0,0 --duplicate --reorder --clock-jump-s -5")]
+    spine chaos command --robot arm3 --values 0,0,0 --duplicate --reorder --clock-jump-s -5\n  \
+    spine chaos command --robot arm3 --values 1,1,1 --keys brain.key --sign-as brain --source-id 1001\n  \
+    spine chaos replay --robot balancer --channel MOTOR_COMMAND --delay-ms 5")]
 pub struct ChaosArgs {
     #[command(subcommand)]
     pub mode: ChaosMode,
@@ -29,6 +35,26 @@ pub enum ChaosMode {
     Command(CommandArgs),
     /// A faulty planner: setpoints with the given values (NaN allowed).
     Setpoint(SetpointArgs),
+    /// Re-publish every message seen on the robot's channels after a delay (replay attack).
+    Replay(ReplayArgs),
+}
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct ReplayArgs {
+    #[arg(long)]
+    pub robot: String,
+    /// Channel suffixes to capture and re-publish (repeatable or comma-separated).
+    #[arg(
+        long = "channel",
+        value_delimiter = ',',
+        default_value = "MOTOR_COMMAND"
+    )]
+    pub channels: Vec<String>,
+    /// Delay before re-publishing each message, ms.
+    #[arg(long, default_value_t = 5, value_name = "MS")]
+    pub delay_ms: u64,
+    #[command(flatten)]
+    pub common: CommonArgs,
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -74,6 +100,12 @@ pub struct CommandArgs {
         value_name = "SECONDS"
     )]
     pub clock_jump_s: f64,
+    /// With --keys: sign with a key of this role (e.g. another role's key, or a key file
+    /// holding the victim's key id with a wrong secret).
+    #[arg(long, default_value = "controller", value_name = "ROLE")]
+    pub sign_as: String,
+    #[command(flatten)]
+    pub auth: AuthArgs,
     #[command(flatten)]
     pub common: CommonArgs,
 }
@@ -92,6 +124,11 @@ pub struct SetpointArgs {
     pub values: Vec<f64>,
     #[arg(long, default_value_t = 100.0, value_name = "HZ")]
     pub rate_hz: f64,
+    /// With --keys: sign with a key of this role.
+    #[arg(long, default_value = "brain", value_name = "ROLE")]
+    pub sign_as: String,
+    #[command(flatten)]
+    pub auth: AuthArgs,
     #[command(flatten)]
     pub common: CommonArgs,
 }
@@ -152,10 +189,34 @@ fn valid_samples() -> Vec<(Vec<u8>, usize)> {
     .collect()
 }
 
-/// One malformed message of kind `k % 4`.
+/// One malformed message of kind `k % 5`.
 fn garbage(rng: &mut Rng, k: u64, samples: &[(Vec<u8>, usize)]) -> Vec<u8> {
     let (base, len_at) = &samples[rng.below(samples.len() as u64) as usize];
-    match k % 4 {
+    match k % 5 {
+        // a well-formed signed envelope around a valid message, with a made-up key id
+        // and MAC (a forgery: it must fail authentication, not decoding)
+        4 => {
+            let mut mac = [0u8; 32];
+            for b in mac.iter_mut() {
+                *b = rng.next() as u8;
+            }
+            let fp = base
+                .get(..8)
+                .and_then(|b| <[u8; 8]>::try_from(b).ok())
+                .map_or(0, i64::from_be_bytes);
+            let env = signed_t {
+                utime: now_utime(),
+                seq: rng.next() as i64 & i64::MAX,
+                source_id: 1001,
+                key_id: ["controller-0000000000000000", "brain-forged", "x"][rng.below(3) as usize]
+                    .into(),
+                payload_fingerprint: fp,
+                payload_len: base.len() as i32,
+                payload: base.clone(),
+                mac,
+            };
+            env.encode().unwrap_or_default()
+        }
         // random bytes
         0 => (0..rng.below(300)).map(|_| rng.next() as u8).collect(),
         // a wrong fingerprint on a valid body
@@ -231,6 +292,8 @@ fn run_command(a: &CommandArgs) -> anyhow::Result<()> {
     let ch = a.common.channels(&a.robot);
     let source_id = a.common.source_id();
     let mut lcm = a.common.open_lcm()?;
+    let publisher = lcm.publisher();
+    let mut signer = a.auth.signer(&a.sign_as, source_id)?;
     let (_s, rx) = lcm
         .subscribe_channel::<joint_state_t>(&ch.joint_state(), 64)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -272,20 +335,27 @@ fn run_command(a: &CommandArgs) -> anyhow::Result<()> {
             for m in out {
                 let n = if a.duplicate { 2 } else { 1 };
                 for _ in 0..n {
-                    lcm.publish(&ch.motor_command(), &m)
-                        .map_err(|e| anyhow::anyhow!("{e}"))?;
+                    secure::publish(&publisher, signer.as_mut(), &ch.motor_command(), &m)?;
                     sent += 1;
                 }
             }
         }
     }
-    eprintln!("chaos command: {sent} commands sent as source {source_id}");
+    eprintln!(
+        "chaos command: {sent} commands sent as source {source_id}{}",
+        match &signer {
+            Some(s) => format!(", signed as role {}", s.role()),
+            None => ", unsigned".into(),
+        }
+    );
     Ok(())
 }
 
 fn run_setpoint(a: &SetpointArgs) -> anyhow::Result<()> {
     let ch = a.common.channels(&a.robot);
-    let mut lcm = a.common.open_lcm()?;
+    let lcm = a.common.open_lcm()?;
+    let publisher = lcm.publisher();
+    let mut signer = a.auth.signer(&a.sign_as, a.common.source_id())?;
     let n = a.values.len();
     let mut m = setpoint_t {
         source_id: a.common.source_id(),
@@ -307,8 +377,7 @@ fn run_setpoint(a: &SetpointArgs) -> anyhow::Result<()> {
         m.utime = now_utime();
         m.seq += 1;
         m.t_s = started.elapsed().as_secs_f64();
-        lcm.publish(&ch.setpoint(), &m)
-            .map_err(|e| anyhow::anyhow!("{e}"))
+        secure::publish(&publisher, signer.as_mut(), &ch.setpoint(), &m)
             .context("publishing a setpoint")?;
     }
     Ok(())
@@ -319,7 +388,75 @@ pub fn run(a: &ChaosArgs) -> anyhow::Result<()> {
         ChaosMode::Garbage(g) => run_garbage(g),
         ChaosMode::Command(c) => run_command(c),
         ChaosMode::Setpoint(s) => run_setpoint(s),
+        ChaosMode::Replay(r) => run_replay(r),
     }
+}
+
+fn run_replay(a: &ReplayArgs) -> anyhow::Result<()> {
+    let ch = a.common.channels(&a.robot);
+    let names: Vec<String> = a
+        .channels
+        .iter()
+        .map(|c| format!("{}/{}", ch.prefix, c.trim_matches('/')))
+        .collect();
+    let pattern = names
+        .iter()
+        .map(|c| regex::escape(c))
+        .collect::<Vec<_>>()
+        .join("|");
+    let mut lcm = a.common.open_lcm()?;
+    let (_sub, rx) = lcm
+        .subscribe_raw_channel(&pattern, 4096)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let delay = Duration::from_millis(a.delay_ms);
+    let started = Instant::now();
+    let deadline = Duration::from_secs_f64(a.common.duration_s.unwrap_or(5.0));
+    let stop = shutdown_flag()?;
+    let mut held: std::collections::VecDeque<(Instant, String, Vec<u8>)> = Default::default();
+    // LCM loops our own copies back to us: remember what we sent so as not to replay it
+    // again (by hash; a collision only skips one message)
+    let mut ours: std::collections::HashMap<u64, u32> = Default::default();
+    let digest = |b: &[u8]| {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        b.hash(&mut h);
+        h.finish()
+    };
+    let mut sent = 0u64;
+    while started.elapsed() < deadline && !stopping(&stop) {
+        lcm.handle_timeout(Duration::from_millis(1))
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        while let Ok(m) = rx.try_recv() {
+            let d = digest(&m.msg);
+            if let Some(n) = ours.get_mut(&d) {
+                *n -= 1;
+                if *n == 0 {
+                    ours.remove(&d);
+                }
+                continue;
+            }
+            held.push_back((Instant::now() + delay, m.channel, m.msg));
+        }
+        while held
+            .front()
+            .is_some_and(|(due, _, _)| *due <= Instant::now())
+        {
+            if let Some((_, c, data)) = held.pop_front() {
+                if ours.len() < 100_000 {
+                    *ours.entry(digest(&data)).or_insert(0) += 1;
+                }
+                lcm.publish_raw(&c, &data)
+                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                sent += 1;
+            }
+        }
+    }
+    eprintln!(
+        "chaos replay: {sent} messages re-published on {} after {} ms",
+        names.join(", "),
+        a.delay_ms
+    );
+    Ok(())
 }
 
 #[cfg(test)]
@@ -336,7 +473,7 @@ mod tests {
             let ok = joint_state_t::decode(&g).is_ok()
                 || motor_command_t::decode(&g).is_ok()
                 || setpoint_t::decode(&g).is_ok();
-            assert!(!ok, "garbage kind {} decoded: {g:?}", k % 4);
+            assert!(!ok, "garbage kind {} decoded: {g:?}", k % 5);
         }
     }
 }

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod bench_logger;
 pub mod chaos;
+pub mod estop;
 pub mod experiment;
 pub mod keys;
 pub mod lcm_gen;

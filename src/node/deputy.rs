@@ -10,7 +10,9 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use super::secure::{self, AuthArgs, ReloadSignal};
 use super::{shutdown_flag, stopping, CommonArgs};
+use crate::msg::Message;
 use crate::msg::{deputy_info_t, deputy_orders_t, deputy_proc_info_t, deputy_proc_order_t};
 use crate::timing::now_utime;
 
@@ -34,6 +36,10 @@ pub struct DeputyArgs {
     /// Report rate, Hz.
     #[arg(long, default_value_t = 1.0, value_name = "HZ")]
     pub report_hz: f64,
+    /// With --keys (the sheriff's key) and --policy: obey only orders signed by a role
+    /// the policy allows on SPINE/DEPUTY/ORDERS, i.e. `spine launch --keys sheriff.key`.
+    #[command(flatten)]
+    pub auth: AuthArgs,
     #[command(flatten)]
     pub common: CommonArgs,
 }
@@ -297,8 +303,17 @@ pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
     let ch = args.common.channels("spine");
     let source_id = args.common.source_id();
     let mut lcm = args.common.open_lcm()?;
+    let mut gate = args.auth.verifier("the sheriff's orders")?;
+    let reload = ReloadSignal::register()?;
+    let (mut reloads, mut reload_errors) = (0i64, 0i64);
+    if gate.is_none() {
+        eprintln!(
+            "deputy {}: orders are unauthenticated (no --keys): any host on the bus can start processes here",
+            args.host
+        );
+    }
     let (_sub, rx) = lcm
-        .subscribe_channel::<deputy_orders_t>(&ch.deputy_orders(), 64)
+        .subscribe_raw_channel(&regex::escape(&ch.deputy_orders()), 64)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut d = Deputy {
         host: args.host.clone(),
@@ -313,6 +328,7 @@ pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
     let report_every = Duration::from_secs_f64(1.0 / args.report_hz);
     let mut last_report = Instant::now() - report_every;
     let mut seq = 0i64;
+    let mut rejected = 0u64;
     let started = Instant::now();
     let deadline = args.common.duration_s.map(Duration::from_secs_f64);
     eprintln!(
@@ -323,8 +339,35 @@ pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
     while !stopping(&stop) && deadline.is_none_or(|t| started.elapsed() < t) {
         lcm.handle_timeout(Duration::from_millis(20))
             .map_err(|e| anyhow::anyhow!("{e}"))?;
-        while let Ok(o) = rx.try_recv() {
-            d.on_orders(o.msg);
+        while let Ok(m) = rx.try_recv() {
+            let orders = match gate.as_mut() {
+                None => deputy_orders_t::decode(&m.msg).map_err(|e| e.to_string()),
+                Some(v) => v
+                    .open_from::<deputy_orders_t>(&m.channel, &m.msg, m.recv_utime, |o| o.source_id)
+                    .map(|o| o.msg)
+                    .map_err(|r| r.to_string()),
+            };
+            match orders {
+                Ok(o) => d.on_orders(o),
+                Err(e) => {
+                    rejected += 1;
+                    if rejected == 1 || rejected.is_multiple_of(100) {
+                        eprintln!("deputy {}: ignored orders ({e}); {rejected} so far", d.host);
+                    }
+                }
+            }
+        }
+        if reload.take() {
+            let r = match gate.as_mut() {
+                Some(v) => args.auth.reload_verifier(v),
+                None => Err(anyhow::anyhow!("no --keys to re-read")),
+            };
+            secure::report_reload(
+                &format!("deputy {}", d.host),
+                r,
+                &mut reloads,
+                &mut reload_errors,
+            );
         }
         d.reconcile();
         if d.changed || last_report.elapsed() >= report_every {

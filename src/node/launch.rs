@@ -38,6 +38,12 @@ pub struct LaunchArgs {
     /// Skip the summary, CSV and figures.
     #[arg(long)]
     pub no_summary: bool,
+    /// With --keys: sign the deputies' orders with a key of this role.
+    #[arg(long, default_value = "sheriff", value_name = "ROLE")]
+    pub sign_as: String,
+    /// --keys: the sheriff's key, for deputies that check orders (--policy is not used).
+    #[command(flatten)]
+    pub auth: super::secure::AuthArgs,
 }
 
 #[derive(Deserialize, Debug, Clone)]
@@ -223,7 +229,7 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         file.name,
         run_dir.display()
     );
-    let mut sheriff = Sheriff::new(&file.name, &run_dir)?;
+    let mut sheriff = Sheriff::new(&file.name, &run_dir, &args.auth, &args.sign_as)?;
     let mut procs: Vec<Proc> = Vec::new();
     for spec in &file.processes {
         let remote = spec.host.clone().filter(|h| h != "localhost");
@@ -370,10 +376,18 @@ struct Sheriff {
     source_id: i64,
     name: String,
     run_dir: PathBuf,
+    signer: Option<crate::auth::Signer>,
 }
 
 impl Sheriff {
-    fn new(name: &str, run_dir: &Path) -> anyhow::Result<Sheriff> {
+    fn new(
+        name: &str,
+        run_dir: &Path,
+        auth: &super::secure::AuthArgs,
+        sign_as: &str,
+    ) -> anyhow::Result<Sheriff> {
+        let source_id = super::default_source_id();
+        let signer = auth.signer(sign_as, source_id)?;
         let mut lcm = crate::lcm::Lcm::new(None).map_err(|e| anyhow::anyhow!("{e}"))?;
         let ch = Channels::for_robot("spine");
         let (_sub, rx) = lcm
@@ -386,9 +400,10 @@ impl Sheriff {
             infos: Default::default(),
             channel: ch.deputy_orders(),
             last_publish: Instant::now(),
-            source_id: super::default_source_id(),
+            source_id,
             name: name.to_owned(),
             run_dir: run_dir.to_owned(),
+            signer,
         })
     }
 
@@ -429,7 +444,10 @@ impl Sheriff {
             o.utime = crate::timing::now_utime();
             o.seq += 1;
             // orders are re-sent every second, so a failed send is only reported
-            if let Err(e) = self.lcm.publish(&self.channel, &*o) {
+            let publisher = self.lcm.publisher();
+            if let Err(e) =
+                super::secure::publish(&publisher, self.signer.as_mut(), &self.channel, &*o)
+            {
                 eprintln!("spine launch: sending orders to {} failed: {e}", o.host);
             }
         }

@@ -94,6 +94,10 @@ pub struct StackSpec<'a> {
     pub setup: Option<&'a str>,
     /// Extra `spine` processes started with the stack: (name, args).
     pub extra: Vec<(&'a str, Vec<String>)>,
+    /// Extra arguments of the driver, the controller and the brain (e.g. --keys).
+    pub driver_args: Vec<String>,
+    pub controller_args: Vec<String>,
+    pub brain_args: Vec<String>,
 }
 
 impl<'a> StackSpec<'a> {
@@ -116,6 +120,9 @@ impl<'a> StackSpec<'a> {
             lockstep_timeout_ms: None,
             setup: None,
             extra: Vec::new(),
+            driver_args: Vec::new(),
+            controller_args: Vec::new(),
+            brain_args: Vec::new(),
         }
     }
 }
@@ -177,34 +184,29 @@ pub fn run_stack(spec: &StackSpec<'_>) -> (Run, PathBuf) {
             dargs.push(t);
         }
     }
+    dargs.extend(spec.driver_args.iter().map(String::as_str));
     let driver = spawn(&ns, &dir, "driver", &dargs);
-    let mut others = vec![spawn(
-        &ns,
-        &dir,
+    let mut cargs = vec![
         "controller",
-        &[
-            "controller",
-            spec.law,
-            "--robot",
-            spec.robot,
-            "--duration-s",
-            &bound,
-        ],
-    )];
-    others.push(spawn(
-        &ns,
-        &dir,
+        spec.law,
+        "--robot",
+        spec.robot,
+        "--duration-s",
+        &bound,
+    ];
+    cargs.extend(spec.controller_args.iter().map(String::as_str));
+    let mut others = vec![spawn(&ns, &dir, "controller", &cargs)];
+    let mut bargs = vec![
         "brain",
-        &[
-            "brain",
-            "--robot",
-            spec.robot,
-            "--scenario",
-            spec.scenario,
-            "--duration-s",
-            &bound,
-        ],
-    ));
+        "--robot",
+        spec.robot,
+        "--scenario",
+        spec.scenario,
+        "--duration-s",
+        &bound,
+    ];
+    bargs.extend(spec.brain_args.iter().map(String::as_str));
+    others.push(spawn(&ns, &dir, "brain", &bargs));
     for (name, args) in &spec.extra {
         let a: Vec<&str> = args.iter().map(String::as_str).collect();
         others.push(spawn(&ns, &dir, name, &a));
