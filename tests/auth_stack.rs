@@ -1,0 +1,769 @@
+//! Signed command channels in the running stack (SECURITY.md), each test inside private
+//! network namespaces it creates. Keys are made with `spine keys generate` and checked
+//! against the shipped example policy `config/auth/policy.toml`:
+//! * a stray process cannot move an actuator, whatever it sends (unsigned, a wrong key,
+//!   a forged key id, another role's key, a log replayed by `lcm-logplayer`), and every
+//!   attempt is counted in the driver's status;
+//! * the signed balancer balances as the unsigned one does, and an unsigned driver says
+//!   that it is unauthenticated;
+//! * a live replay of the stack's own signed traffic changes nothing (lock-step run equal
+//!   to the in-process one);
+//! * an unsigned e-stop stops, an unsigned release does not release, a signed one does;
+//! * rotating the controller key with an overlap, re-read on SIGHUP, keeps the balancer
+//!   balancing, and after the overlap the old key is refused.
+//!
+//! Runs are serialised so that the stacks do not compete for the two cores.
+
+mod common;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::Duration;
+
+use common::spine_bin;
+use common::stack::{errors_of, in_process, interrupt, logs, root, run_stack, Session, StackSpec};
+use spine::analysis::{self, Run};
+use spine::eventlog::LogReader;
+use spine::msg::{status_t, Message};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+/// Key files made with the real CLI, and the example policy.
+struct Keys {
+    dir: PathBuf,
+    policy: PathBuf,
+}
+
+impl Keys {
+    fn new() -> Keys {
+        let dir = tempfile::tempdir().expect("tempdir").keep();
+        for role in ["controller", "brain", "operator"] {
+            let out = Command::new(spine_bin())
+                .args(["keys", "generate", "--role", role, "--out"])
+                .arg(dir.join(format!("{role}.key")))
+                .output()
+                .expect("spine keys generate");
+            assert!(
+                out.status.success(),
+                "spine keys generate: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        Keys {
+            dir,
+            policy: root().join("config/auth/policy.toml"),
+        }
+    }
+    fn path(&self, role: &str) -> String {
+        self.dir
+            .join(format!("{role}.key"))
+            .to_str()
+            .expect("utf8")
+            .to_owned()
+    }
+    fn policy(&self) -> String {
+        self.policy.to_str().expect("utf8").to_owned()
+    }
+    /// Options of a driver that checks commands and e-stop releases.
+    fn driver_args(&self) -> Vec<String> {
+        let keys = format!("{},{}", self.path("controller"), self.path("operator"));
+        vec!["--keys".into(), keys, "--policy".into(), self.policy()]
+    }
+    /// Options of a controller that signs commands (source 1001) and checks setpoints.
+    fn controller_args(&self) -> Vec<String> {
+        let keys = format!("{},{}", self.path("controller"), self.path("brain"));
+        let mut v = vec!["--keys".into(), keys, "--policy".into(), self.policy()];
+        v.extend(["--source-id".into(), "1001".into()]);
+        v
+    }
+    /// Options of a brain that signs setpoints (source 2001).
+    fn brain_args(&self) -> Vec<String> {
+        vec![
+            "--keys".into(),
+            self.path("brain"),
+            "--source-id".into(),
+            "2001".into(),
+        ]
+    }
+    /// The key id of a role's key file.
+    fn key_id(&self, role: &str) -> String {
+        let text = std::fs::read_to_string(self.path(role)).expect("key file");
+        text.lines()
+            .find_map(|l| l.trim().strip_prefix("key_id = "))
+            .map(|v| v.trim().trim_matches('"').to_owned())
+            .expect("key_id in the key file")
+    }
+    /// A key file holding `role`'s key id with a secret that is not the real one.
+    fn forged(&self, role: &str) -> String {
+        let p = self.dir.join(format!("forged-{role}.key"));
+        let text = format!(
+            "[[key]]\nkey_id = \"{}\"\nrole = \"{role}\"\nsecret = \"{}\"\n",
+            self.key_id(role),
+            "5a".repeat(32)
+        );
+        write_secret(&p, &text);
+        p.to_str().expect("utf8").to_owned()
+    }
+}
+
+fn write_secret(p: &Path, text: &str) {
+    use std::os::unix::fs::PermissionsExt;
+    let tmp = p.with_extension("tmp");
+    std::fs::write(&tmp, text).expect("write key");
+    std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o600)).expect("chmod");
+    std::fs::rename(&tmp, p).expect("rename key");
+}
+
+fn balancer_spec(secs: f64) -> StackSpec<'static> {
+    StackSpec::new(
+        "balancer",
+        "lqr_derived",
+        "stand",
+        &[0.0, 0.1, 0.1, 0.0],
+        &[0.0; 4],
+        secs,
+    )
+}
+
+fn signed(mut spec: StackSpec<'static>, k: &Keys) -> StackSpec<'static> {
+    spec.driver_args = k.driver_args();
+    spec.controller_args = k.controller_args();
+    spec.brain_args = k.brain_args();
+    spec
+}
+
+fn counter(run: &Run, who: &str, name: &str) -> i64 {
+    run.counter(who, name).unwrap_or(-1)
+}
+
+fn status_of<'a>(run: &'a Run, role: &str) -> &'a status_t {
+    run.last_status
+        .values()
+        .find(|s| s.role == role)
+        .unwrap_or_else(|| panic!("a {role} status in the log"))
+}
+
+fn rejected_total(s: &status_t) -> i64 {
+    s.counter_names
+        .iter()
+        .zip(&s.counter_values)
+        .filter(|(n, _)| n.starts_with("auth_rejected_"))
+        .map(|(_, v)| *v)
+        .sum()
+}
+
+/// Every driver status in a log, in order: (log µs, counters by name, mode name).
+fn driver_statuses(log: &Path, prefix: &str) -> Vec<(i64, HashMap<String, i64>, String)> {
+    let mut r = LogReader::open(log).expect("open log");
+    let ch = format!("{prefix}/STATUS/driver");
+    let mut out = Vec::new();
+    while let Some(ev) = r.next_event().expect("read log") {
+        if ev.channel != ch {
+            continue;
+        }
+        if let Ok(s) = status_t::decode(&ev.data) {
+            let m = s
+                .counter_names
+                .iter()
+                .cloned()
+                .zip(s.counter_values.iter().copied())
+                .collect();
+            out.push((ev.utime, m, s.mode_name));
+        }
+    }
+    out
+}
+
+/// The number in "… {n} {what}" of a process's log, e.g. "chaos command: 2000 commands".
+fn reported(dir: &Path, name: &str, what: &str) -> i64 {
+    let text = std::fs::read_to_string(dir.join(format!("{name}.log"))).unwrap_or_default();
+    text.lines()
+        .rev()
+        .find_map(|l| {
+            let i = l.find(what)?;
+            l[..i].split_whitespace().last()?.parse().ok()
+        })
+        .unwrap_or_else(|| panic!("{name}.log reports no '{what}':\n{text}"))
+}
+
+fn sighup(c: &Child) {
+    let st = Command::new("kill")
+        .args(["-HUP", &c.id().to_string()])
+        .status()
+        .expect("kill -HUP");
+    assert!(st.success());
+}
+
+#[test]
+fn signed_balancer_balances_as_the_unsigned_one_does() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let secs = 4.0;
+    let (plain, _) = run_stack(&balancer_spec(secs));
+    let k = Keys::new();
+    let (run, dir) = run_stack(&signed(balancer_spec(secs), &k));
+    let (tilt0, settle0, _) = analysis::balancer_metrics(&plain, 0.01);
+    let (tilt, settle, _) = analysis::balancer_metrics(&run, 0.01);
+    let (settle0, settle) = (settle0.expect("commanded"), settle.expect("commanded"));
+    let d = status_of(&run, "driver");
+    let c = status_of(&run, "controller");
+    eprintln!(
+        "unsigned: max tilt {tilt0:.5} rad, settling {settle0:.3} s, {} commands; \
+         signed: {tilt:.5} rad, {settle:.3} s, {} commands; driver auth_accepted {}, \
+         controller (setpoints) auth_accepted {}, rtt p50 {} vs {} us",
+        plain.commands.len(),
+        run.commands.len(),
+        counter(&run, "driver", "auth_accepted"),
+        counter(&run, "controller", "auth_accepted"),
+        counter(&plain, "driver", "rtt_p50_us"),
+        counter(&run, "driver", "rtt_p50_us"),
+    );
+    // 4. unsigned: behaviour unchanged (the stack tests), and the status says so
+    let pd = status_of(&plain, "driver");
+    assert_eq!(counter(&plain, "driver", "auth_enabled"), 0);
+    assert!(
+        pd.reason.contains("unauthenticated"),
+        "unsigned driver's reason: {:?}",
+        pd.reason
+    );
+    // 2. signed: the same metrics within 5 %
+    assert!(
+        (tilt - tilt0).abs() <= 0.05 * tilt0,
+        "max tilt {tilt} vs {tilt0}"
+    );
+    assert!(
+        (settle - settle0).abs() <= 0.05 * settle0,
+        "settling {settle} vs {settle0}"
+    );
+    let last = run.states.last().expect("states");
+    assert!(last.q[1].abs() < 0.01 && last.q[2].abs() < 0.01, "upright");
+    // and it really was signed, checked and accepted throughout
+    assert_eq!(counter(&run, "driver", "auth_enabled"), 1);
+    assert_eq!(
+        rejected_total(d),
+        0,
+        "driver rejects: {:?}",
+        d.counter_values
+    );
+    assert_eq!(rejected_total(c), 0, "controller rejects");
+    assert!(
+        counter(&run, "driver", "auth_accepted") as f64 > 0.9 * secs * 1000.0,
+        "{}",
+        logs(&dir)
+    );
+    assert!(counter(&run, "controller", "auth_accepted") as f64 > 0.9 * secs * 1000.0);
+    assert!(!d.reason.contains("unauthenticated"), "{:?}", d.reason);
+    let mut r = LogReader::open(&dir.join("run.lcmlog")).expect("log");
+    let mut n_signed = 0;
+    while let Some(ev) = r.next_event().expect("read") {
+        if ev.channel == "BALANCER/MOTOR_COMMAND" || ev.channel == "BALANCER/SETPOINT" {
+            assert!(
+                spine::auth::decode_envelope(&ev.data).is_ok(),
+                "an unsigned message on {}",
+                ev.channel
+            );
+            n_signed += 1;
+        }
+    }
+    assert!(n_signed > 0);
+}
+
+#[test]
+fn a_stray_process_cannot_move_any_actuator() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let k = Keys::new();
+    // 1. a signed arm3 run to steal valid commands from
+    let rec = Session::new("auth-rec");
+    let logger = rec.logger("10");
+    let mut dargs = vec!["driver", "sim", "--robot", "arm3", "--q0=-0.88,1.34,0.33"];
+    let (da, ca, ba) = (k.driver_args(), k.controller_args(), k.brain_args());
+    dargs.extend(["--run-s", "1.5", "--duration-s", "20"]);
+    dargs.extend(da.iter().map(String::as_str));
+    let driver = rec.spawn("driver", &dargs);
+    let mut cargs = vec!["controller", "pct", "--robot", "arm3"];
+    cargs.extend(ca.iter().map(String::as_str));
+    let controller = rec.spawn("controller", &cargs);
+    let mut bargs = vec!["brain", "--robot", "arm3", "--scenario", "line-u"];
+    bargs.extend(ba.iter().map(String::as_str));
+    let brain = rec.spawn("brain", &bargs);
+    rec.wait(vec![driver]);
+    for c in [&controller, &brain, &logger] {
+        interrupt(c);
+    }
+    rec.wait(vec![controller, brain, logger]);
+    let stolen = rec.read("arm3");
+    assert!(stolen.commands.len() > 1000, "{}", logs(&rec.dir));
+
+    // 2. a driver with keys and no controller of its own; the strays try everything
+    let sess = Session::new("auth-stray");
+    let logger = sess.logger("12");
+    let mut dargs = vec![
+        "driver",
+        "sim",
+        "--robot",
+        "arm3",
+        "--q0=-0.88,1.34,0.33",
+        "--duration-s",
+        "9",
+    ];
+    dargs.extend(da.iter().map(String::as_str));
+    let driver = sess.spawn("driver", &dargs);
+    std::thread::sleep(Duration::from_millis(500));
+    let stray = |name: &str, extra: &[&str]| {
+        let mut a = vec![
+            "chaos",
+            "command",
+            "--robot",
+            "arm3",
+            "--values",
+            "5,5,5",
+            "--duration-s",
+            "3",
+        ];
+        a.extend(extra);
+        sess.spawn(name, &a)
+    };
+    let other = {
+        let p = k.dir.join("other.key");
+        let st = Command::new(spine_bin())
+            .args(["keys", "generate", "--role", "controller", "--out"])
+            .arg(&p)
+            .stdout(Stdio::null())
+            .status()
+            .expect("keygen");
+        assert!(st.success());
+        p.to_str().expect("utf8").to_owned()
+    };
+    let forged = k.forged("controller");
+    let brain_key = k.path("brain");
+    let operator_key = k.path("operator");
+    let strays = vec![
+        stray("unsigned", &[]),
+        stray("wrong-key", &["--keys", &other]),
+        stray("forged-key", &["--keys", &forged]),
+        // the operator's key is one the driver knows, but not for motor commands
+        stray(
+            "other-role",
+            &[
+                "--keys",
+                &operator_key,
+                "--sign-as",
+                "operator",
+                "--source-id",
+                "1001",
+            ],
+        ),
+        // the brain's key is not in the driver's key ring at all
+        stray(
+            "brain-key",
+            &[
+                "--keys",
+                &brain_key,
+                "--sign-as",
+                "brain",
+                "--source-id",
+                "1001",
+            ],
+        ),
+    ];
+    // valid signed commands from the recorded run, replayed by the real lcm-logplayer
+    let player = sess
+        .ns
+        .command("lcm-logplayer")
+        .args(["-e", "^ARM3/MOTOR_COMMAND$"])
+        .arg(&rec.log)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("lcm-logplayer (liblcm-bin)");
+    sess.wait(strays);
+    let mut player = player;
+    let played = player.wait().expect("lcm-logplayer");
+    assert!(played.success());
+    sess.wait(vec![driver]);
+    interrupt(&logger);
+    sess.wait(vec![logger]);
+
+    let run = sess.read("arm3");
+    let q0 = [-0.88, 1.34, 0.33];
+    assert!(run.states.len() > 5000, "{}", logs(&sess.dir));
+    let moved = run
+        .states
+        .iter()
+        .filter(|s| s.q != q0 || s.qd.iter().any(|v| *v != 0.0))
+        .count();
+    assert_eq!(moved, 0, "the arm moved in {moved} states");
+    assert!(
+        run.status_modes
+            .iter()
+            .filter(|(_, n, _)| n.starts_with("driver"))
+            .all(|(_, _, m)| m == "startup"),
+        "the driver left its start-up (safe) mode"
+    );
+    let last = driver_statuses(&sess.log, "ARM3")
+        .pop()
+        .expect("driver statuses");
+    let c = |n: &str| last.1.get(n).copied().unwrap_or(-1);
+    let sent = |name: &str| reported(&sess.dir, name, "commands sent");
+    let replayed = stolen.commands.len() as i64;
+    eprintln!(
+        "sent: unsigned {}, wrong key {}, forged key {}, operator key {}, brain key {}, replayed log {replayed}; \
+         driver counted: unsigned {}, unknown_key {}, bad_mac {}, not_authorised {}, stale {}, \
+         replayed {}, accepted {}",
+        sent("unsigned"),
+        sent("wrong-key"),
+        sent("forged-key"),
+        sent("other-role"),
+        sent("brain-key"),
+        c("auth_rejected_unsigned"),
+        c("auth_rejected_unknown_key"),
+        c("auth_rejected_bad_mac"),
+        c("auth_rejected_not_authorised"),
+        c("auth_rejected_stale"),
+        c("auth_rejected_replayed"),
+        c("auth_accepted"),
+    );
+    assert_eq!(c("auth_accepted"), 0);
+    assert_eq!(c("auth_enabled"), 1);
+    // every attempt counted under its reason (the last heartbeat came after the strays
+    // stopped; UDP on loopback does not lose these)
+    for (names, counter) in [
+        (&["unsigned"][..], "auth_rejected_unsigned"),
+        (&["wrong-key", "brain-key"][..], "auth_rejected_unknown_key"),
+        (&["forged-key"][..], "auth_rejected_bad_mac"),
+        (&["other-role"][..], "auth_rejected_not_authorised"),
+    ] {
+        let s: i64 = names.iter().map(|n| sent(n)).sum();
+        assert!(s > 1000 * names.len() as i64, "{names:?} sent {s}");
+        assert_eq!(c(counter), s, "{names:?}: {counter}");
+    }
+    assert_eq!(
+        c("auth_rejected_stale") + c("auth_rejected_replayed"),
+        replayed,
+        "the replayed log"
+    );
+    assert!(c("auth_rejected_stale") > 0);
+    let reason = &status_of(&run, "driver").reason;
+    assert!(reason.contains("no valid command"), "{reason:?}");
+}
+
+#[test]
+fn a_live_replay_of_signed_traffic_changes_nothing() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let k = Keys::new();
+    let mut spec = signed(
+        StackSpec::new(
+            "arm3",
+            "pct",
+            "line-u",
+            &[-0.88, 1.34, 0.33],
+            &[0.0; 3],
+            3.0,
+        ),
+        &k,
+    );
+    spec.lockstep = true;
+    spec.extra = vec![(
+        "replayer",
+        [
+            "chaos",
+            "replay",
+            "--robot",
+            "arm3",
+            "--channel",
+            "MOTOR_COMMAND,SETPOINT",
+            "--delay-ms",
+            "2",
+            "--duration-s",
+            "60",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
+    )];
+    let (run, dir) = run_stack(&spec);
+    let local = in_process(&spec);
+    let errs_local = errors_of(&local, "arm3", "line-u");
+    let errs = run
+        .tracking_errors(
+            &mut spine::node::brain::Scenario::parse("arm3", Some("line-u")).expect("scenario"),
+        )
+        .expect("errors");
+    let max_diff = errs
+        .iter()
+        .filter_map(|(t, e)| {
+            let i = (*t * 1000.0).round() as usize;
+            errs_local.get(i).map(|(_, el)| {
+                e.iter()
+                    .zip(el)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max)
+            })
+        })
+        .fold(0.0, f64::max);
+    let sent = reported(&dir, "replayer", "messages re-published");
+    let replayed = counter(&run, "driver", "auth_rejected_replayed")
+        + counter(&run, "controller", "auth_rejected_replayed");
+    eprintln!(
+        "replayer re-published {sent}; rejected as replayed: driver {}, controller {}; \
+         max |error − in-process error| {max_diff:.2e} rad over {} states",
+        counter(&run, "driver", "auth_rejected_replayed"),
+        counter(&run, "controller", "auth_rejected_replayed"),
+        errs.len()
+    );
+    assert!(sent > 1000, "{}", logs(&dir));
+    assert!(counter(&run, "driver", "auth_rejected_replayed") > 500);
+    assert!(counter(&run, "controller", "auth_rejected_replayed") > 500);
+    // the last heartbeats come up to ~0.3 s before the replayer stops: most are counted
+    assert!(
+        replayed as f64 >= 0.8 * sent as f64 && replayed <= sent,
+        "{replayed} of {sent}"
+    );
+    assert!(errs.len() > 2900);
+    assert!(max_diff < 1e-5, "replays changed the run by {max_diff}");
+}
+
+#[test]
+fn estop_asserts_unsigned_but_releases_only_signed() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let k = Keys::new();
+    let sess = Session::new("auth-estop");
+    let logger = sess.logger("12");
+    let (da, ca, ba) = (k.driver_args(), k.controller_args(), k.brain_args());
+    let mut dargs = vec![
+        "driver",
+        "sim",
+        "--robot",
+        "arm3",
+        "--q0=-0.88,1.34,0.33",
+        "--duration-s",
+        "7",
+    ];
+    dargs.extend(da.iter().map(String::as_str));
+    let driver = sess.spawn("driver", &dargs);
+    let mut cargs = vec!["controller", "pct", "--robot", "arm3"];
+    cargs.extend(ca.iter().map(String::as_str));
+    let controller = sess.spawn("controller", &cargs);
+    let mut bargs = vec!["brain", "--robot", "arm3", "--scenario", "line-u"];
+    bargs.extend(ba.iter().map(String::as_str));
+    let brain = sess.spawn("brain", &bargs);
+    let estop = |name: &str, extra: &[&str]| {
+        let mut a = vec!["estop", "--robot", "arm3"];
+        a.extend(extra);
+        let mut c = sess.spawn(name, &a);
+        let st = c.wait().expect("spine estop");
+        assert!(st.success(), "{}", logs(&sess.dir));
+        spine::timing::now_utime()
+    };
+    std::thread::sleep(Duration::from_millis(2500));
+    let t_assert = estop("assert", &["assert", "--reason", "test"]);
+    std::thread::sleep(Duration::from_millis(1000));
+    let t_unsigned = estop("release-unsigned", &["release"]);
+    std::thread::sleep(Duration::from_millis(1000));
+    let op = k.path("operator");
+    let t_signed = estop(
+        "release-signed",
+        &["release", "--keys", &op, "--source-id", "3001"],
+    );
+    sess.wait(vec![driver]);
+    for c in [&controller, &brain, &logger] {
+        interrupt(c);
+    }
+    sess.wait(vec![controller, brain, logger]);
+    let st = driver_statuses(&sess.log, "ARM3");
+    let mode_at = |t0: i64, t1: i64| -> Vec<String> {
+        let mut m: Vec<String> = st
+            .iter()
+            .filter(|(t, _, _)| *t > t0 && *t < t1)
+            .map(|(_, _, m)| m.clone())
+            .collect();
+        m.dedup();
+        m
+    };
+    let before = mode_at(t_assert - 500_000, t_assert - 100_000);
+    let held = mode_at(t_assert + 200_000, t_signed - 50_000);
+    let after = mode_at(t_signed + 300_000, t_signed + 1_500_000);
+    eprintln!("driver modes: before {before:?}, after the unsigned assertion and release {held:?}, after the signed release {after:?}");
+    assert_eq!(before, ["active"], "{}", logs(&sess.dir));
+    assert_eq!(held, ["safe-estop"], "an unsigned release released");
+    assert_eq!(after, ["active"], "the signed release did not release");
+    assert!(t_unsigned > t_assert);
+    let last = &st.last().expect("statuses").1;
+    assert!(last["auth_estop_asserts_unauthenticated"] >= 3);
+    assert!(last["auth_rejected_unsigned"] >= 3, "the unsigned releases");
+}
+
+#[test]
+fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let k = Keys::new();
+    // each "host" has its own copy of the controller key, as after scp
+    let (act, cer) = (k.dir.join("actuators"), k.dir.join("cerebellum"));
+    for d in [&act, &cer] {
+        std::fs::create_dir_all(d).expect("mkdir");
+        let text = std::fs::read_to_string(k.path("controller")).expect("key");
+        write_secret(&d.join("controller.key"), &text);
+    }
+    let act_key = act
+        .join("controller.key")
+        .to_str()
+        .expect("utf8")
+        .to_owned();
+    let cer_key = cer
+        .join("controller.key")
+        .to_str()
+        .expect("utf8")
+        .to_owned();
+    let old_id = k.key_id("controller");
+    let policy = k.policy();
+    let sess = Session::new("auth-rotate");
+    let logger = sess.logger("20");
+    let dkeys = format!("{act_key},{}", k.path("operator"));
+    let driver = sess.spawn(
+        "driver",
+        &[
+            "driver",
+            "sim",
+            "--robot",
+            "balancer",
+            "--q0",
+            "0,0.1,0.1,0",
+            "--run-s",
+            "8",
+            "--duration-s",
+            "30",
+            "--keys",
+            &dkeys,
+            "--policy",
+            &policy,
+        ],
+    );
+    let ckeys = format!("{cer_key},{}", k.path("brain"));
+    let controller = sess.spawn(
+        "controller",
+        &[
+            "controller",
+            "lqr_derived",
+            "--robot",
+            "balancer",
+            "--keys",
+            &ckeys,
+            "--policy",
+            &policy,
+            "--source-id",
+            "1001",
+        ],
+    );
+    let bargs: Vec<String> = k.brain_args();
+    let mut b = vec!["brain", "--robot", "balancer", "--scenario", "stand"];
+    b.extend(bargs.iter().map(String::as_str));
+    let brain = sess.spawn("brain", &b);
+    std::thread::sleep(Duration::from_millis(3000));
+    // rotate: verifiers first, then the signer, within the 3 s overlap
+    let new_file = k.dir.join("controller.key.new");
+    let out = Command::new(spine_bin())
+        .args(["keys", "rotate", "--in", &cer_key, "--out"])
+        .arg(&new_file)
+        .args(["--overlap-s", "3"])
+        .output()
+        .expect("spine keys rotate");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&new_file).expect("new key file");
+    write_secret(Path::new(&act_key), &text);
+    sighup(&driver);
+    std::thread::sleep(Duration::from_millis(500));
+    write_secret(Path::new(&cer_key), &text);
+    sighup(&controller);
+    // after the overlap the old key is refused
+    std::thread::sleep(Duration::from_millis(3500));
+    let old = sess.spawn(
+        "old-key",
+        &[
+            "chaos",
+            "command",
+            "--robot",
+            "balancer",
+            "--values",
+            "0,0",
+            "--keys",
+            &k.path("controller"),
+            "--duration-s",
+            "0.5",
+        ],
+    );
+    sess.wait(vec![old, driver]);
+    for c in [&controller, &brain, &logger] {
+        interrupt(c);
+    }
+    sess.wait(vec![controller, brain, logger]);
+
+    // the key ids of the commands, in log order, and the largest gap between commands
+    let mut r = LogReader::open(&sess.log).expect("log");
+    let mut ids: Vec<String> = Vec::new();
+    let (mut prev, mut gap_us) = (None::<i64>, 0i64);
+    while let Some(ev) = r.next_event().expect("read") {
+        if ev.channel != "BALANCER/MOTOR_COMMAND" {
+            continue;
+        }
+        let Ok(env) = spine::auth::decode_envelope(&ev.data) else {
+            continue;
+        };
+        // the controller signs as source 1001; the stray with the old key does not
+        if env.source_id != 1001 {
+            continue;
+        }
+        if ids.last() != Some(&env.key_id) {
+            ids.push(env.key_id.clone());
+        }
+        if let Some(p) = prev {
+            gap_us = gap_us.max(ev.utime - p);
+        }
+        prev = Some(ev.utime);
+    }
+    let run = sess.read("balancer");
+    let tilt_late = run
+        .states
+        .iter()
+        .filter(|s| s.t_s > 2.0)
+        .map(|s| s.q[1].abs().max(s.q[2].abs()))
+        .fold(0.0, f64::max);
+    let last = &driver_statuses(&sess.log, "BALANCER")
+        .pop()
+        .expect("statuses")
+        .1;
+    eprintln!(
+        "key ids in turn: {ids:?}; largest gap between commands {:.2} ms; max tilt after 2 s \
+         {tilt_late:.5} rad; driver: reloads {}, accepted {}, key_expired {}, other rejects {}",
+        gap_us as f64 / 1000.0,
+        last["auth_reloads"],
+        last["auth_accepted"],
+        last["auth_rejected_key_expired"],
+        last.iter()
+            .filter(|(n, _)| n.starts_with("auth_rejected_") && *n != "auth_rejected_key_expired")
+            .map(|(_, v)| v)
+            .sum::<i64>()
+    );
+    assert_eq!(ids.len(), 2, "old key, then the new one: {ids:?}");
+    assert_eq!(ids[0], old_id);
+    assert_eq!(last["auth_reloads"], 1);
+    assert_eq!(counter(&run, "controller", "auth_reloads"), 1);
+    assert!(gap_us < 20_000, "commands stopped for {gap_us} us");
+    assert!(tilt_late < 0.01, "the balancer was disturbed: {tilt_late}");
+    let end = run.states.last().expect("states");
+    assert!(end.q[1].abs() < 0.01 && end.q[2].abs() < 0.01, "upright");
+    assert!(end.t_s > 7.5, "the run lasted {}", end.t_s);
+    assert!(
+        last["auth_rejected_key_expired"] > 100,
+        "the old key after the overlap"
+    );
+    for (n, v) in last {
+        if n.starts_with("auth_rejected_") && n != "auth_rejected_key_expired" {
+            assert_eq!(*v, 0, "{n}");
+        }
+    }
+}
