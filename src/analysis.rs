@@ -2,13 +2,16 @@
 //! status heartbeats, reconstructs trajectory time the way the controller does (t = 0 at
 //! the state answered by the first command), and computes the run's metrics, CSV and
 //! figures. Used by `spine launch` for its run summary and by the integration tests to
-//! compare an LCM run with the in-process experiment.
+//! compare an LCM run with the in-process experiment. Messages of a signed stack
+//! (`spine.signed_t` envelopes, docs/security.md) are read through their payload,
+//! **without verifying** them: this is offline analysis, never a decision to obey.
 
 use std::collections::HashMap;
 use std::path::Path;
 
 use anyhow::Context;
 
+use crate::auth::payload_of;
 use crate::eventlog::LogReader;
 use crate::msg::{joint_state_t, motor_command_t, status_t, Channels, Message};
 use crate::node::brain::Scenario;
@@ -38,13 +41,16 @@ pub struct Run {
     pub status_modes: Vec<(i64, String, String)>,
     /// Log receive time (µs) of each joint state, parallel to `states`.
     pub state_log_utime: Vec<i64>,
+    /// Events on the decoded channels that are not (an envelope around) the expected
+    /// type, e.g. a truncated or inconsistent `signed_t`: skipped and counted here.
     pub undecodable: u64,
     pub damage: Vec<String>,
     pub log_duration_s: f64,
 }
 
 impl Run {
-    /// Reads one robot's channels from a log file.
+    /// Reads one robot's channels from a log file, plain or wrapped in `signed_t`
+    /// (unverified).
     pub fn from_log(path: &Path, ch: &Channels) -> anyhow::Result<Run> {
         let mut r = LogReader::open(path).with_context(|| format!("opening {}", path.display()))?;
         let (js, mc) = (ch.joint_state(), ch.motor_command());
@@ -56,17 +62,17 @@ impl Run {
             first.get_or_insert(ev.utime);
             last = ev.utime;
             if ev.channel == js {
-                match joint_state_t::decode(&ev.data) {
+                match joint_state_t::decode(&payload_of(&ev.data)) {
                     Ok(m) => raw_states.push((ev.utime, m)),
                     Err(_) => run.undecodable += 1,
                 }
             } else if ev.channel == mc {
-                match motor_command_t::decode(&ev.data) {
+                match motor_command_t::decode(&payload_of(&ev.data)) {
                     Ok(m) => run.commands.push((ev.utime, m)),
                     Err(_) => run.undecodable += 1,
                 }
             } else if ev.channel.starts_with(&status_prefix) {
-                match status_t::decode(&ev.data) {
+                match status_t::decode(&payload_of(&ev.data)) {
                     Ok(m) => {
                         run.status_modes
                             .push((ev.utime, m.name.clone(), m.mode_name.clone()));

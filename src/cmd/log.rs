@@ -1,6 +1,9 @@
 //! `spine log info|dump|filter|plot`: tools for lcm-logger-format logs. Messages are
 //! identified by their 8-byte fingerprint against spine's own types (`lcmtypes/`, built
 //! in) and any `--types FILE.lcm`, and decoded with lcmgen's runtime (dynamic) codec.
+//! A `spine.signed_t` envelope (docs/security.md) is shown as its metadata (source id,
+//! seq, utime, key id: **not verified**, the tools hold no keys) and the message inside
+//! it, decoded by its payload fingerprint ([`unwrap_decode`]); `filter` copies bytes.
 //!
 //! Exit codes: 0 = done, the log is intact; [`EXIT_DAMAGED`] (2) = done, but the log is
 //! damaged (a cut-off last event or garbage between events; everything readable was
@@ -15,7 +18,9 @@ use lcmgen::dynamic::{self, Value};
 use lcmgen::TypeDb;
 use serde_json::Value as Json;
 
+use spine::auth::signed_t;
 use spine::eventlog::{LogEvent, LogReader, LogWriter};
+use spine::msg::Message;
 use spine::node::replay::Selection;
 
 /// Exit code when a log was read up to damage (see the module docs).
@@ -71,6 +76,11 @@ pub enum LogCmd {
         spine log dump run.lcmlog --channel 'ARM3/JOINT_STATE'\n  \
         spine log dump run.lcmlog --channel 'BALANCER/MOTOR_COMMAND' --format csv > cmd.csv\n  \
         spine log dump run.lcmlog --types my_types/*.lcm\n\n\
+        A spine.signed_t event (a stack run with --keys) is shown as the message inside it\n\
+        (`type`, `data`) plus its envelope: JSON `\"envelope\": {\"type\": \"spine.signed_t\",\n\
+        \"source_id\", \"seq\", \"utime\", \"key_id\", \"payload_fingerprint\", \"verified\": false}`,\n\
+        CSV columns envelope.* after `type`. NOT verified: the dump holds no keys.\n\
+        A malformed envelope is undecodable (hex with a note, counted on stderr).\n\n\
         Exit codes as for `spine log info`.")]
     Dump(DumpArgs),
     /// Copy the selected channels and time window of a log into a new log.
@@ -80,7 +90,8 @@ pub enum LogCmd {
         spine log filter run.lcmlog part.lcmlog --start-s 1.5 --end-s 3\n\n\
         Exit codes as for `spine log info` (a damaged input still gives OUT).")]
     Filter(FilterArgs),
-    /// Plot numeric fields of one channel against log time (PNG).
+    /// Plot numeric fields of one channel against log time (PNG); of a signed_t event,
+    /// the fields of the message inside it.
     #[command(after_help = "Examples:\n  \
         spine log plot run.lcmlog --channel ARM2/JOINT_STATE --field 'position[1]' -o q1.png\n  \
         spine log plot run.lcmlog --channel ARM2/MOTOR_COMMAND --field 'value[0]' --field 'value[1]' -o u.png")]
@@ -198,6 +209,107 @@ pub fn decode(db: &TypeDb, data: &[u8]) -> Result<(String, Value), String> {
         }
     }
     Err(last)
+}
+
+/// What a `spine.signed_t` envelope says about itself. Nothing of it is verified.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Envelope {
+    pub source_id: i64,
+    pub seq: i64,
+    /// The sender's stamp, µs since the UNIX epoch.
+    pub utime: i64,
+    pub key_id: String,
+    pub payload_fingerprint: u64,
+}
+
+impl Envelope {
+    /// `(name, value)` pairs for JSON and CSV, `verified` (always false) last.
+    fn fields(&self) -> Vec<(&'static str, Json)> {
+        vec![
+            ("source_id", Json::from(self.source_id)),
+            ("seq", Json::from(self.seq)),
+            ("utime", Json::from(self.utime)),
+            ("key_id", Json::String(self.key_id.clone())),
+            (
+                "payload_fingerprint",
+                Json::String(format!("{:#018x}", self.payload_fingerprint)),
+            ),
+            ("verified", Json::Bool(false)),
+        ]
+    }
+
+    /// One line for `spine spy`.
+    pub fn summary(&self) -> String {
+        format!(
+            "[signed_t source_id={} seq={} utime={} key_id={} NOT verified]",
+            self.source_id, self.seq, self.utime, self.key_id
+        )
+    }
+}
+
+/// A message as the tools show it: the envelope (when signed) and the message inside.
+#[derive(Debug)]
+pub struct Unwrapped<'a> {
+    pub envelope: Option<Envelope>,
+    /// The bytes `decoded` came from: the payload of an envelope, else the message.
+    pub bytes: std::borrow::Cow<'a, [u8]>,
+    /// (type name, value) of `bytes`, or why they could not be decoded.
+    pub decoded: Result<(String, Value), String>,
+}
+
+/// Decodes a `signed_t` strictly (no trailing bytes, payload fingerprint as announced),
+/// with the reason when it is not one.
+fn open_envelope(data: &[u8]) -> Result<signed_t, String> {
+    let env = signed_t::decode(data).map_err(|e| e.to_string())?;
+    if env.encoded_size() != data.len() {
+        return Err(format!(
+            "{} bytes after the {}-byte envelope (payload_len {} is wrong?)",
+            data.len() - env.encoded_size(),
+            env.encoded_size(),
+            env.payload_len
+        ));
+    }
+    if fingerprint(&env.payload) != Some(env.payload_fingerprint as u64) {
+        return Err(format!(
+            "payload_fingerprint {:#018x} is not the payload's own",
+            env.payload_fingerprint as u64
+        ));
+    }
+    Ok(env)
+}
+
+/// Decodes a message, looking inside a `signed_t` (unverified) for the message it wraps.
+/// A malformed envelope is undecodable, with the reason; the bytes are then the whole
+/// event.
+pub fn unwrap_decode<'a>(db: &TypeDb, data: &'a [u8]) -> Unwrapped<'a> {
+    if fingerprint(data) != Some(signed_t::FINGERPRINT) {
+        return Unwrapped {
+            envelope: None,
+            bytes: data.into(),
+            decoded: decode(db, data),
+        };
+    }
+    match open_envelope(data) {
+        Ok(env) => {
+            let decoded = decode(db, &env.payload).map_err(|e| format!("payload: {e}"));
+            Unwrapped {
+                envelope: Some(Envelope {
+                    source_id: env.source_id,
+                    seq: env.seq,
+                    utime: env.utime,
+                    key_id: env.key_id,
+                    payload_fingerprint: env.payload_fingerprint as u64,
+                }),
+                bytes: env.payload.into(),
+                decoded,
+            }
+        }
+        Err(why) => Unwrapped {
+            envelope: None,
+            bytes: data.into(),
+            decoded: Err(format!("malformed {} envelope: {why}", signed_t::TYPE_NAME)),
+        },
+    }
 }
 
 fn open(path: &Path) -> anyhow::Result<LogReader<std::io::BufReader<std::fs::File>>> {
@@ -398,14 +510,21 @@ fn event_json(db: &TypeDb, ev: &LogEvent) -> Json {
     m.insert("eventnum".into(), Json::from(ev.eventnum));
     m.insert("utime".into(), Json::from(ev.utime));
     m.insert("channel".into(), Json::String(ev.channel.clone()));
-    match decode(db, &ev.data) {
+    let u = unwrap_decode(db, &ev.data);
+    if let Some(env) = &u.envelope {
+        let mut e = serde_json::Map::new();
+        e.insert("type".into(), Json::String(signed_t::TYPE_NAME.to_owned()));
+        e.extend(env.fields().into_iter().map(|(k, v)| (k.to_owned(), v)));
+        m.insert("envelope".into(), Json::Object(e));
+    }
+    match u.decoded {
         Ok((t, v)) => {
             m.insert("type".into(), Json::String(t));
             m.insert("data".into(), v.to_json());
         }
         Err(why) => {
             m.insert("type".into(), Json::Null);
-            m.insert("hex".into(), Json::String(hex(&ev.data)));
+            m.insert("hex".into(), Json::String(hex(&u.bytes)));
             m.insert("note".into(), Json::String(format!("undecodable: {why}")));
         }
     }
@@ -446,7 +565,8 @@ fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
                 if !sel.channel_selected(&ev.channel) {
                     continue;
                 }
-                let (t, v) = match decode(&db, &ev.data) {
+                let u = unwrap_decode(&db, &ev.data);
+                let (t, v) = match u.decoded {
                     Ok(x) => x,
                     Err(why) => {
                         undecodable += 1;
@@ -454,7 +574,7 @@ fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
                             "spine log dump: event {} on {}: undecodable ({why}), hex {}",
                             ev.eventnum,
                             ev.channel,
-                            hex(&ev.data)
+                            hex(&u.bytes)
                         );
                         continue;
                     }
@@ -465,6 +585,10 @@ fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
                     ("channel".to_owned(), ev.channel.clone()),
                     ("type".to_owned(), t),
                 ];
+                // a signed event: envelope.* columns between `type` and the message
+                for (k, j) in u.envelope.iter().flat_map(Envelope::fields) {
+                    flatten(&format!("envelope.{k}"), &j, &mut cols);
+                }
                 flatten("", &v.to_json(), &mut cols);
                 let names: Vec<String> = cols.iter().map(|(k, _)| k.clone()).collect();
                 match &header {
@@ -607,7 +731,7 @@ fn run_plot(a: &PlotArgs) -> anyhow::Result<i32> {
             continue;
         }
         seen += 1;
-        let Ok((t, v)) = decode(&db, &ev.data) else {
+        let Ok((t, v)) = unwrap_decode(&db, &ev.data).decoded else {
             undecodable += 1;
             continue;
         };

@@ -1,7 +1,9 @@
 //! `spine spy`: a live terminal view of the bus, like lcm-spy or zcm-spy-lite. Per
 //! channel: message count, rate, inter-arrival jitter, size, and the latest message
 //! decoded. Decoding goes through the runtime codec, by fingerprint, against spine's own
-//! types plus any `.lcm` files given with `--types`: no compile step.
+//! types plus any `.lcm` files given with `--types`: no compile step. A `spine.signed_t`
+//! envelope shows its metadata (marked NOT verified: the spy holds no keys) and the
+//! message inside it.
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -104,13 +106,7 @@ fn render(
         "channel", "count", "rate Hz", "jitter us", "bytes"
     );
     for (name, c) in chans {
-        let decoded = match super::log::decode(db, &c.latest) {
-            Ok((ty, v)) => {
-                let j = v.to_json().to_string();
-                format!("{ty} {j}")
-            }
-            Err(e) => format!("(undecoded: {e})"),
-        };
+        let decoded = latest_text(db, &c.latest);
         let shown: String = decoded.chars().take(width).collect();
         s.push_str(&format!(
             "{:<28} {:>8} {:>8.1} {:>10.0} {:>7}  {}\n",
@@ -123,6 +119,19 @@ fn render(
         ));
     }
     s
+}
+
+/// The latest message as text: `type {json}`, after the envelope's metadata if signed.
+fn latest_text(db: &lcmgen::TypeDb, data: &[u8]) -> String {
+    let u = super::log::unwrap_decode(db, data);
+    let msg = match u.decoded {
+        Ok((ty, v)) => format!("{ty} {}", v.to_json()),
+        Err(e) => format!("(undecoded: {e})"),
+    };
+    match u.envelope {
+        Some(env) => format!("{} {msg}", env.summary()),
+        None => msg,
+    }
 }
 
 pub fn run(a: &SpyArgs) -> anyhow::Result<()> {
@@ -190,5 +199,38 @@ mod tests {
         assert!((c.rate_hz(999_000) - 1000.0).abs() <= 1.0);
         let j = c.jitter_us();
         assert!((299.0..320.0).contains(&j), "{j}");
+    }
+
+    #[test]
+    fn signed_messages_show_envelope_and_inner_message() {
+        use spine::auth::{Key, KeyRing, Signer};
+        use spine::msg::{estop_t, Message};
+        let db = super::super::log::type_db(&[]).expect("db");
+        let msg = estop_t {
+            utime: 7,
+            asserted: true,
+            ..Default::default()
+        };
+        let plain = msg.encode().expect("encode");
+        let plain_text = latest_text(&db, &plain);
+        assert!(plain_text.starts_with("spine.estop_t {"), "{plain_text}");
+        let mut ring = KeyRing::new();
+        ring.add(Key::generate("operator", None).expect("key"))
+            .expect("ring");
+        let mut signer = Signer::with_first_seq(ring, "operator", 31, 500).expect("signer");
+        let signed = signer
+            .sign_message("X/ESTOP", 1_000_000, &msg)
+            .expect("sign");
+        let t = latest_text(&db, &signed);
+        assert!(
+            t.starts_with("[signed_t source_id=31 seq=500 utime=1000000 key_id=operator-"),
+            "{t}"
+        );
+        assert!(
+            t.contains("NOT verified] ") && t.ends_with(&plain_text),
+            "{t}"
+        );
+        let t = latest_text(&db, &signed[..signed.len() - 3]);
+        assert!(t.contains("malformed spine.signed_t envelope"), "{t}");
     }
 }

@@ -14,6 +14,11 @@
 //! the first answered state of that session is the one the first logged command answers
 //! (setpoints that the logger saw a few events later are pulled forward for it). Every
 //! later command is then a pure function of the logged data.
+//!
+//! Signed stacks log `spine.signed_t` envelopes on `<ROBOT>/MOTOR_COMMAND` and
+//! `<ROBOT>/SETPOINT`. The offline comparison reads their payloads without verifying
+//! them; timed replay publishes the logged bytes unchanged, so a verifying receiver
+//! rejects them as stale or replayed (by design, docs/security.md).
 
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::io::{BufReader, Read};
@@ -25,6 +30,7 @@ use controllers::DynLaw;
 
 use super::control_core::{ControllerCore, StateOutcome};
 use super::{shutdown_flag, stopping, CommonArgs};
+use crate::auth::payload_of;
 use crate::eventlog::{LogEvent, LogReader};
 use crate::msg::{joint_state_t, motor_command_t, setpoint_t, Channels, Message};
 
@@ -42,7 +48,12 @@ pub const EXIT_DIVERGED: i32 = 2;
     spine replay --offline run.lcmlog --law pct --robot arm3 --gains new.toml --tolerance 1e-9\n\n\
     Offline exit codes: 0 = the law reproduces the logged commands within --tolerance,\n\
     2 = it diverges (the first divergence is printed), 1 = error (bad log, law, options).\n\
-    --start-s/--end-s are seconds after the first event of the log.")]
+    --start-s/--end-s are seconds after the first event of the log.\n\n\
+    Signed logs (a stack run with --keys logs spine.signed_t on MOTOR_COMMAND and\n\
+    SETPOINT): --offline reads the wrapped commands and setpoints (not verified). Timed\n\
+    replay plays the bytes as logged, so a driver or controller run with --keys rejects\n\
+    the replayed envelopes as stale or replayed, by design: replay into a controller\n\
+    run without --keys, or replay a plain log.")]
 pub struct ReplayArgs {
     /// The log file (lcm-logger format).
     #[arg(value_name = "LOG")]
@@ -423,7 +434,7 @@ pub fn offline_replay(
             if ev.channel != mc_ch {
                 continue;
             }
-            match motor_command_t::decode(&ev.data) {
+            match motor_command_t::decode(&payload_of(&ev.data)) {
                 Ok(c) => {
                     rep.logged_commands += 1;
                     first_answered.entry(c.session_id).or_insert(c.state_seq);
@@ -455,7 +466,7 @@ pub fn offline_replay(
     };
     while let Some(ev) = ahead.next()? {
         if ev.channel == sp_ch {
-            match setpoint_t::decode(&ev.data) {
+            match setpoint_t::decode(&payload_of(&ev.data)) {
                 Ok(sp) => {
                     rep.setpoints += 1;
                     model.on_setpoint(sp);
@@ -495,7 +506,7 @@ pub fn offline_replay(
                 |m: &mut ControllerCore| match ahead.take_ahead(sp_ch, PULL_LOOKAHEAD_EVENTS) {
                     Ok(evs) => {
                         for e in evs {
-                            match setpoint_t::decode(&e.data) {
+                            match setpoint_t::decode(&payload_of(&e.data)) {
                                 Ok(sp) => {
                                     pulled += 1;
                                     m.on_setpoint(sp);
