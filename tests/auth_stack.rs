@@ -767,3 +767,81 @@ fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
         }
     }
 }
+
+#[test]
+fn deputies_with_the_sheriff_key_obey_only_signed_orders() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let k = Keys::new();
+    let sheriff = k.dir.join("sheriff.key");
+    let st = Command::new(spine_bin())
+        .args(["keys", "generate", "--role", "sheriff", "--out"])
+        .arg(&sheriff)
+        .stdout(Stdio::null())
+        .status()
+        .expect("keygen");
+    assert!(st.success());
+    let sheriff = sheriff.to_str().expect("utf8").to_owned();
+    let sess = Session::new("auth-deputy");
+    let deputy_logs = sess.dir.join("deputy-logs");
+    let policy = k.policy();
+    let deputy = sess.spawn(
+        "deputy",
+        &[
+            "deputy",
+            "--host",
+            "h1",
+            "--log-dir",
+            deputy_logs.to_str().expect("utf8"),
+            "--keys",
+            &sheriff,
+            "--policy",
+            &policy,
+            "--duration-s",
+            "20",
+        ],
+    );
+    // one short process on h1 that leaves a mark in the deputy's log folder
+    let file = sess.dir.join("mark.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "name = \"mark\"\nrobot = \"arm3\"\nduration_s = 2.0\nstop_timeout_s = 0.1\n\n\
+             [[process]]\nname = \"mark\"\nhost = \"h1\"\nargs = [\"keys\", \"fingerprint\", \"{sheriff}\"]\n"
+        ),
+    )
+    .expect("launch file");
+    let launch = |name: &str, extra: &[&str]| {
+        let runs = sess.dir.join(format!("runs-{name}"));
+        let mut a = vec![
+            "launch",
+            file.to_str().expect("utf8"),
+            "--no-summary",
+            "--run-dir",
+            runs.to_str().expect("utf8"),
+        ];
+        a.extend(extra);
+        let mut c = sess.spawn(name, &a);
+        let st = c.wait().expect("spine launch");
+        assert!(st.success(), "{}", logs(&sess.dir));
+    };
+    std::thread::sleep(Duration::from_millis(500));
+    let mark = deputy_logs.join("mark.log");
+    launch("unsigned-launch", &[]);
+    assert!(
+        !mark.exists(),
+        "the deputy obeyed unsigned orders:\n{}",
+        logs(&sess.dir)
+    );
+    launch("signed-launch", &["--keys", &sheriff]);
+    interrupt(&deputy);
+    sess.wait(vec![deputy]);
+    let text = std::fs::read_to_string(&mark).unwrap_or_default();
+    let dlog = std::fs::read_to_string(sess.dir.join("deputy.log")).unwrap_or_default();
+    eprintln!("deputy:\n{dlog}\nmark.log: {text}");
+    assert!(
+        text.contains("fingerprint"),
+        "the signed orders were not obeyed:\n{}",
+        logs(&sess.dir)
+    );
+    assert!(dlog.contains("ignored orders (unsigned"), "{dlog}");
+}
