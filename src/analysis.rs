@@ -3,7 +3,7 @@
 //! the state answered by the first command), and computes the run's metrics, CSV and
 //! figures. Used by `spine launch` for its run summary and by the integration tests to
 //! compare an LCM run with the in-process experiment. Messages of a signed stack
-//! (`spine.signed_t` envelopes, docs/security.md) are read through their payload,
+//! (`spine.signed_t` envelopes, SECURITY.md) are read through their payload,
 //! **without verifying** them: this is offline analysis, never a decision to obey.
 
 use std::collections::HashMap;

@@ -1,5 +1,5 @@
 //! The offline log tools on a signed stack's log: `spine.signed_t` envelopes on
-//! `<ROBOT>/MOTOR_COMMAND` and `<ROBOT>/SETPOINT` (docs/security.md). The log is built
+//! `<ROBOT>/MOTOR_COMMAND` and `<ROBOT>/SETPOINT` (SECURITY.md). The log is built
 //! in-process (an arm2 NPD+ controller core answering states, its commands and the
 //! brain's setpoints signed with freshly generated keys); `Run::from_log`, offline
 //! replay and `spine log dump` must see the wrapped messages with exact values, the

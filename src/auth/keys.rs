@@ -2,7 +2,7 @@
 //! ssh-style permission checks (a file readable by group or other is refused), writing with
 //! mode 0600, fingerprints, validity windows for rotation, and the key ring a process holds.
 //!
-//! Key file (docs/security.md):
+//! Key file (SECURITY.md):
 //!
 //! ```toml
 //! # spine key file: keep secret, mode 0600
@@ -375,7 +375,7 @@ pub fn parse_key_file(text: &str, path: &Path) -> Result<Vec<Key>, KeyError> {
 /// Key file text for `keys` (the format [`parse_key_file`] reads).
 pub fn format_key_file(keys: &[Key]) -> String {
     let mut s = String::from(
-        "# spine key file (docs/security.md). SECRET: keep mode 0600, copy only to the hosts\n\
+        "# spine key file (SECURITY.md). SECRET: keep mode 0600, copy only to the hosts\n\
          # that sign or verify this role's messages. Fingerprints are safe to compare aloud.\n",
     );
     for k in keys {

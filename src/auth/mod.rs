@@ -3,26 +3,11 @@
 //! process holds, the [`Verifier`] a commanded process holds (MAC, key validity, time
 //! window, access policy, per-(key, source) replay protection), the e-stop rule (assertion
 //! always accepted; release only signed by an authorised role) and the reject counters
-//! that go into `status_t`. Pure: no LCM calls. Design and threat model: docs/security.md.
+//! that go into `status_t`. Pure: no LCM calls. Design and threat model: SECURITY.md.
 //!
-//! Integration sketch (next session):
-//!
-//! ```ignore
-//! // controller
-//! let ring = auth::KeyRing::load(&["/etc/spine/keys/controller.key"])?;
-//! let mut signer = auth::Signer::new(ring, "controller", source_id)?;
-//! let bytes = signer.sign_message(&ch.motor_command(), now_utime(), &cmd)?;
-//! publisher.publish_raw(&ch.motor_command(), &bytes)?;
-//!
-//! // driver
-//! let mut verifier = auth::Verifier::new(ring, auth::Policy::load(path)?);
-//! lcm.subscribe_raw(&ch.motor_command(), move |m| {
-//!     match verifier.open::<motor_command_t>(m.channel, m.data, m.recv_utime) {
-//!         Ok(o) => { /* o.msg, o.source_id */ }
-//!         Err(_reject) => {} // counted in verifier.counters()
-//!     }
-//! })?;
-//! ```
+//! The processes use it through `crate::node::secure` (`--keys`/`--policy`, SIGHUP reload,
+//! signed publish): the controller signs with [`Signer::sign_message`], the driver checks
+//! with [`Verifier::open_from`] and [`Verifier::estop`].
 
 pub mod keys;
 pub mod policy;

@@ -1,5 +1,5 @@
 //! `spine keys generate|fingerprint|rotate`: create, inspect and rotate the shared-secret
-//! key files of `spine::auth` (format and deployment in docs/security.md). Key files are
+//! key files of `spine::auth` (format and deployment in SECURITY.md). Key files are
 //! written with mode 0600 and refused when group or other can read them.
 
 use std::path::PathBuf;
@@ -17,7 +17,7 @@ pub enum KeysCmd {
         spine keys generate --role controller --out /etc/spine/keys/controller.key\n  \
         spine keys generate --role operator --out operator.key --force\n\n\
         The key id is <role>-<fingerprint>. Copy the file (scp -p, keeping 0600) only to\n\
-        the hosts that run that role or verify its messages (docs/security.md).")]
+        the hosts that run that role or verify its messages (SECURITY.md).")]
     Generate(GenerateArgs),
     /// Print each key's id, role, fingerprint and validity (never the secret).
     #[command(after_help = "Examples:\n  \

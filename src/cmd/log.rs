@@ -1,7 +1,7 @@
 //! `spine log info|dump|filter|plot`: tools for lcm-logger-format logs. Messages are
 //! identified by their 8-byte fingerprint against spine's own types (`lcmtypes/`, built
 //! in) and any `--types FILE.lcm`, and decoded with lcmgen's runtime (dynamic) codec.
-//! A `spine.signed_t` envelope (docs/security.md) is shown as its metadata (source id,
+//! A `spine.signed_t` envelope (SECURITY.md) is shown as its metadata (source id,
 //! seq, utime, key id: **not verified**, the tools hold no keys) and the message inside
 //! it, decoded by its payload fingerprint ([`unwrap_decode`]); `filter` copies bytes.
 //!

@@ -535,6 +535,25 @@ fn summarize(file: &LaunchFile, run_dir: &Path, procs: &[Proc]) -> anyhow::Resul
     if let Some(w) = run.counter("driver", "watchdog_trips") {
         line("driver: watchdog trips", w.to_string());
     }
+    match run.counter("driver", "auth_enabled") {
+        Some(1) => {
+            let rejected: i64 = run
+                .last_status
+                .values()
+                .filter(|s| s.role == "driver")
+                .flat_map(|s| s.counter_names.iter().zip(&s.counter_values))
+                .filter(|(n, _)| n.starts_with("auth_rejected_"))
+                .map(|(_, v)| *v)
+                .sum();
+            let accepted = run.counter("driver", "auth_accepted").unwrap_or(0);
+            line(
+                "driver: auth accepted / rejected",
+                format!("{accepted} / {rejected}"),
+            );
+        }
+        Some(_) => line("driver: command authentication", "off (no --keys)".into()),
+        None => {}
+    }
     if robot == "balancer" {
         let (tilt, settle, speed) = analysis::balancer_metrics(&run, 0.01);
         line(

@@ -18,7 +18,7 @@
 //! Signed stacks log `spine.signed_t` envelopes on `<ROBOT>/MOTOR_COMMAND` and
 //! `<ROBOT>/SETPOINT`. The offline comparison reads their payloads without verifying
 //! them; timed replay publishes the logged bytes unchanged, so a verifying receiver
-//! rejects them as stale or replayed (by design, docs/security.md).
+//! rejects them as stale or replayed (by design, SECURITY.md).
 
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::io::{BufReader, Read};
