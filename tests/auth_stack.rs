@@ -196,6 +196,25 @@ fn sighup(c: &Child) {
     assert!(st.success());
 }
 
+/// A simulated arm3 driver at the paper's start q0, checking keys; `run` bounds its run.
+fn arm3_signed_driver(sess: &Session, k: &Keys, run: &[&str]) -> Child {
+    let da = k.driver_args();
+    let mut a = vec!["driver", "sim", "--robot", "arm3", "--q0=-0.88,1.34,0.33"];
+    a.extend(run);
+    a.extend(da.iter().map(String::as_str));
+    sess.spawn("driver", &a)
+}
+
+/// A signed PCT controller and a signed line-u brain for arm3.
+fn arm3_signed_controller_and_brain(sess: &Session, k: &Keys) -> (Child, Child) {
+    let (ca, ba) = (k.controller_args(), k.brain_args());
+    let mut c = vec!["controller", "pct", "--robot", "arm3"];
+    c.extend(ca.iter().map(String::as_str));
+    let mut b = vec!["brain", "--robot", "arm3", "--scenario", "line-u"];
+    b.extend(ba.iter().map(String::as_str));
+    (sess.spawn("controller", &c), sess.spawn("brain", &b))
+}
+
 #[test]
 fn signed_balancer_balances_as_the_unsigned_one_does() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
@@ -276,17 +295,8 @@ fn a_stray_process_cannot_move_any_actuator() {
     // 1. a signed arm3 run to steal valid commands from
     let rec = Session::new("auth-rec");
     let logger = rec.logger("10");
-    let mut dargs = vec!["driver", "sim", "--robot", "arm3", "--q0=-0.88,1.34,0.33"];
-    let (da, ca, ba) = (k.driver_args(), k.controller_args(), k.brain_args());
-    dargs.extend(["--run-s", "1.5", "--duration-s", "20"]);
-    dargs.extend(da.iter().map(String::as_str));
-    let driver = rec.spawn("driver", &dargs);
-    let mut cargs = vec!["controller", "pct", "--robot", "arm3"];
-    cargs.extend(ca.iter().map(String::as_str));
-    let controller = rec.spawn("controller", &cargs);
-    let mut bargs = vec!["brain", "--robot", "arm3", "--scenario", "line-u"];
-    bargs.extend(ba.iter().map(String::as_str));
-    let brain = rec.spawn("brain", &bargs);
+    let driver = arm3_signed_driver(&rec, &k, &["--run-s", "1.5", "--duration-s", "20"]);
+    let (controller, brain) = arm3_signed_controller_and_brain(&rec, &k);
     rec.wait(vec![driver]);
     for c in [&controller, &brain, &logger] {
         interrupt(c);
@@ -298,17 +308,7 @@ fn a_stray_process_cannot_move_any_actuator() {
     // 2. a driver with keys and no controller of its own; the strays try everything
     let sess = Session::new("auth-stray");
     let logger = sess.logger("12");
-    let mut dargs = vec![
-        "driver",
-        "sim",
-        "--robot",
-        "arm3",
-        "--q0=-0.88,1.34,0.33",
-        "--duration-s",
-        "9",
-    ];
-    dargs.extend(da.iter().map(String::as_str));
-    let driver = sess.spawn("driver", &dargs);
+    let driver = arm3_signed_driver(&sess, &k, &["--duration-s", "9"]);
     std::thread::sleep(Duration::from_millis(500));
     let stray = |name: &str, extra: &[&str]| {
         let mut a = vec![
@@ -530,24 +530,8 @@ fn estop_asserts_unsigned_but_releases_only_signed() {
     let k = Keys::new();
     let sess = Session::new("auth-estop");
     let logger = sess.logger("12");
-    let (da, ca, ba) = (k.driver_args(), k.controller_args(), k.brain_args());
-    let mut dargs = vec![
-        "driver",
-        "sim",
-        "--robot",
-        "arm3",
-        "--q0=-0.88,1.34,0.33",
-        "--duration-s",
-        "7",
-    ];
-    dargs.extend(da.iter().map(String::as_str));
-    let driver = sess.spawn("driver", &dargs);
-    let mut cargs = vec!["controller", "pct", "--robot", "arm3"];
-    cargs.extend(ca.iter().map(String::as_str));
-    let controller = sess.spawn("controller", &cargs);
-    let mut bargs = vec!["brain", "--robot", "arm3", "--scenario", "line-u"];
-    bargs.extend(ba.iter().map(String::as_str));
-    let brain = sess.spawn("brain", &bargs);
+    let driver = arm3_signed_driver(&sess, &k, &["--duration-s", "7"]);
+    let (controller, brain) = arm3_signed_controller_and_brain(&sess, &k);
     let estop = |name: &str, extra: &[&str]| {
         let mut a = vec!["estop", "--robot", "arm3"];
         a.extend(extra);
