@@ -829,3 +829,73 @@ fn deputies_with_the_sheriff_key_obey_only_signed_orders() {
     );
     assert!(dlog.contains("ignored orders (unsigned"), "{dlog}");
 }
+
+/// Runs `spine ARGS` outside any namespace; these must fail before they open LCM.
+fn fails_with(args: &[&str], want: &str) {
+    let out = Command::new(spine_bin())
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("run spine");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "spine {args:?} succeeded");
+    assert!(
+        err.contains(want),
+        "spine {args:?}: wanted {want:?} in:\n{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn bad_key_configuration_is_a_clear_error_before_anything_moves() {
+    use std::os::unix::fs::PermissionsExt;
+    let k = Keys::new();
+    let ctl = k.path("controller");
+    let policy = k.policy();
+    let drv = ["driver", "sim", "--robot", "arm3"];
+    let with = |extra: &[&str]| -> Vec<String> {
+        drv.iter().chain(extra).map(|s| s.to_string()).collect()
+    };
+    let run = |a: Vec<String>, want: &str| {
+        let v: Vec<&str> = a.iter().map(String::as_str).collect();
+        fails_with(&v, want);
+    };
+    run(with(&["--keys", &ctl]), "--keys needs --policy");
+    run(with(&["--policy", &policy]), "without --keys");
+    run(
+        with(&["--keys", "/nonexistent/controller.key", "--policy", &policy]),
+        "/nonexistent/controller.key",
+    );
+    let open = k.dir.join("open.key");
+    std::fs::copy(&ctl, &open).expect("copy");
+    std::fs::set_permissions(&open, std::fs::Permissions::from_mode(0o644)).expect("chmod");
+    run(
+        with(&["--keys", open.to_str().expect("utf8"), "--policy", &policy]),
+        "permissions 0644 are too open",
+    );
+    let typo = k.dir.join("typo.toml");
+    std::fs::write(
+        &typo,
+        "tolerance_ms = 500\n[[allow]]\nrole = [\"controller\"]\n",
+    )
+    .expect("policy");
+    run(
+        with(&["--keys", &ctl, "--policy", typo.to_str().expect("utf8")]),
+        "typo.toml",
+    );
+    // a controller needs a key of the role it signs as
+    let brain = k.path("brain");
+    fails_with(
+        &[
+            "controller",
+            "pct",
+            "--robot",
+            "arm3",
+            "--keys",
+            &brain,
+            "--policy",
+            &policy,
+        ],
+        "controller",
+    );
+}

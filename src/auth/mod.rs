@@ -222,6 +222,8 @@ pub fn payload_of(data: &[u8]) -> std::borrow::Cow<'_, [u8]> {
 pub enum SignError {
     #[error("no key for role {role:?} is valid at {at} (check not_before/not_after, or rotate)")]
     NoKey { role: String, at: String },
+    #[error("no key of role {role:?} in the key files (make one with: spine keys generate --role {role} --out FILE)")]
+    NoRoleKey { role: String },
     #[error("payload of {0} bytes is not an LCM message (needs at least its 8-byte fingerprint)")]
     PayloadTooShort(usize),
     #[error("payload of {0} bytes is larger than {MAX_PAYLOAD_LEN}")]
@@ -257,9 +259,8 @@ impl Signer {
         first_seq: i64,
     ) -> Result<Signer, SignError> {
         if !ring.keys().iter().any(|k| k.role == role) {
-            return Err(SignError::NoKey {
+            return Err(SignError::NoRoleKey {
                 role: role.to_owned(),
-                at: "any time (no key of this role in the key files)".into(),
             });
         }
         Ok(Signer {
@@ -275,9 +276,8 @@ impl Signer {
     /// numbers. Refused, keeping the old ring, when the new one has no key of this role.
     pub fn replace_ring(&mut self, ring: KeyRing) -> Result<(), SignError> {
         if !ring.keys().iter().any(|k| k.role == self.role) {
-            return Err(SignError::NoKey {
+            return Err(SignError::NoRoleKey {
                 role: self.role.clone(),
-                at: "any time (no key of this role in the re-read key files)".into(),
             });
         }
         self.ring = ring;

@@ -551,6 +551,14 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
 /// The driver loop, the same for every backend.
 fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Result<()> {
     let name = format!("driver-{}-{}", spec.kind, spec.robot);
+    // With --keys every command and e-stop release must come in a valid signed_t from a
+    // role the policy allows; rejects never reach the supervisor (they are counted), so
+    // without authentic commands the watchdog keeps or puts the driver in its safe state.
+    // Checked before the hardware is touched: a bad key file must not leave it enabled.
+    let gate = spec
+        .auth
+        .verifier("motor commands and e-stop releases")?
+        .map(|v| Arc::new(Mutex::new(v)));
     backend
         .open()
         .map_err(|e| anyhow::anyhow!("opening {}: {e}", backend.name()))?;
@@ -569,9 +577,6 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
     let session = session_nonce();
     let mut sup = Supervisor::new(cfg, dims, session)
         .map_err(|e| anyhow::anyhow!("{}: {e}", safety_path.display()))?;
-    backend
-        .enable()
-        .map_err(|e| anyhow::anyhow!("enabling: {e}"))?;
 
     let stop = shutdown_flag()?;
     let ch = spec.common.channels(spec.robot);
@@ -580,13 +585,6 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
     let publisher = lcm.publisher();
     let (tx, rx) = crossbeam_channel::bounded::<BusIn>(4096);
     let tx2 = tx.clone();
-    // With --keys every command and e-stop release must come in a valid signed_t from a
-    // role the policy allows; rejects never reach the supervisor (they are counted), so
-    // without authentic commands the watchdog keeps or puts the driver in its safe state.
-    let gate = spec
-        .auth
-        .verifier("motor commands and e-stop releases")?
-        .map(|v| Arc::new(Mutex::new(v)));
     if gate.is_none() {
         eprintln!("{name}: commands are unauthenticated (no --keys): any host on the bus can command this robot");
     }
@@ -653,6 +651,13 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
                 cmd_sub.stats().received(),
             ))
         })?;
+    // Everything that can fail before the loop has succeeded: only now power the
+    // amplifiers, so an early error never leaves them enabled.
+    if let Err(e) = backend.enable() {
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        let _ = dispatch.join();
+        anyhow::bail!("enabling: {e}");
+    }
 
     let mut hb = Heartbeat::new(
         publisher.clone(),
