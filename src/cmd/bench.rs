@@ -3,10 +3,14 @@
 //!
 //! * `codec` — encode/decode ns per message of the generated Rust types against the C
 //!   that `/usr/bin/lcm-gen -c` generates, compiled here with `cc -O2` (bench/codec.c).
+//! * `auth` — ns per signed 6-joint motor command: sign (encode + `Signer::sign_message`),
+//!   verify (`Verifier::open_from`), both, and the HMAC's share, against plain encode and
+//!   decode and the 2 µs goal.
 //! * `transport` — publish → receive round trip through the safe wrapper against raw
 //!   liblcm (bench/pingpong.c) and raw UDP, 64 B … 64 KB.
 //! * `stack` — the driver → controller → driver round trip and the driver's period
-//!   jitter for each robot, against the C ping-pong with the same message sizes.
+//!   jitter for each robot, against the C ping-pong with the same message sizes, and the
+//!   same stack with signed channels (`--keys`/`--policy`) against the unsigned one.
 //! * `laws`, `sim` — ns per control step, and the plants' real-time factors.
 //!
 //! Network benchmarks re-run this binary inside a private network namespace
@@ -41,9 +45,11 @@ const PING_MAX: usize = 1 << 20;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Which {
-    /// codec, laws and sim here, then transport and stack in a private namespace.
+    /// codec, auth, laws and sim here, then transport and stack in a private namespace.
     All,
     Codec,
+    /// Sign and verify cost of a signed 6-joint motor command (no network).
+    Auth,
     Transport,
     Stack,
     Laws,
@@ -67,6 +73,7 @@ pub enum Which {
 #[command(after_help = "Examples:\n  \
     spine bench                  everything (< 5 min on 2 cores; network parts need root)\n  \
     spine bench codec --reps 15  codec only, more repetitions\n  \
+    spine bench auth             sign/verify cost of a signed motor command\n  \
     spine bench stack --stack-s 10\n\n\
     Each line is a JSON object: bench, case, unit, spine, baseline_name, baseline, ratio\n\
     (spine / baseline), goal and met, plus details. Figures are medians of the\n\
@@ -78,6 +85,9 @@ pub struct BenchArgs {
     /// Encode (or decode) calls per timed repetition (codec).
     #[arg(long, default_value_t = 100_000, value_name = "N")]
     pub codec_iters: u64,
+    /// Messages signed and verified per timed batch (auth).
+    #[arg(long, default_value_t = 20_000, value_name = "N")]
+    pub auth_iters: usize,
     /// Timed repetitions per implementation (codec, laws, sim).
     #[arg(long, default_value_t = 11, value_name = "N")]
     pub reps: usize,
@@ -115,8 +125,16 @@ pub struct BenchArgs {
 }
 
 pub fn run(a: &BenchArgs) -> Result<()> {
-    if a.reps == 0 || a.codec_iters == 0 || a.law_iters == 0 || a.round_trips < 6 {
-        bail!("--reps, --codec-iters and --law-iters must be >= 1, --round-trips >= 6");
+    if a.reps == 0
+        || a.codec_iters == 0
+        || a.auth_iters == 0
+        || a.law_iters == 0
+        || a.round_trips < 6
+    {
+        bail!(
+            "--reps, --codec-iters, --auth-iters and --law-iters must be >= 1, \
+             --round-trips >= 6"
+        );
     }
     if a.stack_passes == 0 {
         bail!("--stack-passes must be at least 1");
@@ -138,11 +156,13 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     match a.which {
         Which::All => {
             codec(a)?;
+            auth(a)?;
             laws(a)?;
             sim(a)?;
             in_netns(a, "net")
         }
         Which::Codec => codec(a),
+        Which::Auth => auth(a),
         Which::Laws => laws(a),
         Which::Sim => sim(a),
         Which::Transport | Which::Stack | Which::Net | Which::Logger => {
@@ -393,6 +413,17 @@ fn median(v: &[f64]) -> f64 {
     quantile(v, 0.5)
 }
 
+/// The median that averages the two middle values of an even count (NaN when empty):
+/// for a handful of paired ratios, where the nearest rank would be the lower one.
+fn mid(v: &[f64]) -> f64 {
+    let s = sorted(v);
+    match s.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => s[n / 2],
+        n => 0.5 * (s[n / 2 - 1] + s[n / 2]),
+    }
+}
+
 fn best(v: &[f64]) -> f64 {
     sorted(v).first().copied().unwrap_or(f64::NAN)
 }
@@ -444,6 +475,12 @@ fn markdown_table(text: &str) -> Result<String> {
         "ns_per_step",
         "max_state_err_vs_16_substeps",
         "same_bytes",
+        // auth and the signed stack rows
+        "hmac_share",
+        "auth_share_of_rtt",
+        "ratio_incl_verify",
+        "unsigned_pass_spread",
+        "commands_rejected",
     ];
     let mut n = 0;
     for line in text.lines() {
@@ -453,8 +490,11 @@ fn markdown_table(text: &str) -> Result<String> {
         if !v.is_object() || v.get("bench").is_none() {
             continue;
         }
-        let details: Vec<String> = detail_keys
+        // best-of-N is the code's cost in the auth rows, so they show it first
+        let best_first = (v["bench"] == "auth").then_some("spine_best");
+        let details: Vec<String> = best_first
             .iter()
+            .chain(detail_keys.iter())
             .filter_map(|k| v.get(*k).map(|x| format!("{k} {}", cell(x))))
             .collect();
         out.push_str(&format!(
@@ -673,6 +713,282 @@ fn codec(a: &BenchArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+// ---------------------------------------------------------------- auth
+
+/// The channel the auth benchmark signs for (`<ROBOT>/MOTOR_COMMAND`).
+const AUTH_CHANNEL: &str = "BALANCER/MOTOR_COMMAND";
+/// The signing controller's source id (the command's own `source_id` matches it).
+const AUTH_SOURCE_ID: i64 = 1001;
+/// Role controller may command the bench robot's motors; nothing else is allowed.
+const AUTH_POLICY: &str = r#"
+tolerance_ms = 500
+
+[[allow]]
+roles = ["controller"]
+robots = ["BALANCER"]
+channels = ["MOTOR_COMMAND"]
+"#;
+/// Goal of the signed-channels issue: sign + verify of a 6-joint command, ns.
+const AUTH_GOAL_NS: f64 = 2000.0;
+
+/// A 6-joint torque command from the bench's controller: the 105-byte payload of
+/// docs/security.md (no inner-loop arrays).
+fn auth_command(seq: i64) -> motor_command_t {
+    motor_command_t {
+        utime: 1_700_000_000_000_000,
+        seq,
+        source_id: AUTH_SOURCE_ID,
+        session_id: 77,
+        state_seq: seq,
+        mode: motor_command_t::MODE_TORQUE,
+        num_joints: 6,
+        value: vec![0.1, -0.2, 0.3, -0.4, 0.5, -0.6],
+        num_inner: 0,
+        k4: vec![],
+        qdd_ref: vec![],
+    }
+}
+
+/// Per-batch ns per message of each operation of a signed command channel.
+#[derive(Default)]
+struct AuthTimes {
+    /// Encode the command + `Signer::sign_message` (MAC, envelope encode).
+    sign: Vec<f64>,
+    /// `Verifier::open_from`: envelope decode, MAC, checks, command decode.
+    verify: Vec<f64>,
+    /// Sign one message, verify it, next message (the two batches fused).
+    sign_verify: Vec<f64>,
+    /// `auth::compute_mac` over the envelope alone (what each side spends in HMAC).
+    hmac: Vec<f64>,
+    /// The unsigned path: `encode()` and `decode()` of the same command.
+    plain_encode: Vec<f64>,
+    plain_decode: Vec<f64>,
+    payload_bytes: usize,
+    envelope_bytes: usize,
+    accepted: u64,
+}
+
+fn ns_per(t0: Instant, n: usize) -> f64 {
+    t0.elapsed().as_nanos() as f64 / n as f64
+}
+
+/// `reps` rounds of `iters`-message batches of every operation, the order rotating
+/// between rounds (the load drifts over all alike), after one untimed warm-up round.
+/// Keys, ring and policy as a deployment has them: a generated controller key, the
+/// driver's verifier with a policy that allows role controller on the channel.
+fn time_auth(iters: usize, reps: usize) -> Result<AuthTimes> {
+    use spine::auth::{compute_mac, decode_envelope, Key, KeyRing, Policy, Signer, Verifier};
+    let key = Key::generate("controller", None).map_err(|e| anyhow!("generating a key: {e}"))?;
+    let mut ring = KeyRing::new();
+    ring.add(key.clone()).map_err(|e| anyhow!("{e}"))?;
+    let policy = Policy::from_toml_str(AUTH_POLICY, "the auth bench's policy")
+        .map_err(|e| anyhow!("{e}"))?;
+    let mut signer =
+        Signer::new(ring.clone(), "controller", AUTH_SOURCE_ID).map_err(|e| anyhow!("{e}"))?;
+    let mut verifier = Verifier::new(ring, policy);
+    let mut cmd = auth_command(1);
+    let plain = cmd
+        .encode()
+        .map_err(|e| anyhow!("encoding the command: {e}"))?;
+    let env_bytes = signer
+        .sign_message(AUTH_CHANNEL, spine::timing::now_utime(), &cmd)
+        .map_err(|e| anyhow!("signing: {e}"))?;
+    let env = decode_envelope(&env_bytes).map_err(|e| anyhow!("the bench's envelope: {e}"))?;
+    let mut t = AuthTimes {
+        payload_bytes: plain.len(),
+        envelope_bytes: env_bytes.len(),
+        ..AuthTimes::default()
+    };
+    // the sender's stamps advance 1 µs per message and are received "at once": every
+    // message lies inside the time window and above the previous seq, so all must pass
+    let mut utime = spine::timing::now_utime();
+    let mut frames: Vec<(i64, Vec<u8>)> = Vec::with_capacity(iters);
+    let open = |v: &mut Verifier, bytes: &[u8], recv_us: i64| -> Result<()> {
+        match v.open_from::<motor_command_t>(AUTH_CHANNEL, bytes, recv_us, |c| c.source_id) {
+            Ok(o) => {
+                black_box(o);
+                Ok(())
+            }
+            Err(r) => bail!("the bench's own signed command was rejected: {r}"),
+        }
+    };
+    for round in 0..=reps {
+        let mut sign = f64::NAN;
+        let mut verify = f64::NAN;
+        let mut fused = f64::NAN;
+        let mut hmac = f64::NAN;
+        let mut enc = f64::NAN;
+        let mut dec = f64::NAN;
+        for k in 0..4 {
+            match (round + k) % 4 {
+                0 => {
+                    frames.clear();
+                    let t0 = Instant::now();
+                    for _ in 0..iters {
+                        cmd.seq += 1;
+                        utime += 1;
+                        let b = signer
+                            .sign_message(AUTH_CHANNEL, utime, black_box(&cmd))
+                            .map_err(|e| anyhow!("signing: {e}"))?;
+                        frames.push((utime, b));
+                    }
+                    sign = ns_per(t0, iters);
+                    let t0 = Instant::now();
+                    for (recv_us, b) in &frames {
+                        open(&mut verifier, black_box(b), *recv_us)?;
+                    }
+                    verify = ns_per(t0, iters);
+                }
+                1 => {
+                    let t0 = Instant::now();
+                    for _ in 0..iters {
+                        cmd.seq += 1;
+                        utime += 1;
+                        let b = signer
+                            .sign_message(AUTH_CHANNEL, utime, black_box(&cmd))
+                            .map_err(|e| anyhow!("signing: {e}"))?;
+                        open(&mut verifier, black_box(&b), utime)?;
+                    }
+                    fused = ns_per(t0, iters);
+                }
+                2 => {
+                    let t0 = Instant::now();
+                    for _ in 0..iters {
+                        black_box(compute_mac(&key, AUTH_CHANNEL, black_box(&env)));
+                    }
+                    hmac = ns_per(t0, iters);
+                }
+                _ => {
+                    let t0 = Instant::now();
+                    for _ in 0..iters {
+                        cmd.seq += 1;
+                        let b = black_box(&cmd)
+                            .encode()
+                            .map_err(|e| anyhow!("encoding: {e}"))?;
+                        black_box(b);
+                    }
+                    enc = ns_per(t0, iters);
+                    let t0 = Instant::now();
+                    for _ in 0..iters {
+                        let m = motor_command_t::decode(black_box(&plain))
+                            .map_err(|e| anyhow!("decoding: {e}"))?;
+                        black_box(m);
+                    }
+                    dec = ns_per(t0, iters);
+                }
+            }
+        }
+        // round 0 is the warm-up
+        if round > 0 {
+            t.sign.push(sign);
+            t.verify.push(verify);
+            t.sign_verify.push(fused);
+            t.hmac.push(hmac);
+            t.plain_encode.push(enc);
+            t.plain_decode.push(dec);
+        }
+    }
+    t.accepted = verifier.counters().accepted;
+    let want = 2 * iters as u64 * (reps as u64 + 1);
+    if t.accepted != want || verifier.counters().rejected_total() != 0 {
+        bail!(
+            "the verifier accepted {} of {want} signed commands ({} rejected)",
+            t.accepted,
+            verifier.counters().rejected_total()
+        );
+    }
+    Ok(t)
+}
+
+fn auth(a: &BenchArgs) -> Result<()> {
+    let t = time_auth(a.auth_iters, a.reps)?;
+    let what = format!(
+        "motor_command_t 6 joints ({} B, {} B signed)",
+        t.payload_bytes, t.envelope_bytes
+    );
+    let common = |v: &mut Value| {
+        v["payload_bytes"] = json!(t.payload_bytes);
+        v["envelope_bytes"] = json!(t.envelope_bytes);
+        v["reps"] = json!(t.sign.len());
+        v["iters_per_rep"] = json!(a.auth_iters);
+    };
+    for (op, s, base_name, b) in [
+        (
+            "sign (encode + HMAC + envelope)",
+            &t.sign,
+            "plain encode (unsigned publish)",
+            &t.plain_encode,
+        ),
+        (
+            "verify (open_from: envelope, HMAC, checks, decode)",
+            &t.verify,
+            "plain decode (unsigned subscribe)",
+            &t.plain_decode,
+        ),
+    ] {
+        let mut v = json!({
+            "bench": "auth",
+            "case": format!("{what} {op}"),
+            "unit": "ns/msg",
+            "spine": r3(median(s)),
+            "baseline_name": base_name,
+            "baseline": r3(median(b)),
+            "ratio": r3(median(s) / median(b)),
+            "goal": null,
+            "met": null,
+            "spine_best": r3(best(s)),
+            "baseline_best": r3(best(b)),
+            "ratio_best": r3(best(s) / best(b)),
+        });
+        common(&mut v);
+        emit(&v)?;
+    }
+    let sv = &t.sign_verify;
+    let sum: Vec<f64> = t.sign.iter().zip(&t.verify).map(|(x, y)| x + y).collect();
+    let plain: Vec<f64> = t
+        .plain_encode
+        .iter()
+        .zip(&t.plain_decode)
+        .map(|(x, y)| x + y)
+        .collect();
+    let mut v = json!({
+        "bench": "auth",
+        "case": format!("{what} sign + verify"),
+        "unit": "ns/msg",
+        "spine": r3(median(sv)),
+        "baseline_name": "goal",
+        "baseline": AUTH_GOAL_NS,
+        "ratio": r3(median(sv) / AUTH_GOAL_NS),
+        "goal": format!("<= {AUTH_GOAL_NS} ns (median batch)"),
+        "met": median(sv) <= AUTH_GOAL_NS,
+        "spine_best": r3(best(sv)),
+        "sign_plus_verify_batches": r3(median(&sum)),
+        "sign_plus_verify_batches_best": r3(best(&sum)),
+        "plain_encode_decode": r3(median(&plain)),
+        "hmac_share": r3(2.0 * median(&t.hmac) / median(sv)),
+        "signed_accepted": t.accepted,
+    });
+    common(&mut v);
+    emit(&v)?;
+    let hmac2: Vec<f64> = t.hmac.iter().map(|x| 2.0 * x).collect();
+    let mut v = json!({
+        "bench": "auth",
+        "case": format!("{what} HMAC-SHA256 alone, both sides (2 x compute_mac)"),
+        "unit": "ns/msg",
+        "spine": r3(median(&hmac2)),
+        "baseline_name": "sign + verify",
+        "baseline": r3(median(sv)),
+        "ratio": r3(median(&hmac2) / median(sv)),
+        "goal": null,
+        "met": null,
+        "spine_best": r3(best(&hmac2)),
+        "baseline_best": r3(best(sv)),
+        "ratio_best": r3(best(&hmac2) / best(sv)),
+    });
+    common(&mut v);
+    emit(&v)
 }
 
 // ---------------------------------------------------------------- ping-pong
@@ -1080,10 +1396,67 @@ struct StackPass {
     jitter_max_us: i64,
     on_time: u64,
     late: u64,
+    /// Signed passes: commands the driver's verifier accepted and rejected.
+    auth_accepted: u64,
+    auth_rejected: u64,
+}
+
+/// Key files and policy of a signed stack pass, in a scratch folder.
+struct StackKeys {
+    controller: PathBuf,
+    brain: PathBuf,
+    policy: PathBuf,
+}
+
+/// The policy of the signed stack: role controller on each robot's MOTOR_COMMAND, role
+/// brain on its SETPOINT, nothing else.
+fn stack_policy(robots: &[&str]) -> String {
+    let prefixes: Vec<String> = robots
+        .iter()
+        .map(|r| format!("{:?}", spine::msg::Channels::for_robot(r).prefix))
+        .collect();
+    let list = prefixes.join(", ");
+    format!(
+        "# spine bench stack: the signed passes' policy\n\
+         tolerance_ms = 500\n\n\
+         [[allow]]\nroles = [\"controller\"]\nrobots = [{list}]\nchannels = [\"MOTOR_COMMAND\"]\n\n\
+         [[allow]]\nroles = [\"brain\"]\nrobots = [{list}]\nchannels = [\"SETPOINT\"]\n"
+    )
+}
+
+/// Generates a controller and a brain key with `spine keys generate` (as an operator
+/// would) and writes the policy, under `dir`.
+fn stack_keys(dir: &Path, robots: &[&str]) -> Result<StackKeys> {
+    let exe = std::env::current_exe()?;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let k = StackKeys {
+        controller: dir.join("controller.key"),
+        brain: dir.join("brain.key"),
+        policy: dir.join("policy.toml"),
+    };
+    for (role, path) in [("controller", &k.controller), ("brain", &k.brain)] {
+        run_checked(
+            Command::new(&exe)
+                .args(["keys", "generate", "--force", "--role", role, "--out"])
+                .arg(path)
+                .stdin(Stdio::null()),
+        )?;
+    }
+    std::fs::write(&k.policy, stack_policy(robots))
+        .with_context(|| format!("writing {}", k.policy.display()))?;
+    Ok(k)
+}
+
+/// `(accepted, rejected)` from the driver's final `auth:` line.
+fn auth_fields(stderr: &str) -> Option<(u64, u64)> {
+    let re = regex::Regex::new(r"auth: (\d+) commands accepted, (\d+) rejected").ok()?;
+    let c = re.captures_iter(stderr).last()?;
+    Some((c[1].parse().ok()?, c[2].parse().ok()?))
 }
 
 /// Runs controller, brain and driver of one robot for `secs` (driver) and reads the
-/// driver's figures.
+/// driver's figures. With `keys`: the brain signs setpoints, the controller checks them
+/// and signs its commands, the driver checks those (`--keys`/`--policy`).
 fn stack_pass(
     robot: &str,
     law: &str,
@@ -1091,6 +1464,7 @@ fn stack_pass(
     secs: f64,
     url: &str,
     logs: &Path,
+    keys: Option<&StackKeys>,
 ) -> Result<StackPass> {
     let exe = std::env::current_exe()?;
     let others_s = format!("{}", secs + 1.5);
@@ -1109,23 +1483,35 @@ fn stack_pass(
                 .context("starting a stack process")?,
         ))
     };
-    let mut ctl = spawn(
-        &[
-            "controller",
-            law,
-            "--robot",
-            robot,
-            "--duration-s",
-            &others_s,
-        ],
-        "controller.log",
-    )?;
-    let mut brain = spawn(
-        &["brain", "--robot", robot, "--duration-s", &others_s],
-        "brain.log",
-    )?;
-    std::thread::sleep(Duration::from_millis(300));
+    let path = |p: &Path| p.display().to_string();
+    let (ctl_keys, brain_keys, drv_keys, policy) = match keys {
+        Some(k) => (
+            format!("--keys={},{}", path(&k.controller), path(&k.brain)),
+            format!("--keys={}", path(&k.brain)),
+            format!("--keys={}", path(&k.controller)),
+            format!("--policy={}", path(&k.policy)),
+        ),
+        None => Default::default(),
+    };
+    let signed = keys.is_some();
+    let mut cargs = vec![
+        "controller",
+        law,
+        "--robot",
+        robot,
+        "--duration-s",
+        &others_s,
+    ];
+    let mut bargs = vec!["brain", "--robot", robot, "--duration-s", &others_s];
     let mut dargs = vec!["driver", "sim", "--robot", robot, "--duration-s", &drv_s];
+    if signed {
+        cargs.extend([ctl_keys.as_str(), policy.as_str()]);
+        bargs.push(&brain_keys);
+        dargs.extend([drv_keys.as_str(), policy.as_str()]);
+    }
+    let ctl = spawn(&cargs, "controller.log")?;
+    let brain = spawn(&bargs, "brain.log")?;
+    std::thread::sleep(Duration::from_millis(300));
     let q0a;
     if let Some(q) = q0 {
         q0a = format!("--q0={q}");
@@ -1133,8 +1519,10 @@ fn stack_pass(
     }
     let mut drv = spawn(&dargs, "driver.log")?;
     let st = drv.0.wait()?;
-    let _ = ctl.0.wait();
-    let _ = brain.0.wait();
+    // the driver's figures are complete: stop the controller and brain now rather than
+    // wait out their safety margin (Reaped kills them by pid and reaps them)
+    drop(ctl);
+    drop(brain);
     let dlog = std::fs::read_to_string(logs.join("driver.log")).unwrap_or_default();
     if !st.success() {
         bail!("{robot}: the driver failed ({st}):\n{dlog}");
@@ -1156,6 +1544,11 @@ fn stack_pass(
             )
         })
         .unwrap_or((0, 0));
+    let (auth_accepted, auth_rejected) = match (signed, auth_fields(&dlog)) {
+        (false, _) => (0, 0),
+        (true, Some((acc, rej))) if acc > 0 => (acc, rej),
+        (true, _) => bail!("{robot}: the signed driver accepted no command:\n{dlog}"),
+    };
     Ok(StackPass {
         rtt_p50_us: p50,
         rtt_p99_us: p99,
@@ -1166,6 +1559,8 @@ fn stack_pass(
         jitter_max_us: get("period_jitter_max_us").unwrap_or(-1),
         on_time,
         late,
+        auth_accepted,
+        auth_rejected,
     })
 }
 
@@ -1189,16 +1584,42 @@ fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
         ("arm2", "npd_plus", None),
         ("balancer", "lqr_derived", Some("0,0.1,0.1,0")),
     ];
+    let keys = stack_keys(
+        &logs.0.join("auth"),
+        &robots.iter().map(|r| r.0).collect::<Vec<_>>(),
+    )?;
+    // what the driver's verification adds: its receive instant is taken before
+    // `open_from` (unsigned: after the plain decode), so its signed round trips do not
+    // contain it (added back in ratio_incl_verify)
+    let at = time_auth(20_000, 3)?;
+    let verify_us = (median(&at.verify) - median(&at.plain_decode)) / 1000.0;
+    // and what signing channels adds to one round trip by the auth bench's arithmetic:
+    // the controller's sign and the driver's verify, less the plain encode and decode
+    let added_us = (median(&at.sign) + median(&at.verify)
+        - median(&at.plain_encode)
+        - median(&at.plain_decode))
+        / 1000.0;
     for (robot, law, q0) in robots {
         let (state_b, cmd_b, enc_b) = message_sizes(robot)?;
         warm_up(&mut c, state_b, cmd_b, "C liblcm ping-pong")?;
-        // C segment, stack pass, C segment, stack pass, …, C segment: each side's figure
-        // is the best (least disturbed) of its medians, from the same minutes
+        // C segment, stack pass, signed stack pass, C segment, signed pass, stack pass,
+        // …, C segment: each side's figure is the best (least disturbed) of its medians,
+        // from the same minutes; the unsigned and signed passes alternate in order
         let mut c_segments = vec![c.ping(state_b, cmd_b, c_count)?];
         let mut passes = Vec::new();
+        let mut signed = Vec::new();
         let mut bare = Vec::new();
-        for _ in 0..a.stack_passes {
-            passes.push(stack_pass(robot, law, q0, a.stack_s, url_stack, &logs.0)?);
+        for round in 0..a.stack_passes {
+            for k in 0..2 {
+                if (round + k) % 2 == 0 {
+                    passes.push(stack_pass(
+                        robot, law, q0, a.stack_s, url_stack, &logs.0, None,
+                    )?);
+                } else {
+                    let p = stack_pass(robot, law, q0, a.stack_s, url_stack, &logs.0, Some(&keys))?;
+                    signed.push(p);
+                }
+            }
             bare.push(bare_ticker_jitter(1.0));
             c_segments.push(c.ping(state_b, cmd_b, c_count)?);
         }
@@ -1241,6 +1662,58 @@ fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
             "baseline_lost": lost(&c_all),
             "baseline_with_encoder_msg": r3(us(&c_extra, 0.5)),
             "encoder_bytes": enc_b,
+        }))?;
+        let Some(sp) = signed.iter().min_by_key(|p| p.rtt_p50_us) else {
+            bail!("--stack-passes must be at least 1");
+        };
+        let s_ratio = sp.rtt_p50_us as f64 / bp.rtt_p50_us as f64;
+        // signed against unsigned pass of the same round (adjacent in time): the load
+        // drifts between minutes more than between neighbouring passes
+        let paired: Vec<f64> = signed
+            .iter()
+            .zip(&passes)
+            .map(|(s, u)| s.rtt_p50_us as f64 / u.rtt_p50_us as f64)
+            .collect();
+        let p50s = |v: &[StackPass]| v.iter().map(|p| p.rtt_p50_us).collect::<Vec<_>>();
+        // the unsigned passes against each other: the noise floor of this comparison
+        let spread = |v: &[StackPass]| {
+            let x = p50s(v);
+            match (x.iter().min(), x.iter().max()) {
+                (Some(lo), Some(hi)) if *lo > 0 => json!(r3(*hi as f64 / *lo as f64)),
+                _ => Value::Null,
+            }
+        };
+        emit(&json!({
+            "bench": "stack",
+            "case": format!("{case} signed round trip (--keys/--policy)"),
+            "unit": "us (median, best of passes)",
+            "spine": sp.rtt_p50_us,
+            "baseline_name": "the same stack unsigned (best of passes)",
+            "baseline": bp.rtt_p50_us,
+            "ratio": r3(s_ratio),
+            "goal": "ratio <= 1.05",
+            "met": s_ratio <= 1.05,
+            "spine_p99": sp.rtt_p99_us,
+            "baseline_p99": bp.rtt_p99_us,
+            "spine_max": sp.rtt_max_us,
+            "baseline_max": bp.rtt_max_us,
+            "ratio_p99": r3(sp.rtt_p99_us as f64 / bp.rtt_p99_us as f64),
+            "ratio_incl_verify": r3((sp.rtt_p50_us as f64 + verify_us) / bp.rtt_p50_us as f64),
+            "driver_verify_us": r3(verify_us),
+            "ratio_paired_median": r3(mid(&paired)),
+            "ratio_per_round": paired.iter().map(|x| r3(*x)).collect::<Vec<_>>(),
+            "auth_added_us": r3(added_us),
+            "auth_share_of_rtt": r3(added_us / bp.rtt_p50_us as f64),
+            "ratio_vs_c": r3(sp.rtt_p50_us as f64 / c_best),
+            "spine_p50_per_pass": p50s(&signed),
+            "baseline_p50_per_pass": p50s(&passes),
+            "unsigned_pass_spread": spread(&passes),
+            "signed_pass_spread": spread(&signed),
+            "rtt_samples": sp.rtt_samples,
+            "answers_on_time": sp.on_time,
+            "answers_late": sp.late,
+            "commands_verified": signed.iter().map(|p| p.auth_accepted).sum::<u64>(),
+            "commands_rejected": signed.iter().map(|p| p.auth_rejected).sum::<u64>(),
         }))?;
         let Some(jp) = passes.iter().min_by_key(|p| p.jitter_p99_us) else {
             bail!("--stack-passes must be at least 1");
@@ -1680,6 +2153,9 @@ mod tests {
         assert_eq!(quantile(&v, 0.99), 5.0);
         assert_eq!(best(&v), 1.0);
         assert!(median(&[]).is_nan());
+        assert_eq!(mid(&[4.0, 1.0, f64::NAN]), 2.5);
+        assert_eq!(mid(&[3.0, 1.0, 2.0]), 2.0);
+        assert!(mid(&[]).is_nan());
         assert_eq!(lost(&v), 1);
     }
 
@@ -1712,6 +2188,41 @@ mod tests {
         assert_eq!(t.lines().count(), 3);
         assert!(t.contains("a\\|b") && t.contains("**no**"));
         assert!(markdown_table("{\"machine\":{}}\nnot json\n").is_err());
+    }
+
+    #[test]
+    fn auth_bench_signs_and_verifies_every_message() {
+        let t = time_auth(50, 2).expect("the bench's own commands verify");
+        // one warm-up round plus two timed ones, each signing 2 x 50 messages
+        assert_eq!(t.accepted, 300);
+        assert_eq!(t.sign.len(), 2);
+        assert!(t.sign_verify.iter().all(|x| x.is_finite() && *x > 0.0));
+        assert_eq!(t.payload_bytes, 105);
+        assert!(t.envelope_bytes > t.payload_bytes + spine::auth::MAC_LEN);
+    }
+
+    #[test]
+    fn stack_policy_allows_only_controller_commands_and_brain_setpoints() {
+        use spine::auth::{Policy, Principal};
+        let p = Policy::from_toml_str(&stack_policy(&["arm3", "balancer"]), "test")
+            .expect("the generated policy parses");
+        let ok = |role: &str, ch: &str| p.allows(Principal::Role(role), ch);
+        assert!(ok("controller", "ARM3/MOTOR_COMMAND"));
+        assert!(ok("controller", "BALANCER/MOTOR_COMMAND"));
+        assert!(ok("brain", "ARM3/SETPOINT"));
+        assert!(!ok("controller", "ARM3/SETPOINT"));
+        assert!(!ok("brain", "BALANCER/MOTOR_COMMAND"));
+        assert!(!ok("controller", "ARM2/MOTOR_COMMAND"));
+        assert!(!ok("operator", "ARM3/ESTOP"));
+    }
+
+    #[test]
+    fn reads_the_drivers_auth_line() {
+        let log = "driver-sim-arm3: stopped after 5000 states\n\
+                   driver-sim-arm3: auth: 4990 commands accepted, 3 rejected (bad_mac=3)\n\
+                   driver-sim-arm3: timing rtt_p50_us=99\n";
+        assert_eq!(auth_fields(log), Some((4990, 3)));
+        assert_eq!(auth_fields("driver: commands are unauthenticated"), None);
     }
 
     #[test]
