@@ -190,3 +190,57 @@ pub fn with_note(reason: String, note: Option<String>) -> String {
         Some(n) => format!("{reason}; {n}"),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::auth::Reject;
+
+    #[test]
+    fn status_note_says_unauthenticated_or_reports_new_rejects_once() {
+        let mut seen = 0;
+        let note = status_note("commands", None, &mut seen);
+        assert_eq!(
+            note.as_deref(),
+            Some("commands are unauthenticated (no --keys)")
+        );
+        let mut c = AuthCounters::default();
+        assert_eq!(status_note("commands", Some(&c), &mut seen), None);
+        c.count(Err(Reject::BadMac));
+        let n = status_note("commands", Some(&c), &mut seen).expect("a note");
+        assert!(
+            n.starts_with("rejecting commands (latest: MAC mismatch"),
+            "{n}"
+        );
+        // nothing new since: no note
+        assert_eq!(status_note("commands", Some(&c), &mut seen), None);
+        let v = status_counters(Some(&c));
+        assert_eq!(v[0], ("auth_enabled", 1));
+        assert!(v.contains(&("auth_rejected_bad_mac", 1)));
+        assert_eq!(status_counters(None), vec![("auth_enabled", 0)]);
+        assert_eq!(with_note("a".into(), Some("b".into())), "a; b");
+        assert_eq!(with_note(String::new(), Some("b".into())), "b");
+        assert_eq!(with_note("a".into(), None), "a");
+    }
+
+    #[test]
+    fn options_are_checked_together() {
+        let none = AuthArgs::default();
+        assert!(none.verifier("x").expect("no keys is fine").is_none());
+        assert!(none.signer("controller", 1).expect("fine").is_none());
+        let policy_only = AuthArgs {
+            keys: vec![],
+            policy: Some("p.toml".into()),
+        };
+        let e = policy_only.verifier("x").expect_err("policy without keys");
+        assert!(e.to_string().contains("without --keys"));
+        let keys_only = AuthArgs {
+            keys: vec!["k.key".into()],
+            policy: None,
+        };
+        let e = keys_only
+            .verifier("setpoints")
+            .expect_err("keys without policy");
+        assert!(e.to_string().contains("--keys needs --policy"));
+    }
+}
