@@ -337,6 +337,17 @@ fn log_dump_shows_envelope_and_inner_message() {
     let run = signed_run(None);
     let (_dir, p) = tmp_log(&run.events);
     let ps = p.to_str().expect("utf8");
+    // `log info` names the wrapped type
+    let o = spine(&["log", "info", ps]);
+    let info = String::from_utf8_lossy(&o.stdout).into_owned();
+    let row = info
+        .lines()
+        .find(|l| l.starts_with("ARM2/MOTOR_COMMAND "))
+        .unwrap_or_else(|| panic!("no command row in:\n{info}"));
+    assert!(
+        row.ends_with("spine.signed_t(spine.motor_command_t)"),
+        "{row}"
+    );
     let o = spine(&["log", "dump", ps, "--channel", "ARM2/MOTOR_COMMAND"]);
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
@@ -469,6 +480,17 @@ fn corrupt_envelopes_are_counted_or_reported_never_a_panic() {
     // dump: the three are undecodable lines with a reason, the rest decode; exit 0
     // (the log itself is intact), the count on stderr
     let ps = p.to_str().expect("utf8");
+    // `log info` names the wrapped type
+    let o = spine(&["log", "info", ps]);
+    let info = String::from_utf8_lossy(&o.stdout).into_owned();
+    let row = info
+        .lines()
+        .find(|l| l.starts_with("ARM2/MOTOR_COMMAND "))
+        .unwrap_or_else(|| panic!("no command row in:\n{info}"));
+    assert!(
+        row.ends_with("spine.signed_t(spine.motor_command_t)"),
+        "{row}"
+    );
     let o = spine(&["log", "dump", ps, "--channel", "ARM2/MOTOR_COMMAND"]);
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     let stdout = String::from_utf8_lossy(&o.stdout).into_owned();

@@ -348,6 +348,8 @@ pub struct ChannelInfo {
     pub fingerprints: BTreeMap<u64, u64>,
     /// Events shorter than a fingerprint.
     pub short: u64,
+    /// Inside `spine.signed_t` envelopes: the wrapped types' fingerprints, with counts.
+    pub signed_inner: BTreeMap<u64, u64>,
 }
 
 impl ChannelInfo {
@@ -399,6 +401,11 @@ pub fn info(path: &Path) -> anyhow::Result<LogInfo> {
             Some(fp) => *c.fingerprints.entry(fp).or_insert(0) += 1,
             None => c.short += 1,
         }
+        if let Ok(env) = spine::auth::decode_envelope(&ev.data) {
+            *c.signed_inner
+                .entry(env.payload_fingerprint as u64)
+                .or_insert(0) += 1;
+        }
     }
     out.damage = r.damage().iter().map(ToString::to_string).collect();
     Ok(out)
@@ -444,10 +451,16 @@ fn run_info(a: &InfoArgs) -> anyhow::Result<i32> {
             .fingerprints
             .iter()
             .map(|(fp, n)| {
+                let mut t = type_names(&db, *fp);
+                if *fp == spine::auth::signed_t::FINGERPRINT && !c.signed_inner.is_empty() {
+                    let inner: Vec<String> =
+                        c.signed_inner.keys().map(|f| type_names(&db, *f)).collect();
+                    t = format!("{t}({})", inner.join(", "));
+                }
                 if c.fingerprints.len() > 1 || c.short > 0 {
-                    format!("{} x{n}", type_names(&db, *fp))
+                    format!("{t} x{n}")
                 } else {
-                    type_names(&db, *fp)
+                    t
                 }
             })
             .collect();
