@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# bench/run.sh — builds spine (release) and runs `spine bench` (default: everything), saving
+# bench/run.sh — builds spine (release) and runs `spine bench` (default: everything, about
+# 2 min 10 s: codec, auth, laws, sim, transport, stack with its signed passes, logger), saving
 # the JSON lines and their Markdown table under out/bench/. Extra arguments go to
 # `spine bench`, e.g. `bash bench/run.sh stack --stack-s 10`. The network parts need root
 # (they make their own private network namespace); the C baselines need gcc, liblcm-dev,
