@@ -734,7 +734,7 @@ channels = ["MOTOR_COMMAND"]
 const AUTH_GOAL_NS: f64 = 2000.0;
 
 /// A 6-joint torque command from the bench's controller: the 105-byte payload of
-/// docs/security.md (no inner-loop arrays).
+/// SECURITY.md (no inner-loop arrays).
 fn auth_command(seq: i64) -> motor_command_t {
     motor_command_t {
         utime: 1_700_000_000_000_000,

@@ -607,13 +607,15 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
             let (g1, g2) = (Arc::clone(g), Arc::clone(g));
             (
                 lcm.subscribe_raw(&regex::escape(&ch.motor_command()), move |m| {
-                    let recv = Instant::now();
                     let Ok(mut v) = g1.lock() else { return };
                     let opened =
                         v.open_from::<motor_command_t>(m.channel, m.data, m.recv_utime, |c| {
                             c.source_id
                         });
                     drop(v);
+                    // stamped once checked and decoded, as the unsigned path stamps after
+                    // decoding: the round trip then includes the verification
+                    let recv = Instant::now();
                     if let Ok(o) = opened {
                         let _ = tx.try_send(BusIn::Command(Stamped { recv, msg: o.msg }));
                     }
