@@ -789,7 +789,7 @@ fn deputies_with_the_sheriff_key_obey_only_signed_orders() {
     std::fs::write(
         &file,
         format!(
-            "name = \"mark\"\nrobot = \"arm3\"\nduration_s = 2.0\nstop_timeout_s = 0.1\n\n\
+            "name = \"mark\"\nrobot = \"arm3\"\nduration_s = 3.0\nstop_timeout_s = 0.1\n\n\
              [[process]]\nname = \"mark\"\nhost = \"h1\"\nargs = [\"keys\", \"fingerprint\", \"{sheriff}\"]\n"
         ),
     )
@@ -828,6 +828,11 @@ fn deputies_with_the_sheriff_key_obey_only_signed_orders() {
         logs(&sess.dir)
     );
     assert!(dlog.contains("ignored orders (unsigned"), "{dlog}");
+    // and the unsigned sheriff was told why nothing started
+    let ulog = std::fs::read_to_string(sess.dir.join("unsigned-launch.log")).unwrap_or_default();
+    assert!(ulog.contains("reports no accepted orders"), "{ulog}");
+    let slog = std::fs::read_to_string(sess.dir.join("signed-launch.log")).unwrap_or_default();
+    assert!(!slog.contains("reports no accepted orders"), "{slog}");
 }
 
 /// Runs `spine ARGS` outside any namespace; these must fail before they open LCM.

@@ -271,6 +271,7 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
     }
     let started = Instant::now();
     let mut last_progress = Instant::now();
+    let mut warned = std::collections::HashSet::new();
     while started.elapsed().as_secs_f64() < duration && !stopping(&stop) {
         sheriff.pump(Duration::from_millis(20))?;
         for p in &mut procs {
@@ -319,6 +320,19 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         }
         if last_progress.elapsed() >= Duration::from_secs(2) {
             last_progress = Instant::now();
+            for host in sheriff.ignoring_hosts() {
+                if warned.insert(host.clone()) {
+                    eprintln!(
+                        "spine launch: the deputy on {host} reports no accepted orders yet; if it \
+                         checks keys (spine deputy --keys), run spine launch --keys with the sheriff key{}",
+                        if sheriff.signer.is_some() {
+                            " (this one signs: do the keys match, and are the clocks in sync?)"
+                        } else {
+                            ""
+                        }
+                    );
+                }
+            }
             let alive = procs
                 .iter()
                 .filter(|p| p.child.is_some() || p.remote_state.as_ref().is_some_and(|r| r.0))
@@ -466,6 +480,16 @@ impl Sheriff {
             self.publish()?;
         }
         Ok(())
+    }
+
+    /// Hosts this sheriff sends orders to whose deputy reports that it has accepted none
+    /// (unsigned orders to a deputy that checks keys, or a wrong key).
+    fn ignoring_hosts(&self) -> Vec<String> {
+        self.orders
+            .keys()
+            .filter(|h| self.infos.get(*h).is_some_and(|i| i.orders_age_us < 0))
+            .cloned()
+            .collect()
     }
 
     /// (running, starts, last_exit) of a process as its deputy last reported it.
