@@ -22,9 +22,9 @@ use spine_proto::{
     MAX_CHANNELS, MAX_WIRE, PROTO_VERSION,
 };
 
+use crate::convert::Actuators;
 use crate::error::DriverError;
 use crate::hardware::HardwareConfig;
-use crate::units::MotorSpec;
 
 /// Firmware version the emulator reports.
 pub const FW_VERSION: u16 = 0x0100;
@@ -80,8 +80,7 @@ struct Channel {
 pub struct EmulatedBoard {
     plant: Box<dyn SimPlant>,
     channels: Vec<Channel>,
-    motors: Vec<MotorSpec>,
-    actuator_joint: Vec<Option<usize>>,
+    actuators: Actuators,
     period_us: u32,
     reader: FrameReader,
     out: Vec<u8>,
@@ -166,22 +165,11 @@ impl EmulatedBoard {
                 bits: c.counter_bits as u8,
             });
         }
-        let motors = hw
-            .actuators
-            .iter()
-            .map(|a| a.motor())
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| DriverError::Config(e.to_string()))?;
-        let actuator_joint = hw
-            .actuators
-            .iter()
-            .map(|a| a.joint.as_ref().and_then(|j| hw.joint_index(j)))
-            .collect();
+        let actuators = Actuators::new(hw)?;
         let mut b = EmulatedBoard {
             plant,
             channels,
-            motors,
-            actuator_joint,
+            actuators,
             period_us,
             reader: FrameReader::new(),
             out: Vec::new(),
@@ -355,7 +343,7 @@ impl EmulatedBoard {
             }
         }
         self.last_host_seq = Some(f.seq);
-        let na = self.motors.len();
+        let na = self.actuators.len();
         match f.msg {
             Msg::Hello(h) => {
                 if h.proto_version == PROTO_VERSION {
@@ -456,7 +444,7 @@ impl EmulatedBoard {
     }
 
     fn command(&mut self) -> ActuatorCommand {
-        let na = self.motors.len();
+        let na = self.actuators.len();
         let Some(sp) = self
             .setpoint
             .filter(|_| self.enabled && !self.watchdog_latched)
@@ -466,7 +454,6 @@ impl EmulatedBoard {
         };
         let v: Vec<f64> = sp[..na].iter().map(|x| f64::from(*x)).collect();
         let s = self.plant.sample();
-        let omega = |i: usize, me: &Self| me.actuator_joint[i].map_or(0.0, |j| s.velocity[j]);
         let mut cur = [0i16; MAX_ACTUATORS];
         let cmd = match self.mode {
             mode::CURRENT => {
@@ -475,7 +462,7 @@ impl EmulatedBoard {
                 }
                 ActuatorCommand::Torque(
                     v.iter()
-                        .zip(&self.motors)
+                        .zip(self.actuators.motors())
                         .map(|(i, m)| m.current_to_joint_torque_nm(*i))
                         .collect(),
                 )
@@ -483,10 +470,11 @@ impl EmulatedBoard {
             mode::DUTY => {
                 let tau: Vec<f64> = (0..na)
                     .map(|i| {
-                        let m = &self.motors[i];
+                        let m = &self.actuators.motors()[i];
                         let volts = m.duty_to_voltage_v(v[i]);
                         // steady state: i = (V − back-EMF) / R
-                        let back = m.current_to_voltage_v(0.0, omega(i, self));
+                        let omega = self.actuators.joint_velocity_rad_s(i, &s.velocity);
+                        let back = m.current_to_voltage_v(0.0, omega);
                         let amps = (volts - back) / (m.current_to_voltage_v(1.0, 0.0));
                         cur[i] = (amps * 1000.0).clamp(-32_767.0, 32_767.0) as i16;
                         m.current_to_joint_torque_nm(amps)
@@ -537,7 +525,7 @@ impl EmulatedBoard {
             flags: if self.enabled { flags::ENABLED } else { 0 },
             last_host_seq: self.last_host_seq.unwrap_or(0),
             n_channels: self.channels.len() as u8,
-            n_actuators: self.motors.len() as u8,
+            n_actuators: self.actuators.len() as u8,
             ..Telemetry::default()
         };
         if self.watchdog_latched {

@@ -9,6 +9,9 @@
 //! - [`hardware`]: the hardware description (channels, actuators, backend sections).
 //! - [`units`]: pure conversions between raw hardware quantities (encoder counts, motor
 //!   current, PWM duty) and SI joint quantities (rad, N·m).
+//! - [`convert`]: those conversions applied per channel and per actuator of a hardware
+//!   description ([`convert::EncoderChannels`], [`convert::Actuators`]), shared by the
+//!   serial and Linux backends and the emulated board.
 //! - [`safety`]: the [`Supervisor`] that decides, every driver period, whether and what to
 //!   apply: command watchdog, start-up guard, limits, NaN/Inf rejection, latched e-stop,
 //!   sequence-number and multi-source checks, all visible in [`SafetyStatus`].
@@ -17,6 +20,7 @@
 
 pub mod backend;
 pub mod board;
+pub mod convert;
 pub mod error;
 pub mod gpio;
 pub mod hardware;

@@ -3,8 +3,9 @@
 //! (`<pwm_root>/pwmchipN/pwmM/{period,duty_cycle,enable}`), and the H-bridge direction,
 //! amplifier enable and brake lines through a [`Gpio`]. All roots come from the config,
 //! so tests run against a fake tree in a temp dir. Joint torque → duty uses Kt, R,
-//! back-EMF and the supply (`units::MotorSpec`); velocity is the low-passed difference of
-//! the unwrapped counts.
+//! back-EMF and the supply, and counts → position the channel's scale (both per channel
+//! through [`crate::convert`]); velocity is the low-passed difference of the unwrapped
+//! counts.
 //!
 //! Sequences (each step is a file write, in this order):
 //! - `open`: amplifier enable 0, brake 1; for each PWM: export if needed, `duty_cycle` 0,
@@ -19,10 +20,10 @@ use std::time::Instant;
 use sim::{ActuatorCommand, JointSample};
 
 use crate::backend::{Backend, Lifecycle};
+use crate::convert::{Actuators, EncoderChannels};
 use crate::error::DriverError;
 use crate::gpio::Gpio;
-use crate::hardware::{ChannelState, HardwareConfig, LinuxSection};
-use crate::units::MotorSpec;
+use crate::hardware::{HardwareConfig, LinuxSection};
 
 fn read_file(p: &Path) -> Result<String, DriverError> {
     std::fs::read_to_string(p).map_err(|e| DriverError::Io(format!("reading {}: {e}", p.display())))
@@ -62,8 +63,8 @@ pub struct LinuxBackend {
     gpio: Box<dyn Gpio>,
     count_files: Vec<PathBuf>,
     pwms: Vec<Pwm>,
-    channels: Vec<ChannelState>,
-    motors: Vec<MotorSpec>,
+    channels: EncoderChannels,
+    actuators: Actuators,
     lifecycle: Lifecycle,
     last: Option<(Instant, Vec<f64>)>,
     velocity: Vec<f64>,
@@ -78,18 +79,8 @@ impl LinuxBackend {
             .linux
             .clone()
             .ok_or_else(|| DriverError::Config("hardware config has no [linux] section".into()))?;
-        let channels = hw
-            .channels
-            .iter()
-            .map(ChannelState::new)
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| DriverError::Config(e.to_string()))?;
-        let motors = hw
-            .actuators
-            .iter()
-            .map(|a| a.motor())
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| DriverError::Config(e.to_string()))?;
+        let channels = EncoderChannels::new(&hw)?;
+        let actuators = Actuators::new(&hw)?;
         let count_files = sec
             .encoder
             .iter()
@@ -125,7 +116,7 @@ impl LinuxBackend {
             count_files,
             pwms,
             channels,
-            motors,
+            actuators,
             lifecycle: Lifecycle::Closed,
             last: None,
             velocity: vec![0.0; n],
@@ -140,7 +131,7 @@ impl LinuxBackend {
 
     /// Running (unwrapped) counts per channel.
     pub fn running_counts(&self) -> Vec<i64> {
-        self.channels.iter().map(|c| c.total()).collect()
+        self.channels.running_counts()
     }
 
     fn read_count(p: &Path) -> Result<u64, DriverError> {
@@ -210,7 +201,7 @@ impl Backend for LinuxBackend {
     }
 
     fn actuator_count(&self) -> usize {
-        self.motors.len()
+        self.actuators.len()
     }
 
     fn lifecycle(&self) -> Lifecycle {
@@ -245,16 +236,12 @@ impl Backend for LinuxBackend {
             p.last_duty_ns = Some(0);
             p.last_dir = Some(fwd);
         }
-        for c in &mut self.channels {
-            c.restart();
-        }
-        let mut pos = Vec::with_capacity(self.channels.len());
+        self.channels.restart();
         for (i, f) in self.count_files.iter().enumerate() {
             let raw = Self::read_count(f)?;
-            self.channels[i].update(raw);
-            pos.push(self.channels[i].position());
+            self.channels.update(i, raw);
         }
-        self.last = Some((Instant::now(), pos));
+        self.last = Some((Instant::now(), self.channels.positions()));
         self.velocity.iter_mut().for_each(|v| *v = 0.0);
         self.lifecycle = Lifecycle::Open;
         Ok(())
@@ -280,7 +267,6 @@ impl Backend for LinuxBackend {
             return Err(DriverError::NotOpen(self.name.clone()));
         }
         let now = Instant::now();
-        let mut pos = Vec::with_capacity(self.channels.len());
         for i in 0..self.count_files.len() {
             let raw = match Self::read_count(&self.count_files[i]) {
                 Ok(r) => r,
@@ -289,9 +275,9 @@ impl Backend for LinuxBackend {
                     return Err(e);
                 }
             };
-            self.channels[i].update(raw);
-            pos.push(self.channels[i].position());
+            self.channels.update(i, raw);
         }
+        let pos = self.channels.positions();
         self.counters.reads += 1;
         if let Some((t0, p0)) = &self.last {
             let dt = now.saturating_duration_since(*t0).as_secs_f64();
@@ -320,23 +306,12 @@ impl Backend for LinuxBackend {
         if !(dt_s.is_finite() && dt_s >= 0.0) {
             return Err(DriverError::InvalidDt(dt_s));
         }
-        let na = self.motors.len();
+        let na = self.actuators.len();
         let duties: Vec<f64> = match (self.lifecycle, cmd) {
             (Lifecycle::Enabled, ActuatorCommand::Torque(t)) if t.len() == na => {
-                let mut d = Vec::with_capacity(na);
-                for (i, tau) in t.iter().enumerate() {
-                    let w = self.hw.actuators[i]
-                        .joint
-                        .as_ref()
-                        .and_then(|j| self.hw.joint_index(j))
-                        .map_or(0.0, |j| self.velocity[j]);
-                    let duty = self.motors[i].joint_torque_to_duty(*tau, w);
-                    if duty.saturated {
-                        self.counters.saturated += 1;
-                    }
-                    d.push(duty.duty);
-                }
-                d
+                let d = self.actuators.torques_to_duty(t, &self.velocity);
+                self.counters.saturated += d.iter().filter(|d| d.saturated).count() as u64;
+                d.iter().map(|d| d.duty).collect()
             }
             (Lifecycle::Enabled, ActuatorCommand::Disabled) | (Lifecycle::Open, _) => vec![0.0; na],
             (_, other) => {
@@ -370,7 +345,7 @@ impl Backend for LinuxBackend {
     }
 
     fn encoder_readings(&self) -> Option<Vec<crate::backend::EncoderReading>> {
-        Some(self.channels.iter().map(ChannelState::reading).collect())
+        Some(self.channels.readings())
     }
 
     fn counters(&self) -> Vec<(&'static str, i64)> {

@@ -21,10 +21,10 @@ use spine_proto::{
 };
 
 use crate::backend::{Backend, Lifecycle};
+use crate::convert::{Actuators, EncoderChannels};
 use crate::error::DriverError;
-use crate::hardware::{BoardMode, ChannelState, HardwareConfig, SerialSection};
+use crate::hardware::{BoardMode, HardwareConfig, SerialSection};
 use crate::link::Link;
-use crate::units::MotorSpec;
 
 /// Everything the serial backend counts. All monotonic over the backend's life.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -109,8 +109,8 @@ pub struct SerialBackend {
     reader: FrameReader,
     tx_seq: u8,
     lifecycle: Lifecycle,
-    channels: Vec<ChannelState>,
-    motors: Vec<MotorSpec>,
+    channels: EncoderChannels,
+    actuators: Actuators,
     info: Option<BoardInfo>,
     hello_ack: Option<spine_proto::HelloAck>,
     acks: Vec<spine_proto::Ack>,
@@ -134,18 +134,8 @@ impl SerialBackend {
             .serial
             .clone()
             .ok_or_else(|| DriverError::Config("hardware config has no [serial] section".into()))?;
-        let channels = hw
-            .channels
-            .iter()
-            .map(ChannelState::new)
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| DriverError::Config(e.to_string()))?;
-        let motors = hw
-            .actuators
-            .iter()
-            .map(|a| a.motor())
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| DriverError::Config(e.to_string()))?;
+        let channels = EncoderChannels::new(&hw)?;
+        let actuators = Actuators::new(&hw)?;
         let n = hw.joints.len();
         let na = hw.actuators.len();
         Ok(SerialBackend {
@@ -156,7 +146,7 @@ impl SerialBackend {
             tx_seq: 0,
             lifecycle: Lifecycle::Closed,
             channels,
-            motors,
+            actuators,
             info: None,
             hello_ack: None,
             acks: Vec::new(),
@@ -191,7 +181,7 @@ impl SerialBackend {
 
     /// Running (unwrapped) counts per channel.
     pub fn running_counts(&self) -> Vec<i64> {
-        self.channels.iter().map(|c| c.total()).collect()
+        self.channels.running_counts()
     }
 
     fn send(&mut self, m: Msg) -> Result<u8, DriverError> {
@@ -294,7 +284,7 @@ impl SerialBackend {
 
     fn on_telemetry(&mut self, t: Telemetry) {
         let n = self.channels.len();
-        if usize::from(t.n_channels) != n || usize::from(t.n_actuators) != self.motors.len() {
+        if usize::from(t.n_channels) != n || usize::from(t.n_actuators) != self.actuators.len() {
             self.counters.body_errors += 1;
             return;
         }
@@ -303,9 +293,7 @@ impl SerialBackend {
             if t.boot_id != info.boot_id {
                 if !self.reset_seen {
                     self.counters.board_resets += 1;
-                    for c in &mut self.channels {
-                        c.rebase();
-                    }
+                    self.channels.rebase();
                 }
                 self.reset_seen = true;
             }
@@ -329,7 +317,7 @@ impl SerialBackend {
         }
         self.last_faults = t.faults;
         for i in 0..n {
-            self.channels[i].update(u64::from(t.counts[i]));
+            self.channels.update(i, u64::from(t.counts[i]));
             self.rates[i] = f64::from(t.rates[i]);
         }
         for (i, c) in self.currents_a.iter_mut().enumerate() {
@@ -414,14 +402,14 @@ impl SerialBackend {
             )));
         }
         if usize::from(h.n_channels) != self.channels.len()
-            || usize::from(h.n_actuators) != self.motors.len()
+            || usize::from(h.n_actuators) != self.actuators.len()
         {
             return Err(DriverError::Config(format!(
                 "board has {} channels and {} actuators, the config {} and {}",
                 h.n_channels,
                 h.n_actuators,
                 self.channels.len(),
-                self.motors.len()
+                self.actuators.len()
             )));
         }
         for (i, c) in self.channels.iter().enumerate() {
@@ -449,7 +437,7 @@ impl SerialBackend {
         self.command(Msg::Limits(Limits {
             mode: board_mode,
             watchdog_ms: self.sec.board_watchdog_ms,
-            n: self.motors.len() as u8,
+            n: self.actuators.len() as u8,
             max_abs,
         }))?;
         self.command(Msg::Mode { mode: board_mode })?;
@@ -484,7 +472,7 @@ impl SerialBackend {
     }
 
     fn setpoint_for(&self, cmd: &ActuatorCommand) -> Result<Setpoint, DriverError> {
-        let na = self.motors.len();
+        let na = self.actuators.len();
         let mut sp = Setpoint {
             mode: mode::OFF,
             n: 0,
@@ -504,28 +492,15 @@ impl SerialBackend {
                     )));
                 }
                 match bm {
-                    BoardMode::Current => (
-                        t.iter()
-                            .zip(&self.motors)
-                            .map(|(tau, m)| m.joint_torque_to_current_a(*tau))
+                    BoardMode::Current => (self.actuators.torques_to_current_a(t), bm),
+                    BoardMode::Duty => (
+                        self.actuators
+                            .torques_to_duty(t, &self.last_velocity)
+                            .iter()
+                            .map(|d| d.duty)
                             .collect(),
                         bm,
                     ),
-                    BoardMode::Duty => {
-                        let v: Vec<f64> = t
-                            .iter()
-                            .enumerate()
-                            .map(|(i, tau)| {
-                                let w = self.hw.actuators[i]
-                                    .joint
-                                    .as_ref()
-                                    .and_then(|j| self.hw.joint_index(j))
-                                    .map_or(0.0, |j| self.last_velocity[j]);
-                                self.motors[i].joint_torque_to_duty(*tau, w).duty
-                            })
-                            .collect();
-                        (v, bm)
-                    }
                     _ => {
                         return Err(DriverError::Config(format!(
                             "torque commands need board_mode current or duty, the board runs {bm:?}"
@@ -570,7 +545,7 @@ impl Backend for SerialBackend {
     }
 
     fn actuator_count(&self) -> usize {
-        self.motors.len()
+        self.actuators.len()
     }
 
     fn lifecycle(&self) -> Lifecycle {
@@ -584,15 +559,11 @@ impl Backend for SerialBackend {
         self.last_board_seq = None;
         self.info = None;
         self.reset_seen = false;
-        for c in &mut self.channels {
-            c.restart();
-        }
+        self.channels.restart();
         // drop whatever was buffered before we came
         self.poll(Duration::ZERO)?;
         self.last_telemetry = None;
-        for c in &mut self.channels {
-            c.restart();
-        }
+        self.channels.restart();
         if let Err(e) = self.handshake() {
             self.counters.handshake_failures += 1;
             return Err(e);
@@ -644,16 +615,9 @@ impl Backend for SerialBackend {
         }
         self.in_timeout = false;
         let n = self.channels.len();
-        let position: Vec<f64> = self.channels.iter().map(|c| c.position()).collect();
-        let velocity: Vec<f64> = (0..n)
-            .map(|i| self.channels[i].velocity(self.rates[i]))
-            .collect();
-        let mut effort = vec![0.0; n];
-        for (i, a) in self.hw.actuators.iter().enumerate() {
-            if let Some(j) = a.joint.as_ref().and_then(|j| self.hw.joint_index(j)) {
-                effort[j] = self.motors[i].current_to_joint_torque_nm(self.currents_a[i]);
-            }
-        }
+        let position = self.channels.positions();
+        let velocity = self.channels.velocities(&self.rates);
+        let effort = self.actuators.joint_efforts_nm(&self.currents_a, n);
         self.last_velocity.clone_from(&velocity);
         Ok(JointSample {
             names: self.hw.joints.clone(),
@@ -700,7 +664,7 @@ impl Backend for SerialBackend {
     }
 
     fn encoder_readings(&self) -> Option<Vec<crate::backend::EncoderReading>> {
-        Some(self.channels.iter().map(ChannelState::reading).collect())
+        Some(self.channels.readings())
     }
 
     fn counters(&self) -> Vec<(&'static str, i64)> {
