@@ -399,10 +399,20 @@ fn emit_struct(out: &mut String, db: &TypeDb, s: &StructDef, path: &[String], in
         out,
         "{ind}    fn encode_body(&self, {bufname}: &mut Vec<u8>) -> Result<(), {RT}::EncodeError> {{"
     );
+    // runs of fixed-size scalars are written as one block (one capacity check, one copy)
+    let mut enc_run: Vec<(&Member, Prim)> = Vec::new();
     for m in &s.members {
+        if let MemberType::Prim(p) = &m.ty {
+            if m.dims.is_empty() && p.fixed_size().is_some() {
+                enc_run.push((m, *p));
+                continue;
+            }
+        }
+        flush_encode_run(out, &mut enc_run, &cx, &i2);
         let acc = Acc::place(&format!("self.{}", ident(&m.name)));
         emit_encode(out, &cx, m, 0, &acc, &i2);
     }
+    flush_encode_run(out, &mut enc_run, &cx, &i2);
     let _ = writeln!(out, "{i2}Ok(())");
     let _ = writeln!(out, "{ind}    }}");
     out.push('\n');
@@ -561,6 +571,36 @@ fn emit_encode(out: &mut String, cx: &Ctx<'_>, m: &Member, level: usize, acc: &A
         &format!("{ind}    "),
     );
     let _ = writeln!(out, "{ind}}}");
+}
+
+/// Writes a run of fixed-size scalar members: one member as usual, several through one
+/// stack array appended at once.
+fn flush_encode_run(out: &mut String, run: &mut Vec<(&Member, Prim)>, cx: &Ctx<'_>, ind: &str) {
+    if run.len() < 2 {
+        for (m, _) in run.iter() {
+            let acc = Acc::place(&format!("self.{}", ident(&m.name)));
+            emit_encode(out, cx, m, 0, &acc, ind);
+        }
+        run.clear();
+        return;
+    }
+    let total: usize = run.iter().map(|(_, p)| p.fixed_size().unwrap_or(0)).sum();
+    let _ = writeln!(out, "{ind}let mut h = [0u8; {total}];");
+    let mut off = 0;
+    for (m, p) in run.iter() {
+        let f = format!("self.{}", ident(&m.name));
+        let n = p.fixed_size().unwrap_or(0);
+        let line = match p {
+            Prim::Int8 => format!("h[{off}] = {f} as u8;"),
+            Prim::Byte => format!("h[{off}] = {f};"),
+            Prim::Boolean => format!("h[{off}] = u8::from({f});"),
+            _ => format!("h[{off}..{}].copy_from_slice(&{f}.to_be_bytes());", off + n),
+        };
+        let _ = writeln!(out, "{ind}{line}");
+        off += n;
+    }
+    let _ = writeln!(out, "{ind}buf.extend_from_slice(&h);");
+    run.clear();
 }
 
 fn flush_run(out: &mut String, run: &mut Vec<(&Member, Prim)>, ind: &str) {
