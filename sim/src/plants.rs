@@ -6,6 +6,9 @@
 //! Each plant is also usable directly, without `dyn`, for fast experiments:
 //! `Arm3Plant::step_torque`, `Arm3Plant::step_accel_loop`, `Arm2Plant::step_torque`,
 //! `BalancerPlant::step_wheel_accel`, `BalancerPlant::step_free`.
+//!
+//! What the three share (state layout, validation, hold-and-integrate, sampling) is written once,
+//! in `JointState`; each plant states only its dynamics and which commands it accepts.
 
 use crate::arm2::{Arm2, StickModel};
 use crate::arm3::{Arm3, Arm3Trig};
@@ -26,17 +29,43 @@ fn check_dt(dt_s: f64) -> Result<(), PlantError> {
     }
 }
 
-fn check_vals(v: &[f64], expected: usize) -> Result<(), PlantError> {
-    if v.len() != expected {
+/// A command or state slice as a vector: exactly `N` values, all finite.
+fn vector<const N: usize>(v: &[f64]) -> Result<SVector<f64, N>, PlantError> {
+    if v.len() != N {
         return Err(PlantError::Dimension {
-            expected,
+            expected: N,
             got: v.len(),
         });
     }
     if v.iter().any(|x| !x.is_finite()) {
         return Err(PlantError::NonFinite);
     }
-    Ok(())
+    Ok(SVector::from_column_slice(v))
+}
+
+/// Finite torques `tau_nm`, saturated at ±`limit_nm` when there is a limit.
+fn limit_torque<const N: usize>(
+    tau_nm: &SVector<f64, N>,
+    limit_nm: &Option<SVector<f64, N>>,
+) -> Result<SVector<f64, N>, PlantError> {
+    if tau_nm.iter().any(|v| !v.is_finite()) {
+        return Err(PlantError::NonFinite);
+    }
+    Ok(match limit_nm {
+        Some(l) => SVector::from_fn(|i, _| tau_nm[i].max(-l[i]).min(l[i])),
+        None => *tau_nm,
+    })
+}
+
+/// The error for a command mode the plant does not have.
+fn unsupported(cmd: &ActuatorCommand) -> PlantError {
+    PlantError::Unsupported(match cmd {
+        ActuatorCommand::Disabled => "Disabled",
+        ActuatorCommand::Torque(_) => "Torque",
+        ActuatorCommand::AccelLoop { .. } => "AccelLoop",
+        ActuatorCommand::Acceleration(_) => "Acceleration",
+        ActuatorCommand::Velocity(_) => "Velocity",
+    })
 }
 
 /// Integrates `ẋ = f(x)` over `dt_s` in `n` RK4 substeps; restores nothing, only reports.
@@ -63,6 +92,104 @@ fn names(v: &[&str]) -> Vec<String> {
     v.iter().map(|s| s.to_string()).collect()
 }
 
+/// What every plant keeps and does alike: the state `x = [position; velocity]` (`N` each,
+/// `S = 2·N` in all), the time since the last reset, the substep count, and what the last
+/// step left behind: the acceleration and the plant's effort `E` (joint torques, axle force).
+#[derive(Clone, Debug)]
+struct JointState<const N: usize, const S: usize, E> {
+    x: SVector<f64, S>,
+    acc: SVector<f64, N>,
+    effort: E,
+    t_s: f64,
+    substeps: usize,
+}
+
+impl<const N: usize, const S: usize, E: Copy + Default> JointState<N, S, E> {
+    /// Refuses, at compile time, a state that is not position and velocity of `N` each.
+    const HALVES: () = assert!(S == 2 * N, "state must be [position; velocity]");
+
+    /// At rest at position 0, `DEFAULT_SUBSTEPS` substeps.
+    fn new() -> Self {
+        let () = Self::HALVES;
+        Self {
+            x: SVector::zeros(),
+            acc: SVector::zeros(),
+            effort: E::default(),
+            t_s: 0.0,
+            substeps: DEFAULT_SUBSTEPS,
+        }
+    }
+
+    /// At least 1.
+    fn set_substeps(&mut self, n: usize) {
+        self.substeps = n.max(1);
+    }
+
+    fn position(&self) -> SVector<f64, N> {
+        self.x.fixed_rows::<N>(0).into()
+    }
+
+    fn velocity(&self) -> SVector<f64, N> {
+        self.x.fixed_rows::<N>(N).into()
+    }
+
+    /// Sets the state (validated) and zeroes time, acceleration and effort.
+    fn set_state(&mut self, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> Result<(), PlantError> {
+        if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
+            return Err(PlantError::NonFinite);
+        }
+        self.x = SVector::from_fn(|i, _| if i < N { q[i] } else { qd[i - N] });
+        self.t_s = 0.0;
+        self.acc = SVector::zeros();
+        self.effort = E::default();
+        Ok(())
+    }
+
+    /// `SimPlant::reset`: `N` finite positions and velocities.
+    fn reset(&mut self, q0: &[f64], qd0: &[f64]) -> Result<(), PlantError> {
+        let q = vector::<N>(q0)?;
+        let qd = vector::<N>(qd0)?;
+        self.set_state(&q, &qd)
+    }
+
+    /// Integrates `ẋ = [velocity; acceleration]` over `dt_s` in RK4 substeps, where
+    /// `eval(base, x)` gives the acceleration and effort under the held command; `base` holds
+    /// sin/cos of the state entries `angles` at the start of the period (libm once per period,
+    /// see [`SinCosNear`]). On success the state, the end-of-step `eval` and the time advance;
+    /// on `Diverged` (non-finite state) nothing does.
+    fn hold<const K: usize, F>(
+        &mut self,
+        dt_s: f64,
+        angles: [usize; K],
+        eval: F,
+    ) -> Result<(), PlantError>
+    where
+        F: Fn(&[SinCosNear; K], &SVector<f64, S>) -> (SVector<f64, N>, E),
+    {
+        check_dt(dt_s)?;
+        let base = angles.map(|i| SinCosNear::new(self.x[i]));
+        let xn = advance(&self.x, self.t_s, dt_s, self.substeps, |x| {
+            let (acc, _) = eval(&base, x);
+            SVector::from_fn(|i, _| if i < N { x[i + N] } else { acc[i - N] })
+        })?;
+        (self.acc, self.effort) = eval(&base, &xn);
+        self.x = xn;
+        self.t_s += dt_s;
+        Ok(())
+    }
+
+    /// `SimPlant::sample`, with the plant's joint names and effort.
+    fn sample(&self, names: Vec<String>, effort: Vec<f64>) -> JointSample {
+        JointSample {
+            names,
+            position: self.position().as_slice().to_vec(),
+            velocity: self.velocity().as_slice().to_vec(),
+            acceleration: self.acc.as_slice().to_vec(),
+            effort,
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // arm3
 
@@ -81,11 +208,8 @@ enum Arm3Input {
 #[derive(Clone, Debug)]
 pub struct Arm3Plant {
     pub model: Arm3,
-    x: SVector<f64, 6>,
-    qdd: Vector3<f64>,
-    tau: Vector3<f64>,
-    t_s: f64,
-    substeps: usize,
+    /// Effort: joint torques, N·m.
+    state: JointState<3, 6, Vector3<f64>>,
     torque_limit_nm: Option<Vector3<f64>>,
 }
 
@@ -94,18 +218,14 @@ impl Arm3Plant {
     pub fn new(model: Arm3) -> Self {
         Self {
             model,
-            x: SVector::zeros(),
-            qdd: Vector3::zeros(),
-            tau: Vector3::zeros(),
-            t_s: 0.0,
-            substeps: DEFAULT_SUBSTEPS,
+            state: JointState::new(),
             torque_limit_nm: None,
         }
     }
 
     /// Sets the number of RK4 substeps per `step` (at least 1).
     pub fn with_substeps(mut self, n: usize) -> Self {
-        self.substeps = n.max(1);
+        self.state.set_substeps(n);
         self
     }
 
@@ -116,35 +236,29 @@ impl Arm3Plant {
     }
 
     pub fn q(&self) -> Vector3<f64> {
-        self.x.fixed_rows::<3>(0).into()
+        self.state.position()
     }
     pub fn qd(&self) -> Vector3<f64> {
-        self.x.fixed_rows::<3>(3).into()
+        self.state.velocity()
     }
     /// Acceleration at the end of the last step with the held command, rad/s².
     pub fn qdd(&self) -> Vector3<f64> {
-        self.qdd
+        self.state.acc
     }
     /// Joint torque applied at the end of the last step, N·m.
     pub fn torque(&self) -> Vector3<f64> {
-        self.tau
+        self.state.effort
     }
 
     /// Sets the state directly (validated).
     pub fn set_state(&mut self, q: &Vector3<f64>, qd: &Vector3<f64>) -> Result<(), PlantError> {
-        if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
-            return Err(PlantError::NonFinite);
-        }
-        self.x = SVector::from_fn(|i, _| if i < 3 { q[i] } else { qd[i - 3] });
-        self.t_s = 0.0;
-        self.qdd = Vector3::zeros();
-        self.tau = Vector3::zeros();
-        Ok(())
+        self.state.set_state(q, qd)
     }
 
+    /// q̈ and the joint torque at state `x` under `input`.
     #[inline]
     fn eval(
-        &self,
+        model: &Arm3,
         base: &[SinCosNear; 3],
         x: &SVector<f64, 6>,
         input: &Arm3Input,
@@ -155,17 +269,14 @@ impl Arm3Plant {
         let t = Arm3Trig::near(base, &q);
         match input {
             Arm3Input::Torque(tau) => {
-                let qdd = self
-                    .model
-                    .forward_dynamics_trig(&t, &qd, tau)
-                    .unwrap_or(nan);
+                let qdd = model.forward_dynamics_trig(&t, &qd, tau).unwrap_or(nan);
                 (qdd, *tau)
             }
             Arm3Input::Accel { u0, k4, qdd_ref } => {
-                let m = self.model.mass_matrix_trig(&t);
-                let bias = self.model.coriolis_times_qd_trig(&t, &qd)
-                    + self.model.gravity_trig(&t)
-                    + self.model.damping_times_qd(&qd);
+                let m = model.mass_matrix_trig(&t);
+                let bias = model.coriolis_times_qd_trig(&t, &qd)
+                    + model.gravity_trig(&t)
+                    + model.damping_times_qd(&qd);
                 let mut mk = m;
                 for i in 0..3 {
                     mk[(i, i)] += k4[i];
@@ -180,33 +291,15 @@ impl Arm3Plant {
     }
 
     fn run(&mut self, input: Arm3Input, dt_s: f64) -> Result<(), PlantError> {
-        check_dt(dt_s)?;
-        let base = [
-            SinCosNear::new(self.x[0]),
-            SinCosNear::new(self.x[1]),
-            SinCosNear::new(self.x[2]),
-        ];
-        let xn = advance(&self.x, self.t_s, dt_s, self.substeps, |x| {
-            let (qdd, _) = self.eval(&base, x, &input);
-            SVector::from_fn(|i, _| if i < 3 { x[i + 3] } else { qdd[i - 3] })
-        })?;
-        let (qdd, tau) = self.eval(&base, &xn, &input);
-        self.x = xn;
-        self.qdd = qdd;
-        self.tau = tau;
-        self.t_s += dt_s;
-        Ok(())
+        let model = &self.model;
+        self.state.hold(dt_s, [0, 1, 2], |base, x| {
+            Self::eval(model, base, x, &input)
+        })
     }
 
     /// Holds joint torques `tau_nm` over `dt_s`.
     pub fn step_torque(&mut self, tau_nm: &Vector3<f64>, dt_s: f64) -> Result<(), PlantError> {
-        if tau_nm.iter().any(|v| !v.is_finite()) {
-            return Err(PlantError::NonFinite);
-        }
-        let tau = match &self.torque_limit_nm {
-            Some(l) => Vector3::from_fn(|i, _| tau_nm[i].max(-l[i]).min(l[i])),
-            None => *tau_nm,
-        };
+        let tau = limit_torque(tau_nm, &self.torque_limit_nm)?;
         self.run(Arm3Input::Torque(tau), dt_s)
     }
 
@@ -254,49 +347,29 @@ impl SimPlant for Arm3Plant {
         3
     }
     fn reset(&mut self, q0: &[f64], qd0: &[f64]) -> Result<(), PlantError> {
-        check_vals(q0, 3)?;
-        check_vals(qd0, 3)?;
-        self.set_state(
-            &Vector3::from_column_slice(q0),
-            &Vector3::from_column_slice(qd0),
-        )
+        self.state.reset(q0, qd0)
     }
     fn step(&mut self, cmd: &ActuatorCommand, dt_s: f64) -> Result<(), PlantError> {
         match cmd {
             ActuatorCommand::Disabled => self.step_torque(&Vector3::zeros(), dt_s),
-            ActuatorCommand::Torque(t) => {
-                check_vals(t, 3)?;
-                self.step_torque(&Vector3::from_column_slice(t), dt_s)
-            }
+            ActuatorCommand::Torque(t) => self.step_torque(&vector(t)?, dt_s),
             ActuatorCommand::AccelLoop { u0_nm, k4, qdd_ref } => {
-                check_vals(u0_nm, 3)?;
-                check_vals(k4, 3)?;
-                check_vals(qdd_ref, 3)?;
+                let (u0_nm, k4, qdd_ref) =
+                    (vector::<3>(u0_nm)?, vector::<3>(k4)?, vector::<3>(qdd_ref)?);
                 if k4.iter().any(|&k| k < 0.0) {
                     return Err(PlantError::Unsupported("AccelLoop with negative K4"));
                 }
-                self.step_accel_loop(
-                    &Vector3::from_column_slice(u0_nm),
-                    &Vector3::from_column_slice(k4),
-                    &Vector3::from_column_slice(qdd_ref),
-                    dt_s,
-                )
+                self.step_accel_loop(&u0_nm, &k4, &qdd_ref, dt_s)
             }
-            ActuatorCommand::Acceleration(_) => Err(PlantError::Unsupported("Acceleration")),
-            ActuatorCommand::Velocity(_) => Err(PlantError::Unsupported("Velocity")),
+            other => Err(unsupported(other)),
         }
     }
     fn sample(&self) -> JointSample {
-        JointSample {
-            names: self.joint_names(),
-            position: self.q().as_slice().to_vec(),
-            velocity: self.qd().as_slice().to_vec(),
-            acceleration: self.qdd.as_slice().to_vec(),
-            effort: self.tau.as_slice().to_vec(),
-        }
+        let effort = self.state.effort.as_slice().to_vec();
+        self.state.sample(self.joint_names(), effort)
     }
     fn time_s(&self) -> f64 {
-        self.t_s
+        self.state.t_s
     }
 }
 
@@ -309,11 +382,8 @@ pub struct Arm2Plant {
     pub model: Arm2,
     /// Stick model; `None` disables Coulomb friction entirely.
     pub stick: Option<StickModel>,
-    x: SVector<f64, 4>,
-    qdd: Vector2<f64>,
-    tau: Vector2<f64>,
-    t_s: f64,
-    substeps: usize,
+    /// Effort: joint torques, N·m.
+    state: JointState<2, 4, Vector2<f64>>,
     torque_limit_nm: Option<Vector2<f64>>,
 }
 
@@ -323,17 +393,13 @@ impl Arm2Plant {
         Self {
             model,
             stick: Some(StickModel::default()),
-            x: SVector::zeros(),
-            qdd: Vector2::zeros(),
-            tau: Vector2::zeros(),
-            t_s: 0.0,
-            substeps: DEFAULT_SUBSTEPS,
+            state: JointState::new(),
             torque_limit_nm: None,
         }
     }
 
     pub fn with_substeps(mut self, n: usize) -> Self {
-        self.substeps = n.max(1);
+        self.state.set_substeps(n);
         self
     }
 
@@ -350,32 +416,27 @@ impl Arm2Plant {
     }
 
     pub fn q(&self) -> Vector2<f64> {
-        Vector2::new(self.x[0], self.x[1])
+        self.state.position()
     }
     pub fn qd(&self) -> Vector2<f64> {
-        Vector2::new(self.x[2], self.x[3])
+        self.state.velocity()
     }
     pub fn qdd(&self) -> Vector2<f64> {
-        self.qdd
+        self.state.acc
     }
     pub fn torque(&self) -> Vector2<f64> {
-        self.tau
+        self.state.effort
     }
 
     pub fn set_state(&mut self, q: &Vector2<f64>, qd: &Vector2<f64>) -> Result<(), PlantError> {
-        if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
-            return Err(PlantError::NonFinite);
-        }
-        self.x = SVector::<f64, 4>::new(q[0], q[1], qd[0], qd[1]);
-        self.t_s = 0.0;
-        self.qdd = Vector2::zeros();
-        self.tau = Vector2::zeros();
-        Ok(())
+        self.state.set_state(q, qd)
     }
 
+    /// q̈ at state `x` under joint torques `tau`.
     #[inline]
     fn accel(
-        &self,
+        model: &Arm2,
+        stick: Option<&StickModel>,
         base: &[SinCosNear; 2],
         x: &SVector<f64, 4>,
         tau: &Vector2<f64>,
@@ -383,31 +444,20 @@ impl Arm2Plant {
         let (s1, c1) = base[0].sin_cos(x[0]);
         let (s2, c2) = base[1].sin_cos(x[1]);
         let qd = Vector2::new(x[2], x[3]);
-        self.model
-            .forward_dynamics_sc(s1, c1, s2, c2, &qd, tau, self.stick.as_ref())
+        model
+            .forward_dynamics_sc(s1, c1, s2, c2, &qd, tau, stick)
             .unwrap_or(Vector2::new(f64::NAN, f64::NAN))
     }
 
     /// Holds joint torques `tau_nm` over `dt_s`.
     pub fn step_torque(&mut self, tau_nm: &Vector2<f64>, dt_s: f64) -> Result<(), PlantError> {
+        // A bad time step is reported before a bad torque (arm3 checks the other way round).
         check_dt(dt_s)?;
-        if tau_nm.iter().any(|v| !v.is_finite()) {
-            return Err(PlantError::NonFinite);
-        }
-        let tau = match &self.torque_limit_nm {
-            Some(l) => Vector2::from_fn(|i, _| tau_nm[i].max(-l[i]).min(l[i])),
-            None => *tau_nm,
-        };
-        let base = [SinCosNear::new(self.x[0]), SinCosNear::new(self.x[1])];
-        let xn = advance(&self.x, self.t_s, dt_s, self.substeps, |x| {
-            let a = self.accel(&base, x, &tau);
-            SVector::<f64, 4>::new(x[2], x[3], a[0], a[1])
-        })?;
-        self.qdd = self.accel(&base, &xn, &tau);
-        self.x = xn;
-        self.tau = tau;
-        self.t_s += dt_s;
-        Ok(())
+        let tau = limit_torque(tau_nm, &self.torque_limit_nm)?;
+        let (model, stick) = (&self.model, self.stick.as_ref());
+        self.state.hold(dt_s, [0, 1], |base, x| {
+            (Self::accel(model, stick, base, x, &tau), tau)
+        })
     }
 
     pub fn energy(&self) -> f64 {
@@ -426,36 +476,21 @@ impl SimPlant for Arm2Plant {
         2
     }
     fn reset(&mut self, q0: &[f64], qd0: &[f64]) -> Result<(), PlantError> {
-        check_vals(q0, 2)?;
-        check_vals(qd0, 2)?;
-        self.set_state(
-            &Vector2::from_column_slice(q0),
-            &Vector2::from_column_slice(qd0),
-        )
+        self.state.reset(q0, qd0)
     }
     fn step(&mut self, cmd: &ActuatorCommand, dt_s: f64) -> Result<(), PlantError> {
         match cmd {
             ActuatorCommand::Disabled => self.step_torque(&Vector2::zeros(), dt_s),
-            ActuatorCommand::Torque(t) => {
-                check_vals(t, 2)?;
-                self.step_torque(&Vector2::from_column_slice(t), dt_s)
-            }
-            ActuatorCommand::AccelLoop { .. } => Err(PlantError::Unsupported("AccelLoop")),
-            ActuatorCommand::Acceleration(_) => Err(PlantError::Unsupported("Acceleration")),
-            ActuatorCommand::Velocity(_) => Err(PlantError::Unsupported("Velocity")),
+            ActuatorCommand::Torque(t) => self.step_torque(&vector(t)?, dt_s),
+            other => Err(unsupported(other)),
         }
     }
     fn sample(&self) -> JointSample {
-        JointSample {
-            names: self.joint_names(),
-            position: self.q().as_slice().to_vec(),
-            velocity: self.qd().as_slice().to_vec(),
-            acceleration: self.qdd.as_slice().to_vec(),
-            effort: self.tau.as_slice().to_vec(),
-        }
+        let effort = self.state.effort.as_slice().to_vec();
+        self.state.sample(self.joint_names(), effort)
     }
     fn time_s(&self) -> f64 {
-        self.t_s
+        self.state.t_s
     }
 }
 
@@ -476,11 +511,8 @@ pub enum WheelInput {
 #[derive(Clone, Debug)]
 pub struct BalancerPlant {
     pub model: Balancer,
-    x: SVector<f64, 8>,
-    acc: SVector<f64, 4>,
-    axle_force_n: f64,
-    t_s: f64,
-    substeps: usize,
+    /// Effort: the generalised axle force, N.
+    state: JointState<4, 8, f64>,
 }
 
 impl BalancerPlant {
@@ -488,43 +520,39 @@ impl BalancerPlant {
     pub fn new(model: Balancer) -> Self {
         Self {
             model,
-            x: SVector::zeros(),
-            acc: SVector::zeros(),
-            axle_force_n: 0.0,
-            t_s: 0.0,
-            substeps: DEFAULT_SUBSTEPS,
+            state: JointState::new(),
         }
     }
 
     pub fn with_substeps(mut self, n: usize) -> Self {
-        self.substeps = n.max(1);
+        self.state.set_substeps(n);
         self
     }
 
     /// [x, θ1, θ2, ψ] (m, rad, rad, rad).
     pub fn position(&self) -> SVector<f64, 4> {
-        self.x.fixed_rows::<4>(0).into()
+        self.state.position()
     }
     /// [ẋ, θ̇1, θ̇2, ψ̇].
     pub fn velocity(&self) -> SVector<f64, 4> {
-        self.x.fixed_rows::<4>(4).into()
+        self.state.velocity()
     }
     /// [ẍ, θ̈1, θ̈2, ψ̈] at the end of the last step.
     pub fn acceleration(&self) -> SVector<f64, 4> {
-        self.acc
+        self.state.acc
     }
     /// The paper's 6-state z = [x, θ1, θ2, ẋ, θ̇1, θ̇2].
     pub fn z(&self) -> SVector<f64, 6> {
-        let x = &self.x;
+        let x = &self.state.x;
         SVector::<f64, 6>::new(x[0], x[1], x[2], x[4], x[5], x[6])
     }
     /// Generalised axle force (total over both wheels) at the end of the last step, N.
     pub fn axle_force_n(&self) -> f64 {
-        self.axle_force_n
+        self.state.effort
     }
     /// Wheel rotation angles [φ_L, φ_R], rad (for encoders).
     pub fn wheel_angles(&self) -> [f64; 2] {
-        self.model.wheel_angles(self.x[0], self.x[3])
+        self.model.wheel_angles(self.state.x[0], self.state.x[3])
     }
 
     /// Sets position [x, θ1, θ2, ψ] and velocity.
@@ -533,20 +561,13 @@ impl BalancerPlant {
         pos: &SVector<f64, 4>,
         vel: &SVector<f64, 4>,
     ) -> Result<(), PlantError> {
-        if pos.iter().chain(vel.iter()).any(|v| !v.is_finite()) {
-            return Err(PlantError::NonFinite);
-        }
-        self.x = SVector::from_fn(|i, _| if i < 4 { pos[i] } else { vel[i - 4] });
-        self.t_s = 0.0;
-        self.acc = SVector::zeros();
-        self.axle_force_n = 0.0;
-        Ok(())
+        self.state.set_state(pos, vel)
     }
 
     /// Accelerations [ẍ, θ̈1, θ̈2, ψ̈] and the axle force for an input.
     #[inline]
     fn eval(
-        &self,
+        model: &Balancer,
         base: &[SinCosNear; 2],
         x: &SVector<f64, 8>,
         input: &WheelInput,
@@ -556,19 +577,19 @@ impl BalancerPlant {
         let nan = SVector::<f64, 4>::from_element(f64::NAN);
         match input {
             WheelInput::Accel(w) => {
-                let (xdd, psidd) = self.model.wheel_combine(*w);
+                let (xdd, psidd) = model.wheel_combine(*w);
                 let (s1, c1) = base[0].sin_cos(x[1]);
                 let (s2, c2) = base[1].sin_cos(x[2]);
                 let sc = [s1, c1, s2, c2];
-                match self.model.theta_accel_sc(sc, &th, &thd, xdd) {
+                match model.theta_accel_sc(sc, &th, &thd, xdd) {
                     Some(a) => (
                         SVector::<f64, 4>::new(xdd, a[0], a[1], psidd),
-                        self.model.axle_force_sc(sc, &thd, xdd, &a),
+                        model.axle_force_sc(sc, &thd, xdd, &a),
                     ),
                     None => (nan, f64::NAN),
                 }
             }
-            WheelInput::Free => match self.model.free_accel(&th, &thd, 0.0) {
+            WheelInput::Free => match model.free_accel(&th, &thd, 0.0) {
                 Some(a) => (SVector::<f64, 4>::new(a[0], a[1], a[2], 0.0), 0.0),
                 None => (nan, f64::NAN),
             },
@@ -576,18 +597,9 @@ impl BalancerPlant {
     }
 
     fn run(&mut self, input: WheelInput, dt_s: f64) -> Result<(), PlantError> {
-        check_dt(dt_s)?;
-        let base = [SinCosNear::new(self.x[1]), SinCosNear::new(self.x[2])];
-        let xn = advance(&self.x, self.t_s, dt_s, self.substeps, |x| {
-            let (a, _) = self.eval(&base, x, &input);
-            SVector::from_fn(|i, _| if i < 4 { x[i + 4] } else { a[i - 4] })
-        })?;
-        let (a, f) = self.eval(&base, &xn, &input);
-        self.x = xn;
-        self.acc = a;
-        self.axle_force_n = f;
-        self.t_s += dt_s;
-        Ok(())
+        let model = &self.model;
+        self.state
+            .hold(dt_s, [1, 2], |base, x| Self::eval(model, base, x, &input))
     }
 
     /// Holds wheel accelerations [a_L, a_R] (m/s²) over `dt_s`.
@@ -625,36 +637,21 @@ impl SimPlant for BalancerPlant {
         2
     }
     fn reset(&mut self, q0: &[f64], qd0: &[f64]) -> Result<(), PlantError> {
-        check_vals(q0, 4)?;
-        check_vals(qd0, 4)?;
-        self.set_state(
-            &SVector::<f64, 4>::from_column_slice(q0),
-            &SVector::<f64, 4>::from_column_slice(qd0),
-        )
+        self.state.reset(q0, qd0)
     }
     fn step(&mut self, cmd: &ActuatorCommand, dt_s: f64) -> Result<(), PlantError> {
         match cmd {
-            ActuatorCommand::Acceleration(a) => {
-                check_vals(a, 2)?;
-                self.step_wheel_accel([a[0], a[1]], dt_s)
-            }
+            ActuatorCommand::Acceleration(a) => self.step_wheel_accel(vector::<2>(a)?.into(), dt_s),
             ActuatorCommand::Disabled => self.step_free(dt_s),
-            ActuatorCommand::Torque(_) => Err(PlantError::Unsupported("Torque")),
-            ActuatorCommand::AccelLoop { .. } => Err(PlantError::Unsupported("AccelLoop")),
-            ActuatorCommand::Velocity(_) => Err(PlantError::Unsupported("Velocity")),
+            other => Err(unsupported(other)),
         }
     }
     fn sample(&self) -> JointSample {
-        JointSample {
-            names: self.joint_names(),
-            position: self.position().as_slice().to_vec(),
-            velocity: self.velocity().as_slice().to_vec(),
-            acceleration: self.acc.as_slice().to_vec(),
-            effort: vec![self.axle_force_n, 0.0, 0.0, 0.0],
-        }
+        let effort = vec![self.state.effort, 0.0, 0.0, 0.0];
+        self.state.sample(self.joint_names(), effort)
     }
     fn time_s(&self) -> f64 {
-        self.t_s
+        self.state.t_s
     }
 }
 
