@@ -49,8 +49,9 @@ pub struct Run {
 }
 
 impl Run {
-    /// Reads one robot's channels from a log file, plain or wrapped in `signed_t`
-    /// (unverified).
+    /// Reads one robot's channels from a log file; commands plain or wrapped in
+    /// `signed_t` (unverified). Joint states and status are never signed, so envelopes on
+    /// those channels are counted as undecodable.
     pub fn from_log(path: &Path, ch: &Channels) -> anyhow::Result<Run> {
         let mut r = LogReader::open(path).with_context(|| format!("opening {}", path.display()))?;
         let (js, mc) = (ch.joint_state(), ch.motor_command());
@@ -61,8 +62,10 @@ impl Run {
         while let Some(ev) = r.next_event()? {
             first.get_or_insert(ev.utime);
             last = ev.utime;
+            // states and status are never signed (SECURITY.md): an envelope there is not
+            // a state, whatever it wraps (e.g. spine chaos's forgeries)
             if ev.channel == js {
-                match joint_state_t::decode(&payload_of(&ev.data)) {
+                match joint_state_t::decode(&ev.data) {
                     Ok(m) => raw_states.push((ev.utime, m)),
                     Err(_) => run.undecodable += 1,
                 }
@@ -72,7 +75,7 @@ impl Run {
                     Err(_) => run.undecodable += 1,
                 }
             } else if ev.channel.starts_with(&status_prefix) {
-                match status_t::decode(&payload_of(&ev.data)) {
+                match status_t::decode(&ev.data) {
                     Ok(m) => {
                         run.status_modes
                             .push((ev.utime, m.name.clone(), m.mode_name.clone()));
@@ -84,14 +87,16 @@ impl Run {
         }
         run.damage = r.damage().iter().map(ToString::to_string).collect();
         run.log_duration_s = first.map_or(0.0, |f| (last - f) as f64 * 1e-6);
-        // t = 0 at the state answered by the first command (of the last driver session
-        // that got commands).
-        let t0 = run.commands.first().and_then(|(_, c)| {
-            raw_states
-                .iter()
-                .find(|(_, s)| s.seq == c.state_seq && s.session_id == c.session_id)
-                .map(|(_, s)| s.utime)
-        });
+        // t = 0 at the state answered by the first command that answers a logged state
+        // (commands answering nothing logged, e.g. forged ones, do not start the clock)
+        let mut state_utime: HashMap<(i64, i64), i64> = HashMap::new();
+        for (_, s) in &raw_states {
+            state_utime.entry((s.session_id, s.seq)).or_insert(s.utime);
+        }
+        let t0 = run
+            .commands
+            .iter()
+            .find_map(|(_, c)| state_utime.get(&(c.session_id, c.state_seq)).copied());
         if let Some((_, s)) = raw_states.first() {
             run.names.clone_from(&s.names);
         }
@@ -294,4 +299,84 @@ pub fn write_states_figure(run: &Run, path: &Path, title: &str) -> anyhow::Resul
         .collect();
     panels.push(Panel::new("effort", "t (s)", "N m (or m/s2)", effort));
     write_figure(path, title, &panels, 2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::auth::signed_t;
+    use crate::eventlog::LogWriter;
+
+    /// A well-formed envelope with a made-up MAC around `payload` (what `spine chaos
+    /// garbage` publishes).
+    fn forged(payload: Vec<u8>) -> Vec<u8> {
+        let fp = i64::from_be_bytes(payload[..8].try_into().expect("fingerprint"));
+        signed_t {
+            key_id: "x".into(),
+            payload_fingerprint: fp,
+            payload_len: payload.len() as i32,
+            payload,
+            ..Default::default()
+        }
+        .encode()
+        .expect("envelope")
+    }
+
+    #[test]
+    fn forged_states_and_commands_do_not_start_the_clock() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("run.lcmlog");
+        let ch = Channels::for_robot("arm3");
+        let state = |seq: i64, utime: i64| joint_state_t {
+            utime,
+            seq,
+            session_id: 77,
+            num_joints: 1,
+            names: vec!["j".into()],
+            position: vec![seq as f64],
+            velocity: vec![0.0],
+            acceleration: vec![0.0],
+            effort: vec![0.0],
+            status: vec![0],
+            ..Default::default()
+        };
+        let command = |state_seq: i64, session_id: i64| motor_command_t {
+            state_seq,
+            session_id,
+            ..Default::default()
+        };
+        let mut w = LogWriter::create(&path).expect("log");
+        let mut put = |t: i64, c: &str, b: Vec<u8>| w.write_event(t, c, &b).expect("write");
+        // forgeries first: a state and a command answering it, inside envelopes
+        put(
+            1,
+            &ch.joint_state(),
+            forged(state(0, 0).encode().expect("enc")),
+        );
+        put(
+            2,
+            &ch.motor_command(),
+            forged(command(0, 0).encode().expect("enc")),
+        );
+        for k in 1..=5 {
+            put(
+                10 * k,
+                &ch.joint_state(),
+                state(k, 1000 * k).encode().expect("enc"),
+            );
+        }
+        // the real first command answers state 2
+        put(
+            60,
+            &ch.motor_command(),
+            command(2, 77).encode().expect("enc"),
+        );
+        drop(put);
+        drop(w);
+        let run = Run::from_log(&path, &ch).expect("read");
+        assert_eq!(run.states.len(), 5, "the forged state is not a state");
+        assert_eq!(run.undecodable, 1);
+        let t: Vec<f64> = run.states.iter().map(|s| s.t_s).collect();
+        assert_eq!(t, vec![-0.001, 0.0, 0.001, 0.002, 0.003]);
+    }
 }
