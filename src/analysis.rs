@@ -371,7 +371,6 @@ mod tests {
             &ch.motor_command(),
             command(2, 77).encode().expect("enc"),
         );
-        drop(put);
         drop(w);
         let run = Run::from_log(&path, &ch).expect("read");
         assert_eq!(run.states.len(), 5, "the forged state is not a state");
