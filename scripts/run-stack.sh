@@ -14,7 +14,7 @@ if [ "${SPINE_SIGNED:-0}" = 1 ]; then
     LAUNCH=${SPINE_LAUNCH:-launch/balancer-signed.toml}
     RUN="runs/balancer-signed-$(date -u +%Y%m%dT%H%M%SZ)"
     mkdir -p "$RUN/keys"
-    for role in controller brain operator; do
+    for role in driver controller brain operator; do
         "$SPINE" keys generate --role "$role" --out "$RUN/keys/$role.key"
     done
     set -- --run-folder "$RUN" "$@"

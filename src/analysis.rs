@@ -44,28 +44,32 @@ pub struct Run {
     /// Events on the decoded channels that are not (an envelope around) the expected
     /// type, e.g. a truncated or inconsistent `signed_t`: skipped and counted here.
     pub undecodable: u64,
+    /// Joint states from a source id that no driver status reports (another process
+    /// publishing on the state channel): left out of `states`.
+    pub foreign_states: u64,
     pub damage: Vec<String>,
     pub log_duration_s: f64,
 }
 
 impl Run {
-    /// Reads one robot's channels from a log file; commands plain or wrapped in
-    /// `signed_t` (unverified). Joint states and status are never signed, so envelopes on
-    /// those channels are counted as undecodable.
+    /// Reads one robot's channels from a log file; states and commands plain or wrapped
+    /// in `signed_t` (unverified: offline analysis trusts the log). Status is never
+    /// signed. Only a command that answers a logged state starts the clock, and only the
+    /// states of source ids that a driver status reports are the robot's.
     pub fn from_log(path: &Path, ch: &Channels) -> anyhow::Result<Run> {
         let mut r = LogReader::open(path).with_context(|| format!("opening {}", path.display()))?;
         let (js, mc) = (ch.joint_state(), ch.motor_command());
         let status_prefix = format!("{}/STATUS/", ch.prefix);
         let mut run = Run::default();
         let mut raw_states: Vec<(i64, joint_state_t)> = Vec::new();
+        let mut driver_sources = std::collections::HashSet::new();
         let (mut first, mut last) = (None, 0i64);
         while let Some(ev) = r.next_event()? {
             first.get_or_insert(ev.utime);
             last = ev.utime;
-            // states and status are never signed (SECURITY.md): an envelope there is not
-            // a state, whatever it wraps (e.g. spine chaos's forgeries)
+            // status is never signed (SECURITY.md); states and commands may be
             if ev.channel == js {
-                match joint_state_t::decode(&ev.data) {
+                match joint_state_t::decode(&payload_of(&ev.data)) {
                     Ok(m) => raw_states.push((ev.utime, m)),
                     Err(_) => run.undecodable += 1,
                 }
@@ -77,6 +81,9 @@ impl Run {
             } else if ev.channel.starts_with(&status_prefix) {
                 match status_t::decode(&ev.data) {
                     Ok(m) => {
+                        if m.role == "driver" {
+                            driver_sources.insert(m.source_id);
+                        }
                         run.status_modes
                             .push((ev.utime, m.name.clone(), m.mode_name.clone()));
                         run.last_status.insert(m.name.clone(), m);
@@ -86,6 +93,12 @@ impl Run {
             }
         }
         run.damage = r.damage().iter().map(ToString::to_string).collect();
+        // the robot's states are those of the processes that report as its driver
+        if !driver_sources.is_empty() {
+            let before = raw_states.len();
+            raw_states.retain(|(_, s)| driver_sources.contains(&s.source_id));
+            run.foreign_states = (before - raw_states.len()) as u64;
+        }
         run.log_duration_s = first.map_or(0.0, |f| (last - f) as f64 * 1e-6);
         // t = 0 at the state answered by the first command that answers a logged state
         // (commands answering nothing logged, e.g. forged ones, do not start the clock)
@@ -323,7 +336,7 @@ mod tests {
     }
 
     #[test]
-    fn forged_states_and_commands_do_not_start_the_clock() {
+    fn enveloped_states_are_read_and_stray_commands_do_not_start_the_clock() {
         let dir = tempfile::tempdir().expect("tempdir");
         let path = dir.path().join("run.lcmlog");
         let ch = Channels::for_robot("arm3");
@@ -347,22 +360,19 @@ mod tests {
         };
         let mut w = LogWriter::create(&path).expect("log");
         let mut put = |t: i64, c: &str, b: Vec<u8>| w.write_event(t, c, &b).expect("write");
-        // forgeries first: a state and a command answering it, inside envelopes
-        put(
-            1,
-            &ch.joint_state(),
-            forged(state(0, 0).encode().expect("enc")),
-        );
+        // a forged command first, answering no logged state
         put(
             2,
             &ch.motor_command(),
             forged(command(0, 0).encode().expect("enc")),
         );
+        // states, every other one in an envelope (a signed driver)
         for k in 1..=5 {
+            let b = state(k, 1000 * k).encode().expect("enc");
             put(
                 10 * k,
                 &ch.joint_state(),
-                state(k, 1000 * k).encode().expect("enc"),
+                if k % 2 == 0 { forged(b) } else { b },
             );
         }
         // the real first command answers state 2
@@ -373,8 +383,9 @@ mod tests {
         );
         drop(w);
         let run = Run::from_log(&path, &ch).expect("read");
-        assert_eq!(run.states.len(), 5, "the forged state is not a state");
-        assert_eq!(run.undecodable, 1);
+        assert_eq!(run.states.len(), 5);
+        assert_eq!(run.undecodable, 0);
+        assert_eq!(run.commands.len(), 2);
         let t: Vec<f64> = run.states.iter().map(|s| s.t_s).collect();
         assert_eq!(t, vec![-0.001, 0.0, 0.001, 0.002, 0.003]);
     }

@@ -39,7 +39,7 @@ struct Keys {
 impl Keys {
     fn new() -> Keys {
         let dir = tempfile::tempdir().expect("tempdir").keep();
-        for role in ["controller", "brain", "operator"] {
+        for role in ["driver", "controller", "brain", "operator"] {
             let out = Command::new(spine_bin())
                 .args(["keys", "generate", "--role", role, "--out"])
                 .arg(dir.join(format!("{role}.key")))
@@ -66,14 +66,28 @@ impl Keys {
     fn policy(&self) -> String {
         self.policy.to_str().expect("utf8").to_owned()
     }
-    /// Options of a driver that checks commands and e-stop releases.
+    /// Options of a driver that signs its states (source 4001) and checks commands and
+    /// e-stop releases.
     fn driver_args(&self) -> Vec<String> {
-        let keys = format!("{},{}", self.path("controller"), self.path("operator"));
-        vec!["--keys".into(), keys, "--policy".into(), self.policy()]
+        let keys = format!(
+            "{},{},{}",
+            self.path("driver"),
+            self.path("controller"),
+            self.path("operator")
+        );
+        let mut v = vec!["--keys".into(), keys, "--policy".into(), self.policy()];
+        v.extend(["--source-id".into(), "4001".into()]);
+        v
     }
-    /// Options of a controller that signs commands (source 1001) and checks setpoints.
+    /// Options of a controller that signs commands (source 1001) and checks states and
+    /// setpoints.
     fn controller_args(&self) -> Vec<String> {
-        let keys = format!("{},{}", self.path("controller"), self.path("brain"));
+        let keys = format!(
+            "{},{},{}",
+            self.path("controller"),
+            self.path("driver"),
+            self.path("brain")
+        );
         let mut v = vec!["--keys".into(), keys, "--policy".into(), self.policy()];
         v.extend(["--source-id".into(), "1001".into()]);
         v
@@ -227,6 +241,7 @@ fn signed_balancer_balances_as_the_unsigned_one_does() {
     let (settle0, settle) = (settle0.expect("commanded"), settle.expect("commanded"));
     let d = status_of(&run, "driver");
     let c = status_of(&run, "controller");
+    assert_eq!(counter(&run, "driver", "states_signed"), 1);
     eprintln!(
         "unsigned: max tilt {tilt0:.5} rad, settling {settle0:.3} s, {} commands; \
          signed: {tilt:.5} rad, {settle:.3} s, {} commands; driver auth_accepted {}, \
@@ -271,12 +286,16 @@ fn signed_balancer_balances_as_the_unsigned_one_does() {
         "{}",
         logs(&dir)
     );
-    assert!(counter(&run, "controller", "auth_accepted") as f64 > 0.9 * secs * 1000.0);
+    // states and setpoints, each at 1 kHz
+    assert!(counter(&run, "controller", "auth_accepted") as f64 > 1.8 * secs * 1000.0);
     assert!(!d.reason.contains("unauthenticated"), "{:?}", d.reason);
     let mut r = LogReader::open(&dir.join("run.lcmlog")).expect("log");
     let mut n_signed = 0;
     while let Some(ev) = r.next_event().expect("read") {
-        if ev.channel == "BALANCER/MOTOR_COMMAND" || ev.channel == "BALANCER/SETPOINT" {
+        if ["MOTOR_COMMAND", "SETPOINT", "JOINT_STATE"]
+            .iter()
+            .any(|c| ev.channel == format!("BALANCER/{c}"))
+        {
             assert!(
                 spine::auth::decode_envelope(&ev.data).is_ok(),
                 "an unsigned message on {}",
@@ -448,53 +467,18 @@ fn a_stray_process_cannot_move_any_actuator() {
     assert!(reason.contains("no valid command"), "{reason:?}");
 }
 
-#[test]
-fn a_live_replay_of_signed_traffic_changes_nothing() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let k = Keys::new();
-    let mut spec = signed(
-        StackSpec::new(
-            "arm3",
-            "pct",
-            "line-u",
-            &[-0.88, 1.34, 0.33],
-            &[0.0; 3],
-            3.0,
-        ),
-        &k,
-    );
-    spec.lockstep = true;
-    spec.extra = vec![(
-        "replayer",
-        [
-            "chaos",
-            "replay",
-            "--robot",
-            "arm3",
-            "--channel",
-            "MOTOR_COMMAND,SETPOINT",
-            "--delay-ms",
-            "2",
-            "--duration-s",
-            "60",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect(),
-    )];
-    let (run, dir) = run_stack(&spec);
-    let local = in_process(&spec);
-    let errs_local = errors_of(&local, "arm3", "line-u");
-    let errs = run
-        .tracking_errors(
-            &mut spine::node::brain::Scenario::parse("arm3", Some("line-u")).expect("scenario"),
-        )
-        .expect("errors");
-    let max_diff = errs
+/// Largest difference between a run's tracking error and the in-process run's, rad, and
+/// how many states were compared.
+fn diff_from_in_process(run: &Run, spec: &StackSpec<'_>) -> (f64, usize) {
+    let local = errors_of(&in_process(spec), spec.robot, spec.scenario);
+    let mut sc =
+        spine::node::brain::Scenario::parse(spec.robot, Some(spec.scenario)).expect("scenario");
+    let errs = run.tracking_errors(&mut sc).expect("errors");
+    let max = errs
         .iter()
         .filter_map(|(t, e)| {
             let i = (*t * 1000.0).round() as usize;
-            errs_local.get(i).map(|(_, el)| {
+            local.get(i).map(|(_, el)| {
                 e.iter()
                     .zip(el)
                     .map(|(a, b)| (a - b).abs())
@@ -502,15 +486,105 @@ fn a_live_replay_of_signed_traffic_changes_nothing() {
             })
         })
         .fold(0.0, f64::max);
+    (max, errs.len())
+}
+
+fn arm3_lockstep(secs: f64) -> StackSpec<'static> {
+    let mut spec = StackSpec::new(
+        "arm3",
+        "pct",
+        "line-u",
+        &[-0.88, 1.34, 0.33],
+        &[0.0; 3],
+        secs,
+    );
+    spec.lockstep = true;
+    spec
+}
+
+fn extra(name: &'static str, args: &[&str]) -> (&'static str, Vec<String>) {
+    (name, args.iter().map(|s| s.to_string()).collect())
+}
+
+#[test]
+fn fake_joint_states_steer_an_unsigned_controller_but_not_a_signed_one() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let k = Keys::new();
+    let fake = [
+        "chaos",
+        "state",
+        "--robot",
+        "arm3",
+        "--offset-rad",
+        "0.2",
+        "--duration-s",
+        "60",
+    ];
+    // without keys the stray's states reach the controller
+    let mut spec = arm3_lockstep(3.0);
+    spec.extra = vec![extra("fake-driver", &fake)];
+    let (plain, _) = run_stack(&spec);
+    let (plain_diff, _) = diff_from_in_process(&plain, &spec);
+    // with keys: an unsigned fake driver, and one signing with the brain's key
+    let brain = k.path("brain");
+    let mut spec = signed(arm3_lockstep(3.0), &k);
+    let mut fake_brain = fake.to_vec();
+    fake_brain.extend(["--keys", &brain, "--sign-as", "brain"]);
+    spec.extra = vec![
+        extra("fake-driver", &fake),
+        extra("fake-brain-driver", &fake_brain),
+    ];
+    let (run, dir) = run_stack(&spec);
+    let (diff, n) = diff_from_in_process(&run, &spec);
+    let sent = reported(&dir, "fake-driver", "fake states sent");
+    let sent_b = reported(&dir, "fake-brain-driver", "fake states sent");
+    let c = |n: &str| counter(&run, "controller", n);
+    eprintln!(
+        "unsigned stack with a fake driver: max |error − in-process| {plain_diff:.3e} rad; \
+         signed: {diff:.2e} rad over {n} states; fake states sent {sent} unsigned + {sent_b} \
+         with the brain key; controller rejected unsigned {}, not authorised {}",
+        c("auth_rejected_unsigned"),
+        c("auth_rejected_not_authorised"),
+    );
+    assert!(
+        plain_diff > 1e-4,
+        "the fake states did not disturb the unsigned stack: {plain_diff}"
+    );
+    assert!(n > 2900, "{}", logs(&dir));
+    assert!(diff < 1e-5, "fake states changed the signed run by {diff}");
+    assert!(sent > 1000 && sent_b > 1000);
+    assert!(c("auth_rejected_unsigned") as f64 >= 0.8 * sent as f64);
+    assert!(c("auth_rejected_not_authorised") as f64 >= 0.8 * sent_b as f64);
+}
+
+#[test]
+fn a_live_replay_of_signed_traffic_changes_nothing() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let k = Keys::new();
+    let mut spec = signed(arm3_lockstep(3.0), &k);
+    let replay = [
+        "chaos",
+        "replay",
+        "--robot",
+        "arm3",
+        "--channel",
+        "MOTOR_COMMAND,SETPOINT,JOINT_STATE",
+        "--delay-ms",
+        "2",
+        "--duration-s",
+        "60",
+    ];
+    spec.extra = vec![extra("replayer", &replay)];
+    let (run, dir) = run_stack(&spec);
+    let (max_diff, n) = diff_from_in_process(&run, &spec);
     let sent = reported(&dir, "replayer", "messages re-published");
     let replayed = counter(&run, "driver", "auth_rejected_replayed")
         + counter(&run, "controller", "auth_rejected_replayed");
     eprintln!(
         "replayer re-published {sent}; rejected as replayed: driver {}, controller {}; \
-         max |error − in-process error| {max_diff:.2e} rad over {} states",
+         max |error − in-process error| {max_diff:.2e} rad over {n} states",
         counter(&run, "driver", "auth_rejected_replayed"),
         counter(&run, "controller", "auth_rejected_replayed"),
-        errs.len()
     );
     assert!(sent > 1000, "{}", logs(&dir));
     assert!(counter(&run, "driver", "auth_rejected_replayed") > 500);
@@ -520,7 +594,7 @@ fn a_live_replay_of_signed_traffic_changes_nothing() {
         replayed as f64 >= 0.8 * sent as f64 && replayed <= sent,
         "{replayed} of {sent}"
     );
-    assert!(errs.len() > 2900);
+    assert!(n > 2900);
     assert!(max_diff < 1e-5, "replays changed the run by {max_diff}");
 }
 
@@ -603,7 +677,7 @@ fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
     let policy = k.policy();
     let sess = Session::new("auth-rotate");
     let logger = sess.logger("20");
-    let dkeys = format!("{act_key},{}", k.path("operator"));
+    let dkeys = format!("{act_key},{},{}", k.path("operator"), k.path("driver"));
     let driver = sess.spawn(
         "driver",
         &[
@@ -623,7 +697,7 @@ fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
             &policy,
         ],
     );
-    let ckeys = format!("{cer_key},{}", k.path("brain"));
+    let ckeys = format!("{cer_key},{},{}", k.path("brain"), k.path("driver"));
     let controller = sess.spawn(
         "controller",
         &[

@@ -478,7 +478,7 @@ fn markdown_table(text: &str) -> Result<String> {
         // auth and the signed stack rows
         "hmac_share",
         "auth_share_of_rtt",
-        "ratio_incl_verify",
+        "verify_us",
         "unsigned_pass_spread",
         "commands_rejected",
     ];
@@ -1403,13 +1403,14 @@ struct StackPass {
 
 /// Key files and policy of a signed stack pass, in a scratch folder.
 struct StackKeys {
+    driver: PathBuf,
     controller: PathBuf,
     brain: PathBuf,
     policy: PathBuf,
 }
 
-/// The policy of the signed stack: role controller on each robot's MOTOR_COMMAND, role
-/// brain on its SETPOINT, nothing else.
+/// The policy of the signed stack: role driver on each robot's JOINT_STATE, controller
+/// on its MOTOR_COMMAND, brain on its SETPOINT, nothing else.
 fn stack_policy(robots: &[&str]) -> String {
     let prefixes: Vec<String> = robots
         .iter()
@@ -1419,22 +1420,28 @@ fn stack_policy(robots: &[&str]) -> String {
     format!(
         "# spine bench stack: the signed passes' policy\n\
          tolerance_ms = 500\n\n\
+         [[allow]]\nroles = [\"driver\"]\nrobots = [{list}]\nchannels = [\"JOINT_STATE\"]\n\n\
          [[allow]]\nroles = [\"controller\"]\nrobots = [{list}]\nchannels = [\"MOTOR_COMMAND\"]\n\n\
          [[allow]]\nroles = [\"brain\"]\nrobots = [{list}]\nchannels = [\"SETPOINT\"]\n"
     )
 }
 
-/// Generates a controller and a brain key with `spine keys generate` (as an operator
-/// would) and writes the policy, under `dir`.
+/// Generates a driver, a controller and a brain key with `spine keys generate` (as an
+/// operator would) and writes the policy, under `dir`.
 fn stack_keys(dir: &Path, robots: &[&str]) -> Result<StackKeys> {
     let exe = std::env::current_exe()?;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let k = StackKeys {
+        driver: dir.join("driver.key"),
         controller: dir.join("controller.key"),
         brain: dir.join("brain.key"),
         policy: dir.join("policy.toml"),
     };
-    for (role, path) in [("controller", &k.controller), ("brain", &k.brain)] {
+    for (role, path) in [
+        ("driver", &k.driver),
+        ("controller", &k.controller),
+        ("brain", &k.brain),
+    ] {
         run_checked(
             Command::new(&exe)
                 .args(["keys", "generate", "--force", "--role", role, "--out"])
@@ -1455,8 +1462,9 @@ fn auth_fields(stderr: &str) -> Option<(u64, u64)> {
 }
 
 /// Runs controller, brain and driver of one robot for `secs` (driver) and reads the
-/// driver's figures. With `keys`: the brain signs setpoints, the controller checks them
-/// and signs its commands, the driver checks those (`--keys`/`--policy`).
+/// driver's figures. With `keys`: the driver signs its states and the brain its
+/// setpoints, the controller checks both and signs its commands, the driver checks
+/// those (`--keys`/`--policy`).
 fn stack_pass(
     robot: &str,
     law: &str,
@@ -1486,9 +1494,14 @@ fn stack_pass(
     let path = |p: &Path| p.display().to_string();
     let (ctl_keys, brain_keys, drv_keys, policy) = match keys {
         Some(k) => (
-            format!("--keys={},{}", path(&k.controller), path(&k.brain)),
+            format!(
+                "--keys={},{},{}",
+                path(&k.controller),
+                path(&k.driver),
+                path(&k.brain)
+            ),
             format!("--keys={}", path(&k.brain)),
-            format!("--keys={}", path(&k.controller)),
+            format!("--keys={},{}", path(&k.driver), path(&k.controller)),
             format!("--policy={}", path(&k.policy)),
         ),
         None => Default::default(),
@@ -1588,17 +1601,14 @@ fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
         &logs.0.join("auth"),
         &robots.iter().map(|r| r.0).collect::<Vec<_>>(),
     )?;
-    // what the driver's verification adds: its receive instant is taken before
-    // `open_from` (unsigned: after the plain decode), so its signed round trips do not
-    // contain it (added back in ratio_incl_verify)
+    // what signing adds to one round trip by the auth bench's arithmetic: inside the
+    // driver's clock (from after the state's publish to after the command's check) are
+    // the controller's verify of the state, its sign of the command and the driver's
+    // verify of it (a 6-joint command's verify stands in for the state's); the state's
+    // signing comes before the clock starts. Less the plain encode and decodes.
     let at = time_auth(20_000, 3)?;
     let verify_us = (median(&at.verify) - median(&at.plain_decode)) / 1000.0;
-    // and what signing channels adds to one round trip by the auth bench's arithmetic:
-    // the controller's sign and the driver's verify, less the plain encode and decode
-    let added_us = (median(&at.sign) + median(&at.verify)
-        - median(&at.plain_encode)
-        - median(&at.plain_decode))
-        / 1000.0;
+    let added_us = (median(&at.sign) - median(&at.plain_encode)) / 1000.0 + 2.0 * verify_us;
     for (robot, law, q0) in robots {
         let (state_b, cmd_b, enc_b) = message_sizes(robot)?;
         warm_up(&mut c, state_b, cmd_b, "C liblcm ping-pong")?;
@@ -1698,8 +1708,7 @@ fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
             "spine_max": sp.rtt_max_us,
             "baseline_max": bp.rtt_max_us,
             "ratio_p99": r3(sp.rtt_p99_us as f64 / bp.rtt_p99_us as f64),
-            "ratio_incl_verify": r3((sp.rtt_p50_us as f64 + verify_us) / bp.rtt_p50_us as f64),
-            "driver_verify_us": r3(verify_us),
+            "verify_us": r3(verify_us),
             "ratio_paired_median": r3(mid(&paired)),
             "ratio_per_round": paired.iter().map(|x| r3(*x)).collect::<Vec<_>>(),
             "auth_added_us": r3(added_us),
@@ -2202,7 +2211,7 @@ mod tests {
     }
 
     #[test]
-    fn stack_policy_allows_only_controller_commands_and_brain_setpoints() {
+    fn stack_policy_allows_only_driver_states_controller_commands_and_brain_setpoints() {
         use spine::auth::{Policy, Principal};
         let p = Policy::from_toml_str(&stack_policy(&["arm3", "balancer"]), "test")
             .expect("the generated policy parses");
@@ -2210,6 +2219,9 @@ mod tests {
         assert!(ok("controller", "ARM3/MOTOR_COMMAND"));
         assert!(ok("controller", "BALANCER/MOTOR_COMMAND"));
         assert!(ok("brain", "ARM3/SETPOINT"));
+        assert!(ok("driver", "ARM3/JOINT_STATE"));
+        assert!(!ok("driver", "ARM3/MOTOR_COMMAND"));
+        assert!(!ok("controller", "ARM3/JOINT_STATE"));
         assert!(!ok("controller", "ARM3/SETPOINT"));
         assert!(!ok("brain", "BALANCER/MOTOR_COMMAND"));
         assert!(!ok("controller", "ARM2/MOTOR_COMMAND"));

@@ -37,6 +37,33 @@ pub enum ChaosMode {
     Setpoint(SetpointArgs),
     /// Re-publish every message seen on the robot's channels after a delay (replay attack).
     Replay(ReplayArgs),
+    /// A fake driver: re-publishes each joint state one seq ahead with the positions
+    /// moved, to steer a controller that trusts unsigned states.
+    State(StateArgs),
+}
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct StateArgs {
+    #[arg(long)]
+    pub robot: String,
+    /// Added to every joint position, rad (or m).
+    #[arg(
+        long,
+        default_value_t = 0.2,
+        allow_hyphen_values = true,
+        value_name = "RAD"
+    )]
+    pub offset_rad: f64,
+    /// Keep the real driver's source id in the fake states (default: this process's).
+    #[arg(long)]
+    pub keep_source: bool,
+    /// With --keys: sign with a key of this role.
+    #[arg(long, default_value = "driver", value_name = "ROLE")]
+    pub sign_as: String,
+    #[command(flatten)]
+    pub auth: AuthArgs,
+    #[command(flatten)]
+    pub common: CommonArgs,
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -196,6 +223,8 @@ fn garbage(rng: &mut Rng, k: u64, samples: &[(Vec<u8>, usize)]) -> Vec<u8> {
         // a well-formed signed envelope around a valid message, with a made-up key id
         // and MAC (a forgery: it must fail authentication, not decoding)
         4 => {
+            // around a valid motor command (index 1), the message a forger wants obeyed
+            let base = samples.get(1).map_or(base, |(b, _)| b);
             let mut mac = [0u8; 32];
             for b in mac.iter_mut() {
                 *b = rng.next() as u8;
@@ -294,9 +323,7 @@ fn run_command(a: &CommandArgs) -> anyhow::Result<()> {
     let mut lcm = a.common.open_lcm()?;
     let publisher = lcm.publisher();
     let mut signer = a.auth.signer(&a.sign_as, source_id)?;
-    let (_s, rx) = lcm
-        .subscribe_channel::<joint_state_t>(&ch.joint_state(), 64)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (_sub, rx) = state_feed(&mut lcm, &ch.joint_state())?;
     let started = Instant::now();
     let deadline = Duration::from_secs_f64(a.common.duration_s.unwrap_or(5.0));
     let mut seq = 0i64;
@@ -307,14 +334,14 @@ fn run_command(a: &CommandArgs) -> anyhow::Result<()> {
     while started.elapsed() < deadline && !stopping(&stop) {
         lcm.handle_timeout(Duration::from_millis(10))
             .map_err(|e| anyhow::anyhow!("{e}"))?;
-        while let Ok(s) = rx.try_recv() {
+        while let Some(st) = next_state(&rx) {
             seq += 1;
             let m = motor_command_t {
                 utime: now_utime() + jump_us,
                 seq,
                 source_id,
-                session_id: s.msg.session_id,
-                state_seq: s.msg.seq,
+                session_id: st.session_id,
+                state_seq: st.seq,
                 mode: a.mode,
                 num_joints: a.values.len() as i32,
                 value: a.values.clone(),
@@ -389,7 +416,72 @@ pub fn run(a: &ChaosArgs) -> anyhow::Result<()> {
         ChaosMode::Command(c) => run_command(c),
         ChaosMode::Setpoint(s) => run_setpoint(s),
         ChaosMode::Replay(r) => run_replay(r),
+        ChaosMode::State(t) => run_state(t),
     }
+}
+
+/// Every message on the joint-state channel, raw (plain or signed: nothing is encrypted,
+/// so a stray can always read the states).
+type Feed = (
+    spine::lcm::Subscription,
+    crossbeam_channel::Receiver<spine::lcm::Received<Vec<u8>>>,
+);
+
+fn state_feed(lcm: &mut spine::lcm::Lcm, channel: &str) -> anyhow::Result<Feed> {
+    lcm.subscribe_raw_channel(&regex::escape(channel), 64)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// The next decodable joint state from [`state_feed`], unwrapping envelopes unverified.
+fn next_state(
+    rx: &crossbeam_channel::Receiver<spine::lcm::Received<Vec<u8>>>,
+) -> Option<joint_state_t> {
+    while let Ok(m) = rx.try_recv() {
+        if let Ok(s) = joint_state_t::decode(&spine::auth::payload_of(&m.msg)) {
+            return Some(s);
+        }
+    }
+    None
+}
+
+fn run_state(a: &StateArgs) -> anyhow::Result<()> {
+    let ch = a.common.channels(&a.robot);
+    let source_id = a.common.source_id();
+    let mut lcm = a.common.open_lcm()?;
+    let publisher = lcm.publisher();
+    let mut signer = a.auth.signer(&a.sign_as, source_id)?;
+    let (_sub, rx) = state_feed(&mut lcm, &ch.joint_state())?;
+    let started = Instant::now();
+    let deadline = Duration::from_secs_f64(a.common.duration_s.unwrap_or(5.0));
+    let stop = shutdown_flag()?;
+    let mut sent = 0u64;
+    let mut target: Option<i64> = None;
+    while started.elapsed() < deadline && !stopping(&stop) {
+        lcm.handle_timeout(Duration::from_millis(10))
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        while let Some(mut st) = next_state(&rx) {
+            // fake only the first source heard (the driver), not our own copies or
+            // another stray's fakes
+            let victim = *target.get_or_insert(st.source_id);
+            if st.source_id != victim || st.source_id == source_id {
+                continue;
+            }
+            // the same state, one tick ahead and moved: what the controller should see
+            st.seq += 1;
+            st.source_id = if a.keep_source {
+                st.source_id
+            } else {
+                source_id
+            };
+            for q in st.position.iter_mut() {
+                *q += a.offset_rad;
+            }
+            secure::publish(&publisher, signer.as_mut(), &ch.joint_state(), &st)?;
+            sent += 1;
+        }
+    }
+    eprintln!("chaos state: {sent} fake states sent");
+    Ok(())
 }
 
 fn run_replay(a: &ReplayArgs) -> anyhow::Result<()> {

@@ -9,7 +9,7 @@ use controllers::trajectory::{arm2_reference, Arm3Line, BalancerProfile, LineCas
 
 use super::secure::{self, AuthArgs, ReloadSignal};
 use super::{shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
-use crate::msg::{joint_state_t, setpoint_t};
+use crate::msg::{joint_state_t, setpoint_t, Message};
 use crate::timing::{now_utime, LoopReport, Ticker};
 
 #[derive(clap::Args, Debug, Clone)]
@@ -269,8 +269,10 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
     let deadline = args.common.duration_s.map(Duration::from_secs_f64);
     if !args.no_wait {
         eprintln!("brain: waiting for {}", ch.joint_state());
+        // any joint state, plain or signed (the brain only waits for the driver; it
+        // does not act on the state, so it does not check the signature)
         let (_s, rx) = lcm
-            .subscribe_channel::<joint_state_t>(&ch.joint_state(), 16)
+            .subscribe_raw_channel(&regex::escape(&ch.joint_state()), 16)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
         loop {
             if stopping(&stop) || deadline.is_some_and(|d| started.elapsed() >= d) {
@@ -278,7 +280,10 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
             }
             lcm.handle_timeout(Duration::from_millis(50))
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
-            if rx.try_recv().is_ok() {
+            if rx
+                .try_iter()
+                .any(|m| joint_state_t::decode(&crate::auth::payload_of(&m.msg)).is_ok())
+            {
                 break;
             }
         }

@@ -180,7 +180,8 @@ struct Ctl {
     n_publish_errors: i64,
     /// Signs commands (with --keys).
     signer: Option<Signer>,
-    /// Checks setpoints (with --keys): only the brain's role may move the target.
+    /// Checks joint states and setpoints (with --keys): only the driver's role may report
+    /// the robot's state, only the brain's may move the target.
     gate: Option<Verifier>,
 }
 
@@ -202,10 +203,22 @@ impl Ctl {
         }
     }
 
-    fn on_state(&mut self, data: &[u8], recv: Instant) {
-        if self.state.decode_into(data).is_err() {
-            self.n_decode_errors += 1;
-            return;
+    fn on_state(&mut self, channel: &str, data: &[u8], recv_utime: i64, recv: Instant) {
+        match &mut self.gate {
+            None => {
+                if self.state.decode_into(data).is_err() {
+                    self.n_decode_errors += 1;
+                    return;
+                }
+            }
+            // with keys, only the driver's signed states (a stray's fake states would
+            // steer the commands); rejects are counted by the verifier
+            Some(v) => {
+                match v.open_from::<joint_state_t>(channel, data, recv_utime, |s| s.source_id) {
+                    Ok(o) => self.state = o.msg,
+                    Err(_) => return,
+                }
+            }
         }
         self.stats.cycle_start(recv);
         self.n_states += 1;
@@ -258,12 +271,12 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
     let mut core = ControllerCore::new(law, args.hold_without_setpoint);
     core.cmd.source_id = source_id;
     let signer = args.auth.signer(&args.sign_as, source_id)?;
-    let gate = args.auth.verifier("setpoints")?;
+    let gate = args.auth.verifier("joint states and setpoints")?;
     let reload = ReloadSignal::register()?;
     let (mut reloads, mut reload_errors) = (0i64, 0i64);
     let mut rejected_seen = 0u64;
     if signer.is_none() {
-        eprintln!("{name}: commands go out unsigned and setpoints are taken unchecked (no --keys)");
+        eprintln!("{name}: commands go out unsigned, joint states and setpoints are taken unchecked (no --keys)");
     }
     let ctl = Arc::new(Mutex::new(Ctl {
         core,
@@ -286,7 +299,7 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
             let recv = Instant::now();
             if let Ok(mut c) = c2.lock() {
                 if m.channel == state_ch {
-                    c.on_state(m.data, recv);
+                    c.on_state(m.channel, m.data, m.recv_utime, recv);
                 } else {
                     c.on_setpoint(m.channel, m.data, m.recv_utime);
                 }
@@ -336,7 +349,11 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
             let auth_counters = c.gate.as_ref().map(|v| v.counters().clone());
             let reason = secure::with_note(
                 reason,
-                secure::status_note("setpoints", auth_counters.as_ref(), &mut rejected_seen),
+                secure::status_note(
+                    "joint states or setpoints",
+                    auth_counters.as_ref(),
+                    &mut rejected_seen,
+                ),
             );
             let k = c.core.counters;
             let mut counters = vec![

@@ -559,6 +559,13 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
         .auth
         .verifier("motor commands and e-stop releases")?
         .map(|v| Arc::new(Mutex::new(v)));
+    // ... and its joint states go out signed, so that controllers compute commands only
+    // from this driver's states (a stray's fake states would otherwise steer the motors)
+    let source_id = spec.common.source_id();
+    let mut state_signer = spec
+        .auth
+        .signer("driver", source_id)
+        .map_err(|e| e.context("a driver with --keys signs its joint states"))?;
     backend
         .open()
         .map_err(|e| anyhow::anyhow!("opening {}: {e}", backend.name()))?;
@@ -580,7 +587,6 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
 
     let stop = shutdown_flag()?;
     let ch = spec.common.channels(spec.robot);
-    let source_id = spec.common.source_id();
     let mut lcm = spec.common.open_lcm()?;
     let publisher = lcm.publisher();
     let (tx, rx) = crossbeam_channel::bounded::<BusIn>(4096);
@@ -777,7 +783,14 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
             let bits = if sup.status().mode.is_safe() { 0x08 } else { 0 };
             fill_state(&mut state_msg, &sample, utime, seq, bits);
             rtt.published(seq, Instant::now());
-            if publisher.publish(&ch.joint_state(), &state_msg).is_err() {
+            if secure::publish(
+                &publisher,
+                state_signer.as_mut(),
+                &ch.joint_state(),
+                &state_msg,
+            )
+            .is_err()
+            {
                 publish_errors += 1;
             }
             sup.on_state_published(seq, us_since(Instant::now()));
@@ -834,12 +847,13 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
         }
         // 6. heartbeat
         if reload.take() {
-            let r = match &gate {
-                Some(g) => g
+            let r = match (&gate, state_signer.as_mut()) {
+                (Some(g), Some(signer)) => g
                     .lock()
                     .map_err(|_| anyhow::anyhow!("verifier poisoned"))
-                    .and_then(|mut v| spec.auth.reload_verifier(&mut v)),
-                None => Err(anyhow::anyhow!("no --keys to re-read")),
+                    .and_then(|mut v| spec.auth.reload_verifier(&mut v))
+                    .and_then(|()| spec.auth.reload_signer(signer)),
+                _ => Err(anyhow::anyhow!("no --keys to re-read")),
             };
             secure::report_reload(&name, r, &mut reloads, &mut reload_errors);
         }
@@ -869,6 +883,7 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
             counters.push(("missed_ticks", ticker.missed as i64));
             counters.extend(backend.counters());
             counters.extend(secure::status_counters(auth_counters.as_ref()));
+            counters.push(("states_signed", i64::from(state_signer.is_some())));
             counters.push(("auth_reloads", reloads));
             counters.push(("auth_reload_errors", reload_errors));
             push_timing(&mut counters, &rtt.hist, &jitter);

@@ -478,7 +478,7 @@ pub fn offline_replay(
         if ev.channel != js_ch {
             continue;
         }
-        let s = match joint_state_t::decode(&ev.data) {
+        let s = match joint_state_t::decode(&payload_of(&ev.data)) {
             Ok(s) => s,
             Err(_) => {
                 rep.undecodable += 1;
