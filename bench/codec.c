@@ -61,6 +61,8 @@ static void fill_js(spine_joint_state_t *m, int n, char names[][16]) {
         m->effort[i] = 1.5 * (i + 1);
         m->status[i] = i & 1;
     }
+    m->applied_seq = 41;
+    m->applied_source_id = 8;
 }
 
 static void fill_mc(spine_motor_command_t *m, int n) {

@@ -26,6 +26,10 @@ pub struct StateRow {
     pub qd: Vec<f64>,
     pub effort: Vec<f64>,
     pub safe_mode: bool,
+    /// The command applied over the period this state closes (seq, source id; 0, 0 for
+    /// none).
+    pub applied_seq: i64,
+    pub applied_source_id: i64,
 }
 
 /// A decoded run.
@@ -126,6 +130,8 @@ impl Run {
                 q: s.position,
                 qd: s.velocity,
                 effort: s.effort,
+                applied_seq: s.applied_seq,
+                applied_source_id: s.applied_source_id,
             });
         }
         Ok(run)
@@ -134,6 +140,24 @@ impl Run {
     /// States from t = 0 on.
     pub fn active(&self) -> impl Iterator<Item = &StateRow> {
         self.states.iter().filter(|s| s.t_s >= 0.0)
+    }
+
+    /// The last command of `source_id` that the driver applied, and for how many periods
+    /// it stayed in force (the states reporting it in `applied_seq`): after its
+    /// controller dies, the command watchdog bounds this.
+    pub fn last_applied(&self, source_id: i64) -> Option<(i64, usize)> {
+        let seq = self
+            .states
+            .iter()
+            .filter(|s| s.applied_source_id == source_id && s.applied_seq != 0)
+            .map(|s| s.applied_seq)
+            .max()?;
+        let periods = self
+            .states
+            .iter()
+            .filter(|s| s.applied_source_id == source_id && s.applied_seq == seq)
+            .count();
+        Some((seq, periods))
     }
 
     /// Missing joint-state sequence numbers (gaps), as seen by the logger.

@@ -24,6 +24,8 @@ fn state(seq: i64) -> joint_state_t {
         acceleration: vec![0.0, 0.0],
         effort: vec![3.0, 4.0],
         status: vec![0, 1],
+        applied_seq: seq - 1,
+        applied_source_id: 8,
     }
 }
 

@@ -66,6 +66,8 @@ fn known_messages() -> Vec<(String, Vec<u8>)> {
             acceleration: vec![x.sin(), x.cos(), 1e-300],
             effort: vec![0.5, -0.5, 1e300],
             status: vec![0, 8, i32::MIN],
+            applied_seq: k - 1,
+            applied_source_id: i64::MIN,
         };
         out.push((
             "T/JOINT_STATE".to_owned(),

@@ -47,7 +47,8 @@ if mode == "publish":
     SPECS = {
         "joint_state_t": [("utime", i64), ("seq", i64), ("source_id", i64), ("session_id", i64),
                           ("#num_joints", ["names:s", "position:f", "velocity:f",
-                                           "acceleration:f", "effort:f", "status:i32"])],
+                                           "acceleration:f", "effort:f", "status:i32"]),
+                          ("applied_seq", i64), ("applied_source_id", i64)],
         "motor_command_t": [("utime", i64), ("seq", i64), ("source_id", i64),
                             ("session_id", i64), ("state_seq", i64), ("mode", i8),
                             ("#num_joints", ["value:f"]), ("#num_inner", ["k4:f", "qdd_ref:f"])],

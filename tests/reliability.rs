@@ -487,32 +487,14 @@ fn sigkill_each_role_in_turn_recovers_and_loses_no_logged_data() {
     for (a, b) in before.states.iter().zip(&after.states) {
         assert_eq!((a.seq, &a.q), (b.seq, &b.q));
     }
-    // the first controller's death: its last command stays in force at most 3 periods. It
-    // answers state j and is applied in the period closed by state j+1, or by j+2 if it
-    // arrived after the driver's 0.6-period answer window (seen from the log's stamps).
+    // the first controller's death: its last applied command stays in force at most 3
+    // periods (each state names the command applied over the period it closes)
     let first_src = after.commands[0].1.source_id;
-    let (cmd_t, last) = after
-        .commands
-        .iter()
-        .rfind(|(_, c)| c.source_id == first_src)
-        .map(|(t, c)| (*t, c.state_seq))
-        .expect("first controller's commands");
-    let state_t = after
-        .states
-        .iter()
-        .zip(&after.state_log_utime)
-        .find(|(s, _)| s.seq == last)
-        .map_or(cmd_t, |(_, t)| *t);
-    let applied_from = last + 1 + i64::from(cmd_t - state_t > 600);
-    let safe = after
-        .states
-        .iter()
-        .find(|s| s.seq > last && s.safe_mode)
-        .map(|s| s.seq)
-        .expect("safe after the controller died");
-    let in_force = safe - applied_from;
+    let (_, in_force) = after
+        .last_applied(first_src)
+        .expect("the first controller's commands were applied");
     assert!(
-        in_force <= 3,
+        (1..=3).contains(&in_force),
         "the last command was in force for {in_force} periods"
     );
     // recovery was automatic: new controller and driver sessions took over

@@ -194,42 +194,37 @@ fn killed_controller_puts_the_driver_in_safe_mode_within_3_periods() {
     let _ = controller.wait();
     sess.wait(vec![driver, brain, logger]);
     let run = sess.read("arm3");
-    // Count in control periods, from the states' own sequence numbers. A state's status
-    // bits and effort report the period that ended at its tick. The last command answers
-    // state j; it is first applied in the period whose closing state carries its torques
-    // (period j, or j+1 when it arrived after the answer window). Safe mode starts in the
-    // period closed by the first state s with the safe bit. The last command is then in
-    // force for (s - 1) - (a - 1) = s - a periods.
+    // Count in control periods: every state reports the command applied over the period
+    // it closes (joint_state_t.applied_seq), so the last command's periods in force are
+    // the states that name it.
     let (_, last) = run.commands.last().expect("commands before the kill");
-    let j = last.state_seq;
-    let s = run
+    let (seq, periods) = run
+        .last_applied(last.source_id)
+        .expect("the controller's commands were applied");
+    let first_safe = run
         .states
         .iter()
-        .filter(|st| st.seq > j && st.safe_mode)
-        .map(|st| st.seq)
-        .next()
+        .find(|st| st.seq > last.state_seq && st.safe_mode)
         .expect("the driver reported safe mode after the controller died");
-    let a = run
-        .states
-        .iter()
-        .find(|st| st.seq > j && st.effort == last.value)
-        .map_or(j + 1, |st| st.seq);
-    let periods = s - a;
-    // wall-clock view of the same, from the log's receive stamps
-    let (last_cmd_us, _) = run.commands.last().expect("commands");
-    let safe_us = run
-        .states
-        .iter()
-        .zip(&run.state_log_utime)
-        .find(|(st, _)| st.seq == s)
-        .map_or(0, |(_, t)| *t);
     eprintln!(
-        "the last command was in force for {periods} periods, then safe mode ({:.2} ms from its receipt to the first safe state)",
-        (safe_us - last_cmd_us) as f64 / 1000.0
+        "the last applied command (seq {seq}, the last sent was {}) was in force for \
+         {periods} periods; the first safe state is {} (answered: {})",
+        last.seq, first_safe.seq, last.state_seq
     );
     assert!(
         (1..=3).contains(&periods),
-        "safe mode {periods} periods after the last command"
+        "the last command was in force for {periods} periods"
+    );
+    // and the period after it was the safe mode's, with no command applied
+    let i = run
+        .states
+        .iter()
+        .rposition(|st| st.applied_seq == seq && st.applied_source_id == last.source_id)
+        .expect("a state naming it");
+    let next = run.states.get(i + 1).expect("a state after it");
+    assert!(
+        next.safe_mode && next.applied_seq == 0,
+        "then safe: {next:?}"
     );
     let driver_status = run
         .last_status

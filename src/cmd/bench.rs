@@ -534,6 +534,8 @@ fn fill_joint_state(n: usize) -> joint_state_t {
         acceleration: (0..n).map(|i| 0.125 * i as f64).collect(),
         effort: (0..n).map(|i| 1.5 * (i + 1) as f64).collect(),
         status: (0..n).map(|i| (i & 1) as i32).collect(),
+        applied_seq: 41,
+        applied_source_id: 8,
     }
 }
 

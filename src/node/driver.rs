@@ -697,6 +697,8 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
         ..Default::default()
     };
     let mut seq: i64 = 0;
+    // (seq, source) of the command applied over the period the next state closes
+    let mut last_applied = (0i64, 0i64);
     let mut frozen = spec.freeze_before_command;
     let mut late_answers: u64 = 0;
     let mut on_time_answers: u64 = 0;
@@ -768,6 +770,7 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
                 read_fail_streak += 1;
                 let safe = backend.safe_command();
                 let _ = backend.write(&safe, dt_s);
+                last_applied = (0, 0);
                 None
             }
         };
@@ -782,6 +785,7 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
             let utime = wall0 + tick * period_us;
             let bits = if sup.status().mode.is_safe() { 0x08 } else { 0 };
             fill_state(&mut state_msg, &sample, utime, seq, bits);
+            (state_msg.applied_seq, state_msg.applied_source_id) = last_applied;
             rtt.published(seq, Instant::now());
             if secure::publish(
                 &publisher,
@@ -822,6 +826,10 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
             let decide_start = Instant::now();
             let applied = sup.tick(us_since(Instant::now()), &sample);
             let step = !(frozen && applied.mode == drivers::Mode::Startup);
+            last_applied = match (step, applied.seq, applied.source_id) {
+                (true, Some(q), Some(src)) => (q, src),
+                _ => (0, 0),
+            };
             if step {
                 frozen = false;
                 stepped += 1;
