@@ -104,6 +104,7 @@ if mode == "publish":
             p.run = boolean(); pv["run"] = p.run
             p.respawn = boolean(); pv["respawn"] = p.respawn
             p.generation = i32(); pv["generation"] = p.generation
+            p.rt_priority = i8(); pv["rt_priority"] = p.rt_priority
             o.procs.append(p); v["procs"].append(pv)
         return o, v
 

@@ -287,6 +287,27 @@ fn three_hosts_through_deputies_balance_and_respawn() {
         .expect("launch");
     // Kill the planner on the brain host mid-run; its deputy must respawn it.
     std::thread::sleep(Duration::from_secs(4));
+    // the remote driver and controller run at the launch file's real-time priority
+    for role in ["driver sim", "controller lqr_derived"] {
+        let pid = std::process::Command::new("pgrep")
+            .args(["-f", &format!("spine {role} --robot balancer")])
+            .output()
+            .expect("pgrep");
+        let pid = String::from_utf8_lossy(&pid.stdout);
+        let pid = pid
+            .lines()
+            .next()
+            .unwrap_or_else(|| panic!("no {role} running"));
+        let policy = std::process::Command::new("chrt")
+            .args(["-p", pid])
+            .output()
+            .expect("chrt -p");
+        let policy = String::from_utf8_lossy(&policy.stdout);
+        assert!(
+            policy.contains("SCHED_FIFO") && policy.contains(": 50"),
+            "{role} (pid {pid}) runs as: {policy}"
+        );
+    }
     let killed = std::process::Command::new("pkill")
         .args(["-9", "-f", "spine brain --robot balancer"])
         .status()

@@ -112,7 +112,14 @@ struct Deputy {
 
 impl Deputy {
     fn spawn(&self, m: &deputy_proc_order_t) -> std::io::Result<Child> {
-        let mut cmd = Command::new(&self.spine);
+        let mut cmd = if m.rt_priority > 0 && super::realtime_available("spine deputy") {
+            let mut c = Command::new("chrt");
+            c.args(["-f", &m.rt_priority.clamp(1, 99).to_string()])
+                .arg(&self.spine);
+            c
+        } else {
+            Command::new(&self.spine)
+        };
         cmd.args(&m.args).stdin(Stdio::null());
         if let Some(dir) = &self.log_dir {
             std::fs::create_dir_all(dir)?;

@@ -129,24 +129,6 @@ struct Proc {
     exits: Vec<String>,
 }
 
-/// Whether SCHED_FIFO can be had here (root or CAP_SYS_NICE, and chrt installed).
-fn realtime_available() -> bool {
-    use std::sync::OnceLock;
-    static OK: OnceLock<bool> = OnceLock::new();
-    *OK.get_or_init(|| {
-        let ok = Command::new("chrt")
-            .args(["-f", "1", "true"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .status()
-            .is_ok_and(|s| s.success());
-        if !ok {
-            eprintln!("spine launch: real-time priority refused here (needs root or CAP_SYS_NICE); rt_priority ignored");
-        }
-        ok
-    })
-}
-
 fn spawn(spine: &Path, spec: &ProcessSpec, run: &Path) -> anyhow::Result<Child> {
     let args: Vec<String> = spec
         .args
@@ -159,7 +141,7 @@ fn spawn(spine: &Path, spec: &ProcessSpec, run: &Path) -> anyhow::Result<Child> 
         .open(run.join(format!("{}.log", spec.name)))?;
     let err = out.try_clone()?;
     let mut cmd = match spec.rt_priority {
-        Some(p) if realtime_available() => {
+        Some(p) if super::realtime_available("spine launch") => {
             let mut c = Command::new("chrt");
             c.args(["-f", &p.clamp(1, 99).to_string()]).arg(spine);
             c
@@ -443,6 +425,9 @@ impl Sheriff {
             run,
             respawn: spec.respawn,
             generation: 0,
+            rt_priority: spec
+                .rt_priority
+                .map_or(0, |p| i8::try_from(p.clamp(1, 99)).unwrap_or(99)),
         };
         match o.procs.iter_mut().find(|x| x.name == spec.name) {
             Some(x) => *x = p,

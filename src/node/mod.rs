@@ -77,6 +77,25 @@ pub fn session_nonce() -> i64 {
     (z >> 1) as i64
 }
 
+/// Whether SCHED_FIFO can be had here (root or CAP_SYS_NICE, and chrt installed); said
+/// once on stderr by `who` when not.
+pub fn realtime_available(who: &str) -> bool {
+    use std::sync::OnceLock;
+    static OK: OnceLock<bool> = OnceLock::new();
+    *OK.get_or_init(|| {
+        let ok = std::process::Command::new("chrt")
+            .args(["-f", "1", "true"])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            eprintln!("{who}: real-time priority refused here (needs root or CAP_SYS_NICE); rt_priority ignored");
+        }
+        ok
+    })
+}
+
 /// Set when SIGINT or SIGTERM arrives.
 pub fn shutdown_flag() -> anyhow::Result<Arc<AtomicBool>> {
     let flag = Arc::new(AtomicBool::new(false));
