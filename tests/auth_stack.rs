@@ -978,3 +978,88 @@ fn bad_key_configuration_is_a_clear_error_before_anything_moves() {
         "controller",
     );
 }
+
+#[test]
+fn a_signed_log_replays_into_a_checking_controller_only_when_resigned() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let k = Keys::new();
+    // the stand scenario's setpoint is constant, so the answers do not depend on which
+    // state starts the replayed controller's clock
+    let (_, rec) = run_stack(&signed(balancer_spec(3.0), &k));
+    let log1 = rec.join("run.lcmlog");
+    let sess = Session::new("auth-resign");
+    let logger = sess.logger("20");
+    let ca = k.controller_args();
+    let mut cargs = vec!["controller", "lqr_derived", "--robot", "balancer"];
+    cargs.extend(ca.iter().map(String::as_str));
+    let controller = sess.spawn("controller", &cargs);
+    std::thread::sleep(Duration::from_millis(1500));
+    let replay = |name: &str, extra: &[&str]| {
+        let mut a = vec![
+            "replay",
+            log1.to_str().expect("utf8"),
+            "--channels",
+            "BALANCER/(JOINT_STATE|SETPOINT)",
+        ];
+        a.extend(extra);
+        let mut c = sess.spawn(name, &a);
+        let st = c.wait().expect("spine replay");
+        assert!(st.success(), "{}", logs(&sess.dir));
+    };
+    // as logged: stale envelopes, all rejected
+    replay("replay-as-logged", &[]);
+    std::thread::sleep(Duration::from_millis(300));
+    let t_resign = spine::timing::now_utime();
+    let keys = format!("{},{}", k.path("driver"), k.path("brain"));
+    replay("replay-resigned", &["--resign", "--keys", &keys]);
+    std::thread::sleep(Duration::from_millis(300));
+    interrupt(&controller);
+    interrupt(&logger);
+    sess.wait(vec![controller, logger]);
+
+    let commands = |p: &Path| -> (HashMap<(i64, i64), spine::msg::motor_command_t>, i64) {
+        let mut r = LogReader::open(p).expect("open");
+        let (mut m, mut first_us) = (HashMap::new(), i64::MAX);
+        while let Some(ev) = r.next_event().expect("read") {
+            if ev.channel == "BALANCER/MOTOR_COMMAND" {
+                let env = spine::auth::decode_envelope(&ev.data).expect("a signed command");
+                let c = spine::msg::motor_command_t::decode(&env.payload).expect("command");
+                first_us = first_us.min(ev.utime);
+                m.insert((c.session_id, c.state_seq), c);
+            }
+        }
+        (m, first_us)
+    };
+    let (original, _) = commands(&log1);
+    let (replayed, first_us) = commands(&sess.log);
+    let mut matched = 0usize;
+    let mut max_diff = 0.0f64;
+    for (key, c) in &original {
+        if let Some(r) = replayed.get(key) {
+            matched += 1;
+            for (a, b) in c.value.iter().zip(&r.value) {
+                max_diff = max_diff.max((a - b).abs());
+            }
+        }
+    }
+    let run = sess.read("balancer");
+    let stale = counter(&run, "controller", "auth_rejected_stale");
+    eprintln!(
+        "replayed as logged: controller rejected {stale} stale; resigned: {} commands, \
+         {matched} of {} original commands matched by state, max |diff| {max_diff:e}",
+        replayed.len(),
+        original.len()
+    );
+    assert!(stale > 5000, "the logged envelopes were rejected: {stale}");
+    assert!(
+        first_us >= t_resign,
+        "a command answered the replay as logged"
+    );
+    assert!(
+        matched as f64 >= 0.99 * original.len() as f64,
+        "{matched} of {} matched:\n{}",
+        original.len(),
+        logs(&sess.dir)
+    );
+    assert_eq!(max_diff, 0.0, "the resigned replay reproduces the commands");
+}

@@ -15,10 +15,12 @@
 //! (setpoints that the logger saw a few events later are pulled forward for it). Every
 //! later command is then a pure function of the logged data.
 //!
-//! Signed stacks log `spine.signed_t` envelopes on `<ROBOT>/MOTOR_COMMAND` and
-//! `<ROBOT>/SETPOINT`. The offline comparison reads their payloads without verifying
-//! them; timed replay publishes the logged bytes unchanged, so a verifying receiver
-//! rejects them as stale or replayed (by design, SECURITY.md).
+//! Signed stacks log `spine.signed_t` envelopes on `<ROBOT>/JOINT_STATE`,
+//! `<ROBOT>/MOTOR_COMMAND` and `<ROBOT>/SETPOINT`. The offline comparison reads their
+//! payloads without verifying them. Timed replay publishes the logged bytes unchanged, so
+//! a verifying receiver rejects them as stale or replayed (by design, SECURITY.md);
+//! `--resign` (with `--keys`) re-signs each message with fresh stamps instead, as the role
+//! its channel belongs to, so a log can be replayed into a controller that checks keys.
 
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::io::{BufReader, Read};
@@ -49,11 +51,13 @@ pub const EXIT_DIVERGED: i32 = 2;
     Offline exit codes: 0 = the law reproduces the logged commands within --tolerance,\n\
     2 = it diverges (the first divergence is printed), 1 = error (bad log, law, options).\n\
     --start-s/--end-s are seconds after the first event of the log.\n\n\
-    Signed logs (a stack run with --keys logs spine.signed_t on MOTOR_COMMAND and\n\
-    SETPOINT): --offline reads the wrapped commands and setpoints (not verified). Timed\n\
-    replay plays the bytes as logged, so a driver or controller run with --keys rejects\n\
-    the replayed envelopes as stale or replayed, by design: replay into a controller\n\
-    run without --keys, or replay a plain log.")]
+    Signed logs (a stack run with --keys logs spine.signed_t on JOINT_STATE,\n\
+    MOTOR_COMMAND and SETPOINT): --offline reads the wrapped messages (not verified).\n\
+    Timed replay plays the bytes as logged, so a driver or controller run with --keys\n\
+    rejects the replayed envelopes as stale or replayed, by design. To replay a log\n\
+    (signed or plain) into a controller that checks keys, re-sign it on a test bench:\n  \
+    spine replay run.lcmlog --channels 'ARM3/(JOINT_STATE|SETPOINT)' --resign \\\n      \
+    --keys driver.key,brain.key")]
 pub struct ReplayArgs {
     /// The log file (lcm-logger format).
     #[arg(value_name = "LOG")]
@@ -98,8 +102,76 @@ pub struct ReplayArgs {
     /// Offline: model a controller started with --hold-without-setpoint.
     #[arg(long)]
     pub hold_without_setpoint: bool,
+    /// Timed replay: re-sign every message on a protected channel (JOINT_STATE as role
+    /// driver, SETPOINT as brain, MOTOR_COMMAND as controller, ESTOP as operator) with
+    /// fresh stamps, using the --keys given. Test benches only: whoever holds these keys
+    /// can command the robot.
+    #[arg(long)]
+    pub resign: bool,
+    #[command(flatten)]
+    pub auth: super::secure::AuthArgs,
     #[command(flatten)]
     pub common: CommonArgs,
+}
+
+/// Re-signs logged messages for `--resign`: one signer per (role, source id), each
+/// message signed under the source id it carries (as receivers check).
+struct Resigner {
+    ring: crate::auth::KeyRing,
+    signers: HashMap<(&'static str, i64), crate::auth::Signer>,
+}
+
+impl Resigner {
+    /// The role whose key signs messages on `channel` (None: played as logged).
+    fn role_of(channel: &str) -> Option<&'static str> {
+        let suffix = channel.split_once('/').map_or(channel, |(_, s)| s);
+        match suffix {
+            "JOINT_STATE" => Some("driver"),
+            "SETPOINT" => Some("brain"),
+            "MOTOR_COMMAND" => Some("controller"),
+            "ESTOP" => Some("operator"),
+            _ => None,
+        }
+    }
+
+    /// The source id inside a spine message (`utime, seq, source_id` lead every protected
+    /// type), or None for another type.
+    fn source_of(payload: &[u8]) -> Option<i64> {
+        use crate::msg::estop_t;
+        let fp = u64::from_be_bytes(payload.get(..8)?.try_into().ok()?);
+        let known = [
+            joint_state_t::FINGERPRINT,
+            setpoint_t::FINGERPRINT,
+            motor_command_t::FINGERPRINT,
+            estop_t::FINGERPRINT,
+        ];
+        if !known.contains(&fp) {
+            return None;
+        }
+        Some(i64::from_be_bytes(payload.get(24..32)?.try_into().ok()?))
+    }
+
+    /// The bytes to publish on `channel` for a logged message.
+    fn resign(&mut self, channel: &str, data: &[u8]) -> anyhow::Result<Option<Vec<u8>>> {
+        let Some(role) = Resigner::role_of(channel) else {
+            return Ok(None);
+        };
+        let payload = payload_of(data);
+        let Some(source) = Resigner::source_of(&payload) else {
+            return Ok(None);
+        };
+        let signer = match self.signers.entry((role, source)) {
+            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::hash_map::Entry::Vacant(v) => v.insert(
+                crate::auth::Signer::new(self.ring.clone(), role, source)
+                    .map_err(|e| anyhow::anyhow!("--resign: {channel} needs a {role} key: {e}"))?,
+            ),
+        };
+        let env = signer
+            .sign(channel, crate::timing::now_utime(), &payload)
+            .map_err(|e| anyhow::anyhow!("--resign: signing for {channel}: {e}"))?;
+        Ok(Some(env.encode().map_err(|e| anyhow::anyhow!("{e}"))?))
+    }
 }
 
 /// Which events of a log are played, and under which names.
@@ -198,6 +270,15 @@ fn run_live(args: &ReplayArgs) -> anyhow::Result<()> {
         args.start_s,
         args.end_s,
     )?;
+    let mut resigner = match (args.resign, args.auth.enabled()) {
+        (false, _) => None,
+        (true, false) => anyhow::bail!("--resign needs --keys with the keys to sign with"),
+        (true, true) => Some(Resigner {
+            ring: crate::auth::KeyRing::load(&args.auth.keys)
+                .map_err(|e| anyhow::anyhow!("{e}"))?,
+            signers: HashMap::new(),
+        }),
+    };
     let stop = shutdown_flag()?;
     let lcm = args.common.open_lcm()?;
     let publisher = lcm.publisher();
@@ -242,8 +323,13 @@ fn run_live(args: &ReplayArgs) -> anyhow::Result<()> {
                     std::thread::sleep((due - now).min(Duration::from_millis(50)));
                 }
             }
+            let out = sel.name(&ev.channel);
+            let resigned = match resigner.as_mut() {
+                Some(r) => r.resign(out, &ev.data)?,
+                None => None,
+            };
             if publisher
-                .publish_raw(sel.name(&ev.channel), &ev.data)
+                .publish_raw(out, resigned.as_deref().unwrap_or(&ev.data))
                 .is_err()
             {
                 publish_errors += 1;
