@@ -952,3 +952,60 @@ fn sign_verify_cost() {
     );
     assert_eq!(v.counters().accepted, 15 * n as u64);
 }
+
+/// `open_into` (the controller's allocation-free path) decides exactly as `open_from`.
+#[test]
+fn open_into_agrees_with_open_from_on_every_outcome() {
+    let (c, b, _) = all_keys();
+    let ch = "ARM3/MOTOR_COMMAND";
+    let mut good = signer(&c, CONTROLLER_SRC);
+    let mut brain = signer(&b, CONTROLLER_SRC);
+    let mut other_src = signer(&c, CONTROLLER_SRC + 1); // envelope says +1, message says CONTROLLER_SRC
+    let first = signed_cmd(&mut good, ch, T0);
+    let mut tampered = signed_cmd(&mut good, ch, T0 + 1);
+    let n = tampered.len();
+    tampered[n - 40] ^= 1;
+    let cases: Vec<Vec<u8>> = vec![
+        first.clone(),
+        first.clone(), // replayed
+        signed_cmd(&mut good, ch, T0 + 2),
+        tampered,
+        command(9).encode().unwrap(), // unsigned
+        signed_cmd(&mut brain, ch, T0 + 3),
+        signed_cmd(&mut other_src, ch, T0 + 4),
+        signed_cmd(&mut good, ch, T0 + 10_000_000), // stale
+        vec![1, 2, 3],
+        first[..first.len() - 1].to_vec(),
+    ];
+    let mut a = driver_verifier();
+    let mut b2 = driver_verifier();
+    let mut out = motor_command_t::default();
+    let mut outcomes = Vec::new();
+    for (i, data) in cases.iter().enumerate() {
+        let x = a
+            .open_from::<motor_command_t>(ch, data, T0 + 5, |m| m.source_id)
+            .map(|o| (o.msg, o.source_id, o.seq));
+        let y = b2
+            .open_into(ch, data, T0 + 5, &mut out, |m| m.source_id)
+            .map(|v| (out.clone(), v.source_id, v.seq));
+        assert_eq!(x, y, "case {i}");
+        outcomes.push(x.map(|_| ()));
+    }
+    assert_eq!(a.counters(), b2.counters());
+    use Reject::*;
+    assert_eq!(
+        outcomes,
+        vec![
+            Ok(()),
+            Err(Replayed),
+            Ok(()),
+            Err(BadMac),
+            Err(Unsigned),
+            Err(NotAuthorised),
+            Err(SourceMismatch),
+            Err(Stale),
+            Err(Malformed),
+            Err(Malformed),
+        ]
+    );
+}

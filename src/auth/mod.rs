@@ -428,6 +428,8 @@ pub enum EstopDecision {
 pub struct Verifier {
     ring: KeyRing,
     policy: Policy,
+    /// Reused by [`Verifier::open_into`]: no allocation per message once warm.
+    env_buf: signed_t,
     last: HashMap<String, HashMap<i64, LastSeen>>,
     tracked: usize,
     counters: AuthCounters,
@@ -438,6 +440,7 @@ impl Verifier {
         Verifier {
             ring,
             policy,
+            env_buf: signed_t::default(),
             last: HashMap::new(),
             tracked: 0,
             counters: AuthCounters::default(),
@@ -507,6 +510,62 @@ impl Verifier {
             });
         self.counters.count(r.as_ref().map(|_| ()).map_err(|e| *e));
         r
+    }
+
+    /// As [`Verifier::open_from`], decoding into `out` and reusing this verifier's
+    /// envelope buffer, so a steady stream allocates nothing (the controller's path).
+    /// `out` holds the message only on `Ok`; after a reject its contents are unspecified
+    /// (unchanged unless the envelope was authentic).
+    pub fn open_into<T: Message>(
+        &mut self,
+        channel: &str,
+        data: &[u8],
+        recv_us: i64,
+        out: &mut T,
+        source_of: impl Fn(&T) -> i64,
+    ) -> Result<Verified<'static>, Reject> {
+        let mut env = std::mem::take(&mut self.env_buf);
+        let r = self.open_into_uncounted(channel, data, recv_us, &mut env, out, source_of);
+        self.env_buf = env;
+        self.counters.count(r.as_ref().map(|_| ()).map_err(|e| *e));
+        r
+    }
+
+    fn open_into_uncounted<T: Message>(
+        &mut self,
+        channel: &str,
+        data: &[u8],
+        recv_us: i64,
+        env: &mut signed_t,
+        out: &mut T,
+        source_of: impl Fn(&T) -> i64,
+    ) -> Result<Verified<'static>, Reject> {
+        let fp = leading_fingerprint(data).ok_or(Reject::Malformed)?;
+        if fp as u64 != signed_t::FINGERPRINT {
+            return Err(Reject::Unsigned);
+        }
+        env.decode_into(data).map_err(|_| Reject::Malformed)?;
+        if env.encoded_size() != data.len() || env.payload_fingerprint as u64 != T::FINGERPRINT {
+            return Err(Reject::Malformed);
+        }
+        let v = self.verify_uncounted(channel, env, recv_us)?;
+        let meta = Verified {
+            source_id: v.source_id,
+            seq: v.seq,
+            utime: v.utime,
+            payload_fingerprint: v.payload_fingerprint,
+            payload: &[],
+            key: v.key,
+        };
+        out.decode_into(&env.payload)
+            .map_err(|_| Reject::Malformed)?;
+        if out.encoded_size() != env.payload.len() {
+            return Err(Reject::Malformed);
+        }
+        if source_of(out) != meta.source_id {
+            return Err(Reject::SourceMismatch);
+        }
+        Ok(meta)
     }
 
     fn open_uncounted<T: Message>(

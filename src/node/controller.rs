@@ -213,10 +213,12 @@ impl Ctl {
             }
             // with keys, only the driver's signed states (a stray's fake states would
             // steer the commands); rejects are counted by the verifier
+            // (decoded in place: no allocation per state)
             Some(v) => {
-                match v.open_from::<joint_state_t>(channel, data, recv_utime, |s| s.source_id) {
-                    Ok(o) => self.state = o.msg,
-                    Err(_) => return,
+                if v.open_into(channel, data, recv_utime, &mut self.state, |s| s.source_id)
+                    .is_err()
+                {
+                    return;
                 }
             }
         }
