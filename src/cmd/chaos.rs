@@ -318,23 +318,20 @@ fn run_garbage(a: &GarbageArgs) -> anyhow::Result<()> {
 }
 
 fn run_command(a: &CommandArgs) -> anyhow::Result<()> {
-    let ch = a.common.channels(&a.robot);
-    let source_id = a.common.source_id();
-    let mut lcm = a.common.open_lcm()?;
-    let publisher = lcm.publisher();
-    let mut signer = a.auth.signer(&a.sign_as, source_id)?;
-    let (_sub, rx) = state_feed(&mut lcm, &ch.joint_state())?;
+    let mut stray = Stray::new(&a.robot, &a.common, &a.auth, &a.sign_as, 5.0)?;
+    let (source_id, channel) = (stray.source_id, stray.ch.motor_command());
     let started = Instant::now();
-    let deadline = Duration::from_secs_f64(a.common.duration_s.unwrap_or(5.0));
     let mut seq = 0i64;
     let mut held: Option<motor_command_t> = None;
     let mut sent = 0u64;
     let jump_us = (a.clock_jump_s * 1e6) as i64;
     let stop = shutdown_flag()?;
-    while started.elapsed() < deadline && !stopping(&stop) {
-        lcm.handle_timeout(Duration::from_millis(10))
+    while started.elapsed() < stray.deadline && !stopping(&stop) {
+        stray
+            .lcm
+            .handle_timeout(Duration::from_millis(10))
             .map_err(|e| anyhow::anyhow!("{e}"))?;
-        while let Some(st) = next_state(&rx) {
+        while let Some(st) = next_state(&stray.rx) {
             seq += 1;
             let m = motor_command_t {
                 utime: now_utime() + jump_us,
@@ -362,7 +359,7 @@ fn run_command(a: &CommandArgs) -> anyhow::Result<()> {
             for m in out {
                 let n = if a.duplicate { 2 } else { 1 };
                 for _ in 0..n {
-                    secure::publish(&publisher, signer.as_mut(), &ch.motor_command(), &m)?;
+                    stray.publish(&channel, &m)?;
                     sent += 1;
                 }
             }
@@ -370,7 +367,7 @@ fn run_command(a: &CommandArgs) -> anyhow::Result<()> {
     }
     eprintln!(
         "chaos command: {sent} commands sent as source {source_id}{}",
-        match &signer {
+        match &stray.signer {
             Some(s) => format!(", signed as role {}", s.role()),
             None => ", unsigned".into(),
         }
@@ -420,19 +417,54 @@ pub fn run(a: &ChaosArgs) -> anyhow::Result<()> {
     }
 }
 
-/// Every message on the joint-state channel, raw (plain or signed: nothing is encrypted,
-/// so a stray can always read the states).
-type Feed = (
-    spine::lcm::Subscription,
-    crossbeam_channel::Receiver<spine::lcm::Received<Vec<u8>>>,
-);
-
-fn state_feed(lcm: &mut spine::lcm::Lcm, channel: &str) -> anyhow::Result<Feed> {
-    lcm.subscribe_raw_channel(&regex::escape(channel), 64)
-        .map_err(|e| anyhow::anyhow!("{e}"))
+/// What a stray that answers joint states holds: the bus, its signer (with --keys) and
+/// every message on the joint-state channel, raw (plain or signed: nothing is
+/// encrypted, so a stray can always read the states).
+struct Stray {
+    ch: spine::msg::Channels,
+    source_id: i64,
+    lcm: spine::lcm::Lcm,
+    publisher: spine::lcm::Publisher,
+    signer: Option<spine::auth::Signer>,
+    _sub: spine::lcm::Subscription,
+    rx: crossbeam_channel::Receiver<spine::lcm::Received<Vec<u8>>>,
+    deadline: Duration,
 }
 
-/// The next decodable joint state from [`state_feed`], unwrapping envelopes unverified.
+impl Stray {
+    fn new(
+        robot: &str,
+        common: &CommonArgs,
+        auth: &AuthArgs,
+        sign_as: &str,
+        default_s: f64,
+    ) -> anyhow::Result<Stray> {
+        let ch = common.channels(robot);
+        let source_id = common.source_id();
+        let mut lcm = common.open_lcm()?;
+        let publisher = lcm.publisher();
+        let signer = auth.signer(sign_as, source_id)?;
+        let (_sub, rx) = lcm
+            .subscribe_raw_channel(&regex::escape(&ch.joint_state()), 64)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok(Stray {
+            ch,
+            source_id,
+            lcm,
+            publisher,
+            signer,
+            _sub,
+            rx,
+            deadline: Duration::from_secs_f64(common.duration_s.unwrap_or(default_s)),
+        })
+    }
+
+    fn publish<T: Message>(&mut self, channel: &str, msg: &T) -> anyhow::Result<()> {
+        secure::publish(&self.publisher, self.signer.as_mut(), channel, msg)
+    }
+}
+
+/// The next decodable joint state from a [`Stray`]'s feed, unwrapping envelopes unverified.
 fn next_state(
     rx: &crossbeam_channel::Receiver<spine::lcm::Received<Vec<u8>>>,
 ) -> Option<joint_state_t> {
@@ -445,21 +477,18 @@ fn next_state(
 }
 
 fn run_state(a: &StateArgs) -> anyhow::Result<()> {
-    let ch = a.common.channels(&a.robot);
-    let source_id = a.common.source_id();
-    let mut lcm = a.common.open_lcm()?;
-    let publisher = lcm.publisher();
-    let mut signer = a.auth.signer(&a.sign_as, source_id)?;
-    let (_sub, rx) = state_feed(&mut lcm, &ch.joint_state())?;
+    let mut stray = Stray::new(&a.robot, &a.common, &a.auth, &a.sign_as, 5.0)?;
+    let (source_id, channel) = (stray.source_id, stray.ch.joint_state());
     let started = Instant::now();
-    let deadline = Duration::from_secs_f64(a.common.duration_s.unwrap_or(5.0));
     let stop = shutdown_flag()?;
     let mut sent = 0u64;
     let mut target: Option<i64> = None;
-    while started.elapsed() < deadline && !stopping(&stop) {
-        lcm.handle_timeout(Duration::from_millis(10))
+    while started.elapsed() < stray.deadline && !stopping(&stop) {
+        stray
+            .lcm
+            .handle_timeout(Duration::from_millis(10))
             .map_err(|e| anyhow::anyhow!("{e}"))?;
-        while let Some(mut st) = next_state(&rx) {
+        while let Some(mut st) = next_state(&stray.rx) {
             // fake only the first source heard (the driver), not our own copies or
             // another stray's fakes
             let victim = *target.get_or_insert(st.source_id);
@@ -476,7 +505,7 @@ fn run_state(a: &StateArgs) -> anyhow::Result<()> {
             for q in st.position.iter_mut() {
                 *q += a.offset_rad;
             }
-            secure::publish(&publisher, signer.as_mut(), &ch.joint_state(), &st)?;
+            stray.publish(&channel, &st)?;
             sent += 1;
         }
     }
