@@ -506,6 +506,22 @@ fn extra(name: &'static str, args: &[&str]) -> (&'static str, Vec<String>) {
     (name, args.iter().map(|s| s.to_string()).collect())
 }
 
+/// Commands that answer fake states: states answered more than once, with different
+/// commands (the honest controller answers every state it accepts).
+fn fake_answers(run: &Run) -> usize {
+    let mut by_state: HashMap<(i64, i64), Vec<&Vec<f64>>> = HashMap::new();
+    for (_, c) in &run.commands {
+        by_state
+            .entry((c.session_id, c.state_seq))
+            .or_default()
+            .push(&c.value);
+    }
+    by_state
+        .values()
+        .filter(|v| v.iter().any(|x| *x != v[0]))
+        .count()
+}
+
 #[test]
 fn fake_joint_states_steer_an_unsigned_controller_but_not_a_signed_one() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
@@ -525,6 +541,7 @@ fn fake_joint_states_steer_an_unsigned_controller_but_not_a_signed_one() {
     spec.extra = vec![extra("fake-driver", &fake)];
     let (plain, _) = run_stack(&spec);
     let (plain_diff, _) = diff_from_in_process(&plain, &spec);
+    let plain_fake = fake_answers(&plain);
     // with keys: an unsigned fake driver, and one signing with the brain's key
     let brain = k.path("brain");
     let mut spec = signed(arm3_lockstep(3.0), &k);
@@ -540,15 +557,26 @@ fn fake_joint_states_steer_an_unsigned_controller_but_not_a_signed_one() {
     let sent_b = reported(&dir, "fake-brain-driver", "fake states sent");
     let c = |n: &str| counter(&run, "controller", n);
     eprintln!(
-        "unsigned stack with a fake driver: max |error − in-process| {plain_diff:.3e} rad; \
-         signed: {diff:.2e} rad over {n} states; fake states sent {sent} unsigned + {sent_b} \
-         with the brain key; controller rejected unsigned {}, not authorised {}",
+        "unsigned stack with a fake driver: {plain_fake} states answered from fake positions, \
+         max |error − in-process| {plain_diff:.3e} rad; signed: {} fake answers, {diff:.2e} rad \
+         over {n} states; fake states sent {sent} unsigned + {sent_b} with the brain key; \
+         controller rejected unsigned {}, not authorised {}",
+        fake_answers(&run),
         c("auth_rejected_unsigned"),
         c("auth_rejected_not_authorised"),
     );
+    // Unsigned, the honest controller computes commands from the fake states. Whether
+    // the driver applies one depends on whether it beats the real answer (a race that an
+    // attacker who predicts the driver's schedule can win; here it moved the run in some
+    // runs and not in others), so the test asserts the deterministic part: the commands.
     assert!(
-        plain_diff > 1e-4,
-        "the fake states did not disturb the unsigned stack: {plain_diff}"
+        plain_fake > 1000,
+        "the unsigned controller did not answer the fake states ({plain_fake})"
+    );
+    assert_eq!(
+        fake_answers(&run),
+        0,
+        "the signed controller answered a fake state"
     );
     assert!(n > 2900, "{}", logs(&dir));
     assert!(diff < 1e-5, "fake states changed the signed run by {diff}");
