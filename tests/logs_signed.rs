@@ -332,13 +332,9 @@ fn offline_replay_compares_signed_commands_and_setpoints() {
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
 }
 
-#[test]
-fn log_dump_shows_envelope_and_inner_message() {
-    let run = signed_run(None);
-    let (_dir, p) = tmp_log(&run.events);
-    let ps = p.to_str().expect("utf8");
-    // `log info` names the wrapped type
-    let o = spine(&["log", "info", ps]);
+/// `spine log info` names the type inside the command channel's envelopes.
+fn assert_info_names_the_wrapped_type(log: &str) {
+    let o = spine(&["log", "info", log]);
     let info = String::from_utf8_lossy(&o.stdout).into_owned();
     let row = info
         .lines()
@@ -348,6 +344,14 @@ fn log_dump_shows_envelope_and_inner_message() {
         row.ends_with("spine.signed_t(spine.motor_command_t)"),
         "{row}"
     );
+}
+
+#[test]
+fn log_dump_shows_envelope_and_inner_message() {
+    let run = signed_run(None);
+    let (_dir, p) = tmp_log(&run.events);
+    let ps = p.to_str().expect("utf8");
+    assert_info_names_the_wrapped_type(ps);
     let o = spine(&["log", "dump", ps, "--channel", "ARM2/MOTOR_COMMAND"]);
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
@@ -477,20 +481,11 @@ fn corrupt_envelopes_are_counted_or_reported_never_a_panic() {
     assert_eq!(rep.missing_in_log, 3, "the law answered the 3 states");
     assert!(rep.first_divergence.is_none(), "{:?}", rep.first_divergence);
 
+    let ps = p.to_str().expect("utf8");
+    // info still names the wrapped type of the intact envelopes
+    assert_info_names_the_wrapped_type(ps);
     // dump: the three are undecodable lines with a reason, the rest decode; exit 0
     // (the log itself is intact), the count on stderr
-    let ps = p.to_str().expect("utf8");
-    // `log info` names the wrapped type
-    let o = spine(&["log", "info", ps]);
-    let info = String::from_utf8_lossy(&o.stdout).into_owned();
-    let row = info
-        .lines()
-        .find(|l| l.starts_with("ARM2/MOTOR_COMMAND "))
-        .unwrap_or_else(|| panic!("no command row in:\n{info}"));
-    assert!(
-        row.ends_with("spine.signed_t(spine.motor_command_t)"),
-        "{row}"
-    );
     let o = spine(&["log", "dump", ps, "--channel", "ARM2/MOTOR_COMMAND"]);
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
