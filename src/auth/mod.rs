@@ -389,7 +389,7 @@ impl Verified<'_> {
     }
 }
 
-/// An accepted and decoded message.
+/// An accepted and decoded message (`Opened<()>`: decoded into the caller's buffer).
 #[derive(Clone, Debug)]
 pub struct Opened<T> {
     pub msg: T,
@@ -397,6 +397,18 @@ pub struct Opened<T> {
     pub seq: i64,
     pub utime: i64,
     pub key: Arc<Key>,
+}
+
+impl Opened<()> {
+    fn with<T>(self, msg: T) -> Opened<T> {
+        Opened {
+            msg,
+            source_id: self.source_id,
+            seq: self.seq,
+            utime: self.utime,
+            key: self.key,
+        }
+    }
 }
 
 /// Replay state of one (key, source).
@@ -484,9 +496,9 @@ impl Verifier {
         data: &[u8],
         recv_us: i64,
     ) -> Result<Opened<T>, Reject> {
-        let r = self.open_uncounted::<T>(channel, data, recv_us);
-        self.counters.count(r.as_ref().map(|_| ()).map_err(|e| *e));
-        r
+        let mut msg = T::default();
+        self.open_counted(channel, data, recv_us, &mut msg, None)
+            .map(|o| o.with(msg))
     }
 
     /// As [`Verifier::open`], and the message's own source id (`source_of`) must be the
@@ -499,23 +511,14 @@ impl Verifier {
         recv_us: i64,
         source_of: impl Fn(&T) -> i64,
     ) -> Result<Opened<T>, Reject> {
-        let r = self
-            .open_uncounted::<T>(channel, data, recv_us)
-            .and_then(|o| {
-                if source_of(&o.msg) == o.source_id {
-                    Ok(o)
-                } else {
-                    Err(Reject::SourceMismatch)
-                }
-            });
-        self.counters.count(r.as_ref().map(|_| ()).map_err(|e| *e));
-        r
+        let mut msg = T::default();
+        self.open_counted(channel, data, recv_us, &mut msg, Some(&source_of))
+            .map(|o| o.with(msg))
     }
 
-    /// As [`Verifier::open_from`], decoding into `out` and reusing this verifier's
-    /// envelope buffer, so a steady stream allocates nothing (the controller's path).
-    /// `out` holds the message only on `Ok`; after a reject its contents are unspecified
-    /// (unchanged unless the envelope was authentic).
+    /// As [`Verifier::open_from`], decoding into `out`, so a steady stream allocates
+    /// nothing (the controller's path). `out` holds the message only on `Ok`; after a
+    /// reject its contents are unspecified (unchanged unless the envelope was authentic).
     pub fn open_into<T: Message>(
         &mut self,
         channel: &str,
@@ -523,23 +526,37 @@ impl Verifier {
         recv_us: i64,
         out: &mut T,
         source_of: impl Fn(&T) -> i64,
-    ) -> Result<Verified<'static>, Reject> {
+    ) -> Result<Opened<()>, Reject> {
+        self.open_counted(channel, data, recv_us, out, Some(&source_of))
+    }
+
+    /// The one path of `open*`: the envelope decoded into this verifier's reused buffer,
+    /// counted.
+    fn open_counted<T: Message>(
+        &mut self,
+        channel: &str,
+        data: &[u8],
+        recv_us: i64,
+        out: &mut T,
+        source_of: Option<&dyn Fn(&T) -> i64>,
+    ) -> Result<Opened<()>, Reject> {
         let mut env = std::mem::take(&mut self.env_buf);
-        let r = self.open_into_uncounted(channel, data, recv_us, &mut env, out, source_of);
+        let r = self.open_uncounted(channel, data, recv_us, &mut env, out, source_of);
         self.env_buf = env;
         self.counters.count(r.as_ref().map(|_| ()).map_err(|e| *e));
         r
     }
 
-    fn open_into_uncounted<T: Message>(
+    fn open_uncounted<T: Message>(
         &mut self,
         channel: &str,
         data: &[u8],
         recv_us: i64,
         env: &mut signed_t,
         out: &mut T,
-        source_of: impl Fn(&T) -> i64,
-    ) -> Result<Verified<'static>, Reject> {
+        source_of: Option<&dyn Fn(&T) -> i64>,
+    ) -> Result<Opened<()>, Reject> {
+        // the checks of `decode_envelope`, into a reused buffer
         let fp = leading_fingerprint(data).ok_or(Reject::Malformed)?;
         if fp as u64 != signed_t::FINGERPRINT {
             return Err(Reject::Unsigned);
@@ -548,13 +565,14 @@ impl Verifier {
         if env.encoded_size() != data.len() || env.payload_fingerprint as u64 != T::FINGERPRINT {
             return Err(Reject::Malformed);
         }
+        // authenticate before parsing the payload; an authentic but undecodable payload
+        // still uses up its sequence number (the sender's bug, not an attack)
         let v = self.verify_uncounted(channel, env, recv_us)?;
-        let meta = Verified {
+        let opened = Opened {
+            msg: (),
             source_id: v.source_id,
             seq: v.seq,
             utime: v.utime,
-            payload_fingerprint: v.payload_fingerprint,
-            payload: &[],
             key: v.key,
         };
         out.decode_into(&env.payload)
@@ -562,36 +580,10 @@ impl Verifier {
         if out.encoded_size() != env.payload.len() {
             return Err(Reject::Malformed);
         }
-        if source_of(out) != meta.source_id {
+        if source_of.is_some_and(|f| f(out) != opened.source_id) {
             return Err(Reject::SourceMismatch);
         }
-        Ok(meta)
-    }
-
-    fn open_uncounted<T: Message>(
-        &mut self,
-        channel: &str,
-        data: &[u8],
-        recv_us: i64,
-    ) -> Result<Opened<T>, Reject> {
-        let env = decode_envelope(data)?;
-        if env.payload_fingerprint as u64 != T::FINGERPRINT {
-            return Err(Reject::Malformed);
-        }
-        // authenticate before parsing the payload; an authentic but undecodable payload
-        // still uses up its sequence number (the sender's bug, not an attack)
-        let v = self.verify_uncounted(channel, &env, recv_us)?;
-        let msg = T::decode(v.payload).map_err(|_| Reject::Malformed)?;
-        if msg.encoded_size() != v.payload.len() {
-            return Err(Reject::Malformed);
-        }
-        Ok(Opened {
-            msg,
-            source_id: v.source_id,
-            seq: v.seq,
-            utime: v.utime,
-            key: v.key,
-        })
+        Ok(opened)
     }
 
     /// Decides about bytes received on an e-stop channel (`<PREFIX>/ESTOP`): an assertion
