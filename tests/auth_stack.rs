@@ -317,10 +317,7 @@ fn a_stray_process_cannot_move_any_actuator() {
     let driver = arm3_signed_driver(&rec, &k, &["--run-s", "1.5", "--duration-s", "20"]);
     let (controller, brain) = arm3_signed_controller_and_brain(&rec, &k);
     rec.wait(vec![driver]);
-    for c in [&controller, &brain, &logger] {
-        interrupt(c);
-    }
-    rec.wait(vec![controller, brain, logger]);
+    rec.stop(vec![controller, brain], logger);
     let stolen = rec.read("arm3");
     assert!(stolen.commands.len() > 1000, "{}", logs(&rec.dir));
 
@@ -401,8 +398,7 @@ fn a_stray_process_cannot_move_any_actuator() {
     let played = player.wait().expect("lcm-logplayer");
     assert!(played.success());
     sess.wait(vec![driver]);
-    interrupt(&logger);
-    sess.wait(vec![logger]);
+    sess.stop(vec![], logger);
 
     let run = sess.read("arm3");
     let q0 = [-0.88, 1.34, 0.33];
@@ -653,10 +649,7 @@ fn estop_asserts_unsigned_but_releases_only_signed() {
         &["release", "--keys", &op, "--source-id", "3001"],
     );
     sess.wait(vec![driver]);
-    for c in [&controller, &brain, &logger] {
-        interrupt(c);
-    }
-    sess.wait(vec![controller, brain, logger]);
+    sess.stop(vec![controller, brain], logger);
     let st = driver_statuses(&sess.log, "ARM3");
     let mode_at = |t0: i64, t1: i64| -> Vec<String> {
         let mut m: Vec<String> = st
@@ -783,10 +776,7 @@ fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
         ],
     );
     sess.wait(vec![old, driver]);
-    for c in [&controller, &brain, &logger] {
-        interrupt(c);
-    }
-    sess.wait(vec![controller, brain, logger]);
+    sess.stop(vec![controller, brain], logger);
 
     // the key ids of the commands, in log order, and the largest gap between commands
     let mut r = LogReader::open(&sess.log).expect("log");
@@ -1041,9 +1031,7 @@ fn a_signed_log_replays_into_a_checking_controller_only_when_resigned() {
     let keys = format!("{},{}", k.path("driver"), k.path("brain"));
     replay("replay-resigned", &["--resign", "--keys", &keys]);
     std::thread::sleep(Duration::from_millis(300));
-    interrupt(&controller);
-    interrupt(&logger);
-    sess.wait(vec![controller, logger]);
+    sess.stop(vec![controller], logger);
 
     let commands = |p: &Path| -> (HashMap<(i64, i64), spine::msg::motor_command_t>, i64) {
         let mut r = LogReader::open(p).expect("open");

@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use common::netns::{reexec_in_private_netns, NetNs};
 use common::spine_bin;
-use common::stack::{interrupt, spawn, wait_all, Session};
+use common::stack::{spawn, wait_all, Session};
 use spine::eventlog::{Damage, LogReader, LogWriter};
 use spine::lcm::Lcm;
 use spine::msg::{joint_state_t, motor_command_t, setpoint_t, status_t, Channels, Message};
@@ -714,12 +714,7 @@ fn record(robot: &str, law: &str, scenario: &str, q0: &str, secs: f64, lockstep:
     );
     sess.wait(vec![driver]);
     std::thread::sleep(Duration::from_millis(100));
-    interrupt(&controller);
-    interrupt(&brain);
-    sess.wait(vec![controller, brain]);
-    std::thread::sleep(Duration::from_millis(200));
-    interrupt(&logger);
-    sess.wait(vec![logger]);
+    sess.stop(vec![controller, brain], logger);
     sess.log.clone()
 }
 

@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use common::netns::NetNs;
 use common::spine_bin;
-use common::stack::{errors_of, in_process, interrupt, root, run_stack, Session, StackSpec};
+use common::stack::{errors_of, in_process, root, run_stack, Session, StackSpec};
 use spine::analysis::{self, Run};
 use spine::msg::Channels;
 use spine::node::brain::Scenario;
@@ -409,12 +409,7 @@ fn controller_first_then_driver_restarted_mid_run_recovers() {
     );
     // 3 s of commanded run after the restart, then a clean stop of the rest
     sess.wait(vec![second]);
-    interrupt(&controller);
-    interrupt(&brain);
-    sess.wait(vec![controller, brain]);
-    std::thread::sleep(Duration::from_millis(200));
-    interrupt(&logger);
-    sess.wait(vec![logger]);
+    sess.stop(vec![controller, brain], logger);
     let run = sess.read("balancer");
     let mut sessions: Vec<i64> = run.commands.iter().map(|(_, c)| c.session_id).collect();
     sessions.dedup();

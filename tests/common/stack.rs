@@ -75,6 +75,18 @@ pub fn wait_all(children: Vec<Child>, dir: &Path) {
     }
 }
 
+/// Stops `others` with SIGINT and waits for them, then the logger last (200 ms later,
+/// so it records their final messages); panics with all logs if one failed.
+pub fn stop_then_logger(others: Vec<Child>, logger: Child, dir: &Path) {
+    for c in &others {
+        interrupt(c);
+    }
+    wait_all(others, dir);
+    std::thread::sleep(Duration::from_millis(200));
+    interrupt(&logger);
+    wait_all(vec![logger], dir);
+}
+
 /// What to run.
 #[derive(Clone, Debug)]
 pub struct StackSpec<'a> {
@@ -214,13 +226,7 @@ pub fn run_stack(spec: &StackSpec<'_>) -> (Run, PathBuf) {
     wait_all(vec![driver], &dir);
     // then stop the rest cleanly, the logger last
     std::thread::sleep(Duration::from_millis(100));
-    for c in &others {
-        interrupt(c);
-    }
-    wait_all(others, &dir);
-    std::thread::sleep(Duration::from_millis(200));
-    interrupt(&logger);
-    wait_all(vec![logger], &dir);
+    stop_then_logger(others, logger, &dir);
     let run = Run::from_log(&log, &Channels::for_robot(spec.robot)).expect("read the run's log");
     eprintln!(
         "{}: driver answers on time {:?}, late {:?}, watchdog trips {:?}, clamped {:?}",
@@ -323,6 +329,11 @@ impl Session {
                 secs,
             ],
         )
+    }
+
+    /// Stops `others`, then the logger (see [`stop_then_logger`]).
+    pub fn stop(&self, others: Vec<Child>, logger: Child) {
+        stop_then_logger(others, logger, &self.dir);
     }
 
     /// Waits for the children (see [`wait_all`]).
