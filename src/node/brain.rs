@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use controllers::trajectory::{arm2_reference, Arm3Line, BalancerProfile, LineCase, Trapezoid};
 
-use super::secure::{self, AuthArgs, ReloadSignal};
+use super::secure::{self, AuthArgs, Reloader};
 use super::{shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
 use crate::msg::{joint_state_t, setpoint_t, Message};
 use crate::timing::{now_utime, LoopReport, Ticker};
@@ -255,8 +255,7 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
     let mut lcm = args.common.open_lcm()?;
     let publisher = lcm.publisher();
     let mut signer = args.auth.signer(&args.sign_as, source_id)?;
-    let reload = ReloadSignal::register()?;
-    let (mut reloads, mut reload_errors) = (0i64, 0i64);
+    let mut reloader = Reloader::register()?;
     let mut hb = Heartbeat::new(
         publisher.clone(),
         &ch,
@@ -338,26 +337,22 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
             next_t = k as f64 / args.rate_hz;
         }
         ticker.wait();
-        if reload.take() {
-            let r = match signer.as_mut() {
-                Some(s) => args.auth.reload_signer(s),
-                None => Err(anyhow::anyhow!("no --keys to re-read")),
-            };
-            secure::report_reload("brain", r, &mut reloads, &mut reload_errors);
+        if reloader.asked() {
+            reloader.reload("brain", &args.auth, signer.as_mut(), None);
         }
         let now = now_utime();
         if hb.due(now) {
+            let mut counters = vec![
+                ("setpoints_sent", sent),
+                ("send_errors", send_errors),
+                ("setpoints_signed", i64::from(signer.is_some())),
+            ];
+            counters.extend(reloader.counters());
             let _ = hb.publish(
                 now,
                 &Health::ok(1, "streaming"),
                 &LoopReport::default(),
-                &[
-                    ("setpoints_sent", sent),
-                    ("send_errors", send_errors),
-                    ("setpoints_signed", i64::from(signer.is_some())),
-                    ("auth_reloads", reloads),
-                    ("auth_reload_errors", reload_errors),
-                ],
+                &counters,
             );
         }
     }

@@ -20,7 +20,7 @@ use controllers::Setpoint;
 use sim::ActuatorCommand;
 
 use super::control_core::{ControllerCore, StateOutcome};
-use super::secure::{self, AuthArgs, ReloadSignal};
+use super::secure::{self, AuthArgs, Reloader};
 use super::{shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
 use crate::auth::{Signer, Verifier};
 use crate::msg::{joint_state_t, motor_command_t, setpoint_t, Message};
@@ -274,8 +274,7 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
     core.cmd.source_id = source_id;
     let signer = args.auth.signer(&args.sign_as, source_id)?;
     let gate = args.auth.verifier("joint states and setpoints")?;
-    let reload = ReloadSignal::register()?;
-    let (mut reloads, mut reload_errors) = (0i64, 0i64);
+    let mut reloader = Reloader::register()?;
     let mut rejected_seen = 0u64;
     if signer.is_none() {
         eprintln!("{name}: commands go out unsigned, joint states and setpoints are taken unchecked (no --keys)");
@@ -320,20 +319,10 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
     while !stopping(&stop) && deadline.is_none_or(|d| started.elapsed() < d) {
         lcm.handle_timeout(Duration::from_millis(20))
             .map_err(|e| anyhow::anyhow!("{e}"))?;
-        if reload.take() {
+        if reloader.asked() {
             let Ok(mut c) = ctl.lock() else { break };
             let c = &mut *c;
-            let mut r = Ok(());
-            if let Some(s) = c.signer.as_mut() {
-                r = args.auth.reload_signer(s);
-            }
-            if let (Ok(()), Some(v)) = (&r, c.gate.as_mut()) {
-                r = args.auth.reload_verifier(v);
-            }
-            if c.signer.is_none() {
-                r = Err(anyhow::anyhow!("no --keys to re-read"));
-            }
-            secure::report_reload(&name, r, &mut reloads, &mut reload_errors);
+            reloader.reload(&name, &args.auth, c.signer.as_mut(), c.gate.as_mut());
         }
         let now = now_utime();
         if hb.due(now) {
@@ -371,9 +360,8 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
                 ("lcm_dropped", sub.stats().dropped() as i64),
                 ("publish_errors", c.n_publish_errors),
                 ("commands_signed", i64::from(c.signer.is_some())),
-                ("auth_reloads", reloads),
-                ("auth_reload_errors", reload_errors),
             ];
+            counters.extend(reloader.counters());
             counters.extend(secure::status_counters(auth_counters.as_ref()));
             drop(c);
             let health = Health {

@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use super::secure::{self, AuthArgs, ReloadSignal};
+use super::secure::{AuthArgs, Reloader};
 use super::{shutdown_flag, stopping, CommonArgs};
 use crate::msg::Message;
 use crate::msg::{deputy_info_t, deputy_orders_t, deputy_proc_info_t, deputy_proc_order_t};
@@ -311,8 +311,7 @@ pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
     let source_id = args.common.source_id();
     let mut lcm = args.common.open_lcm()?;
     let mut gate = args.auth.verifier("the sheriff's orders")?;
-    let reload = ReloadSignal::register()?;
-    let (mut reloads, mut reload_errors) = (0i64, 0i64);
+    let mut reloader = Reloader::register()?;
     if gate.is_none() {
         eprintln!(
             "deputy {}: orders are unauthenticated (no --keys): any host on the bus can start processes here",
@@ -364,16 +363,12 @@ pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
                 }
             }
         }
-        if reload.take() {
-            let r = match gate.as_mut() {
-                Some(v) => args.auth.reload_verifier(v),
-                None => Err(anyhow::anyhow!("no --keys to re-read")),
-            };
-            secure::report_reload(
+        if reloader.asked() {
+            reloader.reload(
                 &format!("deputy {}", d.host),
-                r,
-                &mut reloads,
-                &mut reload_errors,
+                &args.auth,
+                None,
+                gate.as_mut(),
             );
         }
         d.reconcile();

@@ -21,7 +21,7 @@ use drivers::{
 };
 use sim::{ActuatorCommand, JointSample};
 
-use super::secure::{self, AuthArgs, ReloadSignal};
+use super::secure::{self, AuthArgs, Reloader};
 use super::{session_nonce, shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
 use crate::auth;
 use crate::msg::{encoder_t, estop_t, joint_state_t, motor_command_t};
@@ -642,8 +642,7 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
     };
     let cmd_sub = cmd_sub.map_err(|e| anyhow::anyhow!("{e}"))?;
     let estop_sub = estop_sub.map_err(|e| anyhow::anyhow!("{e}"))?;
-    let reload = ReloadSignal::register()?;
-    let (mut reloads, mut reload_errors) = (0i64, 0i64);
+    let mut reloader = Reloader::register()?;
     let mut rejected_seen = 0u64;
     // A dispatch thread owns the Lcm; the loop below only publishes.
     let stop_d = Arc::clone(&stop);
@@ -854,16 +853,14 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
             stats.compute(busy);
         }
         // 6. heartbeat
-        if reload.take() {
-            let r = match (&gate, state_signer.as_mut()) {
-                (Some(g), Some(signer)) => g
-                    .lock()
-                    .map_err(|_| anyhow::anyhow!("verifier poisoned"))
-                    .and_then(|mut v| spec.auth.reload_verifier(&mut v))
-                    .and_then(|()| spec.auth.reload_signer(signer)),
-                _ => Err(anyhow::anyhow!("no --keys to re-read")),
-            };
-            secure::report_reload(&name, r, &mut reloads, &mut reload_errors);
+        if reloader.asked() {
+            let mut verifier = gate.as_ref().and_then(|g| g.lock().ok());
+            reloader.reload(
+                &name,
+                spec.auth,
+                state_signer.as_mut(),
+                verifier.as_deref_mut(),
+            );
         }
         let now = now_utime();
         if hb.due(now) {
@@ -892,8 +889,7 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
             counters.extend(backend.counters());
             counters.extend(secure::status_counters(auth_counters.as_ref()));
             counters.push(("states_signed", i64::from(state_signer.is_some())));
-            counters.push(("auth_reloads", reloads));
-            counters.push(("auth_reload_errors", reload_errors));
+            counters.extend(reloader.counters());
             push_timing(&mut counters, &rtt.hist, &jitter);
             let report = stats.report();
             let health = Health {

@@ -100,32 +100,65 @@ impl AuthArgs {
     }
 }
 
-/// Set when SIGHUP arrives: the process should re-read its key files and policy.
-pub struct ReloadSignal(Arc<AtomicBool>);
-
-impl ReloadSignal {
-    pub fn register() -> anyhow::Result<ReloadSignal> {
-        let flag = Arc::new(AtomicBool::new(false));
-        signal_hook::flag::register(signal_hook::consts::SIGHUP, Arc::clone(&flag))?;
-        Ok(ReloadSignal(flag))
-    }
-    /// True once per SIGHUP.
-    pub fn take(&self) -> bool {
-        self.0.swap(false, Ordering::Relaxed)
-    }
+/// Key rotation without a restart: on SIGHUP the process re-reads its key files (and
+/// policy) into its signer and verifier, and counts how that went for `status_t`.
+pub struct Reloader {
+    signal: Arc<AtomicBool>,
+    reloads: i64,
+    errors: i64,
 }
 
-/// Prints the outcome of a reload attempt for process `name`.
-pub fn report_reload(name: &str, r: anyhow::Result<()>, reloads: &mut i64, errors: &mut i64) {
-    match r {
-        Ok(()) => {
-            *reloads += 1;
-            eprintln!("{name}: SIGHUP: re-read the key files and policy");
+impl Reloader {
+    pub fn register() -> anyhow::Result<Reloader> {
+        let signal = Arc::new(AtomicBool::new(false));
+        signal_hook::flag::register(signal_hook::consts::SIGHUP, Arc::clone(&signal))?;
+        Ok(Reloader {
+            signal,
+            reloads: 0,
+            errors: 0,
+        })
+    }
+
+    /// True once per SIGHUP: then call [`Reloader::reload`].
+    pub fn asked(&self) -> bool {
+        self.signal.swap(false, Ordering::Relaxed)
+    }
+
+    /// Re-reads the key files into `signer` and the key files and policy into
+    /// `verifier` (whichever this process has); on an error the old keys stay. Says how
+    /// it went on stderr, for process `name`.
+    pub fn reload(
+        &mut self,
+        name: &str,
+        auth: &AuthArgs,
+        signer: Option<&mut Signer>,
+        verifier: Option<&mut Verifier>,
+    ) {
+        let r = if signer.is_none() && verifier.is_none() {
+            Err(anyhow::anyhow!("no --keys to re-read"))
+        } else {
+            signer
+                .map_or(Ok(()), |s| auth.reload_signer(s))
+                .and_then(|()| verifier.map_or(Ok(()), |v| auth.reload_verifier(v)))
+        };
+        match r {
+            Ok(()) => {
+                self.reloads += 1;
+                eprintln!("{name}: SIGHUP: re-read the key files and policy");
+            }
+            Err(e) => {
+                self.errors += 1;
+                eprintln!("{name}: SIGHUP: keeping the old keys: {e}");
+            }
         }
-        Err(e) => {
-            *errors += 1;
-            eprintln!("{name}: SIGHUP: keeping the old keys: {e}");
-        }
+    }
+
+    /// `auth_reloads` and `auth_reload_errors` for `status_t`.
+    pub fn counters(&self) -> [(&'static str, i64); 2] {
+        [
+            ("auth_reloads", self.reloads),
+            ("auth_reload_errors", self.errors),
+        ]
     }
 }
 
