@@ -122,6 +122,14 @@ fn open(
         .map(|o| o.msg)
 }
 
+/// An e-stop message signed by `s`, encoded.
+fn signed_estop(s: &mut Signer, asserted: bool) -> Vec<u8> {
+    s.sign(ESTOP, T0, &estop_bytes(asserted))
+        .unwrap()
+        .encode()
+        .unwrap()
+}
+
 fn estop_bytes(asserted: bool) -> Vec<u8> {
     estop_t {
         utime: T0,
@@ -651,11 +659,7 @@ fn estop_assertion_is_always_obeyed_and_release_needs_an_authorised_signature() 
     ));
     // signed release by the operator: accepted
     let mut op = signer(&o, OPERATOR_SRC);
-    let rel = op
-        .sign(ESTOP, T0, &estop_bytes(false))
-        .unwrap()
-        .encode()
-        .unwrap();
+    let rel = signed_estop(&mut op, false);
     match v.estop(ESTOP, &rel, T0) {
         EstopDecision::Release {
             source_id,
@@ -675,21 +679,13 @@ fn estop_assertion_is_always_obeyed_and_release_needs_an_authorised_signature() 
     ));
     // a release signed by the controller (not allowed to release): ignored
     let mut cs = signer(&c, CONTROLLER_SRC);
-    let rel = cs
-        .sign(ESTOP, T0, &estop_bytes(false))
-        .unwrap()
-        .encode()
-        .unwrap();
+    let rel = signed_estop(&mut cs, false);
     assert!(matches!(
         v.estop(ESTOP, &rel, T0),
         EstopDecision::Reject(Reject::NotAuthorised)
     ));
     // signed assertion by anyone, authorised or not, even with a broken MAC: obeyed
-    let asrt = op
-        .sign(ESTOP, T0, &estop_bytes(true))
-        .unwrap()
-        .encode()
-        .unwrap();
+    let asrt = signed_estop(&mut op, true);
     assert!(matches!(
         v.estop(ESTOP, &asrt, T0),
         EstopDecision::Assert {
