@@ -12,6 +12,43 @@ pub use lcmtypes::spine::{
     joint_state_t, motor_command_t, setpoint_t, status_t,
 };
 
+/// The `.lcm` sources of spine's own message types, built in so that tools work anywhere
+/// (`spine log`, `spine spy`, the fuzz targets).
+pub const LCM_SOURCES: &[(&str, &str)] = &[
+    (
+        "lcmtypes/joint_state_t.lcm",
+        include_str!("../lcmtypes/joint_state_t.lcm"),
+    ),
+    (
+        "lcmtypes/motor_command_t.lcm",
+        include_str!("../lcmtypes/motor_command_t.lcm"),
+    ),
+    (
+        "lcmtypes/setpoint_t.lcm",
+        include_str!("../lcmtypes/setpoint_t.lcm"),
+    ),
+    (
+        "lcmtypes/status_t.lcm",
+        include_str!("../lcmtypes/status_t.lcm"),
+    ),
+    (
+        "lcmtypes/encoder_t.lcm",
+        include_str!("../lcmtypes/encoder_t.lcm"),
+    ),
+    (
+        "lcmtypes/estop_t.lcm",
+        include_str!("../lcmtypes/estop_t.lcm"),
+    ),
+    (
+        "lcmtypes/deputy_t.lcm",
+        include_str!("../lcmtypes/deputy_t.lcm"),
+    ),
+    (
+        "lcmtypes/signed_t.lcm",
+        include_str!("../lcmtypes/signed_t.lcm"),
+    ),
+];
+
 /// Channel names for one robot: `<PREFIX>/JOINT_STATE` etc., with the prefix being the
 /// robot name in upper case unless overridden.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -54,5 +91,25 @@ impl Channels {
     /// Regex matching every channel of this robot.
     pub fn all(&self) -> String {
         format!("{}/.*", regex::escape(&self.prefix))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn lcm_sources_cover_every_lcm_file() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("lcmtypes");
+        for e in std::fs::read_dir(&dir).expect("lcmtypes/") {
+            let name = format!(
+                "lcmtypes/{}",
+                e.expect("entry").file_name().to_string_lossy()
+            );
+            if name.ends_with(".lcm") {
+                assert!(
+                    super::LCM_SOURCES.iter().any(|(n, _)| *n == name),
+                    "{name} is missing from LCM_SOURCES"
+                );
+            }
+        }
     }
 }

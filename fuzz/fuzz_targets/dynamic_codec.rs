@@ -17,7 +17,7 @@ include!("sources.rs");
 fn db() -> &'static (TypeDb, Vec<String>) {
     static DB: OnceLock<(TypeDb, Vec<String>)> = OnceLock::new();
     DB.get_or_init(|| {
-        let db = TypeDb::from_sources(SOURCES).expect("the repo's .lcm files parse");
+        let db = TypeDb::from_sources(&sources()).expect("the repo's .lcm files parse");
         let names = db.structs().iter().map(|s| s.full_name()).collect();
         (db, names)
     })

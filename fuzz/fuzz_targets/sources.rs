@@ -1,33 +1,7 @@
-// The repo's .lcm sources, embedded (shared by dynamic_codec and gen_seeds via include!).
-const SOURCES: &[(&str, &str)] = &[
-    (
-        "lcmtypes/deputy_t.lcm",
-        include_str!("../../lcmtypes/deputy_t.lcm"),
-    ),
-    (
-        "lcmtypes/encoder_t.lcm",
-        include_str!("../../lcmtypes/encoder_t.lcm"),
-    ),
-    (
-        "lcmtypes/estop_t.lcm",
-        include_str!("../../lcmtypes/estop_t.lcm"),
-    ),
-    (
-        "lcmtypes/joint_state_t.lcm",
-        include_str!("../../lcmtypes/joint_state_t.lcm"),
-    ),
-    (
-        "lcmtypes/motor_command_t.lcm",
-        include_str!("../../lcmtypes/motor_command_t.lcm"),
-    ),
-    (
-        "lcmtypes/setpoint_t.lcm",
-        include_str!("../../lcmtypes/setpoint_t.lcm"),
-    ),
-    (
-        "lcmtypes/status_t.lcm",
-        include_str!("../../lcmtypes/status_t.lcm"),
-    ),
+// The .lcm sources the fuzz targets parse: spine's own (spine::msg::LCM_SOURCES, the list
+// `spine log` uses) and the lcm-gen test corpus (shared by dynamic_codec and gen_seeds via
+// include!).
+const CORPUS: &[(&str, &str)] = &[
     (
         "tests/corpus/arrays.lcm",
         include_str!("../../tests/corpus/arrays.lcm"),
@@ -49,3 +23,11 @@ const SOURCES: &[(&str, &str)] = &[
         include_str!("../../tests/corpus/prims.lcm"),
     ),
 ];
+
+fn sources() -> Vec<(&'static str, &'static str)> {
+    spine::msg::LCM_SOURCES
+        .iter()
+        .chain(CORPUS)
+        .copied()
+        .collect()
+}

@@ -81,7 +81,7 @@ fn write(dir: &Path, name: &str, bytes: &[u8]) {
 }
 
 fn main() {
-    let db = TypeDb::from_sources(SOURCES).expect("the repo's .lcm files parse");
+    let db = TypeDb::from_sources(&sources()).expect("the repo's .lcm files parse");
     let names: Vec<String> = db.structs().iter().map(|s| s.full_name()).collect();
     let spine_order = [
         "spine.joint_state_t",
@@ -140,7 +140,7 @@ fn main() {
         "first_events.log",
         &log[..log.len().min(400)],
     );
-    for (path, src) in SOURCES {
+    for (path, src) in sources() {
         write(
             Path::new("corpus/lcm_parser"),
             &path.replace('/', "_"),

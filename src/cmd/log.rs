@@ -26,42 +26,6 @@ use spine::node::replay::Selection;
 /// Exit code when a log was read up to damage (see the module docs).
 pub const EXIT_DAMAGED: i32 = 2;
 
-/// spine's own message types, built in so that the tools work anywhere.
-const SPINE_TYPES: &[(&str, &str)] = &[
-    (
-        "lcmtypes/joint_state_t.lcm",
-        include_str!("../../lcmtypes/joint_state_t.lcm"),
-    ),
-    (
-        "lcmtypes/motor_command_t.lcm",
-        include_str!("../../lcmtypes/motor_command_t.lcm"),
-    ),
-    (
-        "lcmtypes/setpoint_t.lcm",
-        include_str!("../../lcmtypes/setpoint_t.lcm"),
-    ),
-    (
-        "lcmtypes/status_t.lcm",
-        include_str!("../../lcmtypes/status_t.lcm"),
-    ),
-    (
-        "lcmtypes/encoder_t.lcm",
-        include_str!("../../lcmtypes/encoder_t.lcm"),
-    ),
-    (
-        "lcmtypes/estop_t.lcm",
-        include_str!("../../lcmtypes/estop_t.lcm"),
-    ),
-    (
-        "lcmtypes/deputy_t.lcm",
-        include_str!("../../lcmtypes/deputy_t.lcm"),
-    ),
-    (
-        "lcmtypes/signed_t.lcm",
-        include_str!("../../lcmtypes/signed_t.lcm"),
-    ),
-];
-
 #[derive(clap::Subcommand, Debug, Clone)]
 pub enum LogCmd {
     /// Channels, message counts, rates, duration and types of a log; damage is reported.
@@ -171,7 +135,7 @@ pub struct PlotArgs {
 
 /// spine's types plus the given `.lcm` files.
 pub fn type_db(extra: &[PathBuf]) -> anyhow::Result<TypeDb> {
-    let mut texts: Vec<(String, String)> = SPINE_TYPES
+    let mut texts: Vec<(String, String)> = spine::msg::LCM_SOURCES
         .iter()
         .map(|(n, s)| ((*n).to_owned(), (*s).to_owned()))
         .collect();
@@ -805,23 +769,6 @@ pub fn run(cmd: &LogCmd) -> anyhow::Result<i32> {
 
 #[cfg(test)]
 mod tests {
-    #[test]
-    fn spine_types_cover_every_lcm_file() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("lcmtypes");
-        for e in std::fs::read_dir(&dir).expect("lcmtypes/") {
-            let name = format!(
-                "lcmtypes/{}",
-                e.expect("entry").file_name().to_string_lossy()
-            );
-            if name.ends_with(".lcm") {
-                assert!(
-                    super::SPINE_TYPES.iter().any(|(n, _)| *n == name),
-                    "{name} is missing from SPINE_TYPES"
-                );
-            }
-        }
-    }
-
     use super::*;
     use spine::msg::{joint_state_t, Message};
 
