@@ -102,6 +102,9 @@ fn main() {
         Command::Keys(c) => cmd::keys::run(c),
         Command::Estop(a) => cmd::estop::run(a),
     };
+    if let Some(guard) = spine::lcm::guard::exit_summary() {
+        eprintln!("spine: {guard}");
+    }
     if let Err(e) = r {
         eprintln!("spine: error: {e:#}");
         std::process::exit(1);

@@ -166,14 +166,16 @@ pub fn run(a: &SpyArgs) -> anyhow::Result<()> {
             last_draw = Instant::now();
             let now = spine::timing::now_utime();
             let screen = render(&db, &chans, now, a.width);
+            let guard = spine::lcm::guard::summary();
             let mut out = std::io::stdout().lock();
             // clear the screen, cursor home
-            let _ = write!(out, "\x1b[2J\x1b[H{screen}");
+            let _ = writeln!(out, "\x1b[2J\x1b[H{screen}{guard}");
             let _ = out.flush();
         }
     }
     if a.once {
         print!("{}", render(&db, &chans, now_us, a.width));
+        println!("{}", spine::lcm::guard::summary());
     }
     if sub.stats().dropped() > 0 {
         eprintln!(

@@ -16,7 +16,15 @@
 //!   `lcm_unsubscribe` after `lcm_handle` has returned.
 //! * A panic in a handler is caught before it reaches C; the subscription is cancelled
 //!   and the next `handle*` call returns [`LcmError::HandlerPanicked`].
+//!
+//! # Hostile datagrams
+//! liblcm's parser trusts what it reads (lcm-proj/lcm#628 and the missing-NUL bug of
+//! 1.3.1). Before the first subscription of a `udpm` instance, [`guard`] attaches a
+//! kernel filter to liblcm's receive socket that passes only datagrams liblcm can parse
+//! safely, and the handler trampoline refuses any delivery whose size exceeds what liblcm
+//! can deliver before it builds a slice. See SECURITY.md, "Datagram guard".
 
+pub mod guard;
 mod sys;
 
 use std::collections::HashMap;
@@ -32,6 +40,8 @@ use lcmgen::runtime::Message;
 
 /// liblcm's limit on channel name length, in bytes.
 pub const MAX_CHANNEL_LEN: usize = sys::LCM_MAX_CHANNEL_NAME_LENGTH as usize;
+/// The largest message liblcm can deliver (`LCM_MAX_MESSAGE_SIZE`), in bytes.
+pub const MAX_MESSAGE_SIZE: usize = sys::LCM_MAX_MESSAGE_SIZE as usize;
 
 /// Errors from the LCM layer.
 #[derive(Debug, thiserror::Error)]
@@ -59,6 +69,8 @@ pub enum LcmError {
     },
     #[error("queue capacity must be at least 1, got {0}")]
     Capacity(usize),
+    #[error("datagram guard: {0}")]
+    Guard(#[source] std::io::Error),
 }
 
 pub type Result<T> = std::result::Result<T, LcmError>;
@@ -229,6 +241,15 @@ impl Publisher {
     }
 }
 
+/// Whether an instance's receive path still needs its datagram guard.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum GuardState {
+    /// A `udpm` instance that has not received yet: guard before the first subscription.
+    Pending((std::net::Ipv4Addr, u16)),
+    /// Guarded, or nothing to guard (memq, file providers).
+    Done,
+}
+
 /// One LCM instance: create, publish, subscribe, handle.
 pub struct Lcm {
     inner: Arc<Inner>,
@@ -236,6 +257,7 @@ pub struct Lcm {
     next_id: u64,
     pending: Arc<Mutex<Vec<u64>>>,
     buf: Vec<u8>,
+    guard: GuardState,
 }
 
 // `Lcm` holds raw pointers to handler states whose callbacks are `Send`.
@@ -254,6 +276,8 @@ impl Lcm {
             Some(u) => Some(CString::new(u).map_err(|_| LcmError::Nul(u.to_owned()))?),
             None => None,
         };
+        let endpoint =
+            guard::udpm_endpoint(url).map_err(|e| LcmError::Guard(std::io::Error::other(e)))?;
         let url_ptr = c_url.as_ref().map_or(std::ptr::null(), |c| c.as_ptr());
         // SAFETY: `url_ptr` is NULL or a NUL-terminated string that outlives the call.
         let raw = unsafe { sys::lcm_create(url_ptr) };
@@ -269,7 +293,24 @@ impl Lcm {
             next_id: 1,
             pending: Arc::new(Mutex::new(Vec::new())),
             buf: Vec::with_capacity(1024),
+            guard: endpoint.map_or(GuardState::Done, GuardState::Pending),
         })
+    }
+
+    /// Guards liblcm's receive socket once, before anything can be delivered to a handler
+    /// (see [`guard`]). Fails closed: an instance whose socket cannot be guarded cannot
+    /// subscribe.
+    fn ensure_guard(&mut self) -> Result<()> {
+        let GuardState::Pending(endpoint) = self.guard else {
+            return Ok(());
+        };
+        let ptr = self.inner.ptr.as_ptr();
+        // SAFETY: the lcm_t is live and no subscription exists yet (this runs before the
+        // first lcm_subscribe); lcm_get_fileno only sets up liblcm's receive socket.
+        let open = || unsafe { sys::lcm_get_fileno(ptr) } >= 0;
+        guard::install(endpoint, open).map_err(LcmError::Guard)?;
+        self.guard = GuardState::Done;
+        Ok(())
     }
 
     /// A `Send + Sync` handle for publishing from other threads.
@@ -299,6 +340,7 @@ impl Lcm {
         F: FnMut(&RawMessage<'_>) + Send + 'static,
     {
         let c_chan = CString::new(channel).map_err(|_| LcmError::Nul(channel.to_owned()))?;
+        self.ensure_guard()?;
         let handle = Subscription {
             id: self.next_id,
             cancelled: Arc::new(AtomicBool::new(false)),
@@ -543,13 +585,6 @@ impl Lcm {
         Ok(n)
     }
 
-    /// The file descriptor that becomes readable when a message is waiting, for use
-    /// with poll/select/epoll.
-    pub fn fileno(&self) -> std::os::fd::RawFd {
-        // SAFETY: the lcm_t is live.
-        unsafe { sys::lcm_get_fileno(self.inner.ptr.as_ptr()) }
-    }
-
     /// Number of live subscriptions.
     pub fn subscription_count(&self) -> usize {
         self.subs.len()
@@ -597,11 +632,20 @@ unsafe extern "C" fn trampoline(
     }
     // SAFETY: liblcm passes a valid recv buffer for the duration of the call.
     let rbuf = unsafe { &*rbuf };
+    // liblcm 1.3.1 computes data_size as a difference that can go below zero (a channel
+    // without NUL): refuse any size it cannot have delivered, before building a slice.
+    let size = rbuf.data_size as usize;
+    if size > MAX_MESSAGE_SIZE || (rbuf.data.is_null() && size != 0) {
+        guard::count_refused_data_size();
+        return;
+    }
     let data: &[u8] = if rbuf.data.is_null() || rbuf.data_size == 0 {
         &[]
     } else {
-        // SAFETY: liblcm guarantees `data` points to `data_size` readable bytes.
-        unsafe { std::slice::from_raw_parts(rbuf.data.cast::<u8>(), rbuf.data_size as usize) }
+        // SAFETY: liblcm's buffer holds `data_size` readable bytes for well-formed
+        // datagrams (the only kind the guard lets through), and the size is within what
+        // liblcm can deliver (checked above).
+        unsafe { std::slice::from_raw_parts(rbuf.data.cast::<u8>(), size) }
     };
     // SAFETY: liblcm passes a NUL-terminated channel name valid for the call.
     let chan = unsafe { CStr::from_ptr(channel) }.to_string_lossy();

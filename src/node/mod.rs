@@ -174,7 +174,9 @@ impl Heartbeat {
         now_us - self.last_us >= self.interval_us
     }
 
-    /// Publishes a heartbeat with the given state (errors are returned, not fatal).
+    /// Publishes a heartbeat with the given state and `counters`, followed by the
+    /// process's datagram-guard counters (`guard_*`, see [`crate::lcm::guard::counters`]).
+    /// Errors are returned, not fatal.
     pub fn publish(
         &mut self,
         now_us: i64,
@@ -197,9 +199,15 @@ impl Heartbeat {
         m.compute_us_mean = timing.compute_us_mean;
         m.compute_us_max = timing.compute_us_max;
         m.missed_deadlines = i64::try_from(timing.missed_deadlines).unwrap_or(i64::MAX);
-        m.num_counters = i32::try_from(counters.len()).unwrap_or(i32::MAX);
-        m.counter_names = counters.iter().map(|(n, _)| (*n).to_owned()).collect();
-        m.counter_values = counters.iter().map(|(_, v)| *v).collect();
+        let guard = crate::lcm::guard::counters();
+        let all = counters.iter().chain(guard.iter());
+        m.counter_names.clear();
+        m.counter_values.clear();
+        for (n, v) in all {
+            m.counter_names.push((*n).to_owned());
+            m.counter_values.push(*v);
+        }
+        m.num_counters = i32::try_from(m.counter_names.len()).unwrap_or(i32::MAX);
         self.publisher
             .publish(&self.channel, &self.msg)
             .map_err(|e| anyhow::anyhow!("{e}"))
