@@ -4,7 +4,14 @@
 //!
 //! Trajectory time is the controller's: t = 0 at the first state it answers in a driver
 //! session, advanced by the driver's own stamps (`joint_state_t.utime`).
+//!
+//! A state is answered only if it is plausible: every value finite, and, with
+//! [`StateWindows`] (the robot's `safety.toml`), every position inside its window and every
+//! |velocity| within its limit. A fake state of q = 1e300 gets no command.
 
+use std::path::Path;
+
+use anyhow::Context;
 use controllers::{DynLaw, Setpoint};
 use sim::JointSample;
 
@@ -26,6 +33,100 @@ pub struct CoreCounters {
     pub session_changes: i64,
     /// Joint-state sequence numbers that never arrived.
     pub states_missed: i64,
+    /// States not answered because a value was non-finite or outside [`StateWindows`].
+    pub implausible_states: i64,
+}
+
+/// The states a controller answers: the measured position window and velocity limit per
+/// joint, as the driver's supervisor enforces them (`safety.toml`). A state outside them
+/// is either a fault the driver is already handling or a forgery.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StateWindows {
+    /// Per joint, rad (or m); `-inf` allowed.
+    pub position_min: Vec<f64>,
+    /// Per joint, rad (or m); `inf` allowed.
+    pub position_max: Vec<f64>,
+    /// Largest |q̇| per joint, rad/s (or m/s); `inf` allowed.
+    pub velocity_limit: Vec<f64>,
+}
+
+impl StateWindows {
+    /// The windows of a driver safety file (`config/robots/<robot>/safety.toml`).
+    pub fn from_safety_file(path: &Path) -> anyhow::Result<StateWindows> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading safety file {}", path.display()))?;
+        let c = drivers::safety::SafetyConfig::from_toml_str(&text)
+            .with_context(|| format!("safety file {}", path.display()))?;
+        Ok(StateWindows {
+            position_min: c.position_min,
+            position_max: c.position_max,
+            velocity_limit: c.velocity_limit,
+        })
+    }
+
+    /// Joints these windows cover.
+    pub fn joint_count(&self) -> usize {
+        self.velocity_limit.len()
+    }
+
+    /// Why `s` is implausible, if it is (its dimensions were checked already).
+    fn violation(&self, s: &joint_state_t) -> Option<String> {
+        for (i, q) in s.position.iter().enumerate() {
+            let (lo, hi) = (
+                self.position_min
+                    .get(i)
+                    .copied()
+                    .unwrap_or(f64::NEG_INFINITY),
+                self.position_max.get(i).copied().unwrap_or(f64::INFINITY),
+            );
+            if !(lo..=hi).contains(q) {
+                return Some(format!(
+                    "joint {i} position {q:e} outside its window [{lo}, {hi}]"
+                ));
+            }
+        }
+        for (i, v) in s.velocity.iter().enumerate() {
+            let lim = self.velocity_limit.get(i).copied().unwrap_or(f64::INFINITY);
+            if !(v.abs() <= lim) {
+                return Some(format!("joint {i} velocity {v:e} beyond its limit {lim}"));
+            }
+        }
+        None
+    }
+}
+
+/// The windows a controller of `robot` uses: `safety` if given (it must load), else the
+/// robot's default `safety.toml` if there is one, else none (finiteness is still checked).
+pub fn windows_for(robot: &str, safety: Option<&Path>) -> anyhow::Result<Option<StateWindows>> {
+    match safety {
+        Some(p) => StateWindows::from_safety_file(p).map(Some),
+        None => {
+            let p = super::driver::default_config_dir(robot).join("safety.toml");
+            if p.exists() {
+                StateWindows::from_safety_file(&p).map(Some)
+            } else {
+                eprintln!(
+                    "controller: no {} (use --safety FILE): states are checked for finite values only",
+                    p.display()
+                );
+                Ok(None)
+            }
+        }
+    }
+}
+
+/// Why a state with non-finite values is implausible, if it has any.
+fn non_finite(s: &joint_state_t) -> Option<&'static str> {
+    let fields: [(&'static str, &[f64]); 4] = [
+        ("position", &s.position),
+        ("velocity", &s.velocity),
+        ("acceleration", &s.acceleration),
+        ("effort", &s.effort),
+    ];
+    fields
+        .iter()
+        .find(|(_, v)| v.iter().any(|x| !x.is_finite()))
+        .map(|(name, _)| *name)
 }
 
 /// What the core did with one state.
@@ -42,6 +143,7 @@ pub enum StateOutcome {
 pub struct ControllerCore {
     pub law: Box<dyn DynLaw>,
     pub buf: SetpointBuffer,
+    windows: Option<StateWindows>,
     hold_without_setpoint: bool,
     hold: Option<Setpoint>,
     sample: JointSample,
@@ -60,6 +162,7 @@ impl ControllerCore {
         ControllerCore {
             law,
             buf: SetpointBuffer::default(),
+            windows: None,
             hold_without_setpoint,
             hold: None,
             sample: JointSample::default(),
@@ -71,6 +174,23 @@ impl ControllerCore {
             counters: CoreCounters::default(),
             last_error: String::new(),
         }
+    }
+
+    /// Answers only states inside `windows` (which must cover the law's joints).
+    pub fn with_windows(mut self, windows: StateWindows) -> anyhow::Result<ControllerCore> {
+        let n = self.law.joint_count();
+        let lens = [
+            windows.position_min.len(),
+            windows.position_max.len(),
+            windows.velocity_limit.len(),
+        ];
+        if lens.iter().any(|l| *l != n) {
+            anyhow::bail!(
+                "the safety windows cover {lens:?} joints (position_min, position_max, velocity_limit), the law {n}"
+            );
+        }
+        self.windows = Some(windows);
+        Ok(self)
     }
 
     /// Whether trajectory time has started in this session.
@@ -128,6 +248,15 @@ impl ControllerCore {
                 "joint state has {} joints, the law expects {n}",
                 s.num_joints
             );
+            return StateOutcome::Ignored;
+        }
+        let implausible = match non_finite(s) {
+            Some(field) => Some(format!("joint state with a non-finite {field}")),
+            None => self.windows.as_ref().and_then(|w| w.violation(s)),
+        };
+        if let Some(why) = implausible {
+            self.counters.implausible_states += 1;
+            self.last_error = format!("state seq {} not answered: {why}", s.seq);
             return StateOutcome::Ignored;
         }
         if self.session != Some(s.session_id) {
@@ -196,5 +325,86 @@ impl ControllerCore {
                 StateOutcome::Ignored // no command: the driver's watchdog goes safe
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn core() -> ControllerCore {
+        let gains = include_str!("../../config/robots/arm2/gains.toml");
+        let law = controllers::build_law("arm2", "npd_plus", gains).expect("arm2 law");
+        let windows = StateWindows::from_safety_file(Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/config/robots/arm2/safety.toml"
+        )))
+        .expect("arm2 safety.toml");
+        ControllerCore::new(law, true)
+            .with_windows(windows)
+            .expect("windows fit")
+    }
+
+    fn state(seq: i64, q: [f64; 2], qd: [f64; 2]) -> joint_state_t {
+        joint_state_t {
+            utime: 1_000_000 + seq * 1000,
+            seq,
+            session_id: 7,
+            num_joints: 2,
+            names: vec!["q1".into(), "q2".into()],
+            position: q.to_vec(),
+            velocity: qd.to_vec(),
+            acceleration: vec![0.0; 2],
+            effort: vec![0.0; 2],
+            status: vec![0; 2],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn implausible_states_get_no_command_and_are_counted() {
+        let mut c = core();
+        let yes = &mut |_: &mut ControllerCore| true;
+        assert!(matches!(
+            c.on_state(&state(1, [0.1, 0.2], [0.0, 0.0]), yes),
+            StateOutcome::Answered { .. }
+        ));
+        let fakes = [
+            state(2, [1e300, 0.2], [0.0, 0.0]),
+            state(3, [0.1, -1e300], [0.0, 0.0]),
+            state(4, [0.1, 0.2], [1e300, 0.0]),
+            state(5, [f64::NAN, 0.2], [0.0, 0.0]),
+            state(6, [0.1, 0.2], [0.0, f64::INFINITY]),
+        ];
+        for f in &fakes {
+            assert_eq!(c.on_state(f, yes), StateOutcome::Ignored, "{f:?}");
+        }
+        assert_eq!(c.counters.implausible_states, fakes.len() as i64);
+        assert!(c.last_error.contains("not answered"), "{}", c.last_error);
+        let mut nan_effort = state(7, [0.1, 0.2], [0.0, 0.0]);
+        nan_effort.effort[1] = f64::NAN;
+        assert_eq!(c.on_state(&nan_effort, yes), StateOutcome::Ignored);
+        // a real state after the fakes is answered as before
+        assert!(matches!(
+            c.on_state(&state(8, [0.1, 0.2], [0.0, 0.0]), yes),
+            StateOutcome::Answered { .. }
+        ));
+        assert_eq!(
+            c.counters.session_changes, 0,
+            "fakes never reset the session"
+        );
+    }
+
+    #[test]
+    fn windows_must_cover_the_law() {
+        let gains = include_str!("../../config/robots/arm2/gains.toml");
+        let law = controllers::build_law("arm2", "npd_plus", gains).expect("arm2 law");
+        let w = StateWindows {
+            position_min: vec![-1.0; 3],
+            position_max: vec![1.0; 3],
+            velocity_limit: vec![1.0; 3],
+        };
+        let e = ControllerCore::new(law, true).with_windows(w).err();
+        assert!(e.is_some_and(|e| e.to_string().contains("the law 2")));
     }
 }

@@ -41,6 +41,11 @@ pub struct ControllerArgs {
     /// Gains file (default: config/robots/<robot>/gains.toml).
     #[arg(long, value_name = "FILE")]
     pub gains: Option<PathBuf>,
+    /// Safety file whose position windows and velocity limits bound the states this
+    /// controller answers (default: config/robots/<robot>/safety.toml, the driver's).
+    /// States outside them get no command and are counted as implausible_states.
+    #[arg(long, value_name = "FILE")]
+    pub safety: Option<PathBuf>,
     /// Without setpoints, hold the first state received (default: wait for the brain).
     #[arg(long)]
     pub hold_without_setpoint: bool,
@@ -270,7 +275,11 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
         source_id,
         args.common.status_hz,
     );
+    let windows = super::control_core::windows_for(&args.robot, args.safety.as_deref())?;
     let mut core = ControllerCore::new(law, args.hold_without_setpoint);
+    if let Some(w) = windows {
+        core = core.with_windows(w)?;
+    }
     core.cmd.source_id = source_id;
     let signer = args.auth.signer(&args.sign_as, source_id)?;
     let gate = args.auth.verifier("joint states and setpoints")?;
@@ -357,6 +366,7 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
                 ("waiting_for_setpoint", k.waiting),
                 ("session_changes", k.session_changes),
                 ("states_missed", k.states_missed),
+                ("implausible_states", k.implausible_states),
                 ("lcm_dropped", sub.stats().dropped() as i64),
                 ("publish_errors", c.n_publish_errors),
                 ("commands_signed", i64::from(c.signer.is_some())),
@@ -377,8 +387,12 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
         .lock()
         .map_err(|_| anyhow::anyhow!("controller state poisoned"))?;
     eprintln!(
-        "{name}: stopped; {} states, {} commands, {} law errors, {} decode errors",
-        c.n_states, c.n_commands, c.core.counters.law_errors, c.n_decode_errors
+        "{name}: stopped; {} states, {} commands, {} law errors, {} decode errors, {} implausible states",
+        c.n_states,
+        c.n_commands,
+        c.core.counters.law_errors,
+        c.n_decode_errors,
+        c.core.counters.implausible_states
     );
     let _ = stop.load(Ordering::Relaxed);
     Ok(())

@@ -93,6 +93,10 @@ pub struct ReplayArgs {
     /// Offline: the robot (arm3, arm2, balancer).
     #[arg(long, value_name = "ROBOT")]
     pub robot: Option<String>,
+    /// Offline: the safety file whose windows bound the states the controller answered,
+    /// as `spine controller --safety` (default config/robots/<robot>/safety.toml).
+    #[arg(long, value_name = "FILE")]
+    pub safety: Option<PathBuf>,
     /// Offline: gains file (default config/robots/<robot>/gains.toml).
     #[arg(long, value_name = "FILE")]
     pub gains: Option<PathBuf>,
@@ -502,6 +506,18 @@ pub fn offline_replay(
     tolerance: f64,
     hold_without_setpoint: bool,
 ) -> anyhow::Result<OfflineReport> {
+    let model = ControllerCore::new(law, hold_without_setpoint);
+    offline_replay_core(path, channels, model, tolerance)
+}
+
+/// [`offline_replay`] with a core set up as the live controller's was (e.g. with the
+/// same [`super::control_core::StateWindows`]).
+pub fn offline_replay_core(
+    path: &Path,
+    channels: &Channels,
+    mut model: ControllerCore,
+    tolerance: f64,
+) -> anyhow::Result<OfflineReport> {
     if !(tolerance.is_finite() && tolerance >= 0.0) {
         anyhow::bail!("--tolerance must be a non-negative number, got {tolerance}");
     }
@@ -540,7 +556,6 @@ pub fn offline_replay(
         rep.damage = r.damage().iter().map(ToString::to_string).collect();
     }
     let mut seen_states: HashSet<(i64, i64)> = HashSet::new();
-    let mut model = ControllerCore::new(law, hold_without_setpoint);
     let n = model.law.joint_count();
     rep.max_abs_diff = vec![0.0; n];
     // Sessions whose first answered state has been decided.
@@ -732,13 +747,11 @@ fn run_offline(args: &ReplayArgs) -> anyhow::Result<i32> {
     let law = controllers::build_law(robot, law_name, &text)
         .map_err(|e| anyhow::anyhow!("{}: law {law_name:?}: {e}", gains_path.display()))?;
     let ch = args.common.channels(robot);
-    let rep = offline_replay(
-        &args.log,
-        &ch,
-        law,
-        args.tolerance,
-        args.hold_without_setpoint,
-    )?;
+    let mut model = ControllerCore::new(law, args.hold_without_setpoint);
+    if let Some(w) = super::control_core::windows_for(robot, args.safety.as_deref())? {
+        model = model.with_windows(w)?;
+    }
+    let rep = offline_replay_core(&args.log, &ch, model, args.tolerance)?;
     for d in &rep.damage {
         println!("damage: {d}");
     }
