@@ -87,7 +87,7 @@ impl StateWindows {
         }
         for (i, v) in s.velocity.iter().enumerate() {
             let lim = self.velocity_limit.get(i).copied().unwrap_or(f64::INFINITY);
-            if !(v.abs() <= lim) {
+            if v.is_nan() || v.abs() > lim {
                 return Some(format!("joint {i} velocity {v:e} beyond its limit {lim}"));
             }
         }
