@@ -17,11 +17,12 @@
 mod common;
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::Duration;
 
+use common::keys::{write_secret, Keys};
 use common::spine_bin;
 use common::stack::{errors_of, in_process, interrupt, logs, root, run_stack, Session, StackSpec};
 use spine::analysis::{self, Run};
@@ -29,106 +30,6 @@ use spine::eventlog::LogReader;
 use spine::msg::{status_t, Message};
 
 static SERIAL: Mutex<()> = Mutex::new(());
-
-/// Key files made with the real CLI, and the example policy.
-struct Keys {
-    dir: PathBuf,
-    policy: PathBuf,
-}
-
-impl Keys {
-    fn new() -> Keys {
-        let dir = tempfile::tempdir().expect("tempdir").keep();
-        for role in ["driver", "controller", "brain", "operator"] {
-            let out = Command::new(spine_bin())
-                .args(["keys", "generate", "--role", role, "--out"])
-                .arg(dir.join(format!("{role}.key")))
-                .output()
-                .expect("spine keys generate");
-            assert!(
-                out.status.success(),
-                "spine keys generate: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        Keys {
-            dir,
-            policy: root().join("config/auth/policy.toml"),
-        }
-    }
-    fn path(&self, role: &str) -> String {
-        self.dir
-            .join(format!("{role}.key"))
-            .to_str()
-            .expect("utf8")
-            .to_owned()
-    }
-    fn policy(&self) -> String {
-        self.policy.to_str().expect("utf8").to_owned()
-    }
-    /// Options of a driver that signs its states (source 4001) and checks commands and
-    /// e-stop releases.
-    fn driver_args(&self) -> Vec<String> {
-        let keys = format!(
-            "{},{},{}",
-            self.path("driver"),
-            self.path("controller"),
-            self.path("operator")
-        );
-        let mut v = vec!["--keys".into(), keys, "--policy".into(), self.policy()];
-        v.extend(["--source-id".into(), "4001".into()]);
-        v
-    }
-    /// Options of a controller that signs commands (source 1001) and checks states and
-    /// setpoints.
-    fn controller_args(&self) -> Vec<String> {
-        let keys = format!(
-            "{},{},{}",
-            self.path("controller"),
-            self.path("driver"),
-            self.path("brain")
-        );
-        let mut v = vec!["--keys".into(), keys, "--policy".into(), self.policy()];
-        v.extend(["--source-id".into(), "1001".into()]);
-        v
-    }
-    /// Options of a brain that signs setpoints (source 2001).
-    fn brain_args(&self) -> Vec<String> {
-        vec![
-            "--keys".into(),
-            self.path("brain"),
-            "--source-id".into(),
-            "2001".into(),
-        ]
-    }
-    /// The key id of a role's key file.
-    fn key_id(&self, role: &str) -> String {
-        let text = std::fs::read_to_string(self.path(role)).expect("key file");
-        text.lines()
-            .find_map(|l| l.trim().strip_prefix("key_id = "))
-            .map(|v| v.trim().trim_matches('"').to_owned())
-            .expect("key_id in the key file")
-    }
-    /// A key file holding `role`'s key id with a secret that is not the real one.
-    fn forged(&self, role: &str) -> String {
-        let p = self.dir.join(format!("forged-{role}.key"));
-        let text = format!(
-            "[[key]]\nkey_id = \"{}\"\nrole = \"{role}\"\nsecret = \"{}\"\n",
-            self.key_id(role),
-            "5a".repeat(32)
-        );
-        write_secret(&p, &text);
-        p.to_str().expect("utf8").to_owned()
-    }
-}
-
-fn write_secret(p: &Path, text: &str) {
-    use std::os::unix::fs::PermissionsExt;
-    let tmp = p.with_extension("tmp");
-    std::fs::write(&tmp, text).expect("write key");
-    std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o600)).expect("chmod");
-    std::fs::rename(&tmp, p).expect("rename key");
-}
 
 fn balancer_spec(secs: f64) -> StackSpec<'static> {
     StackSpec::new(

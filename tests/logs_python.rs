@@ -10,11 +10,12 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use common::netns::reexec_in_private_netns;
+use common::python::{ensure_venv, py, root};
 use common::spine_bin;
 use spine::lcm::Lcm;
 
@@ -166,58 +167,6 @@ else:  # compare: expected.jsonl against spine's dump (argv[4])
         same(e["data"], g.get("data"), "%d:%s" % (i, e["type"]))
     print("exact: %d messages, %d fields" % (len(exp), fields))
 "##;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn venv() -> PathBuf {
-    root().join("target/py-lcm")
-}
-
-fn py() -> PathBuf {
-    venv().join("bin/python")
-}
-
-/// Makes the venv with PyPI's `lcm` unless it is already there. Err: why not.
-fn ensure_venv() -> Result<(), String> {
-    let has_lcm = |p: &Path| {
-        Command::new(p)
-            .args(["-c", "import lcm"])
-            .stderr(Stdio::null())
-            .status()
-            .is_ok_and(|s| s.success())
-    };
-    if has_lcm(&py()) {
-        return Ok(());
-    }
-    let out = Command::new("python3")
-        .args(["-m", "venv"])
-        .arg(venv())
-        .output()
-        .map_err(|e| format!("python3 -m venv: {e}"))?;
-    if !out.status.success() {
-        return Err(format!(
-            "python3 -m venv failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        ));
-    }
-    let out = Command::new(venv().join("bin/pip"))
-        .args(["install", "-q", "lcm"])
-        .output()
-        .map_err(|e| format!("pip: {e}"))?;
-    if !out.status.success() {
-        return Err(format!(
-            "pip install lcm failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        ));
-    }
-    if has_lcm(&py()) {
-        Ok(())
-    } else {
-        Err("pip installed lcm but `import lcm` fails".into())
-    }
-}
 
 fn file_len(p: &Path) -> u64 {
     std::fs::metadata(p).map(|m| m.len()).unwrap_or(0)

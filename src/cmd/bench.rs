@@ -7,7 +7,8 @@
 //!   verify (`Verifier::open_from`), both, and the HMAC's share, against plain encode and
 //!   decode and the 2 µs goal.
 //! * `transport` — publish → receive round trip through the safe wrapper against raw
-//!   liblcm (bench/pingpong.c) and raw UDP, 64 B … 64 KB.
+//!   liblcm (bench/pingpong.c) and raw UDP, 64 B … 64 KB; and what the datagram guard
+//!   costs per datagram (`bench_guard`).
 //! * `stack` — the driver → controller → driver round trip and the driver's period
 //!   jitter for each robot, against the C ping-pong with the same message sizes, and the
 //!   same stack with signed channels (`--keys`/`--policy`) against the unsigned one.
@@ -1306,7 +1307,7 @@ fn transport(a: &BenchArgs, pingpong: &Path) -> Result<()> {
             "lost": {"spine": lost(&vs), "c": lost(&vc), "udp": lost(&vu)},
         }))?;
     }
-    Ok(())
+    super::bench_guard::guard_cost(a.round_trips.div_ceil(20), &emit)
 }
 
 // ---------------------------------------------------------------- stack

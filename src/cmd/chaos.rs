@@ -40,6 +40,8 @@ pub enum ChaosMode {
     /// A fake driver: re-publishes each joint state one seq ahead with the positions
     /// moved, to steer a controller that trusts unsigned states.
     State(StateArgs),
+    /// Raw malformed UDP datagrams to the LCM group (a datagram-level fuzzer).
+    Datagrams(super::chaos_datagrams::DatagramsArgs),
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -414,6 +416,7 @@ pub fn run(a: &ChaosArgs) -> anyhow::Result<()> {
         ChaosMode::Setpoint(s) => run_setpoint(s),
         ChaosMode::Replay(r) => run_replay(r),
         ChaosMode::State(t) => run_state(t),
+        ChaosMode::Datagrams(d) => super::chaos_datagrams::run(d),
     }
 }
 

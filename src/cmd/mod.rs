@@ -2,8 +2,10 @@
 //! tools, LQR design and the papers' experiments.
 
 pub mod bench;
+pub mod bench_guard;
 pub mod bench_logger;
 pub mod chaos;
+pub mod chaos_datagrams;
 pub mod estop;
 pub mod experiment;
 pub mod keys;

@@ -26,8 +26,11 @@ pub fn pubsub(args: &PubSubArgs) -> anyhow::Result<()> {
     }
     let ch = args.common.channels("demo");
     let mut lcm = args.common.open_lcm()?;
-    let (_sub, rx) = lcm
+    let (sub, rx) = lcm
         .subscribe_channel::<joint_state_t>(&ch.joint_state(), args.count.max(1))
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    // liblcm's own queue (30 by default) must not be where a busy host loses messages
+    lcm.set_queue_capacity(&sub, args.count.clamp(30, 100_000))
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let publisher = lcm.publisher();
     let count = args.count;
@@ -55,11 +58,14 @@ pub fn pubsub(args: &PubSubArgs) -> anyhow::Result<()> {
         }
         Ok(())
     });
-    let start = Instant::now();
     let mut got = 0usize;
     let mut lat_us = Vec::with_capacity(count);
-    let deadline = Duration::from_secs_f64(count as f64 / args.rate_hz + 2.0);
-    while got < count && start.elapsed() < deadline {
+    // wait for everything sent, then up to 2 s more (a loaded host sends late)
+    let mut sent_at: Option<Instant> = None;
+    while got < count && sent_at.is_none_or(|t| t.elapsed() < Duration::from_secs(2)) {
+        if sent_at.is_none() && tx.is_finished() {
+            sent_at = Some(Instant::now());
+        }
         lcm.handle_timeout(Duration::from_millis(50))
             .map_err(|e| anyhow::anyhow!("{e}"))?;
         while let Ok(r) = rx.try_recv() {

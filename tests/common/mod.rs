@@ -2,7 +2,9 @@
 //! multicast never leaves a namespace the test made itself, and paths to binaries.
 #![allow(dead_code)]
 
+pub mod keys;
 pub mod netns;
+pub mod python;
 pub mod stack;
 
 use std::path::PathBuf;
