@@ -220,11 +220,13 @@ fn well_formed_messages_up_to_1_mib_arrive_intact() {
     let counters: HashMap<&str, i64> = spine::lcm::guard::counters().into_iter().collect();
     assert_eq!(counters.get("guard_enabled"), Some(&1));
     assert!(counters.get("guard_sockets").is_some_and(|n| *n >= 1));
-    assert_eq!(
-        counters.get("guard_dropped"),
-        Some(&0),
-        "valid traffic is never dropped: {counters:?}"
-    );
+    for name in ["guard_dropped", "guard_socket_drops"] {
+        assert_eq!(
+            counters.get(name),
+            Some(&0),
+            "valid traffic is never dropped: {counters:?}"
+        );
+    }
 }
 
 /// `spine chaos datagrams ARGS` in the session's namespace, waited for.
@@ -247,8 +249,21 @@ const UNTERMINATED_PER_CHANNEL: usize = 20;
 const FRAGMENTS_PER_CHANNEL: usize = 50;
 
 /// Both reproductions on every attacked channel; returns the malformed datagrams sent
-/// (unterminated channels, wrapping fragment offsets).
+/// (unterminated channels, wrapping fragment offsets). A first malformed datagram makes
+/// every process open its counting socket, so that the rest are counted by reason.
 fn attack_every_channel(s: &Session) -> (i64, i64) {
+    chaos(
+        s,
+        &[
+            "--attack",
+            "unterminated-channel",
+            "--channel",
+            "WARM/UP",
+            "--count",
+            "1",
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(500));
     for ch in ATTACKED {
         let (u, f) = (
             UNTERMINATED_PER_CHANNEL.to_string(),
@@ -412,6 +427,11 @@ fn both_liblcm_crashes_sent_at_every_role_leave_every_process_alive() {
             logs(&s.dir)
         );
         assert_eq!(c("guard_refused_data_size"), Some(0), "{who}");
+        assert!(
+            c("guard_socket_drops").is_some_and(|n| n > unterminated + wrapped),
+            "{who}: the kernel counts the warm-up too: {:?}",
+            c("guard_socket_drops")
+        );
     }
     let want = format!("unterminated_channel {unterminated}, offset_beyond_message {wrapped}");
     for log in [

@@ -10,10 +10,14 @@
 //!   queue of anything that arrived before the filter did. Until then no handler exists,
 //!   and liblcm 1.3.1 discards every datagram of a channel without handlers after only
 //!   bounded reads (see SECURITY.md, "Datagram guard").
-//! * Counting: one more socket per process and group (`counting_socket`) joins the group
-//!   with the filter's complement, so it receives exactly the datagrams the guard drops;
-//!   a thread classifies them with `spine_wire::classify` and adds them to process-wide
-//!   counters that every heartbeat reports (`guard_dropped_<reason>`).
+//! * Counting: a watcher thread reads the kernel's drop count of each guarded socket
+//!   (`SO_MEMINFO`) ten times a second (`guard_socket_drops`: the filter's drops plus
+//!   buffer overflows). At the first drop it opens one more socket per process and group
+//!   (`counting_socket`) that joins the group with the filter's complement, so it
+//!   receives exactly the datagrams the guard drops; a thread classifies them with
+//!   `spine_wire::classify` into process-wide counters that every heartbeat reports
+//!   (`guard_dropped_<reason>`). The counting socket costs every datagram a copy in the
+//!   kernel, so it exists only once something has been dropped.
 //! * `SPINE_LCM_GUARD=off` leaves liblcm unguarded, for benchmarks and negative-control
 //!   tests only; processes then say so on stderr and report `guard_enabled = 0`.
 //!
@@ -38,6 +42,7 @@ const REASONS: usize = Reject::ALL.len();
 static DROPPED: [AtomicU64; REASONS] = [const { AtomicU64::new(0) }; REASONS];
 static REFUSED_DATA_SIZE: AtomicU64 = AtomicU64::new(0);
 static GUARDED_SOCKETS: AtomicU64 = AtomicU64::new(0);
+static SOCKET_DROPS: AtomicU64 = AtomicU64::new(0);
 static COUNTING: AtomicBool = AtomicBool::new(false);
 static WARNED_OFF: AtomicBool = AtomicBool::new(false);
 
@@ -63,20 +68,24 @@ pub fn enabled() -> bool {
 /// The process-wide guard counters, as `status_t` counters:
 /// * `guard_enabled`: 1 when the filter is on every receive socket of this process;
 /// * `guard_sockets`: liblcm receive sockets guarded;
-/// * `guard_dropped`, `guard_dropped_<reason>`: datagrams the filter dropped (counted when
-///   `guard_counting` is 1; under a flood beyond the counting socket's buffer they are a
-///   lower bound);
+/// * `guard_socket_drops`: what the kernel dropped on those sockets: the filter's drops
+///   and receive-buffer overflows;
+/// * `guard_dropped`, `guard_dropped_<reason>`: datagrams the filter dropped, by reason,
+///   counted from the first drop on (`guard_counting` = 1 from then; the first ones, and
+///   any beyond the counting socket's buffer in a flood, are only in
+///   `guard_socket_drops`);
 /// * `guard_refused_data_size`: deliveries whose size liblcm got wrong, refused by the
 ///   handler trampoline before any slice was built.
 pub fn counters() -> Vec<(&'static str, i64)> {
     let v = |a: &AtomicU64| i64::try_from(a.load(Ordering::Relaxed)).unwrap_or(i64::MAX);
-    let mut out = Vec::with_capacity(REASONS + 5);
+    let mut out = Vec::with_capacity(REASONS + 6);
     out.push(("guard_enabled", i64::from(enabled())));
     out.push(("guard_sockets", v(&GUARDED_SOCKETS)));
     out.push((
         "guard_counting",
         i64::from(COUNTING.load(Ordering::Relaxed)),
     ));
+    out.push(("guard_socket_drops", v(&SOCKET_DROPS)));
     let total: i64 = DROPPED.iter().map(v).fold(0i64, i64::saturating_add);
     out.push(("guard_dropped", total));
     out.extend(DROPPED_NAMES.iter().zip(&DROPPED).map(|(n, a)| (*n, v(a))));
@@ -101,17 +110,15 @@ pub fn summary() -> String {
     }
     let refused = REFUSED_DATA_SIZE.load(Ordering::Relaxed);
     let mut s = format!(
-        "guard: {} socket(s) guarded, {total} malformed datagram(s) dropped",
-        GUARDED_SOCKETS.load(Ordering::Relaxed)
+        "guard: {} socket(s) guarded, {} datagram(s) dropped by the kernel, {total} malformed counted",
+        GUARDED_SOCKETS.load(Ordering::Relaxed),
+        SOCKET_DROPS.load(Ordering::Relaxed)
     );
     if !parts.is_empty() {
         s.push_str(&format!(" ({})", parts.join(", ")));
     }
     if refused > 0 {
         s.push_str(&format!(", {refused} bad-size deliveries refused"));
-    }
-    if !COUNTING.load(Ordering::Relaxed) && GUARDED_SOCKETS.load(Ordering::Relaxed) > 0 {
-        s.push_str(" (not counted: no counting socket)");
     }
     s
 }
@@ -331,14 +338,88 @@ pub(super) fn install(
         )));
     }
     let prog = filter(Verdicts::GUARD)?;
+    let sockets = open_sockets();
     for fd in fds {
         attach_raw(fd, prog)
             .map_err(|e| io::Error::new(e.kind(), format!("guarding liblcm's socket: {e}")))?;
         drain(fd);
         GUARDED_SOCKETS.fetch_add(1, Ordering::Relaxed);
+        if let Some((_, id)) = sockets.iter().find(|(f, _)| *f == fd) {
+            watch(Guarded {
+                fd,
+                id: id.clone(),
+                group,
+                port,
+                drops: socket_drops(fd).unwrap_or(0),
+            });
+        }
     }
-    start_counting(group, port);
     Ok(())
+}
+
+/// A guarded liblcm socket, as the watcher knows it.
+struct Guarded {
+    fd: RawFd,
+    /// `socket:[inode]`: the watcher stops when the descriptor is no longer this socket.
+    id: String,
+    group: Ipv4Addr,
+    port: u16,
+    /// The kernel's drop count when last read.
+    drops: u32,
+}
+
+/// `SO_MEMINFO` (asm-generic/socket.h; not in the libc crate).
+const SO_MEMINFO: libc::c_int = 55;
+
+/// The kernel's count of datagrams dropped on `fd` (filter and overflow).
+fn socket_drops(fd: RawFd) -> Option<u32> {
+    let mut info = [0u32; 16];
+    let mut len = std::mem::size_of_val(&info) as libc::socklen_t;
+    // SAFETY: `info` has room for `len` bytes; the kernel writes at most that many.
+    let rc = unsafe {
+        libc::getsockopt(
+            fd,
+            libc::SOL_SOCKET,
+            SO_MEMINFO,
+            info.as_mut_ptr().cast::<c_void>(),
+            &mut len,
+        )
+    };
+    let at = libc::SK_MEMINFO_DROPS as usize;
+    (rc == 0 && (len as usize) > at * 4).then(|| info[at])
+}
+
+/// Adds `g` to the watcher's sockets (and starts the watcher once per process).
+fn watch(g: Guarded) {
+    static WATCHED: Mutex<Vec<Guarded>> = Mutex::new(Vec::new());
+    static STARTED: AtomicBool = AtomicBool::new(false);
+    WATCHED.lock().unwrap_or_else(|p| p.into_inner()).push(g);
+    if STARTED.swap(true, Ordering::SeqCst) {
+        return;
+    }
+    let spawned = std::thread::Builder::new()
+        .name("lcm-guard-watch".into())
+        .spawn(|| loop {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            let mut watched = WATCHED.lock().unwrap_or_else(|p| p.into_inner());
+            watched.retain_mut(|g| {
+                let same = std::fs::read_link(format!("/proc/self/fd/{}", g.fd))
+                    .is_ok_and(|t| t.to_str() == Some(g.id.as_str()));
+                let Some(now) = socket_drops(g.fd).filter(|_| same) else {
+                    return false; // closed with its Lcm
+                };
+                let new = now.wrapping_sub(g.drops);
+                if new > 0 {
+                    g.drops = now;
+                    SOCKET_DROPS.fetch_add(u64::from(new), Ordering::Relaxed);
+                    start_counting(g.group, g.port);
+                }
+                true
+            });
+        });
+    if let Err(e) = spawned {
+        eprintln!("spine: guard watcher not started (drops will not be counted): {e}");
+    }
 }
 
 /// Starts the counting socket for `group:port` once per process.
