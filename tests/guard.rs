@@ -417,13 +417,14 @@ fn both_liblcm_crashes_sent_at_every_role_leave_every_process_alive() {
     ] {
         let c = |n: &str| run.counter(who, n);
         assert_eq!(c("guard_enabled"), Some(1), "{who}");
-        assert_eq!(
-            (
-                c("guard_dropped_unterminated_channel"),
-                c("guard_dropped_offset_beyond_message")
-            ),
-            (Some(unterminated), Some(wrapped)),
-            "{who} counts what was sent\n{}",
+        // the warm-up datagram is counted too when the process's counting socket was
+        // open before it (after an earlier drop, e.g. a receive buffer overflow)
+        let u = c("guard_dropped_unterminated_channel").unwrap_or(-1);
+        assert!(
+            (unterminated..=unterminated + 1).contains(&u)
+                && c("guard_dropped_offset_beyond_message") == Some(wrapped),
+            "{who} counts what was sent: {u} of {unterminated}, {:?} of {wrapped}\n{}",
+            c("guard_dropped_offset_beyond_message"),
             logs(&s.dir)
         );
         assert_eq!(c("guard_refused_data_size"), Some(0), "{who}");
@@ -433,14 +434,21 @@ fn both_liblcm_crashes_sent_at_every_role_leave_every_process_alive() {
             c("guard_socket_drops")
         );
     }
-    let want = format!("unterminated_channel {unterminated}, offset_beyond_message {wrapped}");
+    let want: Vec<String> = [unterminated, unterminated + 1]
+        .iter()
+        .map(|u| format!("unterminated_channel {u}, offset_beyond_message {wrapped})"))
+        .collect();
     for log in [
         s.dir.join("deputy.log"),
         s.dir.join("launch.log"),
         deputy_logs.join("spy.log"),
     ] {
         let line = guard_line(&log);
-        assert!(line.contains(&want), "{}: {line}", log.display());
+        assert!(
+            want.iter().any(|w| line.contains(w.as_str())),
+            "{}: {line}",
+            log.display()
+        );
     }
 }
 
@@ -636,4 +644,55 @@ fn without_the_guard_one_datagram_kills_the_logger() {
         "an unguarded logger survived lcm-proj/lcm#628's datagram ({st}): is liblcm patched?\n{text}"
     );
     assert!(text.contains("NOT guarded"), "{text}");
+}
+
+#[test]
+fn receiving_before_subscribing_is_guarded_too() {
+    if !reexec_in_private_netns("receiving_before_subscribing_is_guarded_too") {
+        return;
+    }
+    let counter = |name: &str| {
+        spine::lcm::guard::counters()
+            .into_iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, v)| v)
+    };
+    let mut lcm = spine::lcm::Lcm::new(Some("udpm://239.255.76.67:7667?ttl=0")).expect("lcm");
+    // liblcm opens its receive socket on the first handle as well as on a subscription
+    lcm.handle_timeout(Duration::ZERO).expect("handle");
+    assert_eq!(counter("guard_sockets"), Some(1));
+    let (_sub, q) = lcm.subscribe_raw_channel("G/.*", 10).expect("subscribe");
+    let tx = UdpSocket::bind("0.0.0.0:0").expect("sender");
+    tx.set_multicast_ttl_v4(0).expect("ttl 0");
+    let dest = SocketAddrV4::new(Ipv4Addr::new(239, 255, 76, 67), 7667);
+    let mut cut = short_datagram(1, "G/X", b"");
+    cut.pop(); // no NUL
+    tx.send_to(&cut, dest).expect("send");
+    // the watcher sees the drop and opens the counting socket; later drops are counted
+    let t = Instant::now();
+    while counter("guard_counting") != Some(1) && t.elapsed() < Duration::from_secs(3) {
+        lcm.handle_timeout(Duration::from_millis(20))
+            .expect("handle");
+    }
+    assert_eq!(counter("guard_socket_drops"), Some(1));
+    std::thread::sleep(Duration::from_millis(100));
+    for _ in 0..3 {
+        tx.send_to(&cut, dest).expect("send");
+    }
+    tx.send_to(&short_datagram(2, "G/X", b"ok"), dest)
+        .expect("send");
+    let t = Instant::now();
+    while q.is_empty() && t.elapsed() < Duration::from_secs(3) {
+        lcm.handle_timeout(Duration::from_millis(20))
+            .expect("handle");
+    }
+    assert_eq!(q.try_recv().map(|m| m.msg).ok(), Some(b"ok".to_vec()));
+    let t = Instant::now();
+    while counter("guard_dropped_unterminated_channel") != Some(3)
+        && t.elapsed() < Duration::from_secs(3)
+    {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert_eq!(counter("guard_dropped_unterminated_channel"), Some(3));
+    assert_eq!(counter("guard_dropped"), Some(3));
 }

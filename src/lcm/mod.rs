@@ -545,6 +545,8 @@ impl Lcm {
 
     /// Waits for and dispatches one message.
     pub fn handle(&mut self) -> Result<()> {
+        // liblcm opens its receive socket on the first handle too: guard it first
+        self.ensure_guard()?;
         self.after_dispatch()?;
         // SAFETY: the lcm_t is live; we hold &mut self, so no other thread dispatches and
         // no handler can re-enter this instance.
@@ -561,6 +563,7 @@ impl Lcm {
     /// Waits up to `timeout` for one message and dispatches it. Returns `Ok(true)` if a
     /// message was handled, `Ok(false)` on timeout.
     pub fn handle_timeout(&mut self, timeout: Duration) -> Result<bool> {
+        self.ensure_guard()?;
         self.after_dispatch()?;
         let ms = i32::try_from(timeout.as_millis()).unwrap_or(i32::MAX);
         // SAFETY: as in `handle`.
