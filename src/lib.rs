@@ -10,4 +10,5 @@ pub mod eventlog;
 pub mod lcm;
 pub mod msg;
 pub mod node;
+pub mod stdout;
 pub mod timing;

@@ -886,7 +886,7 @@ fn deputies_with_the_sheriff_key_obey_only_signed_orders() {
         ),
     )
     .expect("launch file");
-    let launch = |name: &str, extra: &[&str]| {
+    let launch = |name: &str, extra: &[&str], ok: bool| {
         let runs = sess.dir.join(format!("runs-{name}"));
         let mut a = vec![
             "launch",
@@ -898,17 +898,18 @@ fn deputies_with_the_sheriff_key_obey_only_signed_orders() {
         a.extend(extra);
         let mut c = sess.spawn(name, &a);
         let st = c.wait().expect("spine launch");
-        assert!(st.success(), "{}", logs(&sess.dir));
+        // a process that never ran makes the launch fail
+        assert_eq!(st.success(), ok, "{st}: {}", logs(&sess.dir));
     };
     std::thread::sleep(Duration::from_millis(500));
     let mark = deputy_logs.join("mark.log");
-    launch("unsigned-launch", &[]);
+    launch("unsigned-launch", &[], false);
     assert!(
         !mark.exists(),
         "the deputy obeyed unsigned orders:\n{}",
         logs(&sess.dir)
     );
-    launch("signed-launch", &["--keys", &sheriff]);
+    launch("signed-launch", &["--keys", &sheriff], true);
     interrupt(&deputy);
     sess.wait(vec![deputy]);
     let text = std::fs::read_to_string(&mark).unwrap_or_default();
@@ -923,6 +924,7 @@ fn deputies_with_the_sheriff_key_obey_only_signed_orders() {
     // and the unsigned sheriff was told why nothing started
     let ulog = std::fs::read_to_string(sess.dir.join("unsigned-launch.log")).unwrap_or_default();
     assert!(ulog.contains("reports no accepted orders"), "{ulog}");
+    assert!(ulog.contains("mark never ran on h1"), "{ulog}");
     let slog = std::fs::read_to_string(sess.dir.join("signed-launch.log")).unwrap_or_default();
     assert!(!slog.contains("reports no accepted orders"), "{slog}");
 }

@@ -92,7 +92,8 @@ if mode == "publish":
 
     def build_orders():
         o, v = deputy_orders_t(), {}
-        for f, g in [("utime", i64), ("seq", i64), ("source_id", i64), ("sheriff", s), ("host", s)]:
+        for f, g in [("utime", i64), ("seq", i64), ("source_id", i64), ("launch_id", i64),
+                     ("sheriff", s), ("host", s)]:
             x = g(); setattr(o, f, x); v[f] = x
         o.num_procs = rnd.randint(0, 3); v["num_procs"] = o.num_procs
         o.procs, v["procs"] = [], []

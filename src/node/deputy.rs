@@ -2,13 +2,20 @@
 //! orders sent over LCM, in the style of libbot's procman. Orders are the FULL desired
 //! state of the host (stateless: a lost message costs nothing), sent about once a
 //! second; the deputy reports the full actual state about once a second, and keeps
-//! carrying out its last orders when the sheriff goes quiet. Stopping escalates SIGINT,
-//! SIGTERM, SIGKILL without blocking the loop.
+//! carrying out its last orders when the sheriff goes quiet. Orders of a new launch (a new
+//! launch id) are a fresh desired state: what they ask is started anew, whatever ran for
+//! an earlier launch. Stopping escalates SIGINT, SIGTERM, SIGKILL without blocking the
+//! loop. A process that keeps ending within a second of starting is given up on after
+//! [`MAX_QUICK_EXITS`] tries, and the last lines of its output go into the report.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use nix::sys::signal::Signal;
+use nix::unistd::Pid;
 
 use super::secure::{AuthArgs, Reloader};
 use super::{shutdown_flag, stopping, CommonArgs};
@@ -49,6 +56,103 @@ pub struct DeputyArgs {
 const BACKOFF_MIN: Duration = Duration::from_millis(100);
 const BACKOFF_MAX: Duration = Duration::from_secs(5);
 const HEALTHY_RUN: Duration = Duration::from_secs(10);
+/// A run shorter than this is a quick exit: the process fails at start (a bad argument,
+/// a missing file), and respawning it will not help for long.
+pub const QUICK_EXIT: Duration = Duration::from_secs(1);
+/// After this many quick exits in a row a process is no longer respawned.
+pub const MAX_QUICK_EXITS: u32 = 5;
+/// How many of a process's last output lines are kept to show why it ended.
+pub const TAIL_LINES: usize = 10;
+/// At most this many bytes of output are read for those lines.
+const TAIL_BYTES: u64 = 2048;
+
+/// Respawn bookkeeping of one process, shared by the deputy and `spine launch`:
+/// exponential backoff, and giving up on a process that keeps ending within
+/// [`QUICK_EXIT`] of starting.
+#[derive(Clone, Debug)]
+pub struct Respawn {
+    backoff: Duration,
+    quick_exits: u32,
+    /// Ended quickly [`MAX_QUICK_EXITS`] times in a row: not restarted any more.
+    pub gave_up: bool,
+}
+
+impl Default for Respawn {
+    fn default() -> Self {
+        Respawn {
+            backoff: BACKOFF_MIN,
+            quick_exits: 0,
+            gave_up: false,
+        }
+    }
+}
+
+impl Respawn {
+    /// Records an unexpected end after running for `ran` (`None`: it could not be
+    /// started). Returns how long to wait before the next start, or `None` when it gives
+    /// up on the process.
+    pub fn ended(&mut self, ran: Option<Duration>) -> Option<Duration> {
+        match ran {
+            Some(r) if r >= QUICK_EXIT => self.quick_exits = 0,
+            _ => self.quick_exits += 1,
+        }
+        if ran.is_some_and(|r| r >= HEALTHY_RUN) {
+            self.backoff = BACKOFF_MIN;
+        }
+        if self.quick_exits >= MAX_QUICK_EXITS {
+            self.gave_up = true;
+            return None;
+        }
+        let wait = self.backoff;
+        self.backoff = (self.backoff * 2).min(BACKOFF_MAX);
+        Some(wait)
+    }
+
+    /// Quick exits in a row so far.
+    pub fn quick_exits(&self) -> u32 {
+        self.quick_exits
+    }
+}
+
+/// The line saying that a process is given up on.
+pub fn gave_up_line(name: &str) -> String {
+    format!(
+        "{name} ended within {} s of starting {MAX_QUICK_EXITS} times in a row; it is not \
+         restarted again",
+        QUICK_EXIT.as_secs_f64()
+    )
+}
+
+/// The last [`TAIL_LINES`] lines written to `path` after byte `from` (at most
+/// [`TAIL_BYTES`] of them), for saying why a process ended. Empty when there are none
+/// or the file cannot be read.
+pub fn log_tail(path: &Path, from: u64) -> String {
+    use std::io::{Read, Seek, SeekFrom};
+    let Ok(mut f) = std::fs::File::open(path) else {
+        return String::new();
+    };
+    let len = f.metadata().map_or(0, |m| m.len());
+    let start = from.max(len.saturating_sub(TAIL_BYTES)).min(len);
+    let mut buf = Vec::new();
+    if f.seek(SeekFrom::Start(start)).is_err() || f.take(TAIL_BYTES).read_to_end(&mut buf).is_err()
+    {
+        return String::new();
+    }
+    let text = String::from_utf8_lossy(&buf);
+    let mut lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+    if start > from && !lines.is_empty() {
+        lines.remove(0); // cut mid-line
+    }
+    let keep = lines.len().saturating_sub(TAIL_LINES);
+    lines[keep..].join("\n")
+}
+
+/// Sends `sig` to a child (it may have exited already: errors are ignored).
+pub fn signal(child: &Child, sig: Signal) {
+    if let Ok(pid) = i32::try_from(child.id()) {
+        let _ = nix::sys::signal::kill(Pid::from_raw(pid), sig);
+    }
+}
 
 enum Stopping {
     No,
@@ -63,11 +167,17 @@ struct Managed {
     starts: i32,
     generation: i32,
     last_exit: String,
+    exit_failed: bool,
+    /// The process's output file and its length when it was last started.
+    log: Option<(PathBuf, u64)>,
+    log_tail: String,
     next_start: Option<Instant>,
-    backoff: Duration,
+    respawn: Respawn,
     stopping: Stopping,
     /// Started at least once under the current generation.
     started_this_generation: bool,
+    /// The running child was started for an earlier launch: its end is not this launch's.
+    carried_over: bool,
     /// Named in the latest orders.
     ordered: bool,
 }
@@ -81,23 +191,35 @@ impl Managed {
             started_at: None,
             starts: 0,
             last_exit: String::new(),
+            exit_failed: false,
+            log: None,
+            log_tail: String::new(),
             next_start: None,
-            backoff: BACKOFF_MIN,
+            respawn: Respawn::default(),
             stopping: Stopping::No,
             started_this_generation: false,
+            carried_over: false,
             ordered: true,
         }
     }
+
+    /// Orders of a new launch: everything starts afresh. A process still running from
+    /// the earlier launch is stopped and started again for this one.
+    fn new_launch(&mut self) {
+        self.carried_over = self.child.is_some();
+        self.starts = 0;
+        self.last_exit.clear();
+        self.exit_failed = false;
+        self.log_tail.clear();
+        self.next_start = None;
+        self.respawn = Respawn::default();
+        self.started_this_generation = false;
+        self.generation = self.order.generation;
+    }
 }
 
-fn send(child: &Child, sig: &str) {
-    let _ = Command::new("kill")
-        .arg(format!("-{sig}"))
-        .arg(child.id().to_string())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status();
-}
+/// How many superseded launch ids a deputy remembers (their late orders are ignored).
+const RETIRED_LAUNCHES: usize = 16;
 
 struct Deputy {
     host: String,
@@ -107,11 +229,17 @@ struct Deputy {
     procs: BTreeMap<String, Managed>,
     orders_at: Option<Instant>,
     last_orders: Option<(i64, i64)>,
+    /// The launch whose orders this deputy carries out (0: none yet).
+    launch_id: i64,
+    /// Launches superseded by a newer one, newest last.
+    retired: Vec<i64>,
     changed: bool,
 }
 
 impl Deputy {
-    fn spawn(&self, m: &deputy_proc_order_t) -> std::io::Result<Child> {
+    /// Starts a process; with --log-dir its output goes to `<log-dir>/<name>.log`, whose
+    /// path and length at the start are returned.
+    fn spawn(&self, m: &deputy_proc_order_t) -> anyhow::Result<(Child, Option<(PathBuf, u64)>)> {
         let mut cmd = if m.rt_priority > 0 && super::realtime_available("spine deputy") {
             let mut c = Command::new("chrt");
             c.args(["-f", &m.rt_priority.clamp(1, 99).to_string()])
@@ -121,15 +249,28 @@ impl Deputy {
             Command::new(&self.spine)
         };
         cmd.args(&m.args).stdin(Stdio::null());
+        let mut log = None;
         if let Some(dir) = &self.log_dir {
-            std::fs::create_dir_all(dir)?;
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("creating log folder {}", dir.display()))?;
+            let path = dir.join(format!("{}.log", m.name));
             let f = std::fs::File::options()
                 .create(true)
                 .append(true)
-                .open(dir.join(format!("{}.log", m.name)))?;
-            cmd.stdout(f.try_clone()?).stderr(f);
+                .open(&path)
+                .with_context(|| format!("opening {}", path.display()))?;
+            let len = f.metadata().map_or(0, |md| md.len());
+            cmd.stdout(
+                f.try_clone()
+                    .with_context(|| format!("opening {}", path.display()))?,
+            )
+            .stderr(f);
+            log = Some((path, len));
         }
-        cmd.spawn()
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("running {}", self.spine.display()))?;
+        Ok((child, log))
     }
 
     /// Applies a full-state order for this host.
@@ -137,11 +278,31 @@ impl Deputy {
         if o.host != self.host {
             return;
         }
+        if self.retired.contains(&o.launch_id) {
+            return; // a superseded launch's sheriff: a newer launch owns this host
+        }
         // Only newer orders from the same sheriff; a new sheriff (source) is taken at once.
         if let Some((src, seq)) = self.last_orders {
-            if src == o.source_id && o.seq <= seq {
+            if src == o.source_id && o.seq <= seq && o.launch_id == self.launch_id {
                 return;
             }
+        }
+        if o.launch_id != self.launch_id {
+            eprintln!(
+                "deputy {}: orders of a new launch ({:?}, id {:#018x}): starting afresh",
+                self.host, o.sheriff, o.launch_id
+            );
+            if self.launch_id != 0 {
+                self.retired.push(self.launch_id);
+                if self.retired.len() > RETIRED_LAUNCHES {
+                    self.retired.remove(0);
+                }
+            }
+            self.launch_id = o.launch_id;
+            for m in self.procs.values_mut() {
+                m.new_launch();
+            }
+            self.changed = true;
         }
         self.last_orders = Some((o.source_id, o.seq));
         self.orders_at = Some(Instant::now());
@@ -175,31 +336,49 @@ impl Deputy {
         let now = Instant::now();
         let mut spawns = Vec::new();
         for (name, m) in &mut self.procs {
-            // reap
-            if let Some(c) = &mut m.child {
-                if let Ok(Some(st)) = c.try_wait() {
-                    m.last_exit = st.to_string();
-                    eprintln!("deputy {}: {name} exited ({st})", self.host);
-                    let ran = m.started_at.map_or(Duration::ZERO, |t| now - t);
-                    if ran >= HEALTHY_RUN {
-                        m.backoff = BACKOFF_MIN;
-                    }
-                    m.child = None;
-                    m.stopping = Stopping::No;
-                    self.changed = true;
-                    if m.order.run && m.order.respawn {
-                        m.next_start = Some(now + m.backoff);
-                        m.backoff = (m.backoff * 2).min(BACKOFF_MAX);
-                    }
-                }
-            }
             // a new generation restarts a running process
             if m.generation != m.order.generation {
                 m.generation = m.order.generation;
                 m.started_this_generation = false;
                 m.next_start = None;
+                m.respawn = Respawn::default();
             }
             let must_stop = !m.order.run || !m.started_this_generation;
+            // reap
+            if let Some(c) = &mut m.child {
+                if let Ok(Some(st)) = c.try_wait() {
+                    m.child = None;
+                    m.stopping = Stopping::No;
+                    self.changed = true;
+                    if std::mem::take(&mut m.carried_over) {
+                        eprintln!(
+                            "deputy {}: {name} of the previous launch ended ({st})",
+                            self.host
+                        );
+                    } else {
+                        let ran = m.started_at.map_or(Duration::ZERO, |t| now - t);
+                        eprintln!(
+                            "deputy {}: {name} exited ({st}) after {:.1} s",
+                            self.host,
+                            ran.as_secs_f64()
+                        );
+                        m.last_exit = st.to_string();
+                        m.exit_failed = !st.success();
+                        m.log_tail = m
+                            .log
+                            .as_ref()
+                            .map_or_else(String::new, |(p, from)| log_tail(p, *from));
+                        if !must_stop && m.order.respawn {
+                            match m.respawn.ended(Some(ran)) {
+                                Some(wait) => m.next_start = Some(now + wait),
+                                None => {
+                                    eprintln!("deputy {}: {}", self.host, gave_up_line(name))
+                                }
+                            }
+                        }
+                    }
+                }
+            }
             if let (true, Some(c)) = (must_stop, &m.child) {
                 let next_stage = match m.stopping {
                     Stopping::No => Some(0),
@@ -207,7 +386,7 @@ impl Deputy {
                     Stopping::Sent(_, _) => None,
                 };
                 if let Some(stage) = next_stage {
-                    send(c, ["INT", "TERM", "KILL"][stage]);
+                    signal(c, [Signal::SIGINT, Signal::SIGTERM, Signal::SIGKILL][stage]);
                     m.stopping = Stopping::Sent(stage, now);
                 }
                 continue;
@@ -229,7 +408,7 @@ impl Deputy {
                 m.started_this_generation = true;
                 m.next_start = None;
                 match r {
-                    Ok(c) => {
+                    Ok((c, log)) => {
                         eprintln!(
                             "deputy {}: started {name} (pid {}): spine {}",
                             self.host,
@@ -237,15 +416,22 @@ impl Deputy {
                             order.args.join(" ")
                         );
                         m.child = Some(c);
+                        m.log = log;
                         m.started_at = Some(now);
                         m.starts += 1;
                     }
                     Err(e) => {
-                        m.last_exit = format!("could not start: {e}");
+                        m.last_exit = format!("could not start: {e:#}");
+                        m.exit_failed = true;
+                        m.log_tail.clear();
                         eprintln!("deputy {}: {name}: {}", self.host, m.last_exit);
                         if m.order.respawn {
-                            m.next_start = Some(now + m.backoff);
-                            m.backoff = (m.backoff * 2).min(BACKOFF_MAX);
+                            match m.respawn.ended(None) {
+                                Some(wait) => m.next_start = Some(now + wait),
+                                None => {
+                                    eprintln!("deputy {}: {}", self.host, gave_up_line(&name))
+                                }
+                            }
                         }
                     }
                 }
@@ -265,17 +451,22 @@ impl Deputy {
                 pid: m
                     .child
                     .as_ref()
+                    .filter(|_| !m.carried_over)
                     .map_or(0, |c| i32::try_from(c.id()).unwrap_or(0)),
-                running: m.child.is_some(),
+                running: m.child.is_some() && !m.carried_over,
                 starts: m.starts,
                 generation: m.generation,
                 last_exit: m.last_exit.clone(),
+                exit_failed: m.exit_failed,
+                gave_up: m.respawn.gave_up,
+                log_tail: m.log_tail.clone(),
             })
             .collect();
         deputy_info_t {
             utime: now_utime(),
             seq,
             source_id,
+            launch_id: self.launch_id,
             host: self.host.clone(),
             orders_age_us: self.orders_at.map_or(-1, |t| {
                 i64::try_from(t.elapsed().as_micros()).unwrap_or(i64::MAX)
@@ -321,14 +512,20 @@ pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
     let (_sub, rx) = lcm
         .subscribe_raw_channel(&regex::escape(&ch.deputy_orders()), 64)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
+    if let Some(dir) = &args.log_dir {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating the --log-dir folder {}", dir.display()))?;
+    }
     let mut d = Deputy {
         host: args.host.clone(),
-        spine: std::env::current_exe()?,
+        spine: std::env::current_exe().context("locating the spine binary")?,
         log_dir: args.log_dir.clone(),
         stop_timeout: Duration::from_secs_f64(args.stop_timeout_s.clamp(0.05, 60.0)),
         procs: BTreeMap::new(),
         orders_at: None,
         last_orders: None,
+        launch_id: 0,
+        retired: Vec::new(),
         changed: false,
     };
     let report_every = Duration::from_secs_f64(1.0 / args.report_hz);
