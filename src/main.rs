@@ -2,6 +2,8 @@
 
 mod cmd;
 
+use std::process::ExitCode;
+
 use clap::{Parser, Subcommand};
 
 #[derive(Parser, Debug)]
@@ -73,37 +75,36 @@ enum DemoCmd {
     Pubsub(spine::node::demo::PubSubArgs),
 }
 
-/// Exits with a tool's nonzero result code (e.g. damaged log, diverged replay).
-fn exit_with(code: i32) {
-    if code != 0 {
-        std::process::exit(code);
-    }
-}
-
-fn main() {
+fn main() -> ExitCode {
     let cli = Cli::parse();
     let r = match &cli.command {
-        Command::Demo(DemoCmd::Pubsub(a)) => spine::node::demo::pubsub(a),
-        Command::Driver(k) => spine::node::driver::run(k),
-        Command::BoardEmulator(a) => spine::node::board_emulator::run(a),
-        Command::Controller(a) => spine::node::controller::run(a),
-        Command::Brain(a) => spine::node::brain::run(a),
-        Command::Deputy(a) => spine::node::deputy::run(a),
-        Command::Launch(a) => spine::node::launch::run(a),
-        Command::LcmGen(a) => cmd::lcm_gen::run(a),
-        Command::Lqr(a) => cmd::lqr::run(a),
-        Command::Experiment(a) => cmd::experiment::run(a),
-        Command::Logger(a) => spine::node::logger::run(a),
-        Command::Bench(a) => cmd::bench::run(a),
-        Command::Chaos(a) => cmd::chaos::run(a),
-        Command::Spy(a) => cmd::spy::run(a),
-        Command::Log(c) => cmd::log::run(c).map(exit_with),
-        Command::Replay(a) => spine::node::replay::run(a).map(exit_with),
-        Command::Keys(c) => cmd::keys::run(c),
-        Command::Estop(a) => cmd::estop::run(a),
+        Command::Demo(DemoCmd::Pubsub(a)) => spine::node::demo::pubsub(a).map(|()| 0),
+        Command::Driver(k) => spine::node::driver::run(k).map(|()| 0),
+        Command::BoardEmulator(a) => spine::node::board_emulator::run(a).map(|()| 0),
+        Command::Controller(a) => spine::node::controller::run(a).map(|()| 0),
+        Command::Brain(a) => spine::node::brain::run(a).map(|()| 0),
+        Command::Deputy(a) => spine::node::deputy::run(a).map(|()| 0),
+        Command::Launch(a) => spine::node::launch::run(a).map(|()| 0),
+        Command::LcmGen(a) => cmd::lcm_gen::run(a).map(|()| 0),
+        Command::Lqr(a) => cmd::lqr::run(a).map(|()| 0),
+        Command::Experiment(a) => cmd::experiment::run(a).map(|()| 0),
+        Command::Logger(a) => spine::node::logger::run(a).map(|()| 0),
+        Command::Bench(a) => cmd::bench::run(a).map(|()| 0),
+        Command::Chaos(a) => cmd::chaos::run(a).map(|()| 0),
+        Command::Spy(a) => cmd::spy::run(a).map(|()| 0),
+        // a tool's nonzero result code (e.g. damaged log, diverged replay) is the exit code
+        Command::Log(c) => cmd::log::run(c),
+        Command::Replay(a) => spine::node::replay::run(a),
+        Command::Keys(c) => cmd::keys::run(c).map(|()| 0),
+        Command::Estop(a) => cmd::estop::run(a).map(|()| 0),
     };
-    if let Err(e) = r {
-        eprintln!("spine: error: {e:#}");
-        std::process::exit(1);
+    match r {
+        Ok(c) => ExitCode::from(u8::try_from(c).unwrap_or(1)),
+        // the reader of our output has gone (`spine log dump | head`): nothing is wrong
+        Err(e) if spine::stdout::is_broken_pipe(&e) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("spine: error: {e:#}");
+            ExitCode::FAILURE
+        }
     }
 }

@@ -195,7 +195,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             let path = a.input.as_deref().context("table needs --input FILE")?;
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading {}", path.display()))?;
-            print!("{}", markdown_table(&text)?);
+            spine::stdout::write_str(&markdown_table(&text)?).context("writing to stdout")?;
             Ok(())
         }
         Which::PongLcm => pong_lcm(a.url.as_deref()),

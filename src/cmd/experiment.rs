@@ -20,7 +20,7 @@ pub struct ExperimentArgs {
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     let mut progress = |msg: &str| eprintln!("[experiment] {msg}");
     let summary = experiments::run(&args.name, &args.out, &mut progress)?;
-    println!("{}", summary.markdown);
+    spine::outln!("{}", summary.markdown)?;
     eprintln!(
         "[experiment] wrote {} files under {}",
         summary.files.len(),

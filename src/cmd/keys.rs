@@ -76,13 +76,13 @@ pub fn run(cmd: &KeysCmd) -> Result<()> {
         KeysCmd::Generate(a) => {
             let key = Key::generate(&a.role, Some(now_utime()))?;
             keys::write_key_file(&a.out, std::slice::from_ref(&key), a.force)?;
-            println!(
+            spine::outln!(
                 "wrote {} (mode 0600): key {} role {} fingerprint {}",
                 a.out.display(),
                 key.key_id,
                 key.role,
                 key.fingerprint()
-            );
+            )?;
             Ok(())
         }
         KeysCmd::Fingerprint(a) => {
@@ -90,7 +90,7 @@ pub fn run(cmd: &KeysCmd) -> Result<()> {
             for f in &a.files {
                 let ks = keys::load_key_file(f)?;
                 for k in ks {
-                    println!("{}", describe(f, &k, now));
+                    spine::outln!("{}", describe(f, &k, now))?;
                 }
             }
             Ok(())
@@ -105,15 +105,15 @@ pub fn run(cmd: &KeysCmd) -> Result<()> {
             let (new_keys, new_ids) = keys::rotate(&old, now, overlap_us)
                 .with_context(|| format!("rotating {}", a.input.display()))?;
             keys::write_key_file(&a.out, &new_keys, a.force)?;
-            println!(
+            spine::outln!(
                 "wrote {} (mode 0600): old keys valid until {}, new key(s) {} valid from {}",
                 a.out.display(),
                 format_rfc3339(now.saturating_add(overlap_us)),
                 new_ids.join(", "),
                 format_rfc3339(now)
-            );
+            )?;
             for k in &new_keys {
-                println!("{}", describe(&a.out, k, now));
+                spine::outln!("{}", describe(&a.out, k, now))?;
             }
             Ok(())
         }

@@ -392,13 +392,13 @@ fn run_info(a: &InfoArgs) -> anyhow::Result<i32> {
     let db = type_db(&a.types)?;
     let inf = info(&a.log)?;
     let size = std::fs::metadata(&a.log).map(|m| m.len()).unwrap_or(0);
-    println!("log:      {} ({size} bytes)", a.log.display());
-    println!(
+    spine::outln!("log:      {} ({size} bytes)", a.log.display())?;
+    spine::outln!(
         "events:   {} on {} channels, {:.3} s",
         inf.events,
         inf.channels.len(),
         inf.duration_s()
-    );
+    )?;
     let w = inf
         .channels
         .keys()
@@ -406,10 +406,13 @@ fn run_info(a: &InfoArgs) -> anyhow::Result<i32> {
         .max()
         .unwrap_or(7)
         .max(7);
-    println!(
+    spine::outln!(
         "{:<w$}  {:>9}  {:>10}  {:>11}  type",
-        "channel", "events", "rate_hz", "bytes"
-    );
+        "channel",
+        "events",
+        "rate_hz",
+        "bytes"
+    )?;
     for (name, c) in &inf.channels {
         let mut types: Vec<String> = c
             .fingerprints
@@ -431,20 +434,20 @@ fn run_info(a: &InfoArgs) -> anyhow::Result<i32> {
         if c.short > 0 {
             types.push(format!("too short for a fingerprint x{}", c.short));
         }
-        println!(
+        spine::outln!(
             "{name:<w$}  {:>9}  {:>10.2}  {:>11}  {}",
             c.events,
             c.rate_hz(),
             c.bytes,
             types.join(", ")
-        );
+        )?;
     }
     if inf.damage.is_empty() {
-        println!("damage:   none");
+        spine::outln!("damage:   none")?;
         return Ok(0);
     }
     for d in &inf.damage {
-        println!("damage:   {d}");
+        spine::outln!("damage:   {d}")?;
     }
     Ok(damage_exit("info", &a.log, &inf.damage))
 }
@@ -637,7 +640,7 @@ fn run_filter(a: &FilterArgs) -> anyhow::Result<i32> {
     }
     let sel = Selection::new(&a.channels, a.invert, &[], a.start_s, a.end_s)?;
     let (kept, read, damage) = filter(&a.input, &a.output, &sel)?;
-    println!("{kept} of {read} events written to {}", a.output.display());
+    spine::outln!("{kept} of {read} events written to {}", a.output.display())?;
     Ok(damage_exit("filter", &a.input, &damage))
 }
 
@@ -748,12 +751,12 @@ fn run_plot(a: &PlotArgs) -> anyhow::Result<i32> {
         .collect();
     let panel = Panel::new(&a.channel, "log time (s)", &type_name, all);
     write_figure(&a.out, &a.channel, &[panel], 1)?;
-    println!(
+    spine::outln!(
         "{} points of {} field(s) from {seen} events written to {}",
         series.iter().map(Vec::len).sum::<usize>(),
         a.field.len(),
         a.out.display()
-    );
+    )?;
     Ok(damage_code("plot", &a.log, &r))
 }
 

@@ -282,7 +282,7 @@ pub fn problem(args: &LqrArgs) -> Result<Problem> {
 /// Entry point of `spine lqr`.
 pub fn run(args: &LqrArgs) -> Result<()> {
     let p = problem(args)?;
-    print!("{}", report(&p)?);
+    spine::stdout::write_str(&report(&p)?).context("writing to stdout")?;
     Ok(())
 }
 

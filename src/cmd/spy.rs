@@ -5,8 +5,8 @@
 //! envelope shows its metadata (marked NOT verified: the spy holds no keys) and the
 //! message inside it.
 
+use anyhow::Context;
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -166,14 +166,14 @@ pub fn run(a: &SpyArgs) -> anyhow::Result<()> {
             last_draw = Instant::now();
             let now = spine::timing::now_utime();
             let screen = render(&db, &chans, now, a.width);
-            let mut out = std::io::stdout().lock();
             // clear the screen, cursor home
-            let _ = write!(out, "\x1b[2J\x1b[H{screen}");
-            let _ = out.flush();
+            spine::stdout::write_str(&format!("\x1b[2J\x1b[H{screen}"))
+                .context("writing to stdout")?;
         }
     }
     if a.once {
-        print!("{}", render(&db, &chans, now_us, a.width));
+        spine::stdout::write_str(&render(&db, &chans, now_us, a.width))
+            .context("writing to stdout")?;
     }
     if sub.stats().dropped() > 0 {
         eprintln!(

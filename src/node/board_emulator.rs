@@ -205,7 +205,7 @@ pub fn run(args: &BoardEmulatorArgs) -> anyhow::Result<()> {
         std::os::unix::fs::symlink(&slave_path, link)
             .with_context(|| format!("symlink {} → {}", link.display(), slave_path.display()))?;
     }
-    println!("{}", slave_path.display());
+    crate::outln!("{}", slave_path.display())?;
     std::io::stdout().flush().ok();
     eprintln!(
         "board-emulator: {} board on {}{} ({} channels, {} actuators, period {} µs)",

@@ -71,11 +71,11 @@ pub fn pubsub(args: &PubSubArgs) -> anyhow::Result<()> {
         .map_err(|_| anyhow::anyhow!("publisher thread panicked"))??;
     lat_us.sort_by(f64::total_cmp);
     let med = lat_us.get(lat_us.len() / 2).copied().unwrap_or(f64::NAN);
-    println!(
+    crate::outln!(
         "pubsub: sent {count}, received {got} on {} ({:.1} %), median publish-to-receive {med:.0} us",
         ch.joint_state(),
         100.0 * got as f64 / count.max(1) as f64
-    );
+    )?;
     if got == 0 {
         anyhow::bail!("nothing received: is multicast routed on this host? (see README)");
     }

@@ -740,23 +740,27 @@ fn run_offline(args: &ReplayArgs) -> anyhow::Result<i32> {
         args.hold_without_setpoint,
     )?;
     for d in &rep.damage {
-        println!("damage: {d}");
+        crate::outln!("damage: {d}")?;
     }
-    println!(
+    crate::outln!(
         "{} states, {} setpoints ({} applied ahead of log order), {} logged commands, {} compared",
-        rep.states, rep.setpoints, rep.setpoints_pulled_forward, rep.logged_commands, rep.compared
-    );
-    println!(
+        rep.states,
+        rep.setpoints,
+        rep.setpoints_pulled_forward,
+        rep.logged_commands,
+        rep.compared
+    )?;
+    crate::outln!(
         "not in the log: {}, not reproduced: {}, mode mismatches: {}, law errors: {}, undecodable: {}",
         rep.missing_in_log,
         rep.missing_in_replay,
         rep.mode_mismatches,
         rep.law_errors,
         rep.undecodable
-    );
+    )?;
     for (j, d) in rep.max_abs_diff.iter().enumerate() {
         let name = rep.joint_names.get(j).map_or("?", String::as_str);
-        println!("max |diff| joint {j} ({name}): {d:e}");
+        crate::outln!("max |diff| joint {j} ({name}): {d:e}")?;
     }
     if rep.compared == 0 {
         anyhow::bail!(
@@ -767,11 +771,11 @@ fn run_offline(args: &ReplayArgs) -> anyhow::Result<i32> {
     }
     match &rep.first_divergence {
         Some(d) => {
-            println!("DIVERGED (tolerance {:e}): first at {d}", args.tolerance);
+            crate::outln!("DIVERGED (tolerance {:e}): first at {d}", args.tolerance)?;
             Ok(EXIT_DIVERGED)
         }
         None => {
-            println!("reproduced within tolerance {:e}", args.tolerance);
+            crate::outln!("reproduced within tolerance {:e}", args.tolerance)?;
             Ok(0)
         }
     }
