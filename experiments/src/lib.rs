@@ -21,7 +21,13 @@ pub const NAMES: &[&str] = &["seed000", "seed001", "seed002"];
 
 /// Runs experiment `name` (or "all") into `out_dir`, reporting progress.
 pub fn run(name: &str, out_dir: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
-    std::fs::create_dir_all(out_dir)?;
+    if name != "all" && !NAMES.contains(&name) {
+        bail!(
+            "unknown experiment {name:?}; expected one of {} or all",
+            NAMES.join(", ")
+        );
+    }
+    output::create_folder(out_dir)?;
     match name {
         "seed000" => seed000::run(out_dir, progress),
         "seed001" => seed001::run(out_dir, progress),
@@ -32,9 +38,9 @@ pub fn run(name: &str, out_dir: &Path, progress: &mut dyn FnMut(&str)) -> Result
                 parts.push(run(n, out_dir, progress)?);
             }
             let s = Summary::merge("all", parts);
-            std::fs::write(out_dir.join("summary.md"), &s.markdown)?;
+            output::write_text(&out_dir.join("summary.md"), &s.markdown)?;
             Ok(s)
         }
-        other => bail!("unknown experiment {other:?}; expected one of {NAMES:?} or \"all\""),
+        other => bail!("unknown experiment {other:?}"),
     }
 }

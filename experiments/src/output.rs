@@ -44,14 +44,30 @@ impl Summary {
 
 /// Writes a CSV with a header row and numeric rows.
 pub fn write_csv(path: &Path, header: &[&str], rows: &[Vec<f64>]) -> Result<()> {
+    let writing = || format!("writing {}", path.display());
     let mut w =
-        csv::Writer::from_path(path).with_context(|| format!("create {}", path.display()))?;
-    w.write_record(header)?;
+        csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
+    w.write_record(header).with_context(writing)?;
     for r in rows {
-        w.write_record(r.iter().map(|v| format!("{v:.9e}")))?;
+        w.write_record(r.iter().map(|v| format!("{v:.9e}")))
+            .with_context(writing)?;
     }
-    w.flush()?;
+    w.flush().with_context(writing)?;
     Ok(())
+}
+
+/// Writes a text file (a markdown summary).
+pub fn write_text(path: &Path, text: &str) -> Result<()> {
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Creates a folder (and its parents); an existing file in its place is an error that
+/// says so.
+pub fn create_folder(path: &Path) -> Result<()> {
+    if path.exists() && !path.is_dir() {
+        anyhow::bail!("{} exists and is not a folder", path.display());
+    }
+    std::fs::create_dir_all(path).with_context(|| format!("creating folder {}", path.display()))
 }
 
 /// A markdown table.
@@ -80,6 +96,6 @@ pub fn f(v: f64, digits: usize) -> String {
 /// Creates `<out>/<name>` and returns it.
 pub fn subdir(out: &Path, name: &str) -> Result<PathBuf> {
     let d = out.join(name);
-    std::fs::create_dir_all(&d).with_context(|| format!("create {}", d.display()))?;
+    create_folder(&d)?;
     Ok(d)
 }

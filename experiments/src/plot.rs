@@ -2,8 +2,10 @@
 //! from /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf; if it is missing or unreadable the
 //! figure is still written, without any text (no captions, tick labels or legends).
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, Context, Result};
 use plotters::prelude::*;
+use plotters_backend::DrawingErrorKind;
+use plotters_bitmap::BitMapBackendError;
 use std::path::Path;
 use std::sync::OnceLock;
 
@@ -99,6 +101,24 @@ fn range(series: &[Series], pick: impl Fn(&(f64, f64)) -> f64) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// A plotters error as a sentence naming the file: plotters' bitmap errors display as
+/// their Debug value, so the I/O or image error inside is displayed instead.
+fn plot_error(path: &Path, err: DrawingAreaErrorKind<BitMapBackendError>) -> anyhow::Error {
+    let why = match &err {
+        DrawingAreaErrorKind::BackendError(DrawingErrorKind::DrawingError(b)) => match b {
+            BitMapBackendError::IOError(io) => io.to_string(),
+            BitMapBackendError::ImageError(img) => img.to_string(),
+            _ => "the bitmap could not be encoded".to_owned(),
+        },
+        DrawingAreaErrorKind::BackendError(DrawingErrorKind::FontError(f)) => {
+            format!("font error: {f}")
+        }
+        DrawingAreaErrorKind::SharingError => "the drawing area is shared".to_owned(),
+        DrawingAreaErrorKind::LayoutError => "layout error".to_owned(),
+    };
+    anyhow!("writing the figure {}: {why}", path.display())
+}
+
 /// Writes a figure of `panels` in a grid with `cols` columns.
 pub fn write_figure(path: &Path, title: &str, panels: &[Panel], cols: usize) -> Result<()> {
     write_figure_opts(path, title, panels, cols, font_available())
@@ -118,11 +138,14 @@ pub fn write_figure_opts(
         520 * cols as u32,
         360 * rows as u32 + if text { 40 } else { 0 },
     );
+    // plotters writes the PNG only at the end, and words its I/O errors as Debug values:
+    // find out first whether the file can be written at all
+    std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let root = BitMapBackend::new(path, size).into_drawing_area();
-    let e = |err: &dyn std::fmt::Display| anyhow!("plot {}: {err}", path.display());
-    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let e = |err: DrawingAreaErrorKind<BitMapBackendError>| plot_error(path, err);
+    root.fill(&WHITE).map_err(e)?;
     let body = if text {
-        root.titled(title, ("sans-serif", 24)).map_err(|x| e(&x))?
+        root.titled(title, ("sans-serif", 24)).map_err(e)?
     } else {
         root.clone()
     };
@@ -137,7 +160,7 @@ pub fn write_figure_opts(
                 .x_label_area_size(36)
                 .y_label_area_size(60);
         }
-        let mut chart = b.build_cartesian_2d(x0..x1, y0..y1).map_err(|x| e(&x))?;
+        let mut chart = b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?;
         if text {
             chart
                 .configure_mesh()
@@ -145,14 +168,14 @@ pub fn write_figure_opts(
                 .y_desc(panel.y_label.as_str())
                 .label_style(("sans-serif", 13))
                 .draw()
-                .map_err(|x| e(&x))?;
+                .map_err(e)?;
         } else {
             chart
                 .configure_mesh()
                 .x_labels(0)
                 .y_labels(0)
                 .draw()
-                .map_err(|x| e(&x))?;
+                .map_err(e)?;
         }
         for (i, s) in panel.series.iter().enumerate() {
             let color = COLORS[i % COLORS.len()];
@@ -162,7 +185,7 @@ pub fn write_figure_opts(
                 .collect();
             let drawn = chart
                 .draw_series(LineSeries::new(pts, color.stroke_width(2)))
-                .map_err(|x| e(&x))?;
+                .map_err(e)?;
             if text {
                 drawn.label(s.label.as_str()).legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
@@ -176,10 +199,10 @@ pub fn write_figure_opts(
                 .border_style(BLACK)
                 .label_font(("sans-serif", 13))
                 .draw()
-                .map_err(|x| e(&x))?;
+                .map_err(e)?;
         }
     }
-    root.present().map_err(|x| e(&x))?;
+    root.present().map_err(e)?;
     Ok(())
 }
 

@@ -246,7 +246,7 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
          (A2–A4); A2-naive feeds back the previous sample's measured acceleration instead.\n\n{table}"
     );
     let md = dir.join("summary.md");
-    std::fs::write(&md, &s.markdown)?;
+    crate::output::write_text(&md, &s.markdown)?;
     s.files.push(md);
     Ok(s)
 }

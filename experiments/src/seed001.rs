@@ -566,7 +566,7 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
     ));
     s.markdown = md;
     let mdp = dir.join("summary.md");
-    std::fs::write(&mdp, &s.markdown)?;
+    crate::output::write_text(&mdp, &s.markdown)?;
     s.files.push(mdp);
     Ok(s)
 }

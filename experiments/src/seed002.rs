@@ -206,7 +206,7 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
          the plant, q̇(0) = (−1, 1). Errors in rad.\n\n{table}"
     );
     let md = dir.join("summary.md");
-    std::fs::write(&md, &s.markdown)?;
+    crate::output::write_text(&md, &s.markdown)?;
     s.files.push(md);
     Ok(s)
 }
