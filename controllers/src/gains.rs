@@ -3,7 +3,8 @@
 //! One TOML table per law or run; its `law` key selects the kind (default: the table's name).
 //! A gain is either an array of N positive numbers (a diagonal matrix) or an N×N array of
 //! arrays (must be symmetric positive definite). Every value is checked at load time; errors
-//! name the offending key as `table.key`.
+//! name the offending key as `table.key`. A key the law does not take (a misspelling) is
+//! rejected with its line, the keys the table takes and the one probably meant.
 //!
 //! | robot | `law` kinds | keys |
 //! |---|---|---|
@@ -28,18 +29,60 @@ use sim::balancer::{Balancer, BalancerParams};
 pub enum ConfigError {
     #[error("gain file is not valid TOML: {0}")]
     Toml(String),
-    #[error("no table [{0}] in the gain file")]
-    MissingTable(String),
+    #[error("no table [{name}] in the gain file; its laws are: {}", .tables.join(", "))]
+    MissingTable { name: String, tables: Vec<String> },
     #[error("{key}: missing")]
     Missing { key: String },
     #[error("{key}: {msg}")]
     Invalid { key: String, msg: String },
+    #[error("{key}{}: unknown key{}; {what} takes: {}",
+        at_line(*.line), .hint.as_ref().map_or(String::new(), |h| format!(" (did you mean {h}?)")),
+        .valid.join(", "))]
+    UnknownKey {
+        key: String,
+        line: Option<usize>,
+        /// What has the key, e.g. "a balancer lqr table".
+        what: String,
+        valid: Vec<String>,
+        hint: Option<String>,
+    },
+    #[error("key {key}{} is outside any [table]: each law of a gain file is a [table]", at_line(*.line))]
+    OutsideTable { key: String, line: Option<usize> },
     #[error("unknown robot {0:?} (expected arm3, arm2 or balancer)")]
     UnknownRobot(String),
-    #[error("unknown law kind {kind:?} for {robot}")]
-    UnknownLaw { robot: String, kind: String },
+    #[error("unknown law kind {kind:?} for {robot}; the kinds are: {}", .kinds.join(", "))]
+    UnknownLaw {
+        robot: String,
+        kind: String,
+        kinds: Vec<String>,
+    },
     #[error("LQR design for [{table}] failed: {err}")]
     Design { table: String, err: lqr::LqrError },
+}
+
+fn at_line(line: Option<usize>) -> String {
+    line.map_or(String::new(), |l| format!(" (line {l})"))
+}
+
+/// The law kinds of each robot.
+const ARM3_KINDS: &[&str] = &[
+    "pd",
+    "pd_gravity",
+    "pct",
+    "pct_full",
+    "pct_acc",
+    "pct_acc_naive",
+    "ct",
+];
+const ARM2_KINDS: &[&str] = &["pd_plus", "npd_plus", "npd_plus_tanh"];
+const BALANCER_KINDS: &[&str] = &["lqr"];
+
+fn unknown_law(robot: &str, kind: String, kinds: &[&str]) -> ConfigError {
+    ConfigError::UnknownLaw {
+        robot: robot.into(),
+        kind,
+        kinds: kinds.iter().map(|k| (*k).to_owned()).collect(),
+    }
 }
 
 /// One parsed gain table with typed, validated accessors.
@@ -47,6 +90,8 @@ pub enum ConfigError {
 pub struct GainTable {
     pub name: String,
     table: toml::Table,
+    /// The line of each of its keys in the file (1-based).
+    lines: std::collections::BTreeMap<String, usize>,
 }
 
 fn num(v: &toml::Value) -> Option<f64> {
@@ -57,21 +102,139 @@ fn num(v: &toml::Value) -> Option<f64> {
     }
 }
 
+/// The 1-based line of byte `offset` of `text`.
+fn line_of(text: &str, offset: usize) -> usize {
+    text.as_bytes()
+        .iter()
+        .take(offset)
+        .filter(|b| **b == b'\n')
+        .count()
+        + 1
+}
+
+/// The lines of the keys of table `name` (of the root when `None`).
+fn key_lines(text: &str, name: Option<&str>) -> std::collections::BTreeMap<String, usize> {
+    let Ok(doc) = toml_edit::ImDocument::parse(text) else {
+        return Default::default();
+    };
+    let table = match name {
+        None => Some(doc.as_table()),
+        Some(n) => doc.as_table().get(n).and_then(|i| i.as_table()),
+    };
+    table
+        .map(|t| {
+            t.iter()
+                .filter_map(|(k, _)| {
+                    let (key, _) = t.get_key_value(k)?;
+                    Some((k.to_owned(), line_of(text, key.span()?.start)))
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Levenshtein distance, for suggesting the key meant.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut prev = row[0];
+        row[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let cur = row[j + 1];
+            row[j + 1] = (prev + usize::from(ca != *cb)).min(row[j] + 1).min(cur + 1);
+            prev = cur;
+        }
+    }
+    row[b.len()]
+}
+
+/// The valid key closest to `key`, when it is close enough to be a misspelling.
+fn closest<'a>(key: &str, valid: &[&'a str]) -> Option<&'a str> {
+    let lower = key.to_lowercase();
+    valid
+        .iter()
+        .map(|v| (edit_distance(&lower, v), *v))
+        .filter(|(d, v)| *d <= (v.len() / 4).max(2) && 2 * d < v.len())
+        .min()
+        .map(|(_, v)| v)
+}
+
+fn unknown_key(
+    shown: String,
+    key: &str,
+    line: Option<usize>,
+    what: &str,
+    valid: &[&str],
+) -> ConfigError {
+    ConfigError::UnknownKey {
+        key: shown,
+        line,
+        what: what.to_owned(),
+        valid: valid.iter().map(|v| (*v).to_owned()).collect(),
+        hint: closest(key, valid).map(str::to_owned),
+    }
+}
+
+/// For TOML files read by hand rather than through serde: rejects a key of the root
+/// table of `text` that is not in `valid`, with its line, the valid keys and the one
+/// probably meant. `what` names the file's kind, e.g. "a matrices file".
+pub fn check_root_keys(text: &str, what: &str, valid: &[&str]) -> Result<(), ConfigError> {
+    let root: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| ConfigError::Toml(e.to_string()))?;
+    match root.keys().find(|k| !valid.contains(&k.as_str())) {
+        None => Ok(()),
+        Some(k) => Err(unknown_key(
+            k.clone(),
+            k,
+            key_lines(text, None).get(k).copied(),
+            what,
+            valid,
+        )),
+    }
+}
+
 impl GainTable {
     /// Parse `toml_text` and pick table `name`.
     pub fn parse(toml_text: &str, name: &str) -> Result<Self, ConfigError> {
         let root: toml::Table = toml_text
             .parse()
             .map_err(|e: toml::de::Error| ConfigError::Toml(e.to_string()))?;
+        if let Some((k, _)) = root.iter().find(|(_, v)| !v.is_table()) {
+            return Err(ConfigError::OutsideTable {
+                key: k.clone(),
+                line: key_lines(toml_text, None).get(k).copied(),
+            });
+        }
         let table = root
             .get(name)
             .and_then(|v| v.as_table())
             .cloned()
-            .ok_or_else(|| ConfigError::MissingTable(name.to_string()))?;
+            .ok_or_else(|| ConfigError::MissingTable {
+                name: name.to_string(),
+                tables: sorted_tables(&root),
+            })?;
         Ok(Self {
             name: name.to_string(),
             table,
+            lines: key_lines(toml_text, Some(name)),
         })
+    }
+
+    /// Rejects a key that is not in `valid` (the keys a table of law `kind` takes),
+    /// naming its line, the valid keys and the one probably meant.
+    pub fn check_keys(&self, kind: &str, valid: &[&str]) -> Result<(), ConfigError> {
+        match self.table.keys().find(|k| !valid.contains(&k.as_str())) {
+            None => Ok(()),
+            Some(k) => Err(unknown_key(
+                self.key(k),
+                k,
+                self.lines.get(k).copied(),
+                &format!("a table of law {kind}"),
+                valid,
+            )),
+        }
     }
 
     fn key(&self, k: &str) -> String {
@@ -302,11 +465,25 @@ pub fn balancer_gain(t: &GainTable) -> Result<SMatrix<f64, 1, 6>, ConfigError> {
 pub fn balancer_law(t: &GainTable) -> Result<BalancerLqr, ConfigError> {
     let kind = t.kind()?;
     if kind != "lqr" {
-        return Err(ConfigError::UnknownLaw {
-            robot: "balancer".into(),
-            kind,
-        });
+        return Err(unknown_law("balancer", kind, BALANCER_KINDS));
     }
+    t.check_keys(
+        "lqr",
+        &[
+            "law",
+            "k",
+            "q",
+            "r",
+            "model",
+            "heading_kp",
+            "heading_kd",
+            "track_width_m",
+            "max_accel_mps2",
+            "feedforward",
+            "lumbar_stiffness",
+            "lumbar_damping",
+        ],
+    )?;
     Ok(BalancerLqr {
         k: balancer_gain(t)?,
         heading_kp: t.scalar_or("heading_kp", 16.0, true)?,
@@ -320,6 +497,14 @@ pub fn balancer_law(t: &GainTable) -> Result<BalancerLqr, ConfigError> {
 fn arm3_law(t: &GainTable) -> Result<Box<dyn DynLaw>, ConfigError> {
     let model = Arm3::paper();
     let kind = t.kind()?;
+    let valid: &[&str] = match kind.as_str() {
+        "pd" | "pd_gravity" | "pct" | "pct_full" => &["law", "k2", "k3"],
+        "pct_acc" => &["law", "k2", "k3", "k4", "gravity"],
+        "pct_acc_naive" => &["law", "k2", "k3", "k4"],
+        "ct" => &["law", "kp", "kd"],
+        _ => return Err(unknown_law("arm3", kind, ARM3_KINDS)),
+    };
+    t.check_keys(&kind, valid)?;
     Ok(match kind.as_str() {
         "pd" => Box::new(DynAdapter::<_, 3>::new(PdPlain {
             k2: t.matrix("k2")?,
@@ -358,18 +543,20 @@ fn arm3_law(t: &GainTable) -> Result<Box<dyn DynLaw>, ConfigError> {
             kp: t.matrix("kp")?,
             kd: t.matrix("kd")?,
         })),
-        _ => {
-            return Err(ConfigError::UnknownLaw {
-                robot: "arm3".into(),
-                kind,
-            })
-        }
+        _ => return Err(unknown_law("arm3", kind, ARM3_KINDS)),
     })
 }
 
 /// The arm2 law of a table (typed, for experiments and benchmarks).
 pub fn arm2_law(t: &GainTable) -> Result<PdPlus<Arm2, 2>, ConfigError> {
     let kind = t.kind()?;
+    let valid: &[&str] = match kind.as_str() {
+        "npd_plus" => &["law", "kp", "kd", "alpha", "beta", "delta"],
+        _ => &["law", "kp", "kd"],
+    };
+    if ARM2_KINDS.contains(&kind.as_str()) {
+        t.check_keys(&kind, valid)?;
+    }
     let shape = match kind.as_str() {
         "pd_plus" => Shape::Linear,
         "npd_plus_tanh" => Shape::Tanh,
@@ -383,12 +570,7 @@ pub fn arm2_law(t: &GainTable) -> Result<PdPlus<Arm2, 2>, ConfigError> {
             s.validate().map_err(|m| t.invalid("alpha", m))?;
             Shape::Saturated(s)
         }
-        _ => {
-            return Err(ConfigError::UnknownLaw {
-                robot: "arm2".into(),
-                kind,
-            })
-        }
+        _ => return Err(unknown_law("arm2", kind, ARM2_KINDS)),
     };
     Ok(PdPlus {
         model: Arm2::paper(),
@@ -416,13 +598,17 @@ pub fn table_names(gains_toml: &str) -> Result<Vec<String>, ConfigError> {
     let root: toml::Table = gains_toml
         .parse()
         .map_err(|e: toml::de::Error| ConfigError::Toml(e.to_string()))?;
+    Ok(sorted_tables(&root))
+}
+
+fn sorted_tables(root: &toml::Table) -> Vec<String> {
     let mut v: Vec<String> = root
         .iter()
         .filter(|(_, v)| v.is_table())
         .map(|(k, _)| k.clone())
         .collect();
     v.sort();
-    Ok(v)
+    v
 }
 
 #[cfg(test)]
@@ -517,12 +703,64 @@ mod tests {
         ));
         assert!(matches!(
             build_law("arm3", "missing", ARM3),
-            Err(ConfigError::MissingTable(_))
+            Err(ConfigError::MissingTable { .. })
         ));
         assert!(matches!(
             build_law("arm3", "t", "not = [toml"),
             Err(ConfigError::Toml(_))
         ));
+    }
+
+    #[test]
+    fn misspelt_keys_are_rejected_with_their_line_and_the_valid_keys() {
+        let text = "[t]\nlaw = 'lqr'\nk = [1, 2, 3, 4, 5, 6]\nheading_kP = 16.0\n";
+        let e = err_of("balancer", text);
+        assert!(e.contains("t.heading_kP (line 4): unknown key"), "{e}");
+        assert!(e.contains("did you mean heading_kp?"), "{e}");
+        assert!(e.contains("law, k, q, r, model, heading_kp"), "{e}");
+        let e = err_of(
+            "balancer",
+            "[t]\nlaw='lqr'\nk=[1,2,3,4,5,6]\n\nmax_accel_mps=3\n",
+        );
+        assert!(e.contains("line 5") && e.contains("max_accel_mps2?"), "{e}");
+        // alpha belongs to npd_plus only
+        let e = err_of(
+            "arm2",
+            "[t]\nlaw='pd_plus'\nkp=[1,1]\nkd=[1,1]\nalpha=0.5\n",
+        );
+        assert!(
+            e.contains("t.alpha (line 5)") && e.contains("law, kp, kd"),
+            "{e}"
+        );
+        let e = err_of(
+            "arm3",
+            "[t]\nlaw='pct'\nk2=[230,150,40]\nk3=[10,10,10]\nk4=[1,1,1]",
+        );
+        assert!(
+            e.contains("t.k4 (line 5)") && e.contains("a table of law pct takes"),
+            "{e}"
+        );
+        // every shipped table is still accepted (every_shipped_table_builds_and_steps)
+    }
+
+    #[test]
+    fn a_missing_law_lists_the_file_s_laws_and_kinds() {
+        let e = build_law("balancer", "lqr_derivd", BAL)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(e.contains("[lqr_derivd]"), "{e}");
+        assert!(
+            e.contains("lqr_derived, lqr_gentle, lqr_paper, lqr_tuned"),
+            "{e}"
+        );
+        let e = err_of("arm3", "[t]\nlaw='pcx'");
+        assert!(
+            e.contains("\"pcx\"") && e.contains("pd, pd_gravity, pct"),
+            "{e}"
+        );
+        let e = err_of("arm2", "law='pd_plus'\n[t]\nlaw='pd_plus'");
+        assert!(e.contains("law (line 1) is outside any [table]"), "{e}");
     }
 
     #[test]

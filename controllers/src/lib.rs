@@ -18,5 +18,5 @@ pub mod lqr;
 pub mod trajectory;
 
 pub use dynlaw::{DynAdapter, DynLaw, LawError, Setpoint};
-pub use gains::{build_law, ConfigError, GainTable};
+pub use gains::{build_law, check_root_keys, ConfigError, GainTable};
 pub use law::{Command, Law, Reference, State};

@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 /// Parameters θ1..θ9 of seed 002 (SI units; θ1..θ3 kg·m², θ4, θ5 N·m, θ6, θ7 N·m·s/rad,
 /// Coulomb levels N·m).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Arm2Params {
     /// θ1..θ7.
     pub theta: [f64; 7],
@@ -84,6 +85,7 @@ impl Arm2Params {
 /// ignores inertial coupling through M12, so a stuck joint may creep slightly while the
 /// other accelerates; the band keeps this below `band_radps`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct StickModel {
     /// Velocity band, rad/s (must exceed the velocity change of one RK4 substep under
     /// full Coulomb deceleration: 1.724 N·m / 0.1 kg·m² · 0.25 ms ≈ 4e-3 rad/s).

@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 
 /// Physical parameters of the 3-link arm (MODELS.md A table).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Arm3Params {
     /// Link lengths h_i, m.
     pub h_m: [f64; 3],

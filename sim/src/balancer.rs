@@ -35,6 +35,7 @@ pub type SVector6 = SVector<f64, 6>;
 
 /// Parameters of the balancer (MODELS.md C) plus the documented wheel assumptions.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct BalancerParams {
     /// Base mass m1, kg.
     pub m1_kg: f64,

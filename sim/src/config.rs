@@ -67,6 +67,7 @@ fn yes() -> bool {
 
 /// One robot's `plant.toml`.
 #[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RobotConfig<P> {
     /// "arm3", "arm2" or "balancer".
     pub robot: String,

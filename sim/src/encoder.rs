@@ -34,6 +34,7 @@ impl CounterBits {
 
 /// Encoder parameters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct EncoderParams {
     /// Optical lines (cycles) per revolution of the encoder shaft.
     pub lines_per_rev: u32,

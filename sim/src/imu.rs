@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 /// Tilt-sensor parameters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TiltSensorParams {
     /// White noise on the angle, rad (1σ per sample).
     #[serde(default)]

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 /// Parameters of one DC motor + gearbox + amplifier limits.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DcMotorParams {
     /// Armature resistance, Ω.
     pub resistance_ohm: f64,
@@ -73,6 +74,7 @@ impl DcMotorParams {
 
 /// Velocity-loop gains of the amplifier (current command from the velocity error).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct VelocityGains {
     /// A per (rad/s) of joint speed error.
     pub kp_a_per_radps: f64,

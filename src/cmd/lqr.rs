@@ -130,6 +130,11 @@ fn toml_matrix(v: &toml::Value, key: &str) -> Result<DMatrix<f64>> {
 /// Parse the `--matrices` TOML format.
 pub fn parse_matrices(text: &str) -> Result<Problem> {
     let root: toml::Table = text.parse().context("matrices file is not valid TOML")?;
+    controllers::check_root_keys(
+        text,
+        "a matrices file",
+        &["a", "b", "q", "r", "c", "dt", "discrete"],
+    )?;
     let get = |k: &str| -> Result<DMatrix<f64>> {
         let v = root.get(k).with_context(|| format!("missing key `{k}`"))?;
         toml_matrix(v, k)

@@ -20,7 +20,7 @@ use anyhow::Context;
 use drivers::board::{EmulatedBoard, FaultPlan};
 use drivers::HardwareConfig;
 
-use super::driver::{default_config_dir, default_hw_file};
+use super::driver::{default_hw_file, load_plant, robot_config_dir};
 use super::{shutdown_flag, stopping};
 
 #[derive(clap::Args, Debug, Clone)]
@@ -152,13 +152,8 @@ pub fn run(args: &BoardEmulatorArgs) -> anyhow::Result<()> {
     if !args.pty {
         anyhow::bail!("only the pseudo-terminal transport exists: pass --pty");
     }
-    let dir = args
-        .config
-        .clone()
-        .unwrap_or_else(|| default_config_dir(&args.robot));
-    let plant_path = dir.join("plant.toml");
-    let plant = sim::config::plant_from_file(&plant_path)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", plant_path.display()))?;
+    let dir = robot_config_dir(&args.robot, args.config.as_deref())?;
+    let plant = load_plant(&dir.join("plant.toml"))?;
     let hw_path = args
         .hw
         .clone()
@@ -314,7 +309,7 @@ mod tests {
     use super::*;
 
     fn board() -> EmulatedBoard {
-        let dir = default_config_dir("balancer");
+        let dir = super::super::driver::default_config_dir("balancer");
         let plant = sim::config::plant_from_file(&dir.join("plant.toml")).expect("plant");
         let hw = HardwareConfig::from_file(&default_hw_file("balancer", "serial")).expect("hw");
         EmulatedBoard::new(plant, &hw, &[0.0; 4], &[0.0; 4], 1000).expect("board")

@@ -248,10 +248,10 @@ impl Ctl {
 }
 
 pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
-    let gains_path = args
-        .gains
-        .clone()
-        .unwrap_or_else(|| super::driver::default_config_dir(&args.robot).join("gains.toml"));
+    let gains_path = args.gains.clone().map_or_else(
+        || super::driver::robot_config_dir(&args.robot, None).map(|d| d.join("gains.toml")),
+        Ok,
+    )?;
     let text = std::fs::read_to_string(&gains_path)
         .with_context(|| format!("reading gains file {}", gains_path.display()))?;
     let law = controllers::build_law(&args.robot, &args.law, &text)

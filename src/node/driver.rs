@@ -8,7 +8,7 @@
 //! decision lives in `drivers::Supervisor`; this module only moves messages and time.
 //! The backend's own counters (protocol faults, I/O errors) go into `status_t` too.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -170,6 +170,48 @@ pub fn default_config_dir(robot: &str) -> PathBuf {
 /// (`config/hardware/<robot>-<kind>.toml`).
 pub fn default_hw_file(robot: &str, kind: &str) -> PathBuf {
     repo_path(PathBuf::from("config/hardware").join(format!("{robot}-{kind}.toml")))
+}
+
+/// The robots with a configuration folder under `config/robots/`, sorted.
+pub fn known_robots() -> Vec<String> {
+    let dir = repo_path(PathBuf::from("config/robots"));
+    let mut v: Vec<String> = std::fs::read_dir(&dir)
+        .map(|rd| {
+            rd.filter_map(|e| e.ok())
+                .filter(|e| e.path().join("plant.toml").is_file())
+                .filter_map(|e| e.file_name().to_str().map(str::to_owned))
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+/// The configuration folder of `robot`: `given` (a `--config DIR`) when there is one,
+/// else `config/robots/<robot>`, which must exist: an unknown robot is an error that
+/// lists the robots there are.
+pub fn robot_config_dir(robot: &str, given: Option<&Path>) -> anyhow::Result<PathBuf> {
+    if let Some(dir) = given {
+        return Ok(dir.to_owned());
+    }
+    let dir = default_config_dir(robot);
+    if dir.is_dir() {
+        return Ok(dir);
+    }
+    anyhow::bail!(
+        "unknown robot {robot:?} (there is no {}); the robots are: {}",
+        dir.display(),
+        known_robots().join(", ")
+    )
+}
+
+/// Builds the simulated plant of a `plant.toml`; errors name the file once.
+pub fn load_plant(path: &Path) -> anyhow::Result<Box<dyn sim::plant::SimPlant>> {
+    sim::config::plant_from_file(path).map_err(|e| match e {
+        // says the file and why it cannot be read
+        sim::config::ConfigError::Io { .. } => anyhow::anyhow!("{e}"),
+        other => anyhow::anyhow!("{}: {other}", path.display()),
+    })
 }
 
 fn repo_path(rel: PathBuf) -> PathBuf {
@@ -402,10 +444,7 @@ fn load_hw(path: &std::path::Path, robot: &str) -> anyhow::Result<HardwareConfig
 
 fn run_serial(args: &SerialDriverArgs) -> anyhow::Result<()> {
     check_loop_args(args.lp.rate_hz, args.lp.answer_wait)?;
-    let dir = args
-        .config
-        .clone()
-        .unwrap_or_else(|| default_config_dir(&args.robot));
+    let dir = robot_config_dir(&args.robot, args.config.as_deref())?;
     let hw_path = args
         .hw
         .clone()
@@ -464,10 +503,7 @@ fn run_linux(args: &LinuxDriverArgs) -> anyhow::Result<()> {
         None => Box::new(drivers::gpio::SysfsGpio::new(sec.gpio_root.clone())),
     };
     let backend = LinuxBackend::new(hw, gpio).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let dir = args
-        .safety
-        .clone()
-        .unwrap_or_else(|| default_config_dir(&args.robot));
+    let dir = robot_config_dir(&args.robot, args.safety.as_deref())?;
     run_loop(
         Box::new(backend),
         &LoopSpec {
@@ -506,13 +542,9 @@ struct LoopSpec<'a> {
 
 fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
     check_loop_args(args.rate_hz, args.answer_wait)?;
-    let dir = args
-        .config
-        .clone()
-        .unwrap_or_else(|| default_config_dir(&args.robot));
+    let dir = robot_config_dir(&args.robot, args.config.as_deref())?;
     let plant_path = dir.join("plant.toml");
-    let plant = sim::config::plant_from_file(&plant_path)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", plant_path.display()))?;
+    let plant = load_plant(&plant_path)?;
     if plant.name() != args.robot {
         anyhow::bail!(
             "{} describes robot {:?}, not {:?}",

@@ -723,10 +723,10 @@ fn run_offline(args: &ReplayArgs) -> anyhow::Result<i32> {
         .law
         .as_deref()
         .ok_or_else(|| anyhow::anyhow!("--offline needs --law"))?;
-    let gains_path = args
-        .gains
-        .clone()
-        .unwrap_or_else(|| super::driver::default_config_dir(robot).join("gains.toml"));
+    let gains_path = args.gains.clone().map_or_else(
+        || super::driver::robot_config_dir(robot, None).map(|d| d.join("gains.toml")),
+        Ok,
+    )?;
     let text = std::fs::read_to_string(&gains_path)
         .with_context(|| format!("reading gains file {}", gains_path.display()))?;
     let law = controllers::build_law(robot, law_name, &text)
