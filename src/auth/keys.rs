@@ -464,10 +464,8 @@ pub fn write_key_file(path: &Path, keys: &[Key], overwrite: bool) -> Result<(), 
     tmp_name.push(file_name);
     tmp_name.push(format!(".tmp-{}", std::process::id()));
     let tmp = path.with_file_name(tmp_name);
-    let tmp_io = |err| KeyError::Io {
-        path: tmp.clone(),
-        err,
-    };
+    // errors name the file asked for, not the temporary one
+    let tmp_io = io;
     let mut f = std::fs::OpenOptions::new()
         .write(true)
         .create_new(true)

@@ -1480,7 +1480,9 @@ fn stack_pass(
     let others_s = format!("{}", secs + 1.5);
     let drv_s = format!("{secs}");
     let spawn = |args: &[&str], log: &str| -> Result<Reaped> {
-        let f = std::fs::File::create(logs.join(log))?;
+        let path = logs.join(log);
+        let f =
+            std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
         Ok(Reaped(
             Command::new(&exe)
                 .args(args)

@@ -121,6 +121,6 @@ pub fn logger(logger_s: f64, emit: &dyn Fn(&serde_json::Value) -> Result<()>) ->
 
 fn tempfile_dir() -> Result<std::path::PathBuf> {
     let d = std::env::temp_dir().join(format!("spine-bench-logger-{}", std::process::id()));
-    std::fs::create_dir_all(&d)?;
+    std::fs::create_dir_all(&d).with_context(|| format!("creating {}", d.display()))?;
     Ok(d)
 }

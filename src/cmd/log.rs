@@ -9,7 +9,7 @@
 //! damaged (a cut-off last event or garbage between events; everything readable was
 //! used and each damage is printed on stderr); 1 = error (unreadable file, bad option).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
@@ -37,8 +37,8 @@ pub enum LogCmd {
     Info(InfoArgs),
     /// Decode events to JSON lines or CSV (undecodable ones as hex with a note).
     #[command(after_help = "Examples:\n  \
-        spine log dump run.lcmlog --channel 'ARM3/JOINT_STATE'\n  \
-        spine log dump run.lcmlog --channel 'BALANCER/MOTOR_COMMAND' --format csv > cmd.csv\n  \
+        spine log dump run.lcmlog --channels 'ARM3/JOINT_STATE'\n  \
+        spine log dump run.lcmlog --channels 'BALANCER/MOTOR_COMMAND' --format csv > cmd.csv\n  \
         spine log dump run.lcmlog --types my_types/*.lcm\n\n\
         A spine.signed_t event (a stack run with --keys) is shown as the message inside it\n\
         (`type`, `data`) plus its envelope: JSON `\"envelope\": {\"type\": \"spine.signed_t\",\n\
@@ -81,9 +81,9 @@ pub enum DumpFormat {
 pub struct DumpArgs {
     /// The log file.
     pub log: PathBuf,
-    /// Only channels matching this regex (whole name).
-    #[arg(long, default_value = ".*", value_name = "REGEX")]
-    pub channel: String,
+    /// Only channels matching this regex (whole name). `--channel` is an old name of it.
+    #[arg(long, alias = "channel", default_value = ".*", value_name = "REGEX")]
+    pub channels: String,
     /// Output format. CSV needs one column layout: select one channel.
     #[arg(long, value_enum, default_value_t = DumpFormat::Jsonl)]
     pub format: DumpFormat,
@@ -513,7 +513,7 @@ fn event_json(db: &TypeDb, ev: &LogEvent) -> Json {
 
 fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
     let db = type_db(&a.types)?;
-    let sel = Selection::new(&a.channel, false, &[], None, None)?;
+    let sel = Selection::new(&a.channels, false, &[], None, None)?;
     let sink: Box<dyn Write> = match &a.out {
         Some(p) => {
             Box::new(std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?)
@@ -524,10 +524,11 @@ fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
     let mut r = open(&a.log)?;
     let mut undecodable = 0u64;
     let mut n = 0u64;
+    let mut seen = BTreeSet::new();
     match a.format {
         DumpFormat::Jsonl => {
             while let Some(ev) = r.next_event().context("reading the log")? {
-                if !sel.channel_selected(&ev.channel) {
+                if !seen_selected(&sel, &mut seen, &ev.channel) {
                     continue;
                 }
                 let j = event_json(&db, &ev);
@@ -542,7 +543,7 @@ fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
             let mut cw = csv::Writer::from_writer(&mut w);
             let mut header: Option<Vec<String>> = None;
             while let Some(ev) = r.next_event().context("reading the log")? {
-                if !sel.channel_selected(&ev.channel) {
+                if !seen_selected(&sel, &mut seen, &ev.channel) {
                     continue;
                 }
                 let u = unwrap_decode(&db, &ev.data);
@@ -579,7 +580,7 @@ fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
                     Some(h) if *h != names => anyhow::bail!(
                         "event {} on {}: its columns differ from the first row's (another type, \
                          or arrays of another length); CSV needs one layout: select one channel \
-                         with --channel, or use --format jsonl",
+                         with --channels, or use --format jsonl",
                         ev.eventnum,
                         ev.channel
                     ),
@@ -593,6 +594,12 @@ fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
         }
     }
     w.flush().context("writing the dump")?;
+    if n == 0 && undecodable == 0 {
+        if !seen.is_empty() {
+            return Err(sel.none_selected(&a.log, &seen));
+        }
+        eprintln!("spine log dump: {} has no events", a.log.display());
+    }
     if undecodable > 0 {
         eprintln!(
             "spine log dump: {undecodable} of {n} events undecodable (written as hex with a note)"
@@ -601,7 +608,16 @@ fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
     Ok(damage_code("dump", &a.log, &r))
 }
 
-/// Copies the selected events; returns (kept, read) and the reader's damage.
+/// Whether `channel` is selected; notes it among the channels seen.
+fn seen_selected(sel: &Selection, seen: &mut BTreeSet<String>, channel: &str) -> bool {
+    if !seen.contains(channel) {
+        seen.insert(channel.to_owned());
+    }
+    sel.channel_selected(channel)
+}
+
+/// Copies the selected events; returns (kept, read) and the reader's damage. A
+/// selection that keeps none of the log's channels is an error (OUT is then removed).
 pub fn filter(
     input: &Path,
     output: &Path,
@@ -612,13 +628,18 @@ pub fn filter(
         LogWriter::create(output).with_context(|| format!("creating log {}", output.display()))?;
     let (mut kept, mut read) = (0u64, 0u64);
     let mut first: Option<i64> = None;
+    let mut seen = BTreeSet::new();
+    let (mut any_selected, mut cut) = (false, false);
     while let Some(ev) = r.next_event().context("reading the log")? {
         read += 1;
+        let selected = seen_selected(sel, &mut seen, &ev.channel);
+        any_selected |= selected;
         let rel = ev.utime - *first.get_or_insert(ev.utime);
         if sel.past_end(rel) {
+            cut = true;
             break;
         }
-        if !sel.in_window(rel) || !sel.channel_selected(&ev.channel) {
+        if !sel.in_window(rel) || !selected {
             continue;
         }
         w.write_event(ev.utime, sel.name(&ev.channel), &ev.data)
@@ -627,6 +648,10 @@ pub fn filter(
     }
     w.into_inner()
         .with_context(|| format!("writing {}", output.display()))?;
+    if !any_selected && !cut && !seen.is_empty() {
+        let _ = std::fs::remove_file(output);
+        return Err(sel.none_selected(input, &seen));
+    }
     Ok((
         kept,
         read,
@@ -705,9 +730,13 @@ fn run_plot(a: &PlotArgs) -> anyhow::Result<i32> {
     let mut first: Option<i64> = None;
     let (mut seen, mut undecodable) = (0u64, 0u64);
     let mut type_name = String::new();
+    let mut channels = BTreeSet::new();
     while let Some(ev) = r.next_event().context("reading the log")? {
         let t0 = *first.get_or_insert(ev.utime);
         if ev.channel != a.channel {
+            if !channels.contains(&ev.channel) {
+                channels.insert(ev.channel);
+            }
             continue;
         }
         seen += 1;
@@ -724,10 +753,16 @@ fn run_plot(a: &PlotArgs) -> anyhow::Result<i32> {
         }
     }
     if seen == 0 {
+        let list: Vec<&str> = channels.iter().map(String::as_str).collect();
         anyhow::bail!(
-            "no events on channel {:?} in {}",
+            "{}: no events on --channel {:?} (an exact name); its channels are: {}",
+            a.log.display(),
             a.channel,
-            a.log.display()
+            if list.is_empty() {
+                "none (the log has no events)".to_owned()
+            } else {
+                list.join(", ")
+            }
         );
     }
     if seen == undecodable {

@@ -873,7 +873,8 @@ fn summarize(file: &LaunchFile, run_dir: &Path, procs: &[Proc]) -> anyhow::Resul
     analysis::write_states_csv(&run, &csv)?;
     let png = run_dir.join(format!("{robot}.png"));
     analysis::write_states_figure(&run, &png, &format!("{} over LCM", file.name))?;
-    std::fs::write(run_dir.join("summary.md"), &md)?;
+    let summary = run_dir.join("summary.md");
+    std::fs::write(&summary, &md).with_context(|| format!("writing {}", summary.display()))?;
     println!(
         "figures: {}\ntable:   {}\nsummary: {}",
         png.display(),

@@ -124,7 +124,12 @@ fn open(
     existing: Existing,
 ) -> anyhow::Result<(PathBuf, LogWriter<std::io::BufWriter<std::fs::File>>)> {
     if let Some(dir) = path.parent() {
-        if !dir.as_os_str().is_empty() {
+        if !dir.as_os_str().is_empty() && !dir.is_dir() {
+            // a respawned logger on another host may find no run folder yet: made, and said
+            eprintln!(
+                "spine logger: {} does not exist; creating it for the log",
+                dir.display()
+            );
             std::fs::create_dir_all(dir)
                 .with_context(|| format!("creating log folder {}", dir.display()))?;
         }

@@ -22,7 +22,7 @@
 //! `--resign` (with `--keys`) re-signs each message with fresh stamps instead, as the role
 //! its channel belongs to, so a log can be replayed into a controller that checks keys.
 
-use std::collections::{HashMap, HashSet, VecDeque};
+use std::collections::{BTreeSet, HashMap, HashSet, VecDeque};
 use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -177,6 +177,8 @@ impl Resigner {
 /// Which events of a log are played, and under which names.
 #[derive(Clone, Debug)]
 pub struct Selection {
+    /// The `--channels` regex as given.
+    pattern: String,
     filter: regex::Regex,
     invert: bool,
     remap: HashMap<String, String>,
@@ -219,12 +221,35 @@ impl Selection {
             anyhow::bail!("--end-s is before --start-s");
         }
         Ok(Selection {
+            pattern: channels.to_owned(),
             filter,
             invert,
             remap: map,
             start_us,
             end_us,
         })
+    }
+
+    /// The error for a selection that kept none of the channels of `log` (`seen`): it
+    /// names the log and the option, and lists the log's channels.
+    pub fn none_selected(&self, log: &Path, seen: &BTreeSet<String>) -> anyhow::Error {
+        let list: Vec<&str> = seen.iter().map(String::as_str).collect();
+        let why = if self.invert {
+            "each of its channels matches"
+        } else {
+            "none of its channels matches"
+        };
+        anyhow::anyhow!(
+            "{}: {why} --channels {:?}{}; its channels are: {}",
+            log.display(),
+            self.pattern,
+            if self.invert {
+                " (--invert keeps none)"
+            } else {
+                ""
+            },
+            list.join(", ")
+        )
     }
 
     /// Whether the channel is selected (before remapping).
@@ -299,16 +324,25 @@ fn run_live(args: &ReplayArgs) -> anyhow::Result<()> {
         let mut published: u64 = 0;
         let mut last_progress = Instant::now();
         let mut last_rel_us = 0i64;
+        // the channels of the log, and whether any is selected (for the error if none is)
+        let mut seen = BTreeSet::new();
+        let (mut any_selected, mut cut) = (false, false);
         while let Some(ev) = r.next_event().context("reading the log")? {
             if done(&stop) {
                 break;
             }
+            if pass == 1 && !seen.contains(&ev.channel) {
+                seen.insert(ev.channel.clone());
+            }
+            let selected = sel.channel_selected(&ev.channel);
+            any_selected |= selected;
             let first = *first_utime.get_or_insert(ev.utime);
             let rel_us = ev.utime - first;
             if sel.past_end(rel_us) {
+                cut = true;
                 break;
             }
-            if !sel.in_window(rel_us) || !sel.channel_selected(&ev.channel) {
+            if !sel.in_window(rel_us) || !selected {
                 continue;
             }
             if args.speed > 0.0 {
@@ -345,6 +379,9 @@ fn run_live(args: &ReplayArgs) -> anyhow::Result<()> {
             }
         }
         report_damage(&args.log, &r);
+        if pass == 1 && !any_selected && !cut && !seen.is_empty() && !done(&stop) {
+            return Err(sel.none_selected(&args.log, &seen));
+        }
         total_published += published;
         eprintln!(
             "spine replay: pass {pass} done: {published} events published up to t = {:.3} s, {publish_errors} publish errors",
