@@ -155,7 +155,7 @@ fn closest<'a>(key: &str, valid: &[&'a str]) -> Option<&'a str> {
     valid
         .iter()
         .map(|v| (edit_distance(&lower, v), *v))
-        .filter(|(d, v)| *d <= (v.len() / 4).max(2) && 2 * d < v.len())
+        .filter(|(d, v)| *d <= (v.len() / 4).max(2) && *d < v.len())
         .min()
         .map(|(_, v)| v)
 }

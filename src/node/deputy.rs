@@ -497,6 +497,10 @@ pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
     if !(args.report_hz.is_finite() && args.report_hz > 0.0) {
         anyhow::bail!("--report-hz must be positive");
     }
+    if let Some(dir) = &args.log_dir {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating the --log-dir folder {}", dir.display()))?;
+    }
     let stop = shutdown_flag()?;
     let ch = args.common.channels("spine");
     let source_id = args.common.source_id();
@@ -512,10 +516,6 @@ pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
     let (_sub, rx) = lcm
         .subscribe_raw_channel(&regex::escape(&ch.deputy_orders()), 64)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    if let Some(dir) = &args.log_dir {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("creating the --log-dir folder {}", dir.display()))?;
-    }
     let mut d = Deputy {
         host: args.host.clone(),
         spine: std::env::current_exe().context("locating the spine binary")?,

@@ -304,6 +304,8 @@ fn run_live(args: &ReplayArgs) -> anyhow::Result<()> {
             signers: HashMap::new(),
         }),
     };
+    // a log that cannot be read is said before the bus is opened
+    drop(open_log(&args.log)?);
     let stop = shutdown_flag()?;
     let lcm = args.common.open_lcm()?;
     let publisher = lcm.publisher();

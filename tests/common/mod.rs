@@ -1,7 +1,9 @@
 //! Shared helpers for integration tests: private network namespaces so that UDP
-//! multicast never leaves a namespace the test made itself, and paths to binaries.
+//! multicast never leaves a namespace the test made itself, paths to binaries, and
+//! checks of what the binary says on bad input.
 #![allow(dead_code)]
 
+pub mod cli;
 pub mod netns;
 pub mod stack;
 
