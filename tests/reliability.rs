@@ -448,12 +448,9 @@ fn sigkill_each_role_in_turn_recovers_and_loses_no_logged_data() {
         .stderr(err)
         .spawn()
         .expect("launch");
+    // only processes of this test's namespace, never by name host-wide
     let kill = |pattern: &str| {
-        let st = std::process::Command::new("pkill")
-            .args(["-9", "-f", pattern])
-            .status()
-            .expect("pkill");
-        assert!(st.success(), "{pattern} was running");
+        assert!(ns.kill_matching(pattern) > 0, "{pattern} was running");
     };
     let log = run_dir.join("run.lcmlog");
     let ch = Channels::for_robot("balancer");

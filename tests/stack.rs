@@ -6,13 +6,10 @@
 
 mod common;
 
-use std::process::Stdio;
 use std::sync::Mutex;
 use std::time::Duration;
 
-use common::netns::NetNs;
-use common::spine_bin;
-use common::stack::{errors_of, in_process, root, run_stack, Session, StackSpec};
+use common::stack::{errors_of, in_process, run_stack, Session, StackSpec, ThreeHosts};
 use spine::analysis::{self, Run};
 use spine::msg::Channels;
 use spine::node::brain::Scenario;
@@ -242,64 +239,28 @@ fn killed_controller_puts_the_driver_in_safe_mode_within_3_periods() {
 #[test]
 fn three_hosts_through_deputies_balance_and_respawn() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let sw = NetNs::new("sw");
-    let hosts = [NetNs::new("brain"), NetNs::new("cereb"), NetNs::new("act")];
-    common::netns::switch(&sw, &[&hosts[0], &hosts[1], &hosts[2]], 77);
-    let url = "udpm://239.255.76.67:7667?ttl=1";
-    let dir = tempfile::tempdir().expect("tempdir").keep();
-    let names = ["brain", "cerebellum", "actuators"];
-    let mut deputies = Vec::new();
-    for (ns, name) in hosts.iter().zip(names) {
-        let log = std::fs::File::create(dir.join(format!("deputy-{name}.log"))).expect("log");
-        let err = log.try_clone().expect("clone");
-        let logs = dir.join(name);
-        deputies.push(
-            ns.command(spine_bin())
-                .args([
-                    "deputy",
-                    "--host",
-                    name,
-                    "--log-dir",
-                    logs.to_str().expect("utf8"),
-                ])
-                .env("LCM_DEFAULT_URL", url)
-                .current_dir(root())
-                .stdin(Stdio::null())
-                .stdout(log)
-                .stderr(err)
-                .spawn()
-                .expect("deputy"),
-        );
-    }
+    let three = ThreeHosts::new();
+    let dir = three.dir.clone();
     let run_dir = dir.join("run");
-    let launch_out = std::fs::File::create(dir.join("launch.log")).expect("log");
-    let launch_err = launch_out.try_clone().expect("clone");
-    let mut launch = hosts[0]
-        .command(spine_bin())
-        .args(["launch", "tests/launch/multihost.toml", "--run-folder"])
-        .arg(&run_dir)
-        .env("LCM_DEFAULT_URL", url)
-        .current_dir(root())
-        .stdin(Stdio::null())
-        .stdout(launch_out)
-        .stderr(launch_err)
-        .spawn()
-        .expect("launch");
+    let mut launch = three.launch(
+        &[
+            "tests/launch/multihost.toml",
+            "--run-folder",
+            run_dir.to_str().expect("utf8"),
+        ],
+        "launch.log",
+    );
     // Kill the planner on the brain host mid-run; its deputy must respawn it.
     std::thread::sleep(Duration::from_secs(4));
     // the remote driver and controller run at the launch file's real-time priority
-    for role in ["driver sim", "controller lqr_derived"] {
-        let pid = std::process::Command::new("pgrep")
-            .args(["-f", &format!("spine {role} --robot balancer")])
-            .output()
-            .expect("pgrep");
-        let pid = String::from_utf8_lossy(&pid.stdout);
-        let pid = pid
-            .lines()
-            .next()
-            .unwrap_or_else(|| panic!("no {role} running"));
+    for (host, role) in [(2, "driver sim"), (1, "controller lqr_derived")] {
+        let pids = three.hosts[host].pids_matching(&format!("spine {role} --robot balancer"));
+        let pid = pids
+            .first()
+            .unwrap_or_else(|| panic!("no {role} running"))
+            .to_string();
         let policy = std::process::Command::new("chrt")
-            .args(["-p", pid])
+            .args(["-p", &pid])
             .output()
             .expect("chrt -p");
         let policy = String::from_utf8_lossy(&policy.stdout);
@@ -308,20 +269,10 @@ fn three_hosts_through_deputies_balance_and_respawn() {
             "{role} (pid {pid}) runs as: {policy}"
         );
     }
-    let killed = std::process::Command::new("pkill")
-        .args(["-9", "-f", "spine brain --robot balancer"])
-        .status()
-        .expect("pkill");
-    assert!(killed.success(), "the brain process was running");
+    let killed = three.hosts[0].kill_matching("spine brain --robot balancer");
+    assert_eq!(killed, 1, "the brain process was running");
     let st = launch.wait().expect("wait launch");
-    for d in &deputies {
-        let _ = std::process::Command::new("kill")
-            .args(["-INT", &d.id().to_string()])
-            .status();
-    }
-    for mut d in deputies {
-        let _ = d.wait();
-    }
+    three.stop();
     let out = std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default();
     assert!(st.success(), "launch failed:\n{out}");
     eprintln!("{out}");
@@ -352,6 +303,68 @@ fn three_hosts_through_deputies_balance_and_respawn() {
         last.q[1].abs() < 0.01 && last.q[2].abs() < 0.01,
         "upright at the end"
     );
+}
+
+#[test]
+fn relaunching_twice_against_the_same_three_deputies_runs_every_process() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let three = ThreeHosts::new();
+    let dir = three.dir.clone();
+    // one launch, then two relaunches against the same running deputies (a relaunch
+    // used to get 1 of the 4 processes running: the deputies kept their old entries)
+    let mut outs = Vec::new();
+    for k in 1..=3 {
+        let run_dir = dir.join(format!("run{k}"));
+        let mut launch = three.launch(
+            &[
+                "tests/launch/multihost.toml",
+                "--duration-s",
+                "4",
+                "--no-summary",
+                "--run-folder",
+                run_dir.to_str().expect("utf8"),
+            ],
+            &format!("launch{k}.log"),
+        );
+        let st = launch.wait().expect("wait launch");
+        let out = std::fs::read_to_string(dir.join(format!("launch{k}.log"))).unwrap_or_default();
+        eprintln!("launch {k}:\n{out}");
+        assert!(st.success(), "launch {k} failed ({st}):\n{out}");
+        assert!(out.contains("4/4 processes running"), "launch {k}:\n{out}");
+        for name in ["logger", "driver", "controller", "brain"] {
+            assert!(
+                out.contains(&format!("{name:<12} stopped by its deputy")),
+                "launch {k}: {name} stopped cleanly:\n{out}"
+            );
+        }
+        // the stack really ran: the logger on the brain host recorded this run's commands
+        let run = Run::from_log(
+            &run_dir.join("run.lcmlog"),
+            &Channels::for_robot("balancer"),
+        )
+        .unwrap_or_else(|e| panic!("launch {k}: no log: {e:#}\n{out}"));
+        assert!(
+            run.commands.len() > 1000,
+            "launch {k}: {} commands logged",
+            run.commands.len()
+        );
+        outs.push(out);
+    }
+    let deputies = three.stop();
+    for (name, log) in ["brain", "cerebellum", "actuators"].iter().zip(&deputies) {
+        assert_eq!(
+            log.matches("orders of a new launch").count(),
+            3,
+            "deputy {name}:\n{log}"
+        );
+    }
+    // every process was started once per launch on its host
+    let starts =
+        |host: usize, name: &str| deputies[host].matches(&format!("started {name} ")).count();
+    assert_eq!(starts(0, "logger"), 3, "{}", deputies[0]);
+    assert_eq!(starts(0, "brain"), 3, "{}", deputies[0]);
+    assert_eq!(starts(1, "controller"), 3, "{}", deputies[1]);
+    assert_eq!(starts(2, "driver"), 3, "{}", deputies[2]);
 }
 
 #[test]

@@ -99,6 +99,37 @@ impl NetNs {
         c
     }
 
+    /// Pids of the processes inside the namespace whose command line contains `needle`
+    /// (so that a test signals only processes it started, never by name host-wide).
+    pub fn pids_matching(&self, needle: &str) -> Vec<i32> {
+        let out = Command::new("ip")
+            .args(["netns", "pids", &self.name])
+            .output()
+            .expect("ip netns pids");
+        String::from_utf8_lossy(&out.stdout)
+            .split_whitespace()
+            .filter_map(|p| p.parse::<i32>().ok())
+            .filter(|pid| {
+                std::fs::read(format!("/proc/{pid}/cmdline"))
+                    .map(|c| {
+                        String::from_utf8_lossy(&c)
+                            .replace('\0', " ")
+                            .contains(needle)
+                    })
+                    .unwrap_or(false)
+            })
+            .collect()
+    }
+
+    /// Sends SIGKILL to the processes of [`Self::pids_matching`]; returns how many.
+    pub fn kill_matching(&self, needle: &str) -> usize {
+        let pids = self.pids_matching(needle);
+        for pid in &pids {
+            let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+        }
+        pids.len()
+    }
+
     /// Joins two namespaces with a veth pair, giving each end an address in
     /// `10.<subnet>.0.0/24` (which exists only inside these namespaces), and routes
     /// multicast over the link instead of loopback.

@@ -353,3 +353,92 @@ pub fn max_tracking_err(run: &Run, robot: &str, scenario: &str, t0: f64, t1: f64
     let errs = run.tracking_errors(&mut sc).expect("errors");
     spine::analysis::max_abs_err(&errs, t0, t1)
 }
+
+/// The LCM URL of the three-host set-up: ttl=1 crosses its (private) switch.
+pub const THREE_HOSTS_URL: &str = "udpm://239.255.76.67:7667?ttl=1";
+
+/// Three hosts (brain, cerebellum, actuators, as `tests/launch/multihost.toml` names
+/// them) joined by a private switch, each running a deputy with its process logs in
+/// `dir/<host>/` and its own output in `dir/deputy-<host>.log`.
+pub struct ThreeHosts {
+    _switch: NetNs,
+    pub hosts: [NetNs; 3],
+    pub names: [&'static str; 3],
+    pub dir: PathBuf,
+    deputies: Vec<Child>,
+}
+
+impl ThreeHosts {
+    pub fn new() -> ThreeHosts {
+        let sw = NetNs::new("sw");
+        let hosts = [NetNs::new("brain"), NetNs::new("cereb"), NetNs::new("act")];
+        super::netns::switch(&sw, &[&hosts[0], &hosts[1], &hosts[2]], 77);
+        let dir = tempfile::tempdir().expect("tempdir").keep();
+        let names = ["brain", "cerebellum", "actuators"];
+        let mut deputies = Vec::new();
+        for (ns, name) in hosts.iter().zip(names) {
+            let log = std::fs::File::create(dir.join(format!("deputy-{name}.log"))).expect("log");
+            let err = log.try_clone().expect("clone");
+            let logs = dir.join(name);
+            deputies.push(
+                ns.command(spine_bin())
+                    .args(["deputy", "--host", name, "--log-dir"])
+                    .arg(&logs)
+                    .env("LCM_DEFAULT_URL", THREE_HOSTS_URL)
+                    .current_dir(root())
+                    .stdin(Stdio::null())
+                    .stdout(log)
+                    .stderr(err)
+                    .spawn()
+                    .expect("deputy"),
+            );
+        }
+        ThreeHosts {
+            _switch: sw,
+            hosts,
+            names,
+            dir,
+            deputies,
+        }
+    }
+
+    /// Starts `spine launch ARGS` on the brain host, its output in `dir/<log>`.
+    pub fn launch(&self, args: &[&str], log: &str) -> Child {
+        let out = std::fs::File::create(self.dir.join(log)).expect("log");
+        let err = out.try_clone().expect("clone");
+        self.hosts[0]
+            .command(spine_bin())
+            .arg("launch")
+            .args(args)
+            .env("LCM_DEFAULT_URL", THREE_HOSTS_URL)
+            .current_dir(root())
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .expect("launch")
+    }
+
+    /// Stops the deputies (SIGINT) and returns what each said, in host order.
+    pub fn stop(mut self) -> Vec<String> {
+        for d in &self.deputies {
+            interrupt(d);
+        }
+        for d in &mut self.deputies {
+            let _ = d.wait();
+        }
+        self.names
+            .iter()
+            .map(|n| {
+                std::fs::read_to_string(self.dir.join(format!("deputy-{n}.log")))
+                    .unwrap_or_default()
+            })
+            .collect()
+    }
+}
+
+impl Default for ThreeHosts {
+    fn default() -> Self {
+        ThreeHosts::new()
+    }
+}
