@@ -101,6 +101,16 @@ pub enum BoardMode {
 }
 
 impl BoardMode {
+    /// The mode as a config file writes it (`board_mode = "acceleration"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            BoardMode::Current => "current",
+            BoardMode::Duty => "duty",
+            BoardMode::Velocity => "velocity",
+            BoardMode::Acceleration => "acceleration",
+        }
+    }
+
     /// The protocol's mode code.
     pub fn code(self) -> u8 {
         match self {

@@ -318,7 +318,8 @@ impl Backend for LinuxBackend {
                 let _ = self.all_off();
                 self.counters.write_errors += 1;
                 return Err(DriverError::Config(format!(
-                    "the Linux PWM backend takes torque commands with {na} values, got {other:?}"
+                    "the Linux PWM backend takes torque commands with {na} values, got a {} command",
+                    other.kind()
                 )));
             }
         };

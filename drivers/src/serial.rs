@@ -503,7 +503,8 @@ impl SerialBackend {
                     ),
                     _ => {
                         return Err(DriverError::Config(format!(
-                            "torque commands need board_mode current or duty, the board runs {bm:?}"
+                            "torque commands need board_mode current or duty, the board runs {}",
+                            bm.name()
                         )))
                     }
                 }
@@ -518,12 +519,19 @@ impl SerialBackend {
         };
         if want != bm {
             return Err(DriverError::Config(format!(
-                "a {want:?} command, but the board runs in {bm:?} mode"
+                "a {} command, but the board runs in {} mode",
+                want.name(),
+                bm.name()
             )));
         }
         if vals.len() != na || vals.iter().any(|v| !v.is_finite()) {
             return Err(DriverError::Config(format!(
-                "command needs {na} finite values, got {vals:?}"
+                "command needs {na} finite values, got {}: {}",
+                vals.len(),
+                vals.iter()
+                    .map(f64::to_string)
+                    .collect::<Vec<_>>()
+                    .join(", ")
             )));
         }
         sp.mode = bm.code();

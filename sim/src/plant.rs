@@ -23,6 +23,20 @@ pub enum ActuatorCommand {
     Velocity(Vec<f64>),
 }
 
+impl ActuatorCommand {
+    /// The command's kind in words, for errors: "disabled", "torque", "accel-loop",
+    /// "acceleration" or "velocity".
+    pub fn kind(&self) -> &'static str {
+        match self {
+            ActuatorCommand::Disabled => "disabled",
+            ActuatorCommand::Torque(_) => "torque",
+            ActuatorCommand::AccelLoop { .. } => "accel-loop",
+            ActuatorCommand::Acceleration(_) => "acceleration",
+            ActuatorCommand::Velocity(_) => "velocity",
+        }
+    }
+}
+
 /// The true state of a plant's joints, in SI units (rad, rad/s, rad/s², N·m; m for `x`).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct JointSample {

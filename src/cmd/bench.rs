@@ -240,11 +240,23 @@ impl Drop for Reaped {
     }
 }
 
+/// A command line in words, for errors.
+fn command_line(cmd: &Command) -> String {
+    std::iter::once(cmd.get_program())
+        .chain(cmd.get_args())
+        .map(|a| a.to_string_lossy().into_owned())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 fn run_checked(cmd: &mut Command) -> Result<()> {
-    let out = cmd.output().with_context(|| format!("running {cmd:?}"))?;
+    let out = cmd
+        .output()
+        .with_context(|| format!("running {}", command_line(cmd)))?;
     if !out.status.success() {
         bail!(
-            "{cmd:?} failed ({}):\n{}",
+            "{} failed ({}):\n{}",
+            command_line(cmd),
             out.status,
             String::from_utf8_lossy(&out.stderr)
         );
@@ -1093,7 +1105,10 @@ impl Pinger for CPinger {
         self.stdout.read_line(&mut line)?;
         if line.is_empty() {
             let st = self.child.0.try_wait()?;
-            bail!("the C pinger stopped ({st:?})");
+            bail!(
+                "the C pinger stopped ({})",
+                st.map_or("still running".to_owned(), |s| s.to_string())
+            );
         }
         Ok(line
             .split_whitespace()
