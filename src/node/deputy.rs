@@ -586,3 +586,69 @@ pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
     let _ = lcm.publish(&ch.deputy_info(), &info);
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn respawn_gives_up_after_quick_exits_in_a_row_only() {
+        let mut r = Respawn::default();
+        let quick = Some(Duration::from_millis(50));
+        let waits: Vec<Option<Duration>> = (0..4).map(|_| r.ended(quick)).collect();
+        assert_eq!(
+            waits,
+            [100, 200, 400, 800].map(|ms| Some(Duration::from_millis(ms)))
+        );
+        // a run past the first second breaks the series
+        assert!(r.ended(Some(Duration::from_secs(2))).is_some());
+        assert_eq!(r.quick_exits(), 0);
+        for _ in 0..MAX_QUICK_EXITS - 1 {
+            assert!(r.ended(quick).is_some());
+        }
+        // a process that cannot even be started counts as a quick exit
+        assert_eq!(r.ended(None), None);
+        assert!(r.gave_up);
+        // a healthy run resets the backoff
+        let mut r = Respawn::default();
+        for _ in 0..3 {
+            r.ended(Some(Duration::from_secs(2)));
+        }
+        assert_eq!(
+            r.ended(Some(HEALTHY_RUN)),
+            Some(BACKOFF_MIN),
+            "backoff after a healthy run"
+        );
+    }
+
+    #[test]
+    fn log_tail_is_the_last_lines_of_the_last_run() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let p = dir.path().join("x.log");
+        std::fs::write(&p, "old run\nold error\n").expect("write");
+        let from = std::fs::metadata(&p).expect("len").len();
+        let mut text = String::new();
+        for i in 0..30 {
+            text.push_str(&format!("line {i}\n"));
+        }
+        text.push_str("\nerror: the last words\n");
+        std::fs::OpenOptions::new()
+            .append(true)
+            .open(&p)
+            .and_then(|mut f| std::io::Write::write_all(&mut f, text.as_bytes()))
+            .expect("append");
+        let tail = log_tail(&p, from);
+        let lines: Vec<&str> = tail.lines().collect();
+        assert_eq!(lines.len(), TAIL_LINES, "{tail}");
+        assert_eq!(lines.last(), Some(&"error: the last words"));
+        assert_eq!(lines.first(), Some(&"line 21"));
+        assert!(!tail.contains("old"), "{tail}");
+        // nothing written since `from`, or no file: nothing
+        let len = std::fs::metadata(&p).expect("len").len();
+        assert_eq!(log_tail(&p, len), "");
+        assert_eq!(log_tail(&dir.path().join("none.log"), 0), "");
+        // a line cut by the byte limit is dropped, not shown in part
+        std::fs::write(&p, "x".repeat(5000) + "\nshort\n").expect("write");
+        assert_eq!(log_tail(&p, 0), "short");
+    }
+}
