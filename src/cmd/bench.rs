@@ -196,7 +196,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             let path = a.input.as_deref().context("table needs --input FILE")?;
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading {}", path.display()))?;
-            print!("{}", markdown_table(&text)?);
+            spine::stdout::write_str(&markdown_table(&text)?).context("writing to stdout")?;
             Ok(())
         }
         Which::PongLcm => pong_lcm(a.url.as_deref()),
@@ -241,11 +241,23 @@ impl Drop for Reaped {
     }
 }
 
+/// A command line in words, for errors.
+fn command_line(cmd: &Command) -> String {
+    std::iter::once(cmd.get_program())
+        .chain(cmd.get_args())
+        .map(|a| a.to_string_lossy().into_owned())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 fn run_checked(cmd: &mut Command) -> Result<()> {
-    let out = cmd.output().with_context(|| format!("running {cmd:?}"))?;
+    let out = cmd
+        .output()
+        .with_context(|| format!("running {}", command_line(cmd)))?;
     if !out.status.success() {
         bail!(
-            "{cmd:?} failed ({}):\n{}",
+            "{} failed ({}):\n{}",
+            command_line(cmd),
             out.status,
             String::from_utf8_lossy(&out.stderr)
         );
@@ -1094,7 +1106,10 @@ impl Pinger for CPinger {
         self.stdout.read_line(&mut line)?;
         if line.is_empty() {
             let st = self.child.0.try_wait()?;
-            bail!("the C pinger stopped ({st:?})");
+            bail!(
+                "the C pinger stopped ({})",
+                st.map_or("still running".to_owned(), |s| s.to_string())
+            );
         }
         Ok(line
             .split_whitespace()
@@ -1481,7 +1496,9 @@ fn stack_pass(
     let others_s = format!("{}", secs + 1.5);
     let drv_s = format!("{secs}");
     let spawn = |args: &[&str], log: &str| -> Result<Reaped> {
-        let f = std::fs::File::create(logs.join(log))?;
+        let path = logs.join(log);
+        let f =
+            std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
         Ok(Reaped(
             Command::new(&exe)
                 .args(args)

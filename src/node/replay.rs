@@ -22,7 +22,7 @@
 //! `--resign` (with `--keys`) re-signs each message with fresh stamps instead, as the role
 //! its channel belongs to, so a log can be replayed into a controller that checks keys.
 
-use std::collections::{HashMap, HashSet, VecDeque};
+use std::collections::{BTreeSet, HashMap, HashSet, VecDeque};
 use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -181,6 +181,8 @@ impl Resigner {
 /// Which events of a log are played, and under which names.
 #[derive(Clone, Debug)]
 pub struct Selection {
+    /// The `--channels` regex as given.
+    pattern: String,
     filter: regex::Regex,
     invert: bool,
     remap: HashMap<String, String>,
@@ -223,12 +225,35 @@ impl Selection {
             anyhow::bail!("--end-s is before --start-s");
         }
         Ok(Selection {
+            pattern: channels.to_owned(),
             filter,
             invert,
             remap: map,
             start_us,
             end_us,
         })
+    }
+
+    /// The error for a selection that kept none of the channels of `log` (`seen`): it
+    /// names the log and the option, and lists the log's channels.
+    pub fn none_selected(&self, log: &Path, seen: &BTreeSet<String>) -> anyhow::Error {
+        let list: Vec<&str> = seen.iter().map(String::as_str).collect();
+        let why = if self.invert {
+            "each of its channels matches"
+        } else {
+            "none of its channels matches"
+        };
+        anyhow::anyhow!(
+            "{}: {why} --channels {:?}{}; its channels are: {}",
+            log.display(),
+            self.pattern,
+            if self.invert {
+                " (--invert keeps none)"
+            } else {
+                ""
+            },
+            list.join(", ")
+        )
     }
 
     /// Whether the channel is selected (before remapping).
@@ -283,6 +308,8 @@ fn run_live(args: &ReplayArgs) -> anyhow::Result<()> {
             signers: HashMap::new(),
         }),
     };
+    // a log that cannot be read is said before the bus is opened
+    drop(open_log(&args.log)?);
     let stop = shutdown_flag()?;
     let lcm = args.common.open_lcm()?;
     let publisher = lcm.publisher();
@@ -303,16 +330,25 @@ fn run_live(args: &ReplayArgs) -> anyhow::Result<()> {
         let mut published: u64 = 0;
         let mut last_progress = Instant::now();
         let mut last_rel_us = 0i64;
+        // the channels of the log, and whether any is selected (for the error if none is)
+        let mut seen = BTreeSet::new();
+        let (mut any_selected, mut cut) = (false, false);
         while let Some(ev) = r.next_event().context("reading the log")? {
             if done(&stop) {
                 break;
             }
+            if pass == 1 && !seen.contains(&ev.channel) {
+                seen.insert(ev.channel.clone());
+            }
+            let selected = sel.channel_selected(&ev.channel);
+            any_selected |= selected;
             let first = *first_utime.get_or_insert(ev.utime);
             let rel_us = ev.utime - first;
             if sel.past_end(rel_us) {
+                cut = true;
                 break;
             }
-            if !sel.in_window(rel_us) || !sel.channel_selected(&ev.channel) {
+            if !sel.in_window(rel_us) || !selected {
                 continue;
             }
             if args.speed > 0.0 {
@@ -349,6 +385,9 @@ fn run_live(args: &ReplayArgs) -> anyhow::Result<()> {
             }
         }
         report_damage(&args.log, &r);
+        if pass == 1 && !any_selected && !cut && !seen.is_empty() && !done(&stop) {
+            return Err(sel.none_selected(&args.log, &seen));
+        }
         total_published += published;
         eprintln!(
             "spine replay: pass {pass} done: {published} events published up to t = {:.3} s, {publish_errors} publish errors",
@@ -738,10 +777,10 @@ fn run_offline(args: &ReplayArgs) -> anyhow::Result<i32> {
         .law
         .as_deref()
         .ok_or_else(|| anyhow::anyhow!("--offline needs --law"))?;
-    let gains_path = args
-        .gains
-        .clone()
-        .unwrap_or_else(|| super::driver::default_config_dir(robot).join("gains.toml"));
+    let gains_path = args.gains.clone().map_or_else(
+        || super::driver::robot_config_dir(robot, None).map(|d| d.join("gains.toml")),
+        Ok,
+    )?;
     let text = std::fs::read_to_string(&gains_path)
         .with_context(|| format!("reading gains file {}", gains_path.display()))?;
     let law = controllers::build_law(robot, law_name, &text)
@@ -753,23 +792,27 @@ fn run_offline(args: &ReplayArgs) -> anyhow::Result<i32> {
     }
     let rep = offline_replay_core(&args.log, &ch, model, args.tolerance)?;
     for d in &rep.damage {
-        println!("damage: {d}");
+        crate::outln!("damage: {d}")?;
     }
-    println!(
+    crate::outln!(
         "{} states, {} setpoints ({} applied ahead of log order), {} logged commands, {} compared",
-        rep.states, rep.setpoints, rep.setpoints_pulled_forward, rep.logged_commands, rep.compared
-    );
-    println!(
+        rep.states,
+        rep.setpoints,
+        rep.setpoints_pulled_forward,
+        rep.logged_commands,
+        rep.compared
+    )?;
+    crate::outln!(
         "not in the log: {}, not reproduced: {}, mode mismatches: {}, law errors: {}, undecodable: {}",
         rep.missing_in_log,
         rep.missing_in_replay,
         rep.mode_mismatches,
         rep.law_errors,
         rep.undecodable
-    );
+    )?;
     for (j, d) in rep.max_abs_diff.iter().enumerate() {
         let name = rep.joint_names.get(j).map_or("?", String::as_str);
-        println!("max |diff| joint {j} ({name}): {d:e}");
+        crate::outln!("max |diff| joint {j} ({name}): {d:e}")?;
     }
     if rep.compared == 0 {
         anyhow::bail!(
@@ -780,11 +823,11 @@ fn run_offline(args: &ReplayArgs) -> anyhow::Result<i32> {
     }
     match &rep.first_divergence {
         Some(d) => {
-            println!("DIVERGED (tolerance {:e}): first at {d}", args.tolerance);
+            crate::outln!("DIVERGED (tolerance {:e}): first at {d}", args.tolerance)?;
             Ok(EXIT_DIVERGED)
         }
         None => {
-            println!("reproduced within tolerance {:e}", args.tolerance);
+            crate::outln!("reproduced within tolerance {:e}", args.tolerance)?;
             Ok(0)
         }
     }
