@@ -2,10 +2,12 @@
 //!
 //! The root crate wires the pure libraries (`sim`, `controllers`, `drivers`) to LCM:
 //! the safe liblcm wrapper ([`lcm`]), event logs ([`eventlog`]), the generated message
-//! types ([`msg`]), and one module per process role ([`node`]).
+//! types ([`msg`]), one module per process role ([`node`]), and the validated parsers
+//! of command-line numbers ([`cli_values`]).
 
 pub mod analysis;
 pub mod auth;
+pub mod cli_values;
 pub mod eventlog;
 pub mod lcm;
 pub mod msg;
