@@ -2,7 +2,7 @@
 
 mod cmd;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -80,8 +80,14 @@ fn exit_with(code: i32) {
     }
 }
 
+/// The command line: clap's derived tree, with negative numbers taken as option values
+/// everywhere (`--duration-s -5` meets the option's range check).
+fn cli_command() -> clap::Command {
+    spine::cli_values::negative_numbers_as_values(Cli::command())
+}
+
 fn main() {
-    let cli = Cli::parse();
+    let cli = Cli::from_arg_matches(&cli_command().get_matches()).unwrap_or_else(|e| e.exit());
     let r = match &cli.command {
         Command::Demo(DemoCmd::Pubsub(a)) => spine::node::demo::pubsub(a),
         Command::Driver(k) => spine::node::driver::run(k),
@@ -105,5 +111,40 @@ fn main() {
     if let Err(e) = r {
         eprintln!("spine: error: {e:#}");
         std::process::exit(1);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_command_tree_is_consistent() {
+        cli_command().debug_assert();
+    }
+
+    #[test]
+    fn negative_numbers_reach_the_range_check_in_every_role() {
+        for args in [
+            &[
+                "spine",
+                "driver",
+                "sim",
+                "--robot",
+                "arm3",
+                "--duration-s",
+                "-5",
+            ][..],
+            &["spine", "replay", "run.lcmlog", "--speed", "-1"][..],
+            &["spine", "deputy", "--host", "h", "--stop-timeout-s", "-1"][..],
+        ] {
+            let e = cli_command()
+                .try_get_matches_from(args)
+                .expect_err("a negative value is out of range");
+            let text = e.to_string();
+            assert_eq!(e.kind(), clap::error::ErrorKind::ValueValidation, "{text}");
+            assert!(text.contains("must be"), "{text}");
+            assert!(!text.contains("-- -"), "{text}");
+        }
     }
 }

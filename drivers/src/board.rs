@@ -208,9 +208,10 @@ impl EmulatedBoard {
         self.plan = plan;
     }
 
-    /// Send nothing for `ms` milliseconds of board time (a hung transmitter).
+    /// Send nothing for `ms` milliseconds of board time (a hung transmitter). A huge
+    /// `ms` (from a control file) silences the board for good rather than overflowing.
     pub fn silence_ms(&mut self, ms: u64) {
-        self.silent_until_us = self.time_us + ms * 1000;
+        self.silent_until_us = self.time_us.saturating_add(ms.saturating_mul(1000));
     }
 
     pub fn counters(&self) -> &BoardCounters {

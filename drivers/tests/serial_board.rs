@@ -625,3 +625,16 @@ fn commands_map_to_board_units_and_bad_ones_turn_outputs_off() {
     assert!(b.write(&ActuatorCommand::Disabled, f64::NAN).is_err());
     b.write(&ActuatorCommand::Disabled, 0.0).expect("off");
 }
+
+#[test]
+fn a_huge_silence_from_a_control_file_silences_for_good_without_overflow() {
+    // `silence N` comes from a control file or the command line: any u64 must do
+    let mut board = EmulatedBoard::new(plant(), &hw(), &Q0, &[0.0; 4], 1000).expect("board");
+    board.step();
+    assert!(!board.take_output().is_empty(), "the board talks before");
+    board.silence_ms(u64::MAX);
+    for _ in 0..5 {
+        board.step();
+    }
+    assert!(board.take_output().is_empty(), "and not after");
+}

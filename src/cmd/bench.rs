@@ -28,6 +28,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 use serde_json::{json, Value};
+use spine::cli_values::{Real, Whole, COUNT, SECONDS};
 use spine::lcm::Lcm;
 use spine::msg::{joint_state_t, motor_command_t, Message};
 
@@ -83,31 +84,51 @@ pub struct BenchArgs {
     #[arg(value_enum, default_value_t = Which::All)]
     pub which: Which,
     /// Encode (or decode) calls per timed repetition (codec).
-    #[arg(long, default_value_t = 100_000, value_name = "N")]
+    #[arg(
+        long,
+        default_value_t = 100_000,
+        value_name = "N",
+        value_parser = Whole::<u64>::new(1, 1_000_000_000_000, "").parser()
+    )]
     pub codec_iters: u64,
     /// Messages signed and verified per timed batch (auth).
-    #[arg(long, default_value_t = 20_000, value_name = "N")]
+    #[arg(long, default_value_t = 20_000, value_name = "N", value_parser = COUNT.parser())]
     pub auth_iters: usize,
     /// Timed repetitions per implementation (codec, laws, sim).
-    #[arg(long, default_value_t = 11, value_name = "N")]
+    #[arg(long, default_value_t = 11, value_name = "N", value_parser = COUNT.parser())]
     pub reps: usize,
     /// Round trips per message size and implementation (transport).
-    #[arg(long, default_value_t = 3000, value_name = "N")]
+    #[arg(
+        long,
+        default_value_t = 3000,
+        value_name = "N",
+        value_parser = Whole::<usize>::new(6, 1_000_000_000, "").parser()
+    )]
     pub round_trips: usize,
     /// How long each robot's stack runs, s (stack).
-    #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
+    #[arg(
+        long,
+        default_value_t = 5.0,
+        value_name = "SECONDS",
+        value_parser = AT_LEAST_1_S.parser()
+    )]
     pub stack_s: f64,
     /// Stack runs per robot, each followed by a C ping-pong segment (stack).
-    #[arg(long, default_value_t = 2, value_name = "N")]
+    #[arg(long, default_value_t = 2, value_name = "N", value_parser = COUNT.parser())]
     pub stack_passes: usize,
     /// Control steps per timed repetition (laws).
-    #[arg(long, default_value_t = 200_000, value_name = "N")]
+    #[arg(long, default_value_t = 200_000, value_name = "N", value_parser = COUNT.parser())]
     pub law_iters: usize,
     /// How long the first logger run (10 channels x 1 kHz) lasts, s (logger).
-    #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
+    #[arg(
+        long,
+        default_value_t = 10.0,
+        value_name = "SECONDS",
+        value_parser = AT_LEAST_1_S.parser()
+    )]
     pub logger_s: f64,
     /// Simulated seconds per timed repetition (sim).
-    #[arg(long, default_value_t = 100.0, value_name = "SECONDS")]
+    #[arg(long, default_value_t = 100.0, value_name = "SECONDS", value_parser = SECONDS.parser())]
     pub sim_s: f64,
     /// Run the network benchmarks at normal priority (default: `chrt -f 50` where
     /// allowed, as a robot's driver and controller would run).
@@ -123,6 +144,9 @@ pub struct BenchArgs {
     #[arg(long, hide = true, default_value_t = 7713)]
     pub port: u16,
 }
+
+/// Run lengths of the stack and logger benchmarks, s.
+const AT_LEAST_1_S: Real = Real::closed(1.0, spine::cli_values::MAX_SECONDS, "s");
 
 pub fn run(a: &BenchArgs) -> Result<()> {
     if a.reps == 0

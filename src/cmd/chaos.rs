@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use spine::auth::signed_t;
+use spine::cli_values::{self, Real, Whole};
 use spine::msg::{joint_state_t, motor_command_t, setpoint_t, Message};
 use spine::node::secure::{self, AuthArgs};
 use spine::node::{shutdown_flag, stopping, CommonArgs};
@@ -43,15 +44,21 @@ pub enum ChaosMode {
 }
 
 #[derive(clap::Args, Debug, Clone)]
+#[command(after_help = "Examples (inside a test namespace):\n  \
+    spine chaos state --robot arm3 --offset-rad 0.2 --duration-s 3\n  \
+    spine chaos state --robot arm3 --keep-source --offset-rad -0.1\n  \
+    spine chaos state --robot arm3 --keys driver.key --sign-as driver --source-id 4001")]
 pub struct StateArgs {
+    /// Which robot: names the channels (<ROBOT>/JOINT_STATE, …) unless --prefix is given.
     #[arg(long)]
     pub robot: String,
-    /// Added to every joint position, rad (or m).
+    /// Added to every joint position, rad (or m); finite, at most 10⁶ in magnitude.
     #[arg(
         long,
         default_value_t = 0.2,
         allow_hyphen_values = true,
-        value_name = "RAD"
+        value_name = "RAD",
+        value_parser = cli_values::JOINT_VALUE.parser()
     )]
     pub offset_rad: f64,
     /// Keep the real driver's source id in the fake states (default: this process's).
@@ -67,7 +74,11 @@ pub struct StateArgs {
 }
 
 #[derive(clap::Args, Debug, Clone)]
+#[command(after_help = "Examples (inside a test namespace):\n  \
+    spine chaos replay --robot balancer --channel MOTOR_COMMAND --delay-ms 5\n  \
+    spine chaos replay --robot arm3 --channel MOTOR_COMMAND,SETPOINT --delay-ms 50 --duration-s 3")]
 pub struct ReplayArgs {
+    /// Which robot: names the channels (<ROBOT>/JOINT_STATE, …) unless --prefix is given.
     #[arg(long)]
     pub robot: String,
     /// Channel suffixes to capture and re-publish (repeatable or comma-separated).
@@ -77,29 +88,54 @@ pub struct ReplayArgs {
         default_value = "MOTOR_COMMAND"
     )]
     pub channels: Vec<String>,
-    /// Delay before re-publishing each message, ms.
-    #[arg(long, default_value_t = 5, value_name = "MS")]
+    /// Delay before re-publishing each message, ms (0 to 60000).
+    #[arg(
+        long,
+        default_value_t = 5,
+        value_name = "MS",
+        value_parser = Whole::<u64>::new(0, 60_000, "ms").parser()
+    )]
     pub delay_ms: u64,
     #[command(flatten)]
     pub common: CommonArgs,
 }
 
 #[derive(clap::Args, Debug, Clone)]
+#[command(after_help = "Examples (inside a test namespace):\n  \
+    spine chaos garbage --robot balancer --rate-hz 10000 --duration-s 10\n  \
+    spine chaos garbage --robot arm3 --rate-hz 100 --seed 7 --duration-s 2")]
 pub struct GarbageArgs {
+    /// Which robot: names the channels (<ROBOT>/JOINT_STATE, …) unless --prefix is given.
     #[arg(long)]
     pub robot: String,
-    /// Messages per second, over all channels.
-    #[arg(long, default_value_t = 10_000.0, value_name = "HZ")]
+    /// Messages per second, over all channels (> 0 and ≤ 100000).
+    #[arg(
+        long,
+        default_value_t = 10_000.0,
+        value_name = "HZ",
+        value_parser = Real::above(0.0, 100_000.0, "Hz").parser()
+    )]
     pub rate_hz: f64,
     /// Seed of the pseudo-random generator.
-    #[arg(long, default_value_t = 1)]
+    #[arg(
+        long,
+        default_value_t = 1,
+        value_name = "N",
+        value_parser = Whole::<u64>::new(0, u64::MAX, "").parser()
+    )]
     pub seed: u64,
     #[command(flatten)]
     pub common: CommonArgs,
 }
 
 #[derive(clap::Args, Debug, Clone)]
+#[command(after_help = "Examples (inside a test namespace):\n  \
+    spine chaos command --robot arm3 --values nan,0,0 --duration-s 2\n  \
+    spine chaos command --robot arm3 --values 0,0,0 --duplicate --reorder --clock-jump-s -5\n  \
+    spine chaos command --robot arm3 --values 1,1,1 --keys brain.key --sign-as brain --source-id 1001\n\n\
+    --values are sent as given: NaN, inf and out-of-range values are the point.")]
 pub struct CommandArgs {
+    /// Which robot: names the channels (<ROBOT>/JOINT_STATE, …) unless --prefix is given.
     #[arg(long)]
     pub robot: String,
     /// Command values (e.g. nan,inf,1e9); one per actuator.
@@ -107,11 +143,17 @@ pub struct CommandArgs {
         long,
         value_delimiter = ',',
         allow_hyphen_values = true,
-        required = true
+        required = true,
+        value_parser = cli_values::any_f64
     )]
     pub values: Vec<f64>,
-    /// motor_command_t mode number (1 = torque, 5 = acceleration).
-    #[arg(long, default_value_t = 1)]
+    /// motor_command_t mode number (1 = torque, 5 = acceleration; any int8, for faults).
+    #[arg(
+        long,
+        default_value_t = 1,
+        value_name = "MODE",
+        value_parser = Whole::<i8>::new(i8::MIN, i8::MAX, "").parser()
+    )]
     pub mode: i8,
     /// Send every command twice.
     #[arg(long)]
@@ -119,12 +161,14 @@ pub struct CommandArgs {
     /// Swap each pair of consecutive commands (the later seq goes first).
     #[arg(long)]
     pub reorder: bool,
-    /// Offset the commands' utime by this much, s (a clock jump; negative = backwards).
+    /// Offset the commands' utime by this much, s (a clock jump; negative = backwards;
+    /// at most 10⁹ s either way).
     #[arg(
         long,
         default_value_t = 0.0,
         allow_hyphen_values = true,
-        value_name = "SECONDS"
+        value_name = "SECONDS",
+        value_parser = Real::closed(-cli_values::MAX_SECONDS, cli_values::MAX_SECONDS, "s").parser()
     )]
     pub clock_jump_s: f64,
     /// With --keys: sign with a key of this role (e.g. another role's key, or a key file
@@ -138,7 +182,13 @@ pub struct CommandArgs {
 }
 
 #[derive(clap::Args, Debug, Clone)]
+#[command(after_help = "Examples (inside a test namespace):\n  \
+    spine chaos setpoint --robot arm3 --values nan,0,0 --duration-s 2\n  \
+    spine chaos setpoint --robot arm2 --values 100,-100 --rate-hz 500\n  \
+    spine chaos setpoint --robot arm3 --values 0,0,0 --keys operator.key --sign-as operator\n\n\
+    --values are sent as given: NaN, inf and out-of-range values are the point.")]
 pub struct SetpointArgs {
+    /// Which robot: names the channels (<ROBOT>/JOINT_STATE, …) unless --prefix is given.
     #[arg(long)]
     pub robot: String,
     /// Setpoint positions (e.g. nan,0,0).
@@ -146,10 +196,17 @@ pub struct SetpointArgs {
         long,
         value_delimiter = ',',
         allow_hyphen_values = true,
-        required = true
+        required = true,
+        value_parser = cli_values::any_f64
     )]
     pub values: Vec<f64>,
-    #[arg(long, default_value_t = 100.0, value_name = "HZ")]
+    /// Setpoints per second (1 to 10000).
+    #[arg(
+        long,
+        default_value_t = 100.0,
+        value_name = "HZ",
+        value_parser = Real::closed(1.0, 10_000.0, "Hz").parser()
+    )]
     pub rate_hz: f64,
     /// With --keys: sign with a key of this role.
     #[arg(long, default_value = "brain", value_name = "ROLE")]

@@ -26,8 +26,13 @@ pub struct EstopArgs {
     /// Free text carried in the message and shown by the drivers' logs.
     #[arg(long, default_value = "")]
     pub reason: String,
-    /// How many copies to send, 20 ms apart.
-    #[arg(long, default_value_t = 3, value_name = "N")]
+    /// How many copies to send, 20 ms apart (1 to 100).
+    #[arg(
+        long,
+        default_value_t = 3,
+        value_name = "N",
+        value_parser = spine::cli_values::Whole::<u32>::new(1, 100, "").parser()
+    )]
     pub repeat: u32,
     /// With --keys: sign with a key of this role.
     #[arg(long, default_value = "operator", value_name = "ROLE")]

@@ -62,8 +62,12 @@ pub struct RotateArgs {
     /// The new key file: the old keys (ending after the overlap) plus one new key per role.
     #[arg(long, value_name = "NEW")]
     pub out: PathBuf,
-    /// How long the old keys stay valid after now, s.
-    #[arg(long, value_name = "SECONDS")]
+    /// How long the old keys stay valid after now, s (0 to 3153600000, i.e. 100 years).
+    #[arg(
+        long,
+        value_name = "SECONDS",
+        value_parser = spine::cli_values::Whole::<u64>::new(0, 3_153_600_000, "s").parser()
+    )]
     pub overlap_s: u64,
     /// Replace an existing output file.
     #[arg(long)]

@@ -19,6 +19,7 @@ use lcmgen::TypeDb;
 use serde_json::Value as Json;
 
 use spine::auth::signed_t;
+use spine::cli_values::OFFSET_S;
 use spine::eventlog::{LogEvent, LogReader, LogWriter};
 use spine::msg::Message;
 use spine::node::replay::Selection;
@@ -108,10 +109,10 @@ pub struct FilterArgs {
     #[arg(long)]
     pub invert: bool,
     /// Keep events from this many seconds after the first event on.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = OFFSET_S.parser())]
     pub start_s: Option<f64>,
     /// Keep events up to this many seconds after the first event.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = OFFSET_S.parser())]
     pub end_s: Option<f64>,
 }
 

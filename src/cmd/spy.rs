@@ -10,6 +10,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use spine::cli_values::{self, Real, Whole};
 use spine::lcm::Lcm;
 use spine::node::{shutdown_flag, stopping};
 
@@ -25,17 +26,27 @@ pub struct SpyArgs {
     /// More LCM type files to decode with (spine's own types are always known).
     #[arg(long, value_name = "FILE.lcm", num_args = 1..)]
     pub types: Vec<PathBuf>,
-    /// Redraw period, s.
-    #[arg(long, default_value_t = 0.5, value_name = "SECONDS")]
+    /// Redraw period, s (0.01 to 3600).
+    #[arg(
+        long,
+        default_value_t = 0.5,
+        value_name = "SECONDS",
+        value_parser = Real::closed(0.01, 3600.0, "s").parser()
+    )]
     pub refresh_s: f64,
     /// Print one plain snapshot at the end instead of redrawing the screen.
     #[arg(long)]
     pub once: bool,
     /// Stop after this many seconds.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = cli_values::SECONDS.parser())]
     pub duration_s: Option<f64>,
-    /// Characters of the decoded latest message to show per channel.
-    #[arg(long, default_value_t = 100)]
+    /// Characters of the decoded latest message to show per channel (0 to 1000000).
+    #[arg(
+        long,
+        default_value_t = 100,
+        value_name = "CHARS",
+        value_parser = Whole::<usize>::new(0, 1_000_000, "characters").parser()
+    )]
     pub width: usize,
     /// LCM URL (default: $LCM_DEFAULT_URL, else LCM's default).
     #[arg(long, value_name = "URL")]

@@ -22,6 +22,7 @@ use drivers::HardwareConfig;
 
 use super::driver::{default_config_dir, default_hw_file};
 use super::{shutdown_flag, stopping};
+use crate::cli_values::{self, Whole};
 
 #[derive(clap::Args, Debug, Clone)]
 #[command(after_help = "Examples:\n  \
@@ -50,7 +51,8 @@ pub struct BoardEmulatorArgs {
         long,
         value_delimiter = ',',
         allow_hyphen_values = true,
-        value_name = "Q"
+        value_name = "Q",
+        value_parser = cli_values::JOINT_VALUE.parser()
     )]
     pub q0: Option<Vec<f64>>,
     /// Initial joint velocities. Default: zero.
@@ -58,41 +60,52 @@ pub struct BoardEmulatorArgs {
         long,
         value_delimiter = ',',
         allow_hyphen_values = true,
-        value_name = "QD"
+        value_name = "QD",
+        value_parser = cli_values::JOINT_VALUE.parser()
     )]
     pub qd0: Option<Vec<f64>>,
-    /// Board control period, µs.
-    #[arg(long, default_value_t = 1000, value_name = "US")]
+    /// Board control period, µs (100 to 100000).
+    #[arg(
+        long,
+        default_value_t = 1000,
+        value_name = "US",
+        value_parser = Whole::<u32>::new(100, 100_000, "µs").parser()
+    )]
     pub period_us: u32,
     /// Let the plant move before the first setpoint (default: frozen until then).
     #[arg(long)]
     pub run_before_command: bool,
     /// Drop one byte from every Nth frame sent.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", value_parser = cli_values::EVERY_N.parser())]
     pub drop_every: Option<u64>,
     /// Flip a bit in every Nth frame sent.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", value_parser = cli_values::EVERY_N.parser())]
     pub corrupt_every: Option<u64>,
     /// Send a burst of garbage before every Nth frame.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", value_parser = cli_values::EVERY_N.parser())]
     pub garbage_every: Option<u64>,
     /// Lose every Nth whole frame.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", value_parser = cli_values::EVERY_N.parser())]
     pub lose_every: Option<u64>,
     /// Reset the board this many seconds after the first setpoint.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = cli_values::OFFSET_S.parser())]
     pub reset_at_s: Option<f64>,
     /// Go silent this many seconds after the first setpoint …
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = cli_values::OFFSET_S.parser())]
     pub silence_at_s: Option<f64>,
-    /// … for this long, ms.
-    #[arg(long, default_value_t = 200, value_name = "MS")]
+    /// … for this long, ms (1 to 3600000).
+    #[arg(
+        long,
+        default_value_t = 200,
+        value_name = "MS",
+        value_parser = cli_values::TIMEOUT_MS.parser()
+    )]
     pub silence_ms: u64,
     /// Control file polled every 50 ms for fault commands (see the module doc).
     #[arg(long, value_name = "FILE")]
     pub control: Option<PathBuf>,
     /// Stop after this many seconds.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = cli_values::SECONDS.parser())]
     pub duration_s: Option<f64>,
 }
 

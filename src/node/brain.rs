@@ -9,6 +9,7 @@ use controllers::trajectory::{arm2_reference, Arm3Line, BalancerProfile, LineCas
 
 use super::secure::{self, AuthArgs, Reloader};
 use super::{shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
+use crate::cli_values::Real;
 use crate::msg::{joint_state_t, setpoint_t, Message};
 use crate::timing::{now_utime, LoopReport, Ticker};
 
@@ -28,11 +29,21 @@ pub struct BrainArgs {
     /// The scenario (see below). Default: line-u, sinusoid or stand.
     #[arg(long)]
     pub scenario: Option<String>,
-    /// Setpoint sample rate, Hz.
-    #[arg(long, default_value_t = 1000.0, value_name = "HZ")]
+    /// Setpoint sample rate, Hz (1 to 20000).
+    #[arg(
+        long,
+        default_value_t = 1000.0,
+        value_name = "HZ",
+        value_parser = Real::closed(1.0, 20_000.0, "Hz").parser()
+    )]
     pub rate_hz: f64,
-    /// How far ahead of real time samples are sent, s.
-    #[arg(long, default_value_t = 0.05, value_name = "SECONDS")]
+    /// How far ahead of real time samples are sent, s (0 to 5).
+    #[arg(
+        long,
+        default_value_t = 0.05,
+        value_name = "SECONDS",
+        value_parser = Real::closed(0.0, 5.0, "s").parser()
+    )]
     pub lookahead_s: f64,
     /// Start streaming at once instead of waiting for the driver's first joint state.
     #[arg(long)]

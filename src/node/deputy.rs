@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use super::secure::{AuthArgs, Reloader};
 use super::{shutdown_flag, stopping, CommonArgs};
+use crate::cli_values::Real;
 use crate::msg::Message;
 use crate::msg::{deputy_info_t, deputy_orders_t, deputy_proc_info_t, deputy_proc_order_t};
 use crate::timing::now_utime;
@@ -30,11 +31,21 @@ pub struct DeputyArgs {
     /// Folder for each process's output (<name>.log); default: the deputy's own stderr.
     #[arg(long, value_name = "DIR")]
     pub log_dir: Option<PathBuf>,
-    /// Seconds between the stop signals SIGINT, SIGTERM and SIGKILL.
-    #[arg(long, default_value_t = 2.0, value_name = "SECONDS")]
+    /// Seconds between the stop signals SIGINT, SIGTERM and SIGKILL (0.05 to 60).
+    #[arg(
+        long,
+        default_value_t = 2.0,
+        value_name = "SECONDS",
+        value_parser = Real::closed(0.05, 60.0, "s").parser()
+    )]
     pub stop_timeout_s: f64,
-    /// Report rate, Hz.
-    #[arg(long, default_value_t = 1.0, value_name = "HZ")]
+    /// Report rate, Hz (0.1 to 100).
+    #[arg(
+        long,
+        default_value_t = 1.0,
+        value_name = "HZ",
+        value_parser = Real::closed(0.1, 100.0, "Hz").parser()
+    )]
     pub report_hz: f64,
     /// With --keys (the sheriff's key) and --policy: obey only orders signed by a role
     /// the policy allows on SPINE/DEPUTY/ORDERS, i.e. `spine launch --keys sheriff.key`.

@@ -24,6 +24,7 @@ use sim::{ActuatorCommand, JointSample};
 use super::secure::{self, AuthArgs, Reloader};
 use super::{session_nonce, shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
 use crate::auth;
+use crate::cli_values::{self, Real, Whole};
 use crate::msg::{encoder_t, estop_t, joint_state_t, motor_command_t};
 use crate::timing::{now_utime, LoopStats, Ticker};
 
@@ -40,13 +41,24 @@ pub enum DriverKind {
 /// Loop options every driver kind takes.
 #[derive(clap::Args, Debug, Clone)]
 pub struct LoopArgs {
-    /// Loop rate, Hz.
-    #[arg(long, default_value_t = 1000.0, value_name = "HZ")]
+    /// Loop rate, Hz (10 to 20000).
+    #[arg(long, default_value_t = 1000.0, value_name = "HZ", value_parser = RATE_HZ.parser())]
     pub rate_hz: f64,
-    /// Fraction of the period to wait for the command answering the state just published.
-    #[arg(long, default_value_t = 0.6, value_name = "FRACTION")]
+    /// Fraction of the period to wait for the command answering the state just published
+    /// (0 to 0.95).
+    #[arg(
+        long,
+        default_value_t = 0.6,
+        value_name = "FRACTION",
+        value_parser = ANSWER_WAIT.parser()
+    )]
     pub answer_wait: f64,
 }
+
+/// The loop rates a driver runs at, Hz.
+const RATE_HZ: Real = Real::closed(10.0, 20_000.0, "Hz");
+/// The fraction of a period a driver waits for its answer.
+const ANSWER_WAIT: Real = Real::closed(0.0, 0.95, "");
 
 #[derive(clap::Args, Debug, Clone)]
 #[command(after_help = "Examples:\n  \
@@ -62,8 +74,12 @@ pub struct SerialDriverArgs {
     /// Serial device (a pseudo-terminal for the emulator). Default: [serial].port.
     #[arg(long, value_name = "PATH")]
     pub port: Option<String>,
-    /// Baud rate. Default: [serial].baud.
-    #[arg(long, value_name = "BAUD")]
+    /// Baud rate (50 to 20000000). Default: [serial].baud.
+    #[arg(
+        long,
+        value_name = "BAUD",
+        value_parser = Whole::<u32>::new(50, 20_000_000, "baud").parser()
+    )]
     pub baud: Option<u32>,
     /// Robot configuration folder holding safety.toml (default config/robots/<robot>).
     #[arg(long, value_name = "DIR")]
@@ -111,8 +127,8 @@ pub struct SimDriverArgs {
     /// Which robot: arm3, arm2 or balancer.
     #[arg(long)]
     pub robot: String,
-    /// Loop rate, Hz (the period the plant is stepped by).
-    #[arg(long, default_value_t = 1000.0, value_name = "HZ")]
+    /// Loop rate, Hz (the period the plant is stepped by; 10 to 20000).
+    #[arg(long, default_value_t = 1000.0, value_name = "HZ", value_parser = RATE_HZ.parser())]
     pub rate_hz: f64,
     /// Initial joint positions, comma-separated, in joint order (balancer: x m, theta1,
     /// theta2, psi rad). Default: all zero.
@@ -120,7 +136,8 @@ pub struct SimDriverArgs {
         long,
         value_delimiter = ',',
         allow_hyphen_values = true,
-        value_name = "Q"
+        value_name = "Q",
+        value_parser = cli_values::JOINT_VALUE.parser()
     )]
     pub q0: Option<Vec<f64>>,
     /// Initial joint velocities, comma-separated. Default: all zero.
@@ -128,18 +145,25 @@ pub struct SimDriverArgs {
         long,
         value_delimiter = ',',
         allow_hyphen_values = true,
-        value_name = "QD"
+        value_name = "QD",
+        value_parser = cli_values::JOINT_VALUE.parser()
     )]
     pub qd0: Option<Vec<f64>>,
     /// Robot configuration folder holding plant.toml and safety.toml.
     #[arg(long, value_name = "DIR")]
     pub config: Option<PathBuf>,
-    /// Fraction of the period to wait for the command answering the state just published.
-    #[arg(long, default_value_t = 0.6, value_name = "FRACTION")]
+    /// Fraction of the period to wait for the command answering the state just published
+    /// (0 to 0.95).
+    #[arg(
+        long,
+        default_value_t = 0.6,
+        value_name = "FRACTION",
+        value_parser = ANSWER_WAIT.parser()
+    )]
     pub answer_wait: f64,
     /// Stop after this much simulated time has run since the first valid command, s
     /// (the run's length whatever the start-up took; --duration-s still bounds wall time).
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = cli_values::SECONDS.parser())]
     pub run_s: Option<f64>,
     /// Lock-step simulation: the driver runs on simulated time and waits for the answer
     /// to every state (up to --lockstep-timeout-ms of wall time), as Gazebo's lockstep
@@ -147,8 +171,13 @@ pub struct SimDriverArgs {
     /// real-time default is what a real robot sees.
     #[arg(long)]
     pub lockstep: bool,
-    /// Wall-clock limit of the lock-step wait for one answer, ms.
-    #[arg(long, default_value_t = 200, value_name = "MS")]
+    /// Wall-clock limit of the lock-step wait for one answer, ms (1 to 3600000).
+    #[arg(
+        long,
+        default_value_t = 200,
+        value_name = "MS",
+        value_parser = cli_values::TIMEOUT_MS.parser()
+    )]
     pub lockstep_timeout_ms: u64,
     /// Let the simulated plant run before the first valid command (by default it stays
     /// frozen at its initial state, so a run starts from that state whatever order the

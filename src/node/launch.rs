@@ -21,13 +21,17 @@ use crate::node::brain::Scenario;
     name = \"balancer\"\n  robot = \"balancer\"\n  duration_s = 10.0\n\n  \
     [[process]]\n  name = \"logger\"\n  args = [\"logger\", \"--out\", \"{run}/run.lcmlog\"]\n\n  \
     [[process]]\n  name = \"driver\"\n  args = [\"driver\", \"sim\", \"--robot\", \"balancer\", \"--q0\", \"0,0.1,0.1,0\"]\n  respawn = true\n\n\
-    `{run}` in arguments becomes the run folder. Each process runs `spine ARGS...`.\n\
-    Examples:\n  spine launch launch/balancer.toml\n  spine launch launch/arm3-u4.toml --duration-s 5 --run-dir /tmp/runs")]
+    `{run}` in arguments becomes the run folder. Each process runs `spine ARGS...`.\n\n\
+    Examples:\n  \
+    spine launch launch/balancer.toml\n  \
+    spine launch launch/balancer.toml --duration-s 5 --run-dir /tmp/runs\n  \
+    spine launch launch/balancer-signed.toml --run-folder runs/signed   keys in runs/signed/keys/ first\n  \
+    spine launch tests/launch/multihost.toml                            with a deputy on each host")]
 pub struct LaunchArgs {
     /// The launch file (TOML).
     pub file: PathBuf,
     /// Override the run length, s.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = crate::cli_values::SECONDS.parser())]
     pub duration_s: Option<f64>,
     /// Folder under which the run folder is created (default: the file's `run_root`, else runs/).
     #[arg(long, value_name = "DIR")]
@@ -58,7 +62,10 @@ pub struct LaunchFile {
     pub duration_s: f64,
     pub run_root: Option<PathBuf>,
     /// Seconds to wait after each of SIGINT and SIGTERM.
-    #[serde(default = "default_stop_timeout")]
+    #[serde(
+        default = "default_stop_timeout",
+        deserialize_with = "crate::cli_values::de_offset_s"
+    )]
     pub stop_timeout_s: f64,
     #[serde(rename = "process")]
     pub processes: Vec<ProcessSpec>,
@@ -83,7 +90,7 @@ pub struct ProcessSpec {
     #[serde(default)]
     pub respawn: bool,
     /// Wait this long after starting it before starting the next process, s.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "crate::cli_values::de_offset_s")]
     pub start_delay_s: f64,
     /// Run it with SCHED_FIFO at this priority (1-99), as drivers and controllers should
     /// run on a robot. Needs root (or CAP_SYS_NICE); without it the process runs at

@@ -11,6 +11,7 @@ use anyhow::Context;
 use crossbeam_channel::{Receiver, RecvTimeoutError};
 
 use super::{shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
+use crate::cli_values::{self, Real, Whole};
 use crate::eventlog::LogWriter;
 use crate::lcm::{Lcm, Received};
 use crate::timing::{now_utime, LoopReport};
@@ -42,17 +43,33 @@ pub struct LoggerArgs {
     /// Record the channels that do NOT match --channels.
     #[arg(long)]
     pub invert: bool,
-    /// Start a new file after this many MiB.
-    #[arg(long, value_name = "MIB")]
+    /// Start a new file after this many MiB (> 0 and ≤ 1048576, i.e. 1 TiB).
+    #[arg(
+        long,
+        value_name = "MIB",
+        value_parser = Real::above(0.0, 1_048_576.0, "MiB").parser()
+    )]
     pub split_mb: Option<f64>,
     /// Start a new file after this many seconds.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = cli_values::SECONDS.parser())]
     pub rotate_s: Option<f64>,
-    /// Flush to the OS at least this often, ms (bounds what a kill -9 can lose).
-    #[arg(long, default_value_t = 100, value_name = "MS")]
+    /// Flush to the OS at least this often, ms (bounds what a kill -9 can lose; 1 to
+    /// 3600000).
+    #[arg(
+        long,
+        default_value_t = 100,
+        value_name = "MS",
+        value_parser = cli_values::TIMEOUT_MS.parser()
+    )]
     pub flush_ms: u64,
-    /// Messages buffered between the bus and the disk before drops are counted.
-    #[arg(long, default_value_t = 200_000, value_name = "MESSAGES")]
+    /// Messages buffered between the bus and the disk before drops are counted (1 to
+    /// 10000000).
+    #[arg(
+        long,
+        default_value_t = 200_000,
+        value_name = "MESSAGES",
+        value_parser = Whole::<usize>::new(1, 10_000_000, "messages").parser()
+    )]
     pub queue: usize,
     /// Robot name, for the status channel prefix.
     #[arg(long, default_value = "spine")]

@@ -17,6 +17,7 @@ pub mod secure;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
+use crate::cli_values;
 use crate::lcm::{Lcm, Publisher};
 use crate::msg::{status_t, Channels};
 use crate::timing::{now_utime, LoopReport};
@@ -33,13 +34,18 @@ pub struct CommonArgs {
     #[arg(long, value_name = "PREFIX")]
     pub prefix: Option<String>,
     /// Source id stamped on every message (default: derived from the pid and start time).
-    #[arg(long, value_name = "ID")]
+    #[arg(long, value_name = "ID", value_parser = cli_values::ANY_I64.parser())]
     pub source_id: Option<i64>,
     /// Stop after this many seconds (default: run until SIGINT/SIGTERM).
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = cli_values::SECONDS.parser())]
     pub duration_s: Option<f64>,
-    /// Status heartbeat rate, Hz.
-    #[arg(long, default_value_t = 10.0, value_name = "HZ")]
+    /// Status heartbeat rate, Hz (0.01 to 1000).
+    #[arg(
+        long,
+        default_value_t = 10.0,
+        value_name = "HZ",
+        value_parser = cli_values::STATUS_HZ.parser()
+    )]
     pub status_hz: f64,
 }
 

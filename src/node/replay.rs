@@ -33,6 +33,7 @@ use controllers::DynLaw;
 use super::control_core::{ControllerCore, StateOutcome};
 use super::{shutdown_flag, stopping, CommonArgs};
 use crate::auth::payload_of;
+use crate::cli_values::{self, Real};
 use crate::eventlog::{LogEvent, LogReader};
 use crate::msg::{joint_state_t, motor_command_t, setpoint_t, Channels, Message};
 
@@ -62,8 +63,13 @@ pub struct ReplayArgs {
     /// The log file (lcm-logger format).
     #[arg(value_name = "LOG")]
     pub log: PathBuf,
-    /// Playback speed multiplier; 0 = as fast as possible.
-    #[arg(long, default_value_t = 1.0, value_name = "F")]
+    /// Playback speed multiplier (0.001 to 1000000); 0 = as fast as possible.
+    #[arg(
+        long,
+        default_value_t = 1.0,
+        value_name = "F",
+        value_parser = Real::closed(1e-3, 1e6, "").or_zero().parser()
+    )]
     pub speed: f64,
     /// Play only channels matching this regex (matched against the whole name).
     #[arg(long, default_value = ".*", value_name = "REGEX")]
@@ -75,10 +81,10 @@ pub struct ReplayArgs {
     #[arg(long, value_name = "FROM=TO")]
     pub remap: Vec<String>,
     /// Start this many seconds after the log's first event.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = cli_values::OFFSET_S.parser())]
     pub start_s: Option<f64>,
     /// Stop this many seconds after the log's first event.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = cli_values::OFFSET_S.parser())]
     pub end_s: Option<f64>,
     /// Play the selection again and again (until SIGINT/SIGTERM or --duration-s).
     #[arg(long = "loop")]
@@ -96,8 +102,13 @@ pub struct ReplayArgs {
     /// Offline: gains file (default config/robots/<robot>/gains.toml).
     #[arg(long, value_name = "FILE")]
     pub gains: Option<PathBuf>,
-    /// Offline: largest absolute command difference still counted as reproduced.
-    #[arg(long, default_value_t = 0.0, value_name = "X")]
+    /// Offline: largest absolute command difference still counted as reproduced (≥ 0).
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        value_name = "X",
+        value_parser = Real::closed(0.0, f64::INFINITY, "").parser()
+    )]
     pub tolerance: f64,
     /// Offline: model a controller started with --hold-without-setpoint.
     #[arg(long)]
