@@ -1,11 +1,14 @@
 //! `spine lqr`: design an LQR gain with the controllers crate's CARE/DARE solvers and print
 //! K (4 decimals), the closed-loop eigenvalues, the relative Riccati residual and the
-//! controllability/observability ranks. For the balancer models or any A, B, Q, R from TOML.
+//! controllability/observability ranks; or, with `--json`, one JSON object with K, the
+//! Riccati solution P, the eigenvalues and the residual at full precision, for scripts.
+//! For the balancer models or any A, B, Q, R from TOML.
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use controllers::lqr;
 use nalgebra::{DMatrix, DVector};
+use spine::cli_values::Real;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -18,8 +21,27 @@ pub enum LqrModel {
     BalancerDerived,
 }
 
+const EXAMPLES: &str = "\
+Examples:
+  spine lqr --model balancer-paper                 the paper's gain K
+  spine lqr --model balancer-derived --q 1,100,100,100,1,1 --r 1
+  spine lqr --model balancer-derived --dt 0.001    DARE on the ZOH-discretised model
+  spine lqr --model balancer-paper --json          K, P, eigenvalues, residual as JSON
+  spine lqr --matrices my_system.toml              any A, B, Q, R (format: --help)";
+
 const MATRICES_HELP: &str = "\
-TOML file with the matrices (rows as arrays). Example:
+Examples:
+  spine lqr --model balancer-paper                 the paper's gain K
+  spine lqr --model balancer-derived --q 1,100,100,100,1,1 --r 1
+  spine lqr --model balancer-derived --dt 0.001    DARE on the ZOH-discretised model
+  spine lqr --model balancer-paper --json          K, P, eigenvalues, residual as JSON
+  spine lqr --matrices my_system.toml              any A, B, Q, R (format below)
+
+--json prints one object: title, equation (CARE or DARE), dt_s, n, controllability_rank,
+observability_rank, k and p (arrays of rows), closed_loop_eigenvalues ([{re, im}]) and
+residual, every number at full precision.
+
+--matrices: a TOML file with the matrices (rows as arrays). Example:
 
     # continuous-time model x' = A x + B u
     a = [[0.0, 1.0],
@@ -34,7 +56,7 @@ TOML file with the matrices (rows as arrays). Example:
 
 /// Arguments of `spine lqr`.
 #[derive(Args, Debug)]
-#[command(after_long_help = MATRICES_HELP)]
+#[command(after_help = EXAMPLES, after_long_help = MATRICES_HELP)]
 pub struct LqrArgs {
     /// Built-in model to design on.
     #[arg(
@@ -44,20 +66,34 @@ pub struct LqrArgs {
         required_unless_present = "matrices"
     )]
     pub model: Option<LqrModel>,
-    /// State weight Q as a comma-separated diagonal (built-in models; default the paper's
-    /// 1,100,100,100,1,1).
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    /// State weight Q as a comma-separated diagonal, each ≥ 0 (built-in models; default
+    /// the paper's 1,100,100,100,1,1).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "Q",
+        value_parser = Real::closed(0.0, f64::INFINITY, "").parser()
+    )]
     pub q: Option<Vec<f64>>,
-    /// Input weight R (built-in models; default 1).
-    #[arg(long)]
+    /// Input weight R, > 0 (built-in models; default 1).
+    #[arg(long, value_name = "R", value_parser = Real::above(0.0, f64::INFINITY, "").parser())]
     pub r: Option<f64>,
-    /// Sample period in seconds: discretise by zero-order hold and solve the DARE.
-    #[arg(long)]
+    /// Sample period in seconds (> 0 and ≤ 1000): discretise by zero-order hold and solve
+    /// the DARE.
+    #[arg(long, value_name = "SECONDS", value_parser = DT_S.parser())]
     pub dt: Option<f64>,
     /// Read A, B, Q, R from a TOML file (see the format below).
     #[arg(long, value_name = "FILE.toml")]
     pub matrices: Option<PathBuf>,
+    /// Print one JSON object (K, P, eigenvalues, residual, ranks at full precision)
+    /// instead of the text report.
+    #[arg(long)]
+    pub json: bool,
 }
+
+/// Sample periods `--dt` (and a matrices file's `dt`) may take.
+const DT_S: Real = Real::above(0.0, 1000.0, "s");
 
 /// One LQR problem.
 #[derive(Clone, Debug)]
@@ -164,13 +200,29 @@ fn psd_sqrt(q: &DMatrix<f64>) -> DMatrix<f64> {
     &e.eigenvectors * DMatrix::from_diagonal(&d) * e.eigenvectors.transpose()
 }
 
-/// Solve and format the report.
-pub fn report(p: &Problem) -> Result<String> {
-    let mut out = String::new();
+/// A solved problem: the solution and what the report says about it.
+#[derive(Clone, Debug)]
+pub struct Design {
+    pub title: String,
+    /// Solved as a DARE (discrete model) rather than a CARE.
+    pub discrete: bool,
+    /// The ZOH sample period, when the model was discretised.
+    pub dt_s: Option<f64>,
+    /// State dimension.
+    pub n: usize,
+    pub controllability_rank: usize,
+    /// Observability rank and the output matrix it was taken with ("C" or "Q^1/2"), when
+    /// that matrix has n columns.
+    pub observability: Option<(&'static str, usize)>,
+    pub sol: lqr::LqrSolution,
+}
+
+/// Solve the problem.
+pub fn design(p: &Problem) -> Result<Design> {
     let (a, b, discrete) = match p.dt_s {
         Some(dt) => {
-            if !(dt.is_finite() && dt > 0.0) {
-                bail!("--dt must be a positive number of seconds, got {dt}");
+            if let Err(e) = DT_S.check(dt) {
+                bail!("--dt (or the file's dt) {e}, got {dt}");
             }
             if p.a.nrows() != p.a.ncols() || p.b.nrows() != p.a.nrows() {
                 bail!("A must be square and B must have as many rows as A");
@@ -186,26 +238,42 @@ pub fn report(p: &Problem) -> Result<String> {
         lqr::care(&a, &b, &p.q, &p.r)
     }
     .map_err(|e| anyhow::anyhow!("LQR design failed: {e}"))?;
-    writeln!(out, "{}", p.title)?;
-    match p.dt_s {
+    let n = a.nrows();
+    let c = p.c.clone().unwrap_or_else(|| psd_sqrt(&p.q));
+    let observability = (c.ncols() == n).then(|| {
+        (
+            if p.c.is_some() { "C" } else { "Q^1/2" },
+            lqr::observability_rank(&a, &c),
+        )
+    });
+    Ok(Design {
+        title: p.title.clone(),
+        discrete,
+        dt_s: p.dt_s,
+        n,
+        controllability_rank: lqr::controllability_rank(&a, &b),
+        observability,
+        sol,
+    })
+}
+
+/// The text report: K to 4 decimals, eigenvalues to 6, the residual to 4 digits.
+pub fn text(d: &Design) -> Result<String> {
+    let mut out = String::new();
+    let (sol, n, discrete) = (&d.sol, d.n, d.discrete);
+    writeln!(out, "{}", d.title)?;
+    match d.dt_s {
         Some(dt) => writeln!(out, "DARE on the ZOH-discretised model, dt = {dt} s")?,
         None if discrete => writeln!(out, "DARE (discrete model)")?,
         None => writeln!(out, "CARE (continuous model)")?,
     }
-    let n = a.nrows();
-    let c = p.c.clone().unwrap_or_else(|| psd_sqrt(&p.q));
     writeln!(
         out,
         "controllability rank: {} of {n}",
-        lqr::controllability_rank(&a, &b)
+        d.controllability_rank
     )?;
-    if c.ncols() == n {
-        writeln!(
-            out,
-            "observability rank ({}): {} of {n}",
-            if p.c.is_some() { "C" } else { "Q^1/2" },
-            lqr::observability_rank(&a, &c)
-        )?;
+    if let Some((with, rank)) = d.observability {
+        writeln!(out, "observability rank ({with}): {rank} of {n}")?;
     }
     writeln!(out, "K (u = -K x):")?;
     for i in 0..sol.k.nrows() {
@@ -232,6 +300,57 @@ pub fn report(p: &Problem) -> Result<String> {
     }
     writeln!(out, "relative Riccati residual: {:.3e}", sol.residual)?;
     Ok(out)
+}
+
+fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows())
+        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+        .collect()
+}
+
+/// The JSON form of a design, fields in report order.
+#[derive(serde::Serialize)]
+struct JsonDesign<'a> {
+    title: &'a str,
+    equation: &'static str,
+    dt_s: Option<f64>,
+    n: usize,
+    controllability_rank: usize,
+    observability_rank: Option<usize>,
+    /// Rows of K (u = −K x).
+    k: Vec<Vec<f64>>,
+    /// Rows of the Riccati solution P.
+    p: Vec<Vec<f64>>,
+    closed_loop_eigenvalues: Vec<JsonComplex>,
+    residual: f64,
+}
+
+#[derive(serde::Serialize)]
+struct JsonComplex {
+    re: f64,
+    im: f64,
+}
+
+/// The design as one line of JSON, every number at full (round-trip) precision.
+pub fn json(d: &Design) -> Result<String> {
+    let j = JsonDesign {
+        title: &d.title,
+        equation: if d.discrete { "DARE" } else { "CARE" },
+        dt_s: d.dt_s,
+        n: d.n,
+        controllability_rank: d.controllability_rank,
+        observability_rank: d.observability.map(|(_, r)| r),
+        k: rows(&d.sol.k),
+        p: rows(&d.sol.x),
+        closed_loop_eigenvalues: d
+            .sol
+            .closed_loop_eigs
+            .iter()
+            .map(|l| JsonComplex { re: l.re, im: l.im })
+            .collect(),
+        residual: d.sol.residual,
+    };
+    serde_json::to_string(&j).context("formatting the design as JSON")
 }
 
 /// Build the problem from the arguments.
@@ -281,14 +400,22 @@ pub fn problem(args: &LqrArgs) -> Result<Problem> {
 
 /// Entry point of `spine lqr`.
 pub fn run(args: &LqrArgs) -> Result<()> {
-    let p = problem(args)?;
-    print!("{}", report(&p)?);
+    let d = design(&problem(args)?)?;
+    if args.json {
+        println!("{}", json(&d)?);
+    } else {
+        print!("{}", text(&d)?);
+    }
     Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn report(p: &Problem) -> Result<String> {
+        text(&design(p)?)
+    }
 
     #[test]
     fn balancer_paper_prints_the_papers_gain() {
@@ -298,6 +425,7 @@ mod tests {
             r: None,
             dt: None,
             matrices: None,
+            json: false,
         };
         let text = report(&problem(&args).unwrap()).unwrap();
         assert!(
@@ -319,5 +447,126 @@ mod tests {
         let bad = parse_matrices("a = [[1.0]]\nb = [[0.0]]\nq = [1.0]\nr = 1.0").unwrap();
         let e = report(&bad).unwrap_err().to_string();
         assert!(e.contains("stabilisable"), "{e}");
+    }
+
+    fn paper(dt: Option<f64>) -> Design {
+        let args = LqrArgs {
+            model: Some(LqrModel::BalancerPaper),
+            q: None,
+            r: None,
+            dt,
+            matrices: None,
+            json: true,
+        };
+        design(&problem(&args).expect("problem")).expect("design")
+    }
+
+    fn matrix(v: &serde_json::Value) -> Vec<Vec<f64>> {
+        v.as_array()
+            .expect("rows")
+            .iter()
+            .map(|r| {
+                r.as_array()
+                    .expect("row")
+                    .iter()
+                    .map(|x| x.as_f64().expect("number"))
+                    .collect()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn json_has_the_text_reports_gain_at_full_precision() {
+        let d = paper(None);
+        let printed = json(&d).expect("json");
+        assert!(printed.starts_with("{\"title\":"), "{printed}");
+        let v: serde_json::Value = serde_json::from_str(&printed).expect("valid JSON");
+        assert_eq!(v["equation"], "CARE");
+        assert_eq!(v["n"], 6);
+        assert_eq!(v["controllability_rank"], 6);
+        let k = matrix(&v["k"]);
+        assert_eq!((k.len(), k[0].len()), (1, 6));
+        // the text report's K is the JSON's, rounded to 4 decimals
+        let text = text(&d).expect("text");
+        let row: Vec<String> = k[0].iter().map(|x| format!("{x:.4}")).collect();
+        assert!(text.contains(&format!("[{}]", row.join(" "))), "{text}");
+        assert!(text.contains("[1.0000 28.6718 403.1539 12.5734 1.7862 446.7962]"));
+        // and the printed digits carry every bit of the solver's K and P (read back with
+        // the correctly rounded std parser: serde_json's own may be off by one ulp)
+        let exact = |key: &str| -> Vec<Vec<f64>> {
+            let from = printed.find(&format!("\"{key}\":[[")).expect(key) + key.len() + 5;
+            let to = from + printed[from..].find("]]").expect("end of matrix");
+            printed[from..to]
+                .split("],[")
+                .map(|r| r.split(',').map(|x| x.parse().expect("number")).collect())
+                .collect()
+        };
+        for (j, x) in exact("k")[0].iter().enumerate() {
+            assert_eq!(x.to_bits(), d.sol.k[(0, j)].to_bits(), "K[{j}]");
+        }
+        let p_exact = exact("p");
+        let p = matrix(&v["p"]);
+        assert_eq!((p.len(), p[0].len()), (6, 6));
+        for i in 0..6 {
+            for j in 0..6 {
+                assert_eq!(
+                    p_exact[i][j].to_bits(),
+                    d.sol.x[(i, j)].to_bits(),
+                    "P[{i}][{j}]"
+                );
+                let scale = p[i][j].abs().max(p[j][i].abs()).max(1.0);
+                assert!((p[i][j] - p[j][i]).abs() <= 1e-9 * scale, "P symmetric");
+            }
+        }
+        // P is the Riccati solution K came from: K = R⁻¹ Bᵀ P (R = 1)
+        let (_, b) = balancer(LqrModel::BalancerPaper);
+        for j in 0..6 {
+            let bp: f64 = (0..6).map(|i| b[(i, 0)] * p[i][j]).sum();
+            assert!(
+                (bp - k[0][j]).abs() <= 1e-6 * k[0][j].abs().max(1.0),
+                "K[{j}]"
+            );
+        }
+        let eigs = v["closed_loop_eigenvalues"]
+            .as_array()
+            .expect("eigenvalues");
+        assert_eq!(eigs.len(), 6);
+        assert!(eigs.iter().all(|l| l["re"].as_f64().expect("re") < 0.0));
+        let res = v["residual"].as_f64().expect("residual");
+        assert!((0.0..1e-9).contains(&res), "residual {res}");
+    }
+
+    #[test]
+    fn json_of_a_discretised_design_says_dare_and_its_period() {
+        let d = paper(Some(0.01));
+        let v: serde_json::Value =
+            serde_json::from_str(&json(&d).expect("json")).expect("valid JSON");
+        assert_eq!(v["equation"], "DARE");
+        assert_eq!(v["dt_s"], 0.01);
+        for l in v["closed_loop_eigenvalues"]
+            .as_array()
+            .expect("eigenvalues")
+        {
+            let (re, im) = (l["re"].as_f64().expect("re"), l["im"].as_f64().expect("im"));
+            assert!(re.hypot(im) < 1.0, "|λ| < 1");
+        }
+        assert!(v["residual"].as_f64().expect("residual") < 1e-9);
+    }
+
+    #[test]
+    fn hostile_periods_are_errors_not_panics() {
+        for dt in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e300, 1e-300] {
+            let mut p = problem(&LqrArgs {
+                model: Some(LqrModel::BalancerPaper),
+                q: None,
+                r: None,
+                dt: None,
+                matrices: None,
+                json: false,
+            })
+            .expect("problem");
+            p.dt_s = Some(dt);
+            assert!(design(&p).is_err(), "dt {dt}");
+        }
     }
 }
