@@ -26,10 +26,20 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Small self-checks of the LCM set-up.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  \
+            spine demo pubsub                       1000 messages at 1 kHz through LCM on this host"
+    )]
     Demo(DemoCmd),
     /// Run a driver process: the robot's actuators and sensors.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  \
+            spine driver sim --robot balancer --q0 0,0.1,0.1,0\n  \
+            spine driver serial --robot balancer --port /dev/ttyACM0\n  \
+            spine driver linux --robot arm2 --config config/hardware/arm2-linux.toml"
+    )]
     Driver(spine::node::driver::DriverKind),
     /// Emulate a motor-controller board (sim models) on a pseudo-terminal.
     BoardEmulator(spine::node::board_emulator::BoardEmulatorArgs),
@@ -56,12 +66,27 @@ enum Command {
     /// Fault injection for test benches: malformed traffic or a faulty controller.
     Chaos(cmd::chaos::ChaosArgs),
     /// Log tools: info, dump (JSON lines / CSV), filter, plot.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  \
+            spine log info run.lcmlog\n  \
+            spine log dump run.lcmlog --channel 'BALANCER/JOINT_STATE' --format csv\n  \
+            spine log filter run.lcmlog part.lcmlog --start-s 1.5 --end-s 3\n  \
+            spine log plot run.lcmlog --channel BALANCER/JOINT_STATE --field 'position[1]' -o tilt.png\n\n\
+            Exit codes: 0 = done, intact log; 2 = done, damaged log; 1 = error (docs/logs.md)."
+    )]
     Log(cmd::log::LogCmd),
     /// Play a log onto the bus, or (--offline) re-run a law on it and diff the commands.
     Replay(spine::node::replay::ReplayArgs),
     /// Key files for authenticated command channels: generate, fingerprint, rotate.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  \
+            spine keys generate --role controller --out controller.key\n  \
+            spine keys fingerprint controller.key\n  \
+            spine keys rotate --in controller.key --out controller.key.new --overlap-s 3600\n\n\
+            Format, deployment and rotation: SECURITY.md."
+    )]
     Keys(cmd::keys::KeysCmd),
     /// Emergency stop: assert (no key needed) or release (signed when drivers check keys).
     Estop(cmd::estop::EstopArgs),

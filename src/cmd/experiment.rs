@@ -7,6 +7,12 @@ use std::path::PathBuf;
 
 /// Arguments of `spine experiment`.
 #[derive(Args, Debug)]
+#[command(after_help = "Examples:\n  \
+    spine experiment seed001                 the balancer's LQR runs into results/seed001/\n  \
+    spine experiment seed000 --out /tmp/exp  PCT on the 3-DOF arm\n  \
+    spine experiment all --out out/          every paper's runs (minutes)\n\n\
+    Each writes CSV tables, PNG figures and a markdown summary (also printed);\n\
+    what the runs show is in experiments/README.md.")]
 pub struct ExperimentArgs {
     /// Experiment: seed000 (PCT, 3-DOF arm), seed001 (balancer LQR), seed002 (NPD+, 2-DOF
     /// arm), or all.

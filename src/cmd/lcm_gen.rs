@@ -8,6 +8,12 @@ use anyhow::{bail, Context};
 
 /// Arguments of `spine lcm-gen`.
 #[derive(clap::Args, Debug)]
+#[command(after_help = "Examples:\n  \
+    spine lcm-gen --fingerprints lcmtypes/*.lcm          the same as lcm-gen's\n  \
+    spine lcm-gen --fingerprints lcmtypes/joint_state_t.lcm\n  \
+    spine lcm-gen --rust -o /tmp/gen lcmtypes/*.lcm      Rust types into /tmp/gen/mod.rs\n\n\
+    Use the generated mod.rs with include! inside a module; the types encode and\n\
+    decode byte for byte as lcm-gen's (lcmgen/README.md).")]
 pub struct LcmGenArgs {
     /// Write Rust types for FILES to DIR/mod.rs (use it with `include!` inside a module).
     #[arg(long)]
