@@ -111,8 +111,25 @@ fn cli_command() -> clap::Command {
     spine::cli_values::negative_numbers_as_values(Cli::command())
 }
 
+/// Prints a command-line error and exits 1, the code every spine command uses for an
+/// error (`log` and `replay` give 2 its own meaning: damaged log, diverged replay); help
+/// and --version exit 0 as usual.
+fn usage_error(e: clap::Error) -> ! {
+    if !e.use_stderr() {
+        e.exit();
+    }
+    let _ = e.print();
+    std::process::exit(1);
+}
+
 fn main() {
-    let cli = Cli::from_arg_matches(&cli_command().get_matches()).unwrap_or_else(|e| e.exit());
+    let cli = match cli_command()
+        .try_get_matches()
+        .and_then(|m| Cli::from_arg_matches(&m))
+    {
+        Ok(cli) => cli,
+        Err(e) => usage_error(e),
+    };
     let r = match &cli.command {
         Command::Demo(DemoCmd::Pubsub(a)) => spine::node::demo::pubsub(a),
         Command::Driver(k) => spine::node::driver::run(k),

@@ -826,9 +826,10 @@ fn write_fixture_log(path: &Path) {
     w.flush().expect("flush");
 }
 
-/// A clap usage error (as opposed to the command's own exit code 2, e.g. a damaged log).
+/// A command-line error: exit code 1 (as every error; 2 is a damaged log or a diverged
+/// replay) with clap's pointer to the help.
 fn is_usage_error(o: &Outcome) -> bool {
-    o.code == Some(2) && o.output.contains("For more information, try '--help'")
+    o.code == Some(1) && o.output.contains("For more information, try '--help'")
 }
 
 fn show(args: &[OsString]) -> String {
@@ -979,6 +980,14 @@ fn no_hostile_value_makes_any_subcommand_panic() {
         if *is_opt && taken_for_flag {
             failures.push(format!(
                 "negative value taken for a flag: spine {}\n{}",
+                show(&o.args),
+                o.output
+            ));
+        }
+        if o.code == Some(2) && o.output.contains("For more information, try '--help'") {
+            failures.push(format!(
+                "a command-line error must exit 1, not 2 (damaged log, diverged replay): \
+                 spine {}\n{}",
                 show(&o.args),
                 o.output
             ));
