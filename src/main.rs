@@ -4,7 +4,7 @@ mod cmd;
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -28,10 +28,20 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Small self-checks of the LCM set-up.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  \
+            spine demo pubsub                       1000 messages at 1 kHz through LCM on this host"
+    )]
     Demo(DemoCmd),
     /// Run a driver process: the robot's actuators and sensors.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  \
+            spine driver sim --robot balancer --q0 0,0.1,0.1,0\n  \
+            spine driver serial --robot balancer --port /dev/ttyACM0\n  \
+            spine driver linux --robot arm2 --config config/hardware/arm2-linux.toml"
+    )]
     Driver(spine::node::driver::DriverKind),
     /// Emulate a motor-controller board (sim models) on a pseudo-terminal.
     BoardEmulator(spine::node::board_emulator::BoardEmulatorArgs),
@@ -58,12 +68,27 @@ enum Command {
     /// Fault injection for test benches: malformed traffic or a faulty controller.
     Chaos(cmd::chaos::ChaosArgs),
     /// Log tools: info, dump (JSON lines / CSV), filter, plot.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  \
+            spine log info run.lcmlog\n  \
+            spine log dump run.lcmlog --channel 'BALANCER/JOINT_STATE' --format csv\n  \
+            spine log filter run.lcmlog part.lcmlog --start-s 1.5 --end-s 3\n  \
+            spine log plot run.lcmlog --channel BALANCER/JOINT_STATE --field 'position[1]' -o tilt.png\n\n\
+            Exit codes: 0 = done, intact log; 2 = done, damaged log; 1 = error (docs/logs.md)."
+    )]
     Log(cmd::log::LogCmd),
     /// Play a log onto the bus, or (--offline) re-run a law on it and diff the commands.
     Replay(spine::node::replay::ReplayArgs),
     /// Key files for authenticated command channels: generate, fingerprint, rotate.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  \
+            spine keys generate --role controller --out controller.key\n  \
+            spine keys fingerprint controller.key\n  \
+            spine keys rotate --in controller.key --out controller.key.new --overlap-s 3600\n\n\
+            Format, deployment and rotation: SECURITY.md."
+    )]
     Keys(cmd::keys::KeysCmd),
     /// Emergency stop: assert (no key needed) or release (signed when drivers check keys).
     Estop(cmd::estop::EstopArgs),
@@ -75,8 +100,32 @@ enum DemoCmd {
     Pubsub(spine::node::demo::PubSubArgs),
 }
 
+/// The command line: clap's derived tree, with negative numbers taken as option values
+/// everywhere (`--duration-s -5` meets the option's range check).
+fn cli_command() -> clap::Command {
+    spine::cli_values::negative_numbers_as_values(Cli::command())
+}
+
+/// Prints a command-line error and exits 1, the code every spine command uses for an
+/// error (`log` and `replay` give 2 its own meaning: damaged log, diverged replay); help
+/// and --version exit 0 as usual.
+fn usage_error(e: clap::Error) -> ExitCode {
+    if !e.use_stderr() {
+        let _ = e.print();
+        return ExitCode::SUCCESS;
+    }
+    let _ = e.print();
+    ExitCode::FAILURE
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match cli_command()
+        .try_get_matches()
+        .and_then(|m| Cli::from_arg_matches(&m))
+    {
+        Ok(cli) => cli,
+        Err(e) => return usage_error(e),
+    };
     let r = match &cli.command {
         Command::Demo(DemoCmd::Pubsub(a)) => spine::node::demo::pubsub(a).map(|()| 0),
         Command::Driver(k) => spine::node::driver::run(k).map(|()| 0),
@@ -108,6 +157,41 @@ fn main() -> ExitCode {
         Err(e) => {
             eprintln!("spine: error: {e:#}");
             ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_command_tree_is_consistent() {
+        cli_command().debug_assert();
+    }
+
+    #[test]
+    fn negative_numbers_reach_the_range_check_in_every_role() {
+        for args in [
+            &[
+                "spine",
+                "driver",
+                "sim",
+                "--robot",
+                "arm3",
+                "--duration-s",
+                "-5",
+            ][..],
+            &["spine", "replay", "run.lcmlog", "--speed", "-1"][..],
+            &["spine", "deputy", "--host", "h", "--stop-timeout-s", "-1"][..],
+        ] {
+            let e = cli_command()
+                .try_get_matches_from(args)
+                .expect_err("a negative value is out of range");
+            let text = e.to_string();
+            assert_eq!(e.kind(), clap::error::ErrorKind::ValueValidation, "{text}");
+            assert!(text.contains("must be"), "{text}");
+            assert!(!text.contains("-- -"), "{text}");
         }
     }
 }

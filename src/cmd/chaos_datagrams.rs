@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use rand::{Rng, SeedableRng};
+use spine::cli_values::{Real, EVERY_N};
 use spine::node::{shutdown_flag, stopping, CommonArgs};
 use spine_wire::gen::Grammar;
 use spine_wire::udpm::{fragment_datagram, short_datagram};
@@ -44,10 +45,15 @@ pub struct DatagramsArgs {
     pub channel: Option<String>,
     /// Bursts to send (a burst is one to a few dozen datagrams); default: until
     /// --duration-s or SIGINT.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", value_parser = EVERY_N.parser())]
     pub count: Option<u64>,
     /// Bursts per second.
-    #[arg(long, default_value_t = 2000.0, value_name = "HZ")]
+    #[arg(
+        long,
+        default_value_t = 2000.0,
+        value_name = "HZ",
+        value_parser = Real::above(0.0, 1e6, "Hz").parser()
+    )]
     pub rate_hz: f64,
     /// Seed of the grammar's generator.
     #[arg(long, default_value_t = 1)]
