@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use rand::{Rng, SeedableRng};
-use spine::cli_values::{Real, EVERY_N};
+use spine::cli_values::{Real, Whole, EVERY_N};
 use spine::node::{shutdown_flag, stopping, CommonArgs};
 use spine_wire::gen::Grammar;
 use spine_wire::udpm::{fragment_datagram, short_datagram};
@@ -56,7 +56,12 @@ pub struct DatagramsArgs {
     )]
     pub rate_hz: f64,
     /// Seed of the grammar's generator.
-    #[arg(long, default_value_t = 1)]
+    #[arg(
+        long,
+        default_value_t = 1,
+        value_name = "N",
+        value_parser = Whole::<u64>::new(0, u64::MAX, "").parser()
+    )]
     pub seed: u64,
     #[command(flatten)]
     pub common: CommonArgs,
