@@ -83,7 +83,7 @@ fn a_process_that_fails_at_start_shows_its_log_is_given_up_on_and_fails_the_laun
     r.fails_with(
         1,
         &[
-            "typo exited (exit status: 2)",
+            "typo exited (exit status: 1)",
             "last lines of",
             "typo.log:",
             "| error: unrecognized subcommand 'drivr'",
@@ -91,7 +91,7 @@ fn a_process_that_fails_at_start_shows_its_log_is_given_up_on_and_fails_the_laun
             "| spine: error: unknown robot \"balancr\"",
             "typo ended within 1 s of starting 5 times in a row; it is not restarted again",
             "no process runs or will be restarted: ending the run",
-            "typo given up on after 5 quick exits; last: exit status: 2",
+            "typo given up on after 5 quick exits; last: exit status: 1",
             "driver ended in failure (exit status: 1)",
             "2 of 3 processes never ran or ended in failure: typo, driver",
         ],
@@ -146,7 +146,7 @@ fn a_remote_process_that_fails_at_start_is_reported_with_its_output_and_given_up
     r.fails_with(
         1,
         &[
-            "typo exited on h1 (exit status: 2)",
+            "typo exited on h1 (exit status: 1)",
             "last lines of its output on h1:",
             "| error: unrecognized subcommand 'drivr'",
             "on h1: typo ended within 1 s of starting 5 times in a row",
