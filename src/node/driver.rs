@@ -22,7 +22,7 @@ use drivers::{
 use sim::{ActuatorCommand, JointSample};
 
 use super::secure::{self, AuthArgs, Reloader};
-use super::{session_nonce, shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
+use super::{run_entropy, shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
 use crate::auth;
 use crate::cli_values::{self, Real, Whole};
 use crate::msg::{encoder_t, estop_t, joint_state_t, motor_command_t};
@@ -642,7 +642,7 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
         actuators: backend.actuator_count(),
         joints: n_joints,
     };
-    let session = session_nonce();
+    let session = drivers::safety::session_nonce(run_entropy());
     let mut sup = Supervisor::new(cfg, dims, session)
         .map_err(|e| anyhow::anyhow!("{}: {e}", safety_path.display()))?;
 
@@ -980,17 +980,7 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
         .as_ref()
         .and_then(|g| g.lock().ok().map(|v| v.counters().clone()))
     {
-        eprintln!(
-            "{name}: auth: {} commands accepted, {} rejected ({})",
-            c.accepted,
-            c.rejected_total(),
-            c.status_counters()
-                .iter()
-                .filter(|(n, v)| *v > 0 && n.starts_with("auth_rejected"))
-                .map(|(n, v)| format!("{}={v}", n.trim_start_matches("auth_rejected_")))
-                .collect::<Vec<_>>()
-                .join(" ")
-        );
+        eprintln!("{name}: auth: {}", c.summary());
     }
     let mut timing = Vec::new();
     push_timing(&mut timing, &rtt.hist, &jitter);

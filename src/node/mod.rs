@@ -71,16 +71,11 @@ pub fn default_source_id() -> i64 {
     (pid << 32) | (now_utime() & 0xFFFF_FFFF)
 }
 
-/// A random-enough per-run nonce (drivers' session ids).
-pub fn session_nonce() -> i64 {
-    let t = now_utime();
-    let pid = i64::from(std::process::id());
-    // splitmix64 of time and pid
-    let mut z = (t as u64) ^ ((pid as u64) << 40) ^ 0x9E37_79B9_7F4A_7C15;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    (z >> 1) as i64
+/// Per-run entropy for nonces: the start time in µs mixed with the pid. Feed it to
+/// `drivers::safety::session_nonce`, which mixes it and never returns 0 (a zero session
+/// id is what a sender that forgot the field sends, and `Supervisor::new` refuses it).
+pub fn run_entropy() -> u64 {
+    (now_utime() as u64) ^ (u64::from(std::process::id()) << 40)
 }
 
 /// Whether SCHED_FIFO can be had here (root or CAP_SYS_NICE, and chrt installed); said
