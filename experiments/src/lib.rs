@@ -7,6 +7,7 @@
 use anyhow::{bail, Result};
 use std::path::Path;
 
+pub mod outcome;
 pub mod output;
 pub mod plot;
 pub mod runner;

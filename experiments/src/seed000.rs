@@ -5,6 +5,7 @@
 //! Case U runs 4 s (the path's duration), case A runs 1 s; the setpoint holds the end point
 //! after the path. Errors are e = q − q*.
 
+use crate::outcome::{classify, Outcome};
 use crate::output::{f, md_table, subdir, write_csv, Summary};
 use crate::plot::{write_figure, Panel, Series};
 use crate::runner::{run_loop, Trace};
@@ -102,6 +103,18 @@ pub fn simulate(run: &Run) -> Result<Trace> {
     )
 }
 
+/// The run's outcome, from e(t) = max_j |e_j(t)| (see [`crate::outcome`]).
+pub fn outcome(tr: &Trace) -> Outcome {
+    let e_max_rad: Vec<f64> = (0..tr.t.len())
+        .map(|i| {
+            (0..3)
+                .map(|j| (tr.q[i][j] - tr.q_ref[i][j]).abs())
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    classify(&e_max_rad, tr.diverged_at_s)
+}
+
 /// Runs everything and writes CSV, figures and the summary into `<out>/seed000`.
 pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
     let dir = subdir(out, "seed000")?;
@@ -134,10 +147,8 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
         s.metrics
             .push((format!("{}.peak_torque_nm", run.name), peak));
         row.push(f(peak, 1));
-        row.push(match tr.diverged_at_s {
-            Some(t) => format!("diverged at {t:.3} s"),
-            None => run.verdict.to_string(),
-        });
+        row.push(outcome(&tr).to_string());
+        row.push(run.verdict.to_string());
         rows.push(row);
         let csv = dir.join(format!("{}.csv", run.name));
         let data: Vec<Vec<f64>> = (0..tr.t.len())
@@ -235,7 +246,8 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
             "final|e2|",
             "final|e3|",
             "peak|τ| N·m",
-            "paper's verdict / outcome",
+            "outcome (computed)",
+            "paper's verdict",
         ],
         &rows,
     );
@@ -243,7 +255,11 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
         "## Seed 000: partial computed torque on the 3-DOF arm\n\n\
          RK4 at 0.25 ms, command held over each 1 ms period. Errors in rad; case U over 4 s, \
          case A over 1 s. Eq. 29's K4 term runs in the actuator's acceleration loop \
-         (A2–A4); A2-naive feeds back the previous sample's measured acceleration instead.\n\n{table}"
+         (A2–A4); A2-naive feeds back the previous sample's measured acceleration instead.\n\n\
+         The outcome is computed from e(t) = max_j |e_j(t)| alone: diverged if the run stopped, \
+         e is non-finite or the last 10 % of the run has max e > π rad; converged if that max \
+         is below 0.01 rad and not above the max over the 10 % before; bounded otherwise. \
+         The paper's verdict is quoted beside it, not checked.\n\n{table}"
     );
     let md = dir.join("summary.md");
     crate::output::write_text(&md, &s.markdown)?;

@@ -55,3 +55,18 @@ fn naive_sampled_acceleration_feedback_diverges() {
     assert_eq!(runs()[6].name, "A2");
     assert!(a2.diverged_at_s.is_none());
 }
+
+#[test]
+fn outcome_is_computed_from_the_run_not_quoted() {
+    use experiments::outcome::Class;
+    use experiments::seed000::outcome;
+    let t = all();
+    let class = |n: &str| outcome(&t[n]).class;
+    assert_eq!(class("U4"), Class::Converged, "{}", outcome(&t["U4"]));
+    assert_eq!(class("U-CT"), Class::Converged);
+    // U1 (PD + gravity, "fair") keeps a steady lag of ≈ 0.07 rad: bounded, not converged.
+    assert_eq!(class("U1"), Class::Bounded, "{}", outcome(&t["U1"]));
+    let naive = simulate(&naive_run()).expect("simulate");
+    assert_eq!(outcome(&naive).class, Class::Diverged);
+    assert!(outcome(&naive).to_string().starts_with("diverged (stopped at "));
+}
