@@ -408,7 +408,7 @@ fn log_dump_shows_envelope_and_inner_message() {
         header[..10],
         [
             "eventnum",
-            "utime",
+            "recv_utime",
             "channel",
             "type",
             "envelope.source_id",

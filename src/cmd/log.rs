@@ -45,6 +45,7 @@ pub enum LogCmd {
         (`type`, `data`) plus its envelope: JSON `\"envelope\": {\"type\": \"spine.signed_t\",\n\
         \"source_id\", \"seq\", \"utime\", \"key_id\", \"payload_fingerprint\", \"verified\": false}`,\n\
         CSV columns envelope.* after `type`. NOT verified: the dump holds no keys.\n\
+        CSV: `recv_utime` is when the logger received the event, `utime` the message's stamp.\n\
         A malformed envelope is undecodable (hex with a note, counted on stderr).\n\n\
         Exit codes as for `spine log info`.")]
     Dump(DumpArgs),
@@ -561,9 +562,11 @@ fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
                         continue;
                     }
                 };
+                // `recv_utime`: when the logger received the event; the message's own
+                // `utime` (when its sender stamped it) is a column of the message further on
                 let mut cols = vec![
                     ("eventnum".to_owned(), ev.eventnum.to_string()),
-                    ("utime".to_owned(), ev.utime.to_string()),
+                    ("recv_utime".to_owned(), ev.utime.to_string()),
                     ("channel".to_owned(), ev.channel.clone()),
                     ("type".to_owned(), t),
                 ];
