@@ -134,6 +134,27 @@ impl AuthCounters {
     pub fn rejected_total(&self) -> u64 {
         self.rejected.iter().sum()
     }
+    /// One line for a log: "5 commands accepted, 0 rejected", or with the reasons of the
+    /// rejects when there were any: "…, 3 rejected (bad_mac=2 stale=1)".
+    pub fn summary(&self) -> String {
+        let reasons: Vec<String> = Reject::ALL
+            .iter()
+            .filter(|r| self.rejected_for(**r) > 0)
+            .map(|r| {
+                let name = r.counter_name().trim_start_matches("auth_rejected_");
+                format!("{name}={}", self.rejected_for(*r))
+            })
+            .collect();
+        let mut s = format!(
+            "{} commands accepted, {} rejected",
+            self.accepted,
+            self.rejected_total()
+        );
+        if !reasons.is_empty() {
+            s.push_str(&format!(" ({})", reasons.join(" ")));
+        }
+        s
+    }
     /// `(name, value)` pairs in the shape `status_t` counters are pushed in.
     pub fn status_counters(&self) -> Vec<(&'static str, i64)> {
         let c = |v: u64| i64::try_from(v).unwrap_or(i64::MAX);
@@ -738,5 +759,26 @@ impl Verifier {
         }
         self.last.retain(|_, m| !m.is_empty());
         self.tracked = self.last.values().map(HashMap::len).sum();
+    }
+}
+
+#[cfg(test)]
+mod summary_tests {
+    use super::*;
+
+    #[test]
+    fn summary_names_the_reasons_and_has_no_empty_parentheses() {
+        let mut c = AuthCounters::default();
+        for _ in 0..5 {
+            c.count(Ok(()));
+        }
+        assert_eq!(c.summary(), "5 commands accepted, 0 rejected");
+        c.count(Err(Reject::BadMac));
+        c.count(Err(Reject::BadMac));
+        c.count(Err(Reject::Stale));
+        assert_eq!(
+            c.summary(),
+            "5 commands accepted, 3 rejected (bad_mac=2 stale=1)"
+        );
     }
 }
