@@ -305,6 +305,16 @@ pub fn write_states_csv(run: &Run, path: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The unit of `joint_state_t.effort` for a robot with these joints: the balancer (joint
+/// "x", the axle) reports its axle force in N, the arms joint torques in N·m.
+pub fn effort_unit(names: &[String]) -> &'static str {
+    if names.iter().any(|n| n == "x") {
+        "axle force (N)"
+    } else {
+        "torque (N·m)"
+    }
+}
+
 /// One panel per joint position, plus a panel of efforts.
 pub fn write_states_figure(run: &Run, path: &Path, title: &str) -> anyhow::Result<()> {
     use experiments::plot::{thin, write_figure, Panel, Series};
@@ -322,25 +332,43 @@ pub fn write_states_figure(run: &Run, path: &Path, title: &str) -> anyhow::Resul
             vec![Series::new(n.clone(), thin(&pts, 2000))],
         ));
     }
+    // Only the actuated joints: the balancer's tilts and heading carry effort 0 always.
     let effort: Vec<Series> = run
         .names
         .iter()
         .enumerate()
-        .map(|(j, n)| {
+        .filter_map(|(j, n)| {
             let pts: Vec<(f64, f64)> = run
                 .active()
                 .filter_map(|s| s.effort.get(j).map(|e| (s.t_s, *e)))
                 .collect();
-            Series::new(n.clone(), thin(&pts, 2000))
+            pts.iter()
+                .any(|(_, e)| *e != 0.0)
+                .then(|| Series::new(n.clone(), thin(&pts, 2000)))
         })
         .collect();
-    panels.push(Panel::new("effort", "t (s)", "N m (or m/s2)", effort));
+    panels.push(Panel::new(
+        "effort",
+        "t (s)",
+        effort_unit(&run.names),
+        effort,
+    ));
     write_figure(path, title, &panels, 2)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn effort_units_follow_the_robot() {
+        let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        assert_eq!(
+            effort_unit(&names(&["x", "theta1", "theta2", "psi"])),
+            "axle force (N)"
+        );
+        assert_eq!(effort_unit(&names(&["q1", "q2", "q3"])), "torque (N·m)");
+    }
     use crate::auth::signed_t;
     use crate::eventlog::LogWriter;
 
