@@ -8,7 +8,8 @@
 //! - **diverged**: the run was stopped (state non-finite or |q| past the runner's bound), or
 //!   some e(t) is non-finite, or max_W e > [`DIVERGED_BOUND_RAD`];
 //! - **converged**: not diverged, max_W e < [`CONVERGED_TOL_RAD`] and max_W e ≤ max_P e
-//!   (the error is small and not growing at the end);
+//!   (the error is small and not growing at the end) — or max_W e < [`NOISE_FLOOR_RAD`],
+//!   where "growing" is rounding noise;
 //! - **bounded**: every other run (finite, within the bound, but not settled below the
 //!   tolerance, or still growing).
 
@@ -18,6 +19,8 @@ use std::fmt;
 pub const WINDOW_FRACTION: f64 = 0.1;
 /// Tolerance on the final window's max |e| for "converged", rad.
 pub const CONVERGED_TOL_RAD: f64 = 0.01;
+/// Below this final-window max |e| a run counts as converged whatever its trend, rad.
+pub const NOISE_FLOOR_RAD: f64 = 1e-4;
 /// Bound on the final window's max |e| beyond which a run counts as diverged, rad (half a
 /// turn: the arm is nowhere near its path).
 pub const DIVERGED_BOUND_RAD: f64 = std::f64::consts::PI;
@@ -67,7 +70,9 @@ pub fn classify(e_rad: &[f64], stopped_at_s: Option<f64>) -> Outcome {
         || final_max_rad > DIVERGED_BOUND_RAD
     {
         Class::Diverged
-    } else if final_max_rad < CONVERGED_TOL_RAD && final_max_rad <= previous_max_rad {
+    } else if final_max_rad < NOISE_FLOOR_RAD
+        || (final_max_rad < CONVERGED_TOL_RAD && final_max_rad <= previous_max_rad)
+    {
         Class::Converged
     } else {
         Class::Bounded
@@ -128,6 +133,12 @@ mod tests {
         let o = classify(&signal(1000, |t| 0.001 + 0.005 * t), None);
         assert!(o.final_max_rad < CONVERGED_TOL_RAD);
         assert_eq!(o.class, Class::Bounded, "{o}");
+    }
+
+    #[test]
+    fn noise_at_the_floor_counts_as_converged() {
+        let o = classify(&signal(1000, |t| 1e-7 * (1.0 + t)), None);
+        assert_eq!(o.class, Class::Converged, "{o}");
     }
 
     #[test]

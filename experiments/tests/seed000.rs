@@ -63,7 +63,8 @@ fn outcome_is_computed_from_the_run_not_quoted() {
     let t = all();
     let class = |n: &str| outcome(&t[n]).class;
     assert_eq!(class("U4"), Class::Converged, "{}", outcome(&t["U4"]));
-    assert_eq!(class("U-CT"), Class::Converged);
+    assert_eq!(class("U-CT"), Class::Converged, "{}", outcome(&t["U-CT"]));
+    assert_eq!(class("A3"), Class::Bounded, "{}", outcome(&t["A3"]));
     // U1 (PD + gravity, "fair") keeps a steady lag of ≈ 0.07 rad: bounded, not converged.
     assert_eq!(class("U1"), Class::Bounded, "{}", outcome(&t["U1"]));
     let naive = simulate(&naive_run()).expect("simulate");
