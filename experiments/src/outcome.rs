@@ -64,19 +64,16 @@ pub fn classify(e_rad: &[f64], stopped_at_s: Option<f64>) -> Outcome {
     let all_finite = max_of(e_rad).is_some();
     let final_max_rad = max_of(final_w).unwrap_or(f64::INFINITY);
     let previous_max_rad = max_of(prev_w).unwrap_or(f64::INFINITY);
-    let class = if stopped_at_s.is_some()
-        || n == 0
-        || !all_finite
-        || final_max_rad > DIVERGED_BOUND_RAD
-    {
-        Class::Diverged
-    } else if final_max_rad < NOISE_FLOOR_RAD
-        || (final_max_rad < CONVERGED_TOL_RAD && final_max_rad <= previous_max_rad)
-    {
-        Class::Converged
-    } else {
-        Class::Bounded
-    };
+    let class =
+        if stopped_at_s.is_some() || n == 0 || !all_finite || final_max_rad > DIVERGED_BOUND_RAD {
+            Class::Diverged
+        } else if final_max_rad < NOISE_FLOOR_RAD
+            || (final_max_rad < CONVERGED_TOL_RAD && final_max_rad <= previous_max_rad)
+        {
+            Class::Converged
+        } else {
+            Class::Bounded
+        };
     Outcome {
         class,
         final_max_rad: if stopped_at_s.is_some() {
@@ -125,7 +122,10 @@ mod tests {
         let o = classify(&signal(1000, |t| 0.5 * (-20.0 * t).exp()), None);
         assert_eq!(o.class, Class::Converged, "{o}");
         assert!(o.final_max_rad < CONVERGED_TOL_RAD);
-        assert!(o.to_string().starts_with("converged (end max|e| 0.0"), "{o}");
+        assert!(
+            o.to_string().starts_with("converged (end max|e| 0.0"),
+            "{o}"
+        );
     }
 
     #[test]

@@ -56,6 +56,20 @@ pub fn write_csv(path: &Path, header: &[&str], rows: &[Vec<f64>]) -> Result<()> 
     Ok(())
 }
 
+/// A name as a file-name part: ASCII letters and digits kept (lower-cased), "°" as "deg",
+/// every other run of characters one "_", none at the ends ("turn 90°" → "turn_90deg").
+pub fn file_slug(name: &str) -> String {
+    let mut out = String::new();
+    for c in name.replace('°', "deg").chars() {
+        if c.is_ascii_alphanumeric() {
+            out.push(c.to_ascii_lowercase());
+        } else if !out.ends_with('_') {
+            out.push('_');
+        }
+    }
+    out.trim_matches('_').to_owned()
+}
+
 /// Writes a text file (a markdown summary).
 pub fn write_text(path: &Path, text: &str) -> Result<()> {
     std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
@@ -98,4 +112,16 @@ pub fn subdir(out: &Path, name: &str) -> Result<PathBuf> {
     let d = out.join(name);
     create_folder(&d)?;
     Ok(d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn file_slugs_have_no_stray_underscores() {
+        assert_eq!(file_slug("turn 90°"), "turn_90deg");
+        assert_eq!(file_slug("drive 1 m"), "drive_1_m");
+        assert_eq!(file_slug("  A/B  "), "a_b");
+    }
 }

@@ -28,6 +28,9 @@ pub fn font_available() -> bool {
 pub struct Series {
     pub label: String,
     pub points: Vec<(f64, f64)>,
+    /// A reference (desired path, computed-torque baseline): drawn dashed, black then grey,
+    /// on top, so that a run lying on it still shows.
+    pub reference: bool,
 }
 
 impl Series {
@@ -35,7 +38,13 @@ impl Series {
         Self {
             label: label.into(),
             points,
+            reference: false,
         }
+    }
+    /// This series as a reference curve (dashed, black or grey, drawn last).
+    pub fn reference(mut self) -> Self {
+        self.reference = true;
+        self
     }
 }
 
@@ -59,14 +68,49 @@ impl Panel {
     }
 }
 
-const COLORS: [RGBColor; 6] = [
-    RGBColor(220, 40, 40),
-    RGBColor(30, 90, 200),
-    RGBColor(20, 150, 60),
-    RGBColor(150, 50, 170),
-    RGBColor(0, 0, 0),
-    RGBColor(230, 140, 0),
+/// Distinct colours for the runs of a panel (Tableau 10 without its grey, which reads as
+/// a reference); references are black, then grey. A panel with more runs than colours repeats them.
+pub const COLORS: [RGBColor; 9] = [
+    RGBColor(31, 119, 180),  // blue
+    RGBColor(255, 127, 14),  // orange
+    RGBColor(44, 160, 44),   // green
+    RGBColor(214, 39, 40),   // red
+    RGBColor(148, 103, 189), // purple
+    RGBColor(140, 86, 75),   // brown
+    RGBColor(227, 119, 194), // pink
+    RGBColor(188, 189, 34),  // olive
+    RGBColor(23, 190, 207),  // cyan
 ];
+/// Colours of the references of a panel, in order (black, then grey): a panel may hold
+/// two (the computed-torque run and the desired path).
+const REFERENCE_COLORS: [RGBColor; 2] = [RGBColor(0, 0, 0), RGBColor(128, 128, 128)];
+
+/// A tick label for `v` on an axis spanning `span`: as many decimals as the ticks' step
+/// needs (about a tenth of the span), and never "-0" or "-0.0".
+pub fn tick_label(v: f64, span: f64) -> String {
+    let step = (span.abs() / 10.0).max(1e-12);
+    let decimals = (-step.log10().floor()).clamp(0.0, 9.0) as usize;
+    let text = format!("{v:.decimals$}");
+    if text
+        .trim_start_matches('-')
+        .chars()
+        .all(|c| c == '0' || c == '.')
+    {
+        text.trim_start_matches('-').to_owned()
+    } else {
+        text
+    }
+}
+
+/// Whether a panel needs a legend: more than one curve, or one whose name the panel's
+/// title does not already give.
+pub fn needs_legend(panel: &Panel) -> bool {
+    match panel.series.as_slice() {
+        [] => false,
+        [one] => one.label != panel.title,
+        _ => true,
+    }
+}
 
 /// Keeps at most `max` points (every k-th) so that figures stay light.
 pub fn thin(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
@@ -161,11 +205,16 @@ pub fn write_figure_opts(
                 .y_label_area_size(60);
         }
         let mut chart = b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?;
+        let (x_span, y_span) = (x1 - x0, y1 - y0);
+        let x_fmt = move |v: &f64| tick_label(*v, x_span);
+        let y_fmt = move |v: &f64| tick_label(*v, y_span);
         if text {
             chart
                 .configure_mesh()
                 .x_desc(panel.x_label.as_str())
                 .y_desc(panel.y_label.as_str())
+                .x_label_formatter(&x_fmt)
+                .y_label_formatter(&y_fmt)
                 .label_style(("sans-serif", 13))
                 .draw()
                 .map_err(e)?;
@@ -177,22 +226,37 @@ pub fn write_figure_opts(
                 .draw()
                 .map_err(e)?;
         }
-        for (i, s) in panel.series.iter().enumerate() {
-            let color = COLORS[i % COLORS.len()];
+        // runs first, each its own colour; references last, dashed black on top
+        let runs = panel.series.iter().filter(|s| !s.reference);
+        let refs = panel.series.iter().filter(|s| s.reference);
+        let n_runs = panel.series.iter().filter(|s| !s.reference).count();
+        for (i, s) in runs.chain(refs).enumerate() {
             let pts: Vec<(f64, f64)> = thin(&s.points, 2500)
                 .into_iter()
                 .filter(|p| p.0.is_finite() && p.1.is_finite())
                 .collect();
-            let drawn = chart
-                .draw_series(LineSeries::new(pts, color.stroke_width(2)))
-                .map_err(e)?;
+            let (color, style) = if s.reference {
+                let c = REFERENCE_COLORS[(i - n_runs) % REFERENCE_COLORS.len()];
+                (c, c.stroke_width(1))
+            } else {
+                let c = COLORS[i % COLORS.len()];
+                (c, c.stroke_width(2))
+            };
+            let drawn = if s.reference {
+                chart
+                    .draw_series(DashedLineSeries::new(pts, 6, 4, style))
+                    .map_err(e)?
+            } else {
+                chart.draw_series(LineSeries::new(pts, style)).map_err(e)?
+            };
             if text {
+                let width = if s.reference { 1 } else { 2 };
                 drawn.label(s.label.as_str()).legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(width))
                 });
             }
         }
-        if text && panel.series.len() > 1 {
+        if text && needs_legend(panel) {
             chart
                 .configure_series_labels()
                 .background_style(WHITE.mix(0.8))
@@ -209,6 +273,43 @@ pub fn write_figure_opts(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tick_labels_have_no_negative_zero_and_enough_decimals() {
+        assert_eq!(tick_label(-0.0, 1.0), "0.0");
+        assert_eq!(tick_label(-1e-17, 0.2), "0.00");
+        assert_eq!(tick_label(-0.02, 0.2), "-0.02");
+        assert_eq!(tick_label(0.25, 1.0), "0.2"); // one decimal for steps of 0.1
+        assert_eq!(tick_label(150.0, 400.0), "150");
+        assert_eq!(tick_label(-0.0, 400.0), "0");
+    }
+
+    #[test]
+    fn a_single_curve_gets_a_legend_unless_the_title_names_it() {
+        let one = |label: &str| Panel::new("q1", "t [s]", "rad", vec![Series::new(label, vec![])]);
+        assert!(!needs_legend(&one("q1")));
+        assert!(needs_legend(&one("position[0]")));
+        let two = Panel::new(
+            "q1",
+            "t [s]",
+            "rad",
+            vec![
+                Series::new("q1", vec![]),
+                Series::new("desired", vec![]).reference(),
+            ],
+        );
+        assert!(needs_legend(&two));
+    }
+
+    #[test]
+    fn palette_colours_are_distinct_and_not_the_reference_black() {
+        for (i, a) in COLORS.iter().enumerate() {
+            assert!(!REFERENCE_COLORS.contains(a));
+            for b in &COLORS[i + 1..] {
+                assert_ne!(a, b);
+            }
+        }
+    }
 
     #[test]
     fn figure_is_written_with_and_without_text() {

@@ -200,7 +200,12 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
                 .filter(|(r, _)| r.case == case && names.contains(&r.name))
                 .map(|(r, tr)| {
                     let e = tr.err(j);
-                    Series::new(r.name, tr.series(|i| e[i]))
+                    let curve = Series::new(r.name, tr.series(|i| e[i]));
+                    if r.table == "ct" {
+                        curve.reference()
+                    } else {
+                        curve
+                    }
                 })
                 .collect();
             panels.push(Panel::new(
@@ -221,10 +226,15 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
                             (p.x, p.y)
                         })
                         .collect();
-                Series::new(r.name, pts)
+                let curve = Series::new(r.name, pts);
+                if r.table == "ct" {
+                    curve.reference()
+                } else {
+                    curve
+                }
             })
             .collect::<Vec<_>>();
-        tip.push(Series::new("desired", vec![(0.8, 0.0), (0.0, 0.8)]));
+        tip.push(Series::new("desired", vec![(0.8, 0.0), (0.0, 0.8)]).reference());
         panels.push(Panel::new("tip path", "x [m]", "y [m]", tip));
         let png = dir.join(format!("errors_{tag}.png"));
         write_figure(
@@ -258,7 +268,8 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
          (A2–A4); A2-naive feeds back the previous sample's measured acceleration instead.\n\n\
          The outcome is computed from e(t) = max_j |e_j(t)| alone: diverged if the run stopped, \
          e is non-finite or the last 10 % of the run has max e > π rad; converged if that max \
-         is below 0.01 rad and not above the max over the 10 % before; bounded otherwise. \
+         is below 0.01 rad and not above the max over the 10 % before (or below 1e-4 rad); \
+         bounded otherwise. \
          The paper's verdict is quoted beside it, not checked.\n\n{table}"
     );
     let md = dir.join("summary.md");

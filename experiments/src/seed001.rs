@@ -506,7 +506,7 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
                 None => "ok".into(),
             },
         ]);
-        let png = dir.join(format!("profile_{}.png", name.replace([' ', '°'], "_")));
+        let png = dir.join(format!("profile_{}.png", crate::output::file_slug(name)));
         let panels = vec![
             Panel::new(
                 "x vs x*",
@@ -514,7 +514,7 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
                 "m",
                 vec![
                     Series::new("x", tr.series(|i| tr.q[i][0])),
-                    Series::new("x*", tr.series(|i| tr.q_ref[i][0])),
+                    Series::new("x*", tr.series(|i| tr.q_ref[i][0])).reference(),
                 ],
             ),
             Panel::new(
@@ -532,7 +532,7 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
                 "rad",
                 vec![
                     Series::new("ψ", tr.series(|i| tr.q[i][3])),
-                    Series::new("ψ*", tr.series(|i| tr.q_ref[i][3])),
+                    Series::new("ψ*", tr.series(|i| tr.q_ref[i][3])).reference(),
                 ],
             ),
             Panel::new(

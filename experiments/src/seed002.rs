@@ -120,7 +120,7 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
                 .map(|(law, tr)| Series::new(*law, tr.series(|i| tr.q[i][j])))
                 .collect();
             if let Some((_, tr)) = traces.first() {
-                series.push(Series::new("desired", tr.series(|i| tr.q_ref[i][j])));
+                series.push(Series::new("desired", tr.series(|i| tr.q_ref[i][j])).reference());
             }
             let png = dir.join(format!("fig{}_q{}_{tag}.png", j + 1, j + 1));
             write_figure(

@@ -69,5 +69,7 @@ fn outcome_is_computed_from_the_run_not_quoted() {
     assert_eq!(class("U1"), Class::Bounded, "{}", outcome(&t["U1"]));
     let naive = simulate(&naive_run()).expect("simulate");
     assert_eq!(outcome(&naive).class, Class::Diverged);
-    assert!(outcome(&naive).to_string().starts_with("diverged (stopped at "));
+    assert!(outcome(&naive)
+        .to_string()
+        .starts_with("diverged (stopped at "));
 }

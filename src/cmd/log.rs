@@ -721,6 +721,62 @@ fn field_value(v: &Value, path: &[(String, Vec<usize>)]) -> Option<f64> {
     }
 }
 
+/// The unit of a field as its .lcm file gives it: the last line of the member's comment
+/// (the one trailing on its line), e.g. "rad (m for the balancer's axle position "x")".
+fn field_unit(db: &TypeDb, type_name: &str, path: &[(String, Vec<usize>)]) -> Option<String> {
+    let mut ty = db.get(type_name)?;
+    let mut doc = None;
+    for (k, (name, _)) in path.iter().enumerate() {
+        let m = ty.members.iter().find(|m| &m.name == name)?;
+        doc = m.doc.as_deref();
+        if k + 1 < path.len() {
+            match &m.ty {
+                lcmgen::MemberType::Struct(t) => {
+                    ty = db
+                        .get(t)
+                        .or_else(|| db.get(&format!("{}.{t}", ty.package)))?;
+                }
+                lcmgen::MemberType::Prim(_) => return None,
+            }
+        }
+    }
+    let line = doc?.lines().last()?.trim();
+    (!line.is_empty()).then(|| line.to_owned())
+}
+
+/// The joint a field's first index names in a message with a `names` array (joint states),
+/// e.g. "theta1" for `position[1]`.
+fn joint_name(v: &Value, path: &[(String, Vec<usize>)]) -> Option<String> {
+    let i = *path.first()?.1.first()?;
+    match v.get("names")? {
+        Value::Array(a) => match a.get(i)? {
+            Value::String(n) => Some(n.clone()),
+            _ => None,
+        },
+        _ => None,
+    }
+}
+
+/// The y axis of `log plot`: the fields with their units, one unit when they share it
+/// ("position[1], position[2] [rad (m for …)]").
+fn plot_y_label(fields: &[String], units: &[Option<String>]) -> String {
+    let mut distinct: Vec<&str> = units.iter().flatten().map(String::as_str).collect();
+    distinct.dedup();
+    let fields = fields.join(", ");
+    match (distinct.as_slice(), units.iter().all(Option::is_some)) {
+        ([one], true) => format!("{fields} [{one}]"),
+        _ => fields
+            .split(", ")
+            .zip(units)
+            .map(|(f, u)| match u {
+                Some(u) => format!("{f} [{u}]"),
+                None => f.to_owned(),
+            })
+            .collect::<Vec<_>>()
+            .join(", "),
+    }
+}
+
 fn run_plot(a: &PlotArgs) -> anyhow::Result<i32> {
     use experiments::plot::{thin, write_figure, Panel, Series};
     let db = type_db(&a.types)?;
@@ -734,6 +790,7 @@ fn run_plot(a: &PlotArgs) -> anyhow::Result<i32> {
     let mut first: Option<i64> = None;
     let (mut seen, mut undecodable) = (0u64, 0u64);
     let mut type_name = String::new();
+    let mut labels: Vec<String> = Vec::new();
     let mut channels = BTreeSet::new();
     while let Some(ev) = r.next_event().context("reading the log")? {
         let t0 = *first.get_or_insert(ev.utime);
@@ -748,6 +805,16 @@ fn run_plot(a: &PlotArgs) -> anyhow::Result<i32> {
             undecodable += 1;
             continue;
         };
+        if labels.is_empty() {
+            labels = paths
+                .iter()
+                .zip(&a.field)
+                .map(|(p, f)| match joint_name(&v, p) {
+                    Some(n) => format!("{f} ({n})"),
+                    None => f.clone(),
+                })
+                .collect();
+        }
         type_name = t;
         let x = (ev.utime - t0) as f64 * 1e-6;
         for (k, p) in paths.iter().enumerate() {
@@ -785,11 +852,16 @@ fn run_plot(a: &PlotArgs) -> anyhow::Result<i32> {
     }
     let all: Vec<Series> = series
         .iter()
-        .zip(&a.field)
-        .map(|(s, f)| Series::new(f.clone(), thin(s, 4000)))
+        .zip(&labels)
+        .map(|(s, l)| Series::new(l.clone(), thin(s, 4000)))
         .collect();
-    let panel = Panel::new(&a.channel, "log time (s)", &type_name, all);
-    write_figure(&a.out, &a.channel, &[panel], 1)?;
+    let units: Vec<Option<String>> = paths
+        .iter()
+        .map(|p| field_unit(&db, &type_name, p))
+        .collect();
+    let y_label = plot_y_label(&a.field, &units);
+    let panel = Panel::new(&a.channel, "log receive time (s)", &y_label, all);
+    write_figure(&a.out, &format!("{} ({type_name})", a.channel), &[panel], 1)?;
     spine::outln!(
         "{} points of {} field(s) from {seen} events written to {}",
         series.iter().map(Vec::len).sum::<usize>(),
@@ -813,6 +885,35 @@ pub fn run(cmd: &LogCmd) -> anyhow::Result<i32> {
 mod tests {
     use super::*;
     use spine::msg::{joint_state_t, Message};
+
+    #[test]
+    fn plot_axis_names_the_field_and_its_unit() {
+        let db = type_db(&[]).expect("types");
+        let unit = |f: &str| field_unit(&db, "spine.joint_state_t", &parse_field(f).expect("path"));
+        assert_eq!(
+            unit("position[1]").as_deref(),
+            Some("rad (m for the balancer's axle position \"x\")")
+        );
+        assert_eq!(
+            unit("effort[0]").as_deref(),
+            Some("applied torque N*m (balancer: axle force N)")
+        );
+        assert_eq!(unit("nope[0]"), None);
+        let f = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let rad = Some("rad".to_owned());
+        assert_eq!(
+            plot_y_label(
+                &f(&["position[0]", "position[1]"]),
+                &[rad.clone(), rad.clone()]
+            ),
+            "position[0], position[1] [rad]"
+        );
+        assert_eq!(
+            plot_y_label(&f(&["position[0]", "effort[0]"]), &[rad, Some("N".into())]),
+            "position[0] [rad], effort[0] [N]"
+        );
+        assert_eq!(plot_y_label(&f(&["x"]), &[None]), "x");
+    }
 
     #[test]
     fn field_paths() {
