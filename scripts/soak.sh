@@ -47,8 +47,17 @@ unshare -n -- sh -c 'ip link set lo up && ip link set lo multicast on &&
 LAUNCH=$!
 echo "soak: ${SOAK_S} s, output in $OUT"
 : > "$OUT/rss.tsv"
+soak_start=$(date +%s)
+# progress on stderr: a line a minute (in place every 10 s on a terminal)
+if [ -t 2 ]; then soak_tty=1; else soak_tty=0; fi
 while kill -0 $LAUNCH 2>/dev/null; do
     now=$(date +%s)
+    el=$((now - soak_start))
+    if ((soak_tty)); then
+        printf '\rsoak: %d of %d s' "$el" "$SOAK_S" >&2
+    elif ((el % 60 < 10)); then
+        echo "soak: ${el} of ${SOAK_S} s" >&2
+    fi
     for pid in $(pgrep -f "$SPINE (driver|controller|brain|logger)" || true); do
         role=$(tr '\0' ' ' < /proc/$pid/cmdline 2>/dev/null | awk '{print $2}')
         rss=$(awk '/VmRSS/ {print $2}' /proc/$pid/status 2>/dev/null || echo 0)
@@ -57,6 +66,8 @@ while kill -0 $LAUNCH 2>/dev/null; do
     sleep 10
 done
 wait $LAUNCH || true
+((soak_tty)) && echo >&2
+echo "soak: stack done after $(( $(date +%s) - soak_start )) s; summarising" >&2
 "$SPINE" log dump "$OUT/run/run.lcmlog" --channel 'BALANCER/STATUS/.*' -o "$OUT/status.jsonl" || true
 python3 - "$OUT" <<'PY'
 import json, sys, collections

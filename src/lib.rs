@@ -3,7 +3,8 @@
 //! The root crate wires the pure libraries (`sim`, `controllers`, `drivers`) to LCM:
 //! the safe liblcm wrapper ([`lcm`]), event logs ([`eventlog`]), the generated message
 //! types ([`msg`]), one module per process role ([`node`]), and the validated parsers
-//! of command-line numbers ([`cli_values`]).
+//! of command-line numbers ([`cli_values`]), and progress lines of long commands
+//! ([`progress`]).
 
 pub mod analysis;
 pub mod auth;
@@ -12,5 +13,6 @@ pub mod eventlog;
 pub mod lcm;
 pub mod msg;
 pub mod node;
+pub mod progress;
 pub mod stdout;
 pub mod timing;

@@ -1120,3 +1120,42 @@ fn shell_words_read_examples_as_the_shell_does() {
         ]]
     );
 }
+
+/// Long commands say each step on stderr (issue 15 scope 6), so that with stdout
+/// redirected they never look hung; stdout keeps only their results.
+#[test]
+fn long_commands_say_their_steps_on_stderr() {
+    let out = Command::new(spine_bin())
+        .args(["bench", "laws", "--reps", "1", "--law-iters", "10"])
+        .env_remove("SPINE_PROGRESS_STEP")
+        .stdin(Stdio::null())
+        .output()
+        .expect("run spine bench laws");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    // not a terminal here: the plain line, without the elapsed time
+    assert!(err.lines().any(|l| l == "bench: laws (1/1)"), "{err}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.lines().count() > 1, "{stdout}");
+    for line in stdout.lines() {
+        serde_json::from_str::<serde_json::Value>(line)
+            .unwrap_or_else(|e| panic!("stdout line is not JSON ({e}): {line}"));
+    }
+
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = Command::new(spine_bin())
+        .args(["experiment", "seed000", "--out"])
+        .arg(dir.path())
+        .env_remove("SPINE_PROGRESS_STEP")
+        .stdin(Stdio::null())
+        .output()
+        .expect("run spine experiment");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.lines().any(|l| l == "experiment: seed000 (1/1)"),
+        "{err}"
+    );
+    assert!(err.contains("experiment: seed000: U1\n"), "{err}");
+    assert!(err.contains("experiment: done, 1 step in "), "{err}");
+}

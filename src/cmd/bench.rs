@@ -32,6 +32,7 @@ use serde_json::{json, Value};
 use spine::cli_values::{Real, Whole, COUNT, SECONDS};
 use spine::lcm::Lcm;
 use spine::msg::{joint_state_t, motor_command_t, Message};
+use spine::progress::{Steps, STEP_VAR};
 
 /// Set in the re-executed process that already runs inside the private namespace.
 const INSIDE_VAR: &str = "SPINE_BENCH_IN_NETNS";
@@ -79,7 +80,8 @@ pub enum Which {
     spine bench stack --stack-s 10\n\n\
     Each line is a JSON object: bench, case, unit, spine, baseline_name, baseline, ratio\n\
     (spine / baseline), goal and met, plus details. Figures are medians of the\n\
-    repetitions (or of all round trips); *_best are best-of-N.")]
+    repetitions (or of all round trips); *_best are best-of-N. Progress goes to stderr,\n\
+    a line per step (\"bench: codec (1/7)\"; with the elapsed time on a terminal).")]
 pub struct BenchArgs {
     /// Which benchmark.
     #[arg(value_enum, default_value_t = Which::All)]
@@ -178,18 +180,38 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     if top {
         emit_machine()?;
     }
+    // progress on stderr, a line per step (stdout is the JSON lines, often redirected)
+    let mut steps = Steps::new("bench", step_count(a.which));
     match a.which {
         Which::All => {
+            steps.step("codec");
             codec(a)?;
+            steps.step("auth");
             auth(a)?;
+            steps.step("laws");
             laws(a)?;
+            steps.step("sim");
             sim(a)?;
-            in_netns(a, "net")
+            in_netns(a, "net", &steps)?;
+            steps.finish();
+            Ok(())
         }
-        Which::Codec => codec(a),
-        Which::Auth => auth(a),
-        Which::Laws => laws(a),
-        Which::Sim => sim(a),
+        Which::Codec => {
+            steps.step("codec");
+            codec(a)
+        }
+        Which::Auth => {
+            steps.step("auth");
+            auth(a)
+        }
+        Which::Laws => {
+            steps.step("laws");
+            laws(a)
+        }
+        Which::Sim => {
+            steps.step("sim");
+            sim(a)
+        }
         Which::Transport | Which::Stack | Which::Net | Which::Logger => {
             if std::env::var_os(INSIDE_VAR).is_none() {
                 let name = match a.which {
@@ -198,20 +220,24 @@ pub fn run(a: &BenchArgs) -> Result<()> {
                     Which::Logger => "logger",
                     _ => "net",
                 };
-                return in_netns(a, name);
+                return in_netns(a, name, &steps);
             }
             if a.which == Which::Logger {
+                steps.step("logger");
                 return super::bench_logger::logger(a.logger_s, &emit);
             }
             let dir = BuildDir::new()?;
             let pingpong = build_pingpong(&dir.0)?;
             if a.which != Which::Stack {
+                steps.step("transport");
                 transport(a, &pingpong)?;
             }
             if a.which != Which::Transport {
+                steps.step("stack");
                 stack(a, &pingpong)?;
             }
             if a.which == Which::Net {
+                steps.step("logger");
                 super::bench_logger::logger(a.logger_s, &emit)?;
             }
             Ok(())
@@ -339,7 +365,19 @@ fn build_pingpong(dir: &Path) -> Result<PathBuf> {
 
 /// Re-runs `spine bench <which>` inside `unshare -n` with loopback multicast, at
 /// real-time priority unless `--no-rt` (or chrt is refused).
-fn in_netns(a: &BenchArgs, which: &str) -> Result<()> {
+/// How many progress steps `which` has (`all`: codec, auth, laws, sim, then transport,
+/// stack and logger inside the namespace).
+fn step_count(which: Which) -> usize {
+    match which {
+        Which::All => 7,
+        Which::Net => 3,
+        _ => 1,
+    }
+}
+
+/// Re-runs `spine bench <which>` inside a private network namespace; its progress lines
+/// continue `steps`' count.
+fn in_netns(a: &BenchArgs, which: &str, steps: &Steps) -> Result<()> {
     let exe = std::env::current_exe().context("locating the spine executable")?;
     let rt = if a.no_rt {
         "exec \"$0\" \"$@\"".to_owned()
@@ -365,6 +403,7 @@ fn in_netns(a: &BenchArgs, which: &str) -> Result<()> {
         .arg(&exe)
         .args(&fwd)
         .env(INSIDE_VAR, "1")
+        .env(STEP_VAR, steps.env_value())
         .stdin(Stdio::null())
         .status()
         .context("running unshare -n (the network benchmarks need root and util-linux)")?;
@@ -1653,7 +1692,15 @@ fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
     let at = time_auth(20_000, 3)?;
     let verify_us = (median(&at.verify) - median(&at.plain_decode)) / 1000.0;
     let added_us = (median(&at.sign) - median(&at.plain_encode)) / 1000.0 + 2.0 * verify_us;
-    for (robot, law, q0) in robots {
+    for (k, (robot, law, q0)) in robots.into_iter().enumerate() {
+        // the stack step takes minutes: say which robot it is on
+        eprintln!(
+            "bench: stack: {robot} ({}/{}), {} signed and unsigned passes of {} s",
+            k + 1,
+            robots.len(),
+            a.stack_passes,
+            a.stack_s
+        );
         let (state_b, cmd_b, enc_b) = message_sizes(robot)?;
         warm_up(&mut c, state_b, cmd_b, "C liblcm ping-pong")?;
         // C segment, stack pass, signed stack pass, C segment, signed pass, stack pass,

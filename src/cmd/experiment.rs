@@ -3,6 +3,7 @@
 
 use anyhow::Result;
 use clap::Args;
+use spine::progress::Steps;
 use std::path::PathBuf;
 
 /// Arguments of `spine experiment`.
@@ -24,11 +25,27 @@ pub struct ExperimentArgs {
 
 /// Entry point of `spine experiment`.
 pub fn run(args: &ExperimentArgs) -> Result<()> {
-    let mut progress = |msg: &str| eprintln!("[experiment] {msg}");
+    // progress on stderr: a numbered line per experiment, then one per run inside it
+    let total = if args.name == "all" {
+        experiments::NAMES.len()
+    } else {
+        1
+    };
+    let mut steps = Steps::new("experiment", total);
+    let mut current = String::new();
+    let mut progress = |msg: &str| {
+        let exp = msg.split(':').next().unwrap_or(msg);
+        if exp != current {
+            current = exp.to_owned();
+            steps.step(exp);
+        }
+        eprintln!("experiment: {msg}");
+    };
     let summary = experiments::run(&args.name, &args.out, &mut progress)?;
+    steps.finish();
     spine::outln!("{}", summary.markdown)?;
     eprintln!(
-        "[experiment] wrote {} files under {}",
+        "experiment: wrote {} files under {}",
         summary.files.len(),
         args.out.display()
     );
