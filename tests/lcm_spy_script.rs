@@ -46,11 +46,21 @@ fn builds_the_types_and_the_spy_starts_up_to_the_display() {
         .expect("run lcm-spy.sh");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let jar = dir.path().join("spine_types.jar");
-    assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), jar.to_string_lossy());
-    let list = Command::new("jar").arg("tf").arg(&jar).output().expect("jar tf");
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout).trim(),
+        jar.to_string_lossy()
+    );
+    let list = Command::new("jar")
+        .arg("tf")
+        .arg(&jar)
+        .output()
+        .expect("jar tf");
     let list = String::from_utf8_lossy(&list.stdout);
     for class in ["spine/joint_state_t.class", "spine/motor_command_t.class"] {
-        assert!(list.contains(class), "{class} missing from the jar:\n{list}");
+        assert!(
+            list.contains(class),
+            "{class} missing from the jar:\n{list}"
+        );
     }
 
     // without a display the script says so and does not start java

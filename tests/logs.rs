@@ -569,11 +569,19 @@ fn log_dump_filter_and_plot() {
     assert!(header.iter().any(|h| h == "q[1]"), "{header:?}");
     // the logger's receive time and the message's own stamp are two columns, named apart
     assert_eq!(&header[1], "recv_utime", "{header:?}");
-    assert_eq!(header.iter().filter(|h| *h == "utime").count(), 1, "{header:?}");
+    assert_eq!(
+        header.iter().filter(|h| *h == "utime").count(),
+        1,
+        "{header:?}"
+    );
     let mut names: Vec<&str> = header.iter().collect();
     names.sort_unstable();
     names.dedup();
-    assert_eq!(names.len(), header.len(), "duplicate CSV columns: {header:?}");
+    assert_eq!(
+        names.len(),
+        header.len(),
+        "duplicate CSV columns: {header:?}"
+    );
     let rows: Vec<csv::StringRecord> = rd.records().collect::<Result<_, _>>().expect("rows");
     assert_eq!(
         rows.len(),
