@@ -18,9 +18,14 @@ use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
         spine demo pubsub                       check LCM on this host\n  \
         spine lcm-gen --fingerprints lcmtypes/*.lcm\n  \
         spine lqr --model balancer-paper        the paper's LQR gain\n  \
-        spine experiment all --out out/         reproduce the papers' runs in-process"
+        spine experiment all --out out/         reproduce the papers' runs in-process\n  \
+        spine --config /etc/spine launch balancer   with the configuration in /etc/spine"
 )]
 struct Cli {
+    /// Configuration folder searched first for robots/, hardware/ and auth/ files, for
+    /// this command and every process it starts (see spine config --help).
+    #[arg(long, value_name = "DIR")]
+    config: Option<std::path::PathBuf>,
     #[command(subcommand)]
     command: Command,
 }
@@ -90,6 +95,12 @@ enum Command {
             Format, deployment and rotation: SECURITY.md."
     )]
     Keys(cmd::keys::KeysCmd),
+    /// Configuration files: where each comes from (search path, built-in), show, init.
+    #[command(
+        subcommand,
+        after_help = cmd::config::help()
+    )]
+    Config(cmd::config::ConfigCmd),
     /// Emergency stop: assert (no key needed) or release (signed when drivers check keys).
     Estop(cmd::estop::EstopArgs),
 }
@@ -126,6 +137,13 @@ fn main() -> ExitCode {
         Ok(cli) => cli,
         Err(e) => return usage_error(e),
     };
+    // before any thread starts: it goes into SPINE_CONFIG, which children inherit
+    if let Some(dir) = &cli.config {
+        if let Err(e) = spine::config::use_dir(dir) {
+            eprintln!("spine: error: {e:#}");
+            return ExitCode::FAILURE;
+        }
+    }
     let r = match &cli.command {
         Command::Demo(DemoCmd::Pubsub(a)) => spine::node::demo::pubsub(a).map(|()| 0),
         Command::Driver(k) => spine::node::driver::run(k).map(|()| 0),
@@ -146,6 +164,7 @@ fn main() -> ExitCode {
         Command::Replay(a) => spine::node::replay::run(a),
         Command::Keys(c) => cmd::keys::run(c).map(|()| 0),
         Command::Estop(a) => cmd::estop::run(a).map(|()| 0),
+        Command::Config(c) => cmd::config::run(c).map(|()| 0),
     };
     if let Some(guard) = spine::lcm::guard::exit_summary() {
         eprintln!("spine: {guard}");

@@ -230,7 +230,8 @@ pub fn run(a: &BenchArgs) -> Result<()> {
 
 // ---------------------------------------------------------------- plumbing
 
-/// The repository root (for bench/, lcmtypes/ and config/).
+/// The repository root (for the C baselines under bench/ and lcmtypes/, which only a
+/// checkout has; configuration comes from `spine::config`).
 fn root() -> PathBuf {
     if Path::new("bench/pingpong.c").exists() {
         return PathBuf::from(".");
@@ -1354,9 +1355,8 @@ fn transport(a: &BenchArgs, pingpong: &Path) -> Result<()> {
 /// Encoded sizes of the robot's joint_state_t, of its controller's motor_command_t and
 /// of the driver's encoder_t.
 fn message_sizes(robot: &str) -> Result<(usize, usize, usize)> {
-    let path = root().join("config/robots").join(robot).join("plant.toml");
     let plant =
-        sim::config::plant_from_file(&path).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        spine::node::driver::load_plant(&spine::config::robot_file(robot, None, "plant.toml")?)?;
     let names = plant.joint_names().to_vec();
     let n = names.len();
     let js = joint_state_t {
@@ -1838,11 +1838,9 @@ fn time_law<const N: usize>(law: &mut dyn Law<N>, iters: usize, reps: usize) -> 
 /// ns per `DynLaw::step` of a law built from the robot's gains.toml, as the controller
 /// process calls it (slices in, an allocated `ActuatorCommand` out), per repetition.
 fn time_dyn_law(robot: &str, law: &str, iters: usize, reps: usize) -> Result<Vec<f64>> {
-    let path = root().join("config/robots").join(robot).join("gains.toml");
-    let text =
-        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    let mut l = controllers::build_law(robot, law, &text)
-        .map_err(|e| anyhow!("{}: {law}: {e}", path.display()))?;
+    let gains = spine::config::gains_file(robot, None)?;
+    let mut l = controllers::build_law(robot, law, &gains.text)
+        .map_err(|e| anyhow!("{}: {law}: {e}", gains.origin))?;
     let n = l.joint_count();
     let base: Vec<f64> = (0..n).map(|i| 0.3 + 0.1 * i as f64).collect();
     let mut x = sim::JointSample {

@@ -6,6 +6,7 @@ pub mod bench_guard;
 pub mod bench_logger;
 pub mod chaos;
 pub mod chaos_datagrams;
+pub mod config;
 pub mod estop;
 pub mod experiment;
 pub mod keys;

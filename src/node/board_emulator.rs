@@ -18,11 +18,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use drivers::board::{EmulatedBoard, FaultPlan};
-use drivers::HardwareConfig;
 
-use super::driver::{default_hw_file, load_plant, robot_config_dir};
+use super::driver::{load_hw, load_plant};
 use super::{shutdown_flag, stopping};
 use crate::cli_values::{self, Whole};
+use crate::config;
 
 #[derive(clap::Args, Debug, Clone)]
 #[command(after_help = "Examples:\n  \
@@ -165,13 +165,15 @@ pub fn run(args: &BoardEmulatorArgs) -> anyhow::Result<()> {
     if !args.pty {
         anyhow::bail!("only the pseudo-terminal transport exists: pass --pty");
     }
-    let dir = robot_config_dir(&args.robot, args.config.as_deref())?;
-    let plant = load_plant(&dir.join("plant.toml"))?;
-    let hw_path = args
-        .hw
-        .clone()
-        .unwrap_or_else(|| default_hw_file(&args.robot, "serial"));
-    let hw = HardwareConfig::from_file(&hw_path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let plant = load_plant(&config::robot_file(
+        &args.robot,
+        args.config.as_deref(),
+        "plant.toml",
+    )?)?;
+    let hw = load_hw(
+        &config::hardware_file(&args.robot, "serial", args.hw.as_deref())?,
+        &args.robot,
+    )?;
     let n = plant.joint_names().len();
     let q0 = vec_or_zero(&args.q0, n, "q0")?;
     let qd0 = vec_or_zero(&args.qd0, n, "qd0")?;
@@ -322,9 +324,13 @@ mod tests {
     use super::*;
 
     fn board() -> EmulatedBoard {
-        let dir = super::super::driver::default_config_dir("balancer");
-        let plant = sim::config::plant_from_file(&dir.join("plant.toml")).expect("plant");
-        let hw = HardwareConfig::from_file(&default_hw_file("balancer", "serial")).expect("hw");
+        let plant = load_plant(&config::robot_file("balancer", None, "plant.toml").expect("plant"))
+            .expect("plant");
+        let hw = load_hw(
+            &config::hardware_file("balancer", "serial", None).expect("hw"),
+            "balancer",
+        )
+        .expect("hw");
         EmulatedBoard::new(plant, &hw, &[0.0; 4], &[0.0; 4], 1000).expect("board")
     }
 

@@ -53,10 +53,14 @@ pub struct StateWindows {
 impl StateWindows {
     /// The windows of a driver safety file (`config/robots/<robot>/safety.toml`).
     pub fn from_safety_file(path: &Path) -> anyhow::Result<StateWindows> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading safety file {}", path.display()))?;
-        let c = drivers::safety::SafetyConfig::from_toml_str(&text)
-            .with_context(|| format!("safety file {}", path.display()))?;
+        let src = crate::config::Source::read_as(path, "safety file")?;
+        StateWindows::from_safety(&src)
+    }
+
+    /// The windows of a safety file's text; errors name its origin.
+    pub fn from_safety(src: &crate::config::Source) -> anyhow::Result<StateWindows> {
+        let c = drivers::safety::SafetyConfig::from_toml_str(&src.text)
+            .with_context(|| format!("safety file {}", src.origin))?;
         Ok(StateWindows {
             position_min: c.position_min,
             position_max: c.position_max,
@@ -101,13 +105,13 @@ pub fn windows_for(robot: &str, safety: Option<&Path>) -> anyhow::Result<Option<
     match safety {
         Some(p) => StateWindows::from_safety_file(p).map(Some),
         None => {
-            let p = super::driver::default_config_dir(robot).join("safety.toml");
-            if p.exists() {
-                StateWindows::from_safety_file(&p).map(Some)
+            let name = format!("robots/{robot}/safety.toml");
+            if crate::config::locate(&name).is_some() {
+                StateWindows::from_safety(&crate::config::resolve(&name)?).map(Some)
             } else {
                 eprintln!(
-                    "controller: no {} (use --safety FILE): states are checked for finite values only",
-                    p.display()
+                    "controller: no {name} on the configuration search path (use --safety \
+                     FILE): states are checked for finite values only"
                 );
                 Ok(None)
             }

@@ -15,7 +15,6 @@ use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use controllers::Setpoint;
 use sim::ActuatorCommand;
 
@@ -253,14 +252,13 @@ impl Ctl {
 }
 
 pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
-    let gains_path = args.gains.clone().map_or_else(
-        || super::driver::robot_config_dir(&args.robot, None).map(|d| d.join("gains.toml")),
-        Ok,
-    )?;
-    let text = std::fs::read_to_string(&gains_path)
-        .with_context(|| format!("reading gains file {}", gains_path.display()))?;
-    let law = controllers::build_law(&args.robot, &args.law, &text)
-        .map_err(|e| anyhow::anyhow!("{}: law {:?}: {e}", gains_path.display(), args.law))?;
+    let gains = crate::config::gains_file(&args.robot, args.gains.as_deref())?;
+    let law = controllers::build_law(&args.robot, &args.law, &gains.text)
+        .map_err(|e| anyhow::anyhow!("{}: law {:?}: {e}", gains.origin, args.law))?;
+    eprintln!(
+        "controller-{}-{}: gains from {}",
+        args.robot, args.law, gains.origin
+    );
     let stop = shutdown_flag()?;
     let ch = args.common.channels(&args.robot);
     let source_id = args.common.source_id();

@@ -8,11 +8,10 @@
 //! decision lives in `drivers::Supervisor`; this module only moves messages and time.
 //! The backend's own counters (protocol faults, I/O errors) go into `status_t` too.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use crossbeam_channel::RecvTimeoutError;
 use drivers::link::SerialLink;
 use drivers::{
@@ -25,6 +24,7 @@ use super::secure::{self, AuthArgs, Reloader};
 use super::{session_nonce, shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
 use crate::auth;
 use crate::cli_values::{self, Real, Whole};
+use crate::config::{self, Source};
 use crate::msg::{encoder_t, estop_t, joint_state_t, motor_command_t};
 use crate::timing::{now_utime, LoopStats, Ticker};
 
@@ -190,64 +190,9 @@ pub struct SimDriverArgs {
     pub common: CommonArgs,
 }
 
-/// Where the driver finds its robot configuration by default.
-pub fn default_config_dir(robot: &str) -> PathBuf {
-    repo_path(PathBuf::from("config/robots").join(robot))
-}
-
-/// The default hardware description of a robot's backend kind
-/// (`config/hardware/<robot>-<kind>.toml`).
-pub fn default_hw_file(robot: &str, kind: &str) -> PathBuf {
-    repo_path(PathBuf::from("config/hardware").join(format!("{robot}-{kind}.toml")))
-}
-
-/// The robots with a configuration folder under `config/robots/`, sorted.
-pub fn known_robots() -> Vec<String> {
-    let dir = repo_path(PathBuf::from("config/robots"));
-    let mut v: Vec<String> = std::fs::read_dir(&dir)
-        .map(|rd| {
-            rd.filter_map(|e| e.ok())
-                .filter(|e| e.path().join("plant.toml").is_file())
-                .filter_map(|e| e.file_name().to_str().map(str::to_owned))
-                .collect()
-        })
-        .unwrap_or_default();
-    v.sort();
-    v
-}
-
-/// The configuration folder of `robot`: `given` (a `--config DIR`) when there is one,
-/// else `config/robots/<robot>`, which must exist: an unknown robot is an error that
-/// lists the robots there are.
-pub fn robot_config_dir(robot: &str, given: Option<&Path>) -> anyhow::Result<PathBuf> {
-    if let Some(dir) = given {
-        return Ok(dir.to_owned());
-    }
-    let dir = default_config_dir(robot);
-    if dir.is_dir() {
-        return Ok(dir);
-    }
-    anyhow::bail!(
-        "unknown robot {robot:?} (there is no {}); the robots are: {}",
-        dir.display(),
-        known_robots().join(", ")
-    )
-}
-
-/// Builds the simulated plant of a `plant.toml`; errors name the file once.
-pub fn load_plant(path: &Path) -> anyhow::Result<Box<dyn sim::plant::SimPlant>> {
-    sim::config::plant_from_file(path).map_err(|e| match e {
-        // says the file and why it cannot be read
-        sim::config::ConfigError::Io { .. } => anyhow::anyhow!("{e}"),
-        other => anyhow::anyhow!("{}: {other}", path.display()),
-    })
-}
-
-fn repo_path(rel: PathBuf) -> PathBuf {
-    if rel.exists() {
-        return rel;
-    }
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(rel)
+/// Builds the simulated plant of a `plant.toml`'s text; errors name its origin once.
+pub fn load_plant(src: &Source) -> anyhow::Result<Box<dyn sim::plant::SimPlant>> {
+    sim::config::plant_from_toml_str(&src.text).map_err(|e| anyhow::anyhow!("{}: {e}", src.origin))
 }
 
 /// A motor command as received, stamped with the local monotonic receipt time.
@@ -459,12 +404,14 @@ fn check_loop_args(rate_hz: f64, answer_wait: f64) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn load_hw(path: &std::path::Path, robot: &str) -> anyhow::Result<HardwareConfig> {
-    let hw = HardwareConfig::from_file(path).map_err(|e| anyhow::anyhow!("{e}"))?;
+/// Parses a hardware description and checks it is `robot`'s; errors name its origin.
+pub fn load_hw(src: &Source, robot: &str) -> anyhow::Result<HardwareConfig> {
+    let hw = HardwareConfig::from_toml_str(&src.text)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", src.origin))?;
     if hw.robot != robot {
         anyhow::bail!(
             "{} describes robot {:?}, not {robot:?}",
-            path.display(),
+            src.origin,
             hw.robot
         );
     }
@@ -473,16 +420,13 @@ fn load_hw(path: &std::path::Path, robot: &str) -> anyhow::Result<HardwareConfig
 
 fn run_serial(args: &SerialDriverArgs) -> anyhow::Result<()> {
     check_loop_args(args.lp.rate_hz, args.lp.answer_wait)?;
-    let dir = robot_config_dir(&args.robot, args.config.as_deref())?;
-    let hw_path = args
-        .hw
-        .clone()
-        .unwrap_or_else(|| default_hw_file(&args.robot, "serial"));
-    let mut hw = load_hw(&hw_path, &args.robot)?;
+    let safety = config::robot_file(&args.robot, args.config.as_deref(), "safety.toml")?;
+    let hw_src = config::hardware_file(&args.robot, "serial", args.hw.as_deref())?;
+    let mut hw = load_hw(&hw_src, &args.robot)?;
     let sec = hw
         .serial
         .as_mut()
-        .ok_or_else(|| anyhow::anyhow!("{} has no [serial] section", hw_path.display()))?;
+        .ok_or_else(|| anyhow::anyhow!("{} has no [serial] section", hw_src.origin))?;
     if let Some(b) = args.baud {
         sec.baud = b;
     }
@@ -503,7 +447,7 @@ fn run_serial(args: &SerialDriverArgs) -> anyhow::Result<()> {
             lockstep: None,
             freeze_before_command: false,
             run_periods: None,
-            safety_path: dir.join("safety.toml"),
+            safety,
             auth: &args.auth,
             common: &args.common,
         },
@@ -512,7 +456,7 @@ fn run_serial(args: &SerialDriverArgs) -> anyhow::Result<()> {
 
 fn run_linux(args: &LinuxDriverArgs) -> anyhow::Result<()> {
     check_loop_args(args.lp.rate_hz, args.lp.answer_wait)?;
-    let hw = load_hw(&args.config, &args.robot)?;
+    let hw = load_hw(&Source::read(&args.config)?, &args.robot)?;
     let sec = hw
         .linux
         .clone()
@@ -532,7 +476,7 @@ fn run_linux(args: &LinuxDriverArgs) -> anyhow::Result<()> {
         None => Box::new(drivers::gpio::SysfsGpio::new(sec.gpio_root.clone())),
     };
     let backend = LinuxBackend::new(hw, gpio).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let dir = robot_config_dir(&args.robot, args.safety.as_deref())?;
+    let safety = config::robot_file(&args.robot, args.safety.as_deref(), "safety.toml")?;
     run_loop(
         Box::new(backend),
         &LoopSpec {
@@ -543,7 +487,7 @@ fn run_linux(args: &LinuxDriverArgs) -> anyhow::Result<()> {
             lockstep: None,
             freeze_before_command: false,
             run_periods: None,
-            safety_path: dir.join("safety.toml"),
+            safety,
             auth: &args.auth,
             common: &args.common,
         },
@@ -564,20 +508,22 @@ struct LoopSpec<'a> {
     freeze_before_command: bool,
     /// Stop after this many stepped (unfrozen) periods.
     run_periods: Option<u64>,
-    safety_path: PathBuf,
+    /// The driver's safety.toml.
+    safety: Source,
     auth: &'a AuthArgs,
     common: &'a CommonArgs,
 }
 
 fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
     check_loop_args(args.rate_hz, args.answer_wait)?;
-    let dir = robot_config_dir(&args.robot, args.config.as_deref())?;
-    let plant_path = dir.join("plant.toml");
-    let plant = load_plant(&plant_path)?;
+    let plant_src = config::robot_file(&args.robot, args.config.as_deref(), "plant.toml")?;
+    let safety = config::robot_file(&args.robot, args.config.as_deref(), "safety.toml")?;
+    let plant = load_plant(&plant_src)?;
+    eprintln!("driver-sim-{}: plant from {}", args.robot, plant_src.origin);
     if plant.name() != args.robot {
         anyhow::bail!(
             "{} describes robot {:?}, not {:?}",
-            plant_path.display(),
+            plant_src.origin,
             plant.name(),
             args.robot
         );
@@ -602,7 +548,7 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
                 Some(t) => anyhow::bail!("--run-s must be a positive number of seconds, got {t}"),
                 None => None,
             },
-            safety_path: dir.join("safety.toml"),
+            safety,
             auth: &args.auth,
             common: &args.common,
         },
@@ -612,6 +558,7 @@ fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
 /// The driver loop, the same for every backend.
 fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Result<()> {
     let name = format!("driver-{}-{}", spec.kind, spec.robot);
+    eprintln!("{name}: safety limits from {}", spec.safety.origin);
     // With --keys every command and e-stop release must come in a valid signed_t from a
     // role the policy allows; rejects never reach the supervisor (they are counted), so
     // without authentic commands the watchdog keeps or puts the driver in its safe state.
@@ -631,11 +578,9 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
         .open()
         .map_err(|e| anyhow::anyhow!("opening {}: {e}", backend.name()))?;
     let n_joints = backend.joint_names().len();
-    let safety_path = spec.safety_path.clone();
-    let text = std::fs::read_to_string(&safety_path)
-        .with_context(|| format!("reading {}", safety_path.display()))?;
-    let mut cfg = SafetyConfig::from_toml_str(&text)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", safety_path.display()))?;
+    let safety_path = &spec.safety.origin;
+    let mut cfg = SafetyConfig::from_toml_str(&spec.safety.text)
+        .map_err(|e| anyhow::anyhow!("{safety_path}: {e}"))?;
     let period_us = (1e6 / spec.rate_hz).round() as i64;
     cfg.period_us = period_us;
     let dims = Dims {
@@ -643,8 +588,8 @@ fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Resul
         joints: n_joints,
     };
     let session = session_nonce();
-    let mut sup = Supervisor::new(cfg, dims, session)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", safety_path.display()))?;
+    let mut sup =
+        Supervisor::new(cfg, dims, session).map_err(|e| anyhow::anyhow!("{safety_path}: {e}"))?;
 
     let stop = shutdown_flag()?;
     let ch = spec.common.channels(spec.robot);

@@ -27,11 +27,13 @@ use crate::node::brain::Scenario;
     `{run}` in arguments becomes the run folder. Each process runs `spine ARGS...`.\n\n\
     Examples:\n  \
     spine launch launch/balancer.toml\n  \
+    spine launch balancer                                               the built-in copy, from any folder\n  \
     spine launch launch/balancer.toml --duration-s 5 --run-dir /tmp/runs\n  \
     spine launch launch/balancer-signed.toml --run-folder runs/signed   keys in runs/signed/keys/ first\n  \
     spine launch tests/launch/multihost.toml                            with a deputy on each host")]
 pub struct LaunchArgs {
-    /// The launch file (TOML).
+    /// The launch file (TOML); a name that is no file, such as `balancer` or
+    /// `launch/balancer.toml` outside a checkout, is the built-in launch file of that name.
     pub file: PathBuf,
     /// Override the run length, s.
     #[arg(long, value_name = "SECONDS", value_parser = crate::cli_values::SECONDS.parser())]
@@ -102,24 +104,30 @@ pub struct ProcessSpec {
 }
 
 impl LaunchFile {
+    /// Reads exactly the launch file `path`.
     pub fn load(path: &Path) -> anyhow::Result<LaunchFile> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading launch file {}", path.display()))?;
+        let src = crate::config::Source::read_as(path, "launch file")?;
+        LaunchFile::parse(&src)
+    }
+
+    /// Parses a launch file's text; errors name where it came from.
+    pub fn parse(src: &crate::config::Source) -> anyhow::Result<LaunchFile> {
+        let path = &src.origin;
         let f: LaunchFile =
-            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            toml::from_str(&src.text).map_err(|e| anyhow::anyhow!("{path}: {e}"))?;
         if f.processes.is_empty() {
-            anyhow::bail!("{}: no [[process]] entries", path.display());
+            anyhow::bail!("{}: no [[process]] entries", path);
         }
         if !(f.duration_s.is_finite() && f.duration_s > 0.0) {
-            anyhow::bail!("{}: duration_s must be positive", path.display());
+            anyhow::bail!("{}: duration_s must be positive", path);
         }
         let mut names = std::collections::HashSet::new();
         for p in &f.processes {
             if !names.insert(&p.name) {
-                anyhow::bail!("{}: process name {:?} used twice", path.display(), p.name);
+                anyhow::bail!("{}: process name {:?} used twice", path, p.name);
             }
             if p.args.is_empty() {
-                anyhow::bail!("{}: process {:?} has no args", path.display(), p.name);
+                anyhow::bail!("{}: process {:?} has no args", path, p.name);
             }
         }
         Ok(f)
@@ -443,7 +451,7 @@ fn follow_remote(p: &mut Proc, host: &str, now: RemoteState, started: Instant) {
 }
 
 pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
-    let file = LaunchFile::load(&args.file)?;
+    let file = LaunchFile::parse(&crate::config::launch_file(&args.file)?)?;
     let duration = args.duration_s.unwrap_or(file.duration_s);
     if !(duration.is_finite() && duration > 0.0) {
         anyhow::bail!("--duration-s must be positive");

@@ -788,14 +788,9 @@ fn run_offline(args: &ReplayArgs) -> anyhow::Result<i32> {
         .law
         .as_deref()
         .ok_or_else(|| anyhow::anyhow!("--offline needs --law"))?;
-    let gains_path = args.gains.clone().map_or_else(
-        || super::driver::robot_config_dir(robot, None).map(|d| d.join("gains.toml")),
-        Ok,
-    )?;
-    let text = std::fs::read_to_string(&gains_path)
-        .with_context(|| format!("reading gains file {}", gains_path.display()))?;
-    let law = controllers::build_law(robot, law_name, &text)
-        .map_err(|e| anyhow::anyhow!("{}: law {law_name:?}: {e}", gains_path.display()))?;
+    let gains = crate::config::gains_file(robot, args.gains.as_deref())?;
+    let law = controllers::build_law(robot, law_name, &gains.text)
+        .map_err(|e| anyhow::anyhow!("{}: law {law_name:?}: {e}", gains.origin))?;
     let ch = args.common.channels(robot);
     let mut model = ControllerCore::new(law, args.hold_without_setpoint);
     if let Some(w) = super::control_core::windows_for(robot, args.safety.as_deref())? {
