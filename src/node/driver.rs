@@ -66,7 +66,8 @@ const ANSWER_WAIT: Real = Real::closed(0.0, 0.95, "");
     spine board-emulator --pty --robot balancer --link /tmp/board &\n  \
     spine driver serial --robot balancer --port /tmp/board\n\n\
     The hardware description (channels, actuators, [serial]) is read from --hw, default\n\
-    config/hardware/<robot>-serial.toml; safety.toml from --config DIR.")]
+    config/hardware/<robot>-serial.toml; safety.toml from --config DIR. Both defaults are\n\
+    found on the configuration search path (spine config --help).")]
 pub struct SerialDriverArgs {
     /// Which robot (names the channels and the default files).
     #[arg(long)]
@@ -99,7 +100,8 @@ pub struct SerialDriverArgs {
 #[command(after_help = "Examples:\n  \
     spine driver linux --robot arm2 --config config/hardware/arm2-linux.toml\n\n\
     The file's [linux] section names the counter, PWM and GPIO roots and lines;\n\
-    safety.toml comes from --safety DIR (default config/robots/<robot>).")]
+    safety.toml comes from --safety DIR (default config/robots/<robot> on the\n\
+    configuration search path, spine config --help).")]
 pub struct LinuxDriverArgs {
     /// Which robot.
     #[arg(long)]
@@ -149,7 +151,8 @@ pub struct SimDriverArgs {
         value_parser = cli_values::JOINT_VALUE.parser()
     )]
     pub qd0: Option<Vec<f64>>,
-    /// Robot configuration folder holding plant.toml and safety.toml.
+    /// Robot configuration folder holding plant.toml and safety.toml (default
+    /// config/robots/<robot> on the configuration search path, see spine config --help).
     #[arg(long, value_name = "DIR")]
     pub config: Option<PathBuf>,
     /// Fraction of the period to wait for the command answering the state just published
