@@ -3,8 +3,11 @@
 # Sourced by scripts/run-stack.sh and scripts/test.sh.
 set -euo pipefail
 
+# liblcm-java, libjchart2d-java and a JDK: scripts/lcm-spy.sh and its test; valgrind:
+# the datagram fuzzer's memory check (tests/guard.rs)
 SPINE_DEBS=(liblcm-dev liblcm-bin libglib2.0-dev libclang-dev pkg-config
-            iproute2 nftables util-linux python3 fonts-dejavu-core procps)
+            iproute2 nftables util-linux python3 fonts-dejavu-core procps
+            liblcm-java libjchart2d-java openjdk-17-jdk-headless valgrind)
 
 missing=()
 for p in "${SPINE_DEBS[@]}"; do
