@@ -110,6 +110,14 @@ impl Asm {
     pub fn new() -> Asm {
         Asm::default()
     }
+    /// Instructions so far.
+    pub fn len(&self) -> usize {
+        self.code.len()
+    }
+    /// Whether nothing was emitted yet.
+    pub fn is_empty(&self) -> bool {
+        self.code.is_empty()
+    }
     /// Places `name` at the next instruction.
     pub fn label(&mut self, name: &'static str) -> &mut Self {
         if self.labels.iter().any(|(l, _)| *l == name) {

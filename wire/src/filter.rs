@@ -84,18 +84,11 @@ pub fn program(v: Verdicts) -> Result<Vec<Insn>, AsmError> {
     require(&mut a, JMP | JGE | X, 0, false);
     a.jump(JMP | JEQ | K, 0, Target::Label("first"), Target::Next);
     a.op(LD | W | LEN, 0).op(ALU | SUB | K, P + LH).ja("check");
-    // fragment 0: the channel comes first
+    // fragment 0: the channel comes first; on its NUL, A = the channel's length
     a.label("first");
-    a.op(LDX | W | LEN, 0);
-    for i in 0..=MAX_CHANNEL_LEN as u32 {
-        let at = P + LH + i;
-        a.op(LD | IMM, at);
-        require(&mut a, JMP | JGE | X, 0, false);
-        a.op(LD | B | ABS, at);
-        a.jump(JMP | JEQ | K, 0, Target::Next, Target::Skip(2));
+    nul_scan(&mut a, P + LH, v.malformed, 2, |a, i| {
         a.op(LD | IMM, i).ja("found");
-    }
-    a.op(RET | K, v.malformed);
+    });
     a.label("found");
     a.op(MISC | TAX, 0); // X = channel length
     a.op(LD | W | LEN, 0)
@@ -111,18 +104,30 @@ pub fn program(v: Verdicts) -> Result<Vec<Insn>, AsmError> {
     require(&mut a, JMP | JGT | X, 0, false);
     a.op(RET | K, v.well_formed);
     a.label("short");
-    // LC02: a NUL among the first 64 channel bytes, inside the datagram
+    // LC02: well formed once its channel's NUL is found
+    nul_scan(&mut a, P + SH, v.malformed, 1, |a, _| {
+        a.op(RET | K, v.well_formed);
+    });
+    a.finish()
+}
+
+/// Looks for a NUL among the channel's first 64 bytes from packet offset `start`, inside
+/// the packet: returns `malformed` without one, and runs `on_nul(i)` (exactly `len`
+/// instructions) where byte `i` is the NUL.
+fn nul_scan(a: &mut Asm, start: u32, malformed: u32, len: u8, on_nul: impl Fn(&mut Asm, u32)) {
     a.op(LDX | W | LEN, 0);
     for i in 0..=MAX_CHANNEL_LEN as u32 {
-        let at = P + SH + i;
+        let at = start + i;
         a.op(LD | IMM, at);
-        require(&mut a, JMP | JGE | X, 0, false);
+        a.jump(JMP | JGE | X, 0, Target::Next, Target::Skip(1));
+        a.op(RET | K, malformed);
         a.op(LD | B | ABS, at);
-        a.jump(JMP | JEQ | K, 0, Target::Next, Target::Skip(1));
-        a.op(RET | K, v.well_formed);
+        a.jump(JMP | JEQ | K, 0, Target::Next, Target::Skip(len));
+        let before = a.len();
+        on_nul(a, i);
+        debug_assert_eq!(a.len() - before, usize::from(len), "on_nul's length");
     }
-    a.op(RET | K, v.malformed);
-    a.finish()
+    a.op(RET | K, malformed);
 }
 
 #[cfg(test)]
