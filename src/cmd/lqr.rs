@@ -21,22 +21,27 @@ pub enum LqrModel {
     BalancerDerived,
 }
 
-const EXAMPLES: &str = "\
-Examples:
-  spine lqr --model balancer-paper                 the paper's gain K
-  spine lqr --model balancer-derived --q 1,100,100,100,1,1 --r 1
-  spine lqr --model balancer-derived --dt 0.001    DARE on the ZOH-discretised model
-  spine lqr --model balancer-paper --json          K, P, eigenvalues, residual as JSON
-  spine lqr --matrices my_system.toml              any A, B, Q, R (format: --help)";
+/// The examples of `-h` and `--help`; they differ in where the matrices format is.
+macro_rules! lqr_examples {
+    ($format:literal) => {
+        concat!(
+            "Examples:\n",
+            "  spine lqr --model balancer-paper                 the paper's gain K\n",
+            "  spine lqr --model balancer-derived --q 1,100,100,100,1,1 --r 1\n",
+            "  spine lqr --model balancer-derived --dt 0.001    DARE on the ZOH-discretised model\n",
+            "  spine lqr --model balancer-paper --json          K, P, eigenvalues, residual as JSON\n",
+            "  spine lqr --matrices my_system.toml              any A, B, Q, R (format",
+            $format,
+            ")"
+        )
+    };
+}
 
-const MATRICES_HELP: &str = "\
-Examples:
-  spine lqr --model balancer-paper                 the paper's gain K
-  spine lqr --model balancer-derived --q 1,100,100,100,1,1 --r 1
-  spine lqr --model balancer-derived --dt 0.001    DARE on the ZOH-discretised model
-  spine lqr --model balancer-paper --json          K, P, eigenvalues, residual as JSON
-  spine lqr --matrices my_system.toml              any A, B, Q, R (format below)
+const EXAMPLES: &str = lqr_examples!(": --help");
 
+const MATRICES_HELP: &str = concat!(
+    lqr_examples!(" below"),
+    "\n\n\
 --json prints one object: title, equation (CARE or DARE), dt_s, n, controllability_rank,
 observability_rank, k and p (arrays of rows), closed_loop_eigenvalues ([{re, im}]) and
 residual, every number at full precision.
@@ -52,7 +57,8 @@ residual, every number at full precision.
     r = 1.0             # scalar, diagonal [..], or full matrix (symmetric PD)
     # dt = 0.01         # optional: discretise A, B by zero-order hold, then solve the DARE
     # discrete = true   # optional: A, B are already discrete; solve the DARE
-    # c = [[1.0, 0.0]]  # optional: output matrix for the observability rank (default: Q^½)";
+    # c = [[1.0, 0.0]]  # optional: output matrix for the observability rank (default: Q^½)"
+);
 
 /// Arguments of `spine lqr`.
 #[derive(Args, Debug)]
