@@ -431,15 +431,7 @@ mod tests {
 
     #[test]
     fn balancer_paper_prints_the_papers_gain() {
-        let args = LqrArgs {
-            model: Some(LqrModel::BalancerPaper),
-            q: None,
-            r: None,
-            dt: None,
-            matrices: None,
-            json: false,
-        };
-        let text = report(&problem(&args).unwrap()).unwrap();
+        let text = report(&problem(&paper_args(None)).unwrap()).unwrap();
         assert!(
             text.contains("[1.0000 28.6718 403.1539 12.5734 1.7862 446.7962]"),
             "{text}"
@@ -461,15 +453,20 @@ mod tests {
         assert!(e.contains("stabilisable"), "{e}");
     }
 
-    fn paper(dt: Option<f64>) -> Design {
-        let args = LqrArgs {
+    /// `spine lqr --model balancer-paper [--dt DT]`.
+    fn paper_args(dt: Option<f64>) -> LqrArgs {
+        LqrArgs {
             model: Some(LqrModel::BalancerPaper),
             q: None,
             r: None,
             dt,
             matrices: None,
-            json: true,
-        };
+            json: false,
+        }
+    }
+
+    fn paper(dt: Option<f64>) -> Design {
+        let args = paper_args(dt);
         design(&problem(&args).expect("problem")).expect("design")
     }
 
@@ -568,15 +565,7 @@ mod tests {
     #[test]
     fn hostile_periods_are_errors_not_panics() {
         for dt in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e300, 1e-300] {
-            let mut p = problem(&LqrArgs {
-                model: Some(LqrModel::BalancerPaper),
-                q: None,
-                r: None,
-                dt: None,
-                matrices: None,
-                json: false,
-            })
-            .expect("problem");
+            let mut p = problem(&paper_args(None)).expect("problem");
             p.dt_s = Some(dt);
             assert!(design(&p).is_err(), "dt {dt}");
         }
