@@ -15,6 +15,9 @@ use spine::node::{shutdown_flag, stopping, CommonArgs};
 use spine_wire::gen::Grammar;
 use spine_wire::udpm::{fragment_datagram, short_datagram};
 
+/// Bursts per second that `--rate-hz` allows.
+const RATE_HZ: Real = Real::above(0.0, 1e6, "Hz");
+
 /// What to send.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Attack {
@@ -52,7 +55,7 @@ pub struct DatagramsArgs {
         long,
         default_value_t = 2000.0,
         value_name = "HZ",
-        value_parser = Real::above(0.0, 1e6, "Hz").parser()
+        value_parser = RATE_HZ.parser()
     )]
     pub rate_hz: f64,
     /// Seed of the grammar's generator.
@@ -116,9 +119,10 @@ fn burst(a: &DatagramsArgs, grammar: &Grammar, rng: &mut impl Rng, k: u64) -> Ve
 }
 
 pub fn run(a: &DatagramsArgs) -> anyhow::Result<()> {
-    if !(a.rate_hz.is_finite() && a.rate_hz > 0.0 && a.rate_hz <= 1e6) {
-        anyhow::bail!("--rate-hz must be in (0, 1e6] bursts per second");
-    }
+    // also for arguments built in code rather than parsed
+    RATE_HZ
+        .check(a.rate_hz)
+        .map_err(|e| anyhow::anyhow!("--rate-hz {e}"))?;
     let (group, port) = spine::lcm::guard::udpm_endpoint(a.common.lcm_url.as_deref())
         .map_err(anyhow::Error::msg)?
         .context("spine chaos datagrams needs a udpm:// LCM URL")?;
