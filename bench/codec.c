@@ -71,6 +71,13 @@ static void fill_mc(spine_motor_command_t *m, int n) {
     m->source_id = 7;
     m->session_id = 99;
     m->state_seq = 41;
+    m->reference = 1;
+    m->setpoint_source_id = 5;
+    m->setpoint_seq = 40;
+    m->setpoint_t_s = 0.04;
+    m->extrapolation_s = 0.0005;
+    m->t_s = 0.0405;
+    m->dt_s = 0.001;
     m->mode = 6;
     m->num_joints = n;
     m->value = malloc(sizeof(double) * n);

@@ -49,6 +49,66 @@ pub const LCM_SOURCES: &[(&str, &str)] = &[
     ),
 ];
 
+/// The inputs a `motor_command_t` says its law was given besides the state it answers
+/// (its `reference` … `dt_s` fields): enough for offline replay to feed the law exactly
+/// these, whatever order a logger saw the states and setpoints in.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LawInputs {
+    /// One of `motor_command_t::REF_*`.
+    pub reference: i8,
+    /// `source_id` of the setpoint sample used (0 when holding).
+    pub setpoint_source_id: i64,
+    /// `seq` of that sample, or, for `REF_HOLD`, of the joint state held.
+    pub setpoint_seq: i64,
+    /// `t_s` of that sample, s (NaN when holding).
+    pub setpoint_t_s: f64,
+    /// How far the sample was extrapolated, s.
+    pub extrapolation_s: f64,
+    /// Trajectory time of the answered state, s (NaN when holding).
+    pub t_s: f64,
+    /// Time step the law was given, s.
+    pub dt_s: f64,
+}
+
+impl LawInputs {
+    /// Holding the position of joint state `held_seq` (no setpoint yet).
+    pub fn hold(held_seq: i64, dt_s: f64) -> LawInputs {
+        LawInputs {
+            reference: motor_command_t::REF_HOLD,
+            setpoint_source_id: 0,
+            setpoint_seq: held_seq,
+            setpoint_t_s: f64::NAN,
+            extrapolation_s: 0.0,
+            t_s: f64::NAN,
+            dt_s,
+        }
+    }
+
+    /// The inputs `c` names.
+    pub fn of(c: &motor_command_t) -> LawInputs {
+        LawInputs {
+            reference: c.reference,
+            setpoint_source_id: c.setpoint_source_id,
+            setpoint_seq: c.setpoint_seq,
+            setpoint_t_s: c.setpoint_t_s,
+            extrapolation_s: c.extrapolation_s,
+            t_s: c.t_s,
+            dt_s: c.dt_s,
+        }
+    }
+
+    /// Writes these inputs into `c`.
+    pub fn write_to(&self, c: &mut motor_command_t) {
+        c.reference = self.reference;
+        c.setpoint_source_id = self.setpoint_source_id;
+        c.setpoint_seq = self.setpoint_seq;
+        c.setpoint_t_s = self.setpoint_t_s;
+        c.extrapolation_s = self.extrapolation_s;
+        c.t_s = self.t_s;
+        c.dt_s = self.dt_s;
+    }
+}
+
 /// Channel names for one robot: `<PREFIX>/JOINT_STATE` etc., with the prefix being the
 /// robot name in upper case unless overridden.
 #[derive(Clone, Debug, PartialEq, Eq)]

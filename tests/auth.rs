@@ -104,6 +104,7 @@ fn command(seq: i64) -> motor_command_t {
         num_inner: 0,
         k4: vec![],
         qdd_ref: vec![],
+        ..Default::default()
     }
 }
 

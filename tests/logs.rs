@@ -744,19 +744,17 @@ fn offline_replay_reproduces_an_arm2_npd_plus_run_bit_for_bit() {
     let ls = log.to_str().expect("utf8");
     let gains =
         std::fs::read_to_string(root().join("config/robots/arm2/gains.toml")).expect("gains");
-    let law = controllers::build_law("arm2", "npd_plus", &gains).expect("law");
-    let rep =
-        spine::node::replay::offline_replay(log, &Channels::for_robot("arm2"), law, 0.0, false)
-            .expect("offline replay");
+    let law = || controllers::build_law("arm2", "npd_plus", &gains).expect("law");
+    let rep = spine::node::offline::offline_replay(log, &Channels::for_robot("arm2"), law, 0.0)
+        .expect("offline replay");
     eprintln!(
-        "arm2 offline: {} states, {} logged commands, {} compared, max |diff| {:?}, not in log {}, not reproduced {}, setpoints pulled forward {}",
+        "arm2 offline: {} states, {} logged commands, {} compared, max |diff| {:?}, input not in log {}, not reproduced {}",
         rep.states,
         rep.logged_commands,
         rep.compared,
         rep.max_abs_diff,
-        rep.missing_in_log,
-        rep.missing_in_replay,
-        rep.setpoints_pulled_forward
+        rep.input_not_in_log(),
+        rep.not_reproduced,
     );
     assert!(rep.damage.is_empty(), "{:?}", rep.damage);
     assert!(rep.logged_commands > 2500, "a 3 s run at 1 kHz");
@@ -764,7 +762,7 @@ fn offline_replay_reproduces_an_arm2_npd_plus_run_bit_for_bit() {
         rep.compared, rep.logged_commands,
         "every logged command compared"
     );
-    assert_eq!(rep.missing_in_replay, 0);
+    assert_eq!(rep.not_reproduced, 0);
     assert_eq!(rep.max_abs_diff, vec![0.0, 0.0], "bit for bit");
     assert!(rep.first_divergence.is_none(), "{:?}", rep.first_divergence);
     // the CLI says the same, exit 0

@@ -18,7 +18,7 @@ use spine::auth::{signed_t, Key, KeyRing, Signer};
 use spine::eventlog::{LogReader, LogWriter};
 use spine::msg::{joint_state_t, motor_command_t, setpoint_t, Channels, Message};
 use spine::node::control_core::{ControllerCore, StateOutcome};
-use spine::node::replay::offline_replay;
+use spine::node::offline::offline_replay;
 
 const ROBOT: &str = "arm2";
 const CONTROLLER_SOURCE: i64 = 1001;
@@ -117,7 +117,7 @@ fn signed_run(tamper: Option<usize>) -> SignedRun {
         t_us += 100;
         run.events
             .push((t_us, ch.joint_state(), s.encode().expect("state")));
-        if let StateOutcome::Answered { .. } = core.on_state(&s, &mut |_| true) {
+        if let StateOutcome::Answered { .. } = core.on_state(&s) {
             let mut c = core.cmd.clone();
             c.utime = t_us + 50;
             c.seq = run.commands.len() as i64;
@@ -272,13 +272,18 @@ fn offline_replay_compares_signed_commands_and_setpoints() {
     let ch = Channels::for_robot(ROBOT);
     let run = signed_run(None);
     let (_dir, p) = tmp_log(&run.events);
-    let rep = offline_replay(&p, &ch, arm2_law(), 0.0, false).expect("offline replay");
+    let rep = offline_replay(&p, &ch, arm2_law, 0.0).expect("offline replay");
     assert_eq!(rep.logged_commands, run.commands.len() as u64);
     assert_eq!(rep.compared, run.commands.len() as u64);
     assert_eq!(rep.setpoints, run.setpoints as u64);
     assert_eq!(
-        (rep.undecodable, rep.missing_in_log, rep.missing_in_replay),
-        (0, 0, 0)
+        (
+            rep.undecodable,
+            rep.input_not_in_log(),
+            rep.commands_not_in_log,
+            rep.not_reproduced
+        ),
+        (0, 0, 0, 0)
     );
     assert_eq!(rep.max_abs_diff, vec![0.0, 0.0]);
     assert!(rep.first_divergence.is_none(), "{:?}", rep.first_divergence);
@@ -307,7 +312,7 @@ fn offline_replay_compares_signed_commands_and_setpoints() {
     // a signed command that differs from the law by 1e-9 is found inside its envelope
     let tampered = signed_run(Some(100));
     let (_dir2, p2) = tmp_log(&tampered.events);
-    let rep = offline_replay(&p2, &ch, arm2_law(), 0.0, false).expect("offline replay");
+    let rep = offline_replay(&p2, &ch, arm2_law, 0.0).expect("offline replay");
     let d = rep.first_divergence.expect("divergence");
     assert_eq!(
         (d.state_seq, d.joint, d.what.as_str()),
@@ -474,11 +479,14 @@ fn corrupt_envelopes_are_counted_or_reported_never_a_panic() {
     let cmds: Vec<&motor_command_t> = got.commands.iter().map(|(_, c)| c).collect();
     assert_eq!(cmds, good);
 
-    let rep = offline_replay(&p, &ch, arm2_law(), 0.0, false).expect("offline replay");
+    let rep = offline_replay(&p, &ch, arm2_law, 0.0).expect("offline replay");
     assert_eq!(rep.undecodable, 3);
     assert_eq!(rep.logged_commands, good.len() as u64);
     assert_eq!(rep.compared, good.len() as u64);
-    assert_eq!(rep.missing_in_log, 3, "the law answered the 3 states");
+    assert_eq!(
+        rep.commands_not_in_log, 3,
+        "the 3 corrupt commands are gaps in the command seq"
+    );
     assert!(rep.first_divergence.is_none(), "{:?}", rep.first_divergence);
 
     let ps = p.to_str().expect("utf8");

@@ -624,6 +624,13 @@ fn fill_motor_command(n: usize) -> motor_command_t {
         source_id: 7,
         session_id: 99,
         state_seq: 41,
+        reference: motor_command_t::REF_SAMPLE,
+        setpoint_source_id: 5,
+        setpoint_seq: 40,
+        setpoint_t_s: 0.04,
+        extrapolation_s: 0.0005,
+        t_s: 0.0405,
+        dt_s: 0.001,
         mode: 6,
         num_joints: n as i32,
         value: (0..n).map(|i| 2.5 * (i + 1) as f64).collect(),
@@ -812,7 +819,7 @@ channels = ["MOTOR_COMMAND"]
 /// Goal of the signed-channels issue: sign + verify of a 6-joint command, ns.
 const AUTH_GOAL_NS: f64 = 2000.0;
 
-/// A 6-joint torque command from the bench's controller: the 105-byte payload of
+/// A 6-joint torque command from the bench's controller: the 162-byte payload of
 /// SECURITY.md (no inner-loop arrays).
 fn auth_command(seq: i64) -> motor_command_t {
     motor_command_t {
@@ -827,6 +834,7 @@ fn auth_command(seq: i64) -> motor_command_t {
         num_inner: 0,
         k4: vec![],
         qdd_ref: vec![],
+        ..Default::default()
     }
 }
 

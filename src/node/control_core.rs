@@ -16,6 +16,7 @@ use controllers::{DynLaw, Setpoint};
 use sim::JointSample;
 
 use super::controller::{fill_command, Sample, SetpointBuffer};
+pub use crate::msg::LawInputs;
 use crate::msg::{joint_state_t, motor_command_t, setpoint_t};
 
 /// Counters of everything the core refused or could not do.
@@ -149,7 +150,8 @@ pub struct ControllerCore {
     pub buf: SetpointBuffer,
     windows: Option<StateWindows>,
     hold_without_setpoint: bool,
-    hold: Option<Setpoint>,
+    /// While holding without a setpoint: the seq of the state held, and its setpoint.
+    hold: Option<(i64, Setpoint)>,
     sample: JointSample,
     session: Option<i64>,
     t0_utime: Option<i64>,
@@ -197,16 +199,6 @@ impl ControllerCore {
         Ok(self)
     }
 
-    /// Whether trajectory time has started in this session.
-    pub fn clock_started(&self) -> bool {
-        self.t0_utime.is_some()
-    }
-
-    /// Whether the core holds the first state instead of waiting for setpoints.
-    pub fn holds_without_setpoint(&self) -> bool {
-        self.hold_without_setpoint
-    }
-
     /// Takes a setpoint sample; returns false (and counts it) if it is malformed.
     pub fn on_setpoint(&mut self, sp: setpoint_t) -> bool {
         let n = usize::try_from(sp.num_joints).unwrap_or(0);
@@ -222,12 +214,7 @@ impl ControllerCore {
             self.last_error = "setpoint with wrong dimension or non-finite values".into();
             return false;
         }
-        self.buf.push(Sample {
-            t_s: sp.t_s,
-            q: sp.q,
-            qd: sp.qd,
-            qdd: sp.qdd,
-        });
+        self.buf.push(Sample::of(sp));
         if self.buf.restarted {
             self.buf.restarted = false;
             self.t0_utime = None;
@@ -236,14 +223,10 @@ impl ControllerCore {
         true
     }
 
-    /// Steps the law on one state and fills `cmd`. `gate` is asked, only while trajectory
-    /// time has not started (and the core is not holding), whether to go on with this
-    /// state; the process always says yes, offline replay decides from the log.
-    pub fn on_state(
-        &mut self,
-        s: &joint_state_t,
-        gate: &mut dyn FnMut(&mut ControllerCore) -> bool,
-    ) -> StateOutcome {
+    /// Whether the law may answer `s`: right dimensions and plausible (else counted).
+    /// Tracks the driver session (a new one resets the law and the clock) and missed
+    /// states, and copies `s` into the law's sample.
+    fn admit(&mut self, s: &joint_state_t) -> bool {
         let n = self.law.joint_count();
         let nj = usize::try_from(s.num_joints).unwrap_or(usize::MAX);
         if nj != n || s.position.len() != n || s.velocity.len() != n || s.acceleration.len() != n {
@@ -252,7 +235,7 @@ impl ControllerCore {
                 "joint state has {} joints, the law expects {n}",
                 s.num_joints
             );
-            return StateOutcome::Ignored;
+            return false;
         }
         let implausible = match non_finite(s) {
             Some(field) => Some(format!("joint state with a non-finite {field}")),
@@ -261,7 +244,7 @@ impl ControllerCore {
         if let Some(why) = implausible {
             self.counters.implausible_states += 1;
             self.last_error = format!("state seq {} not answered: {why}", s.seq);
-            return StateOutcome::Ignored;
+            return false;
         }
         if self.session != Some(s.session_id) {
             if self.session.is_some() {
@@ -270,6 +253,8 @@ impl ControllerCore {
             self.session = Some(s.session_id);
             self.t0_utime = None;
             self.last_state_seq = None;
+            self.last_state_utime = None;
+            self.hold = None;
             self.law.reset();
         }
         if let Some(prev) = self.last_state_seq {
@@ -283,45 +268,81 @@ impl ControllerCore {
         self.sample.velocity.clone_from(&s.velocity);
         self.sample.acceleration.clone_from(&s.acceleration);
         self.sample.effort.clone_from(&s.effort);
+        true
+    }
+
+    /// Steps the law on one state and fills `cmd`, including the inputs it used
+    /// ([`LawInputs`]), so that offline replay can feed the law exactly these.
+    pub fn on_state(&mut self, s: &joint_state_t) -> StateOutcome {
+        if !self.admit(s) {
+            return StateOutcome::Ignored;
+        }
         let dt_s = match self.last_state_utime {
             Some(prev) if s.utime > prev => ((s.utime - prev) as f64 * 1e-6).clamp(1e-4, 0.1),
             _ => 1e-3,
         };
         self.last_state_utime = Some(s.utime);
-        if self.t0_utime.is_none() && !self.hold_without_setpoint && !gate(self) {
-            self.counters.waiting += 1;
-            return StateOutcome::Waiting;
-        }
-        let (setpoint, t_s) = if self.buf.is_empty() {
+        let (setpoint, inputs) = if self.buf.is_empty() {
             if !self.hold_without_setpoint {
                 self.counters.waiting += 1;
                 return StateOutcome::Waiting;
             }
-            let sp = self
+            let (held_seq, sp) = self
                 .hold
-                .get_or_insert_with(|| Setpoint::hold(&self.sample.position))
+                .get_or_insert_with(|| (s.seq, Setpoint::hold(&self.sample.position)))
                 .clone();
-            (sp, f64::NAN)
+            (sp, LawInputs::hold(held_seq, dt_s))
         } else {
             let t0 = *self.t0_utime.get_or_insert(s.utime);
-            let t = (s.utime - t0) as f64 * 1e-6;
-            self.buf.prune(t);
-            match self.buf.at(t) {
-                Some((sp, stale)) => {
-                    if stale {
-                        self.counters.stale_setpoints += 1;
-                    }
-                    (sp, t)
-                }
-                None => return StateOutcome::Waiting,
+            let t_s = (s.utime - t0) as f64 * 1e-6;
+            self.buf.prune(t_s);
+            let Some(lk) = self.buf.at(t_s) else {
+                return StateOutcome::Waiting;
+            };
+            if lk.stale {
+                self.counters.stale_setpoints += 1;
             }
+            let inputs = LawInputs {
+                reference: if lk.stale {
+                    motor_command_t::REF_STALE
+                } else {
+                    motor_command_t::REF_SAMPLE
+                },
+                setpoint_source_id: lk.sample.source_id,
+                setpoint_seq: lk.sample.seq,
+                setpoint_t_s: lk.sample.t_s,
+                extrapolation_s: lk.extrapolation_s,
+                t_s,
+                dt_s,
+            };
+            (lk.setpoint(), inputs)
         };
-        match self.law.step(&self.sample, &setpoint, dt_s) {
+        self.step(s, &setpoint, &inputs)
+    }
+
+    /// Offline replay: steps the law on `s` with the setpoint and inputs a logged
+    /// command names (`setpoint` formed by [`Sample::extrapolated`] or
+    /// [`Setpoint::hold`], as the live path does), and fills `cmd`.
+    pub fn replay_step(
+        &mut self,
+        s: &joint_state_t,
+        setpoint: &Setpoint,
+        inputs: &LawInputs,
+    ) -> StateOutcome {
+        if !self.admit(s) {
+            return StateOutcome::Ignored;
+        }
+        self.step(s, setpoint, inputs)
+    }
+
+    fn step(&mut self, s: &joint_state_t, setpoint: &Setpoint, inputs: &LawInputs) -> StateOutcome {
+        match self.law.step(&self.sample, setpoint, inputs.dt_s) {
             Ok(c) => {
                 self.cmd.session_id = s.session_id;
                 self.cmd.state_seq = s.seq;
+                inputs.write_to(&mut self.cmd);
                 fill_command(&mut self.cmd, &c);
-                StateOutcome::Answered { t_s }
+                StateOutcome::Answered { t_s: inputs.t_s }
             }
             Err(e) => {
                 self.counters.law_errors += 1;
@@ -368,9 +389,9 @@ mod tests {
     #[test]
     fn implausible_states_get_no_command_and_are_counted() {
         let mut c = core();
-        let yes = &mut |_: &mut ControllerCore| true;
+
         assert!(matches!(
-            c.on_state(&state(1, [0.1, 0.2], [0.0, 0.0]), yes),
+            c.on_state(&state(1, [0.1, 0.2], [0.0, 0.0])),
             StateOutcome::Answered { .. }
         ));
         let fakes = [
@@ -381,16 +402,16 @@ mod tests {
             state(6, [0.1, 0.2], [0.0, f64::INFINITY]),
         ];
         for f in &fakes {
-            assert_eq!(c.on_state(f, yes), StateOutcome::Ignored, "{f:?}");
+            assert_eq!(c.on_state(f), StateOutcome::Ignored, "{f:?}");
         }
         assert_eq!(c.counters.implausible_states, fakes.len() as i64);
         assert!(c.last_error.contains("not answered"), "{}", c.last_error);
         let mut nan_effort = state(7, [0.1, 0.2], [0.0, 0.0]);
         nan_effort.effort[1] = f64::NAN;
-        assert_eq!(c.on_state(&nan_effort, yes), StateOutcome::Ignored);
+        assert_eq!(c.on_state(&nan_effort), StateOutcome::Ignored);
         // a real state after the fakes is answered as before
         assert!(matches!(
-            c.on_state(&state(8, [0.1, 0.2], [0.0, 0.0]), yes),
+            c.on_state(&state(8, [0.1, 0.2], [0.0, 0.0])),
             StateOutcome::Answered { .. }
         ));
         assert_eq!(

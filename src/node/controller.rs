@@ -60,10 +60,64 @@ pub struct ControllerArgs {
 /// One setpoint sample from the brain.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sample {
+    /// `source_id` of the brain that sent it.
+    pub source_id: i64,
+    /// Its `seq`.
+    pub seq: i64,
+    /// Its trajectory time, s.
     pub t_s: f64,
     pub q: Vec<f64>,
     pub qd: Vec<f64>,
     pub qdd: Vec<f64>,
+}
+
+impl Sample {
+    /// A sample of a decoded `setpoint_t` (its dimensions are the caller's to check).
+    pub fn of(sp: setpoint_t) -> Sample {
+        Sample {
+            source_id: sp.source_id,
+            seq: sp.seq,
+            t_s: sp.t_s,
+            q: sp.q,
+            qd: sp.qd,
+            qdd: sp.qdd,
+        }
+    }
+
+    /// The setpoint `dt_s` after this sample, by second-order extrapolation. The live
+    /// controller and offline replay both form their setpoints here, so they agree bit
+    /// for bit.
+    pub fn extrapolated(&self, dt_s: f64) -> Setpoint {
+        let q = (0..self.q.len())
+            .map(|i| self.q[i] + self.qd[i] * dt_s + 0.5 * self.qdd[i] * dt_s * dt_s)
+            .collect();
+        let qd = (0..self.q.len())
+            .map(|i| self.qd[i] + self.qdd[i] * dt_s)
+            .collect();
+        Setpoint {
+            q,
+            qd,
+            qdd: self.qdd.clone(),
+        }
+    }
+}
+
+/// Which sample [`SetpointBuffer::at`] chose for a trajectory time, and how.
+#[derive(Clone, Copy, Debug)]
+pub struct Lookup<'a> {
+    pub sample: &'a Sample,
+    /// How far the sample is extrapolated, s (0 before the first sample; within
+    /// ±[`MAX_EXTRAPOLATION_S`]).
+    pub extrapolation_s: f64,
+    /// The time is beyond the newest sample by more than the extrapolation limit.
+    pub stale: bool,
+}
+
+impl Lookup<'_> {
+    /// The setpoint this lookup stands for.
+    pub fn setpoint(&self) -> Setpoint {
+        self.sample.extrapolated(self.extrapolation_s)
+    }
 }
 
 /// Setpoint samples ordered by trajectory time.
@@ -79,7 +133,7 @@ const KEEP_BEHIND_S: f64 = 0.5;
 /// At most this many samples are buffered (60 s at 1 kHz).
 const MAX_SAMPLES: usize = 60_000;
 /// Extrapolate at most this far past the newest sample, s; beyond, hold it.
-const MAX_EXTRAPOLATION_S: f64 = 0.02;
+pub const MAX_EXTRAPOLATION_S: f64 = 0.02;
 
 impl SetpointBuffer {
     /// Adds a sample. A sample whose time is more than 0.1 s before the newest one means
@@ -110,9 +164,8 @@ impl SetpointBuffer {
         }
     }
 
-    /// The setpoint at trajectory time `t_s`, and whether it is stale (beyond the newest
-    /// sample by more than the extrapolation limit).
-    pub fn at(&self, t_s: f64) -> Option<(Setpoint, bool)> {
+    /// The sample for trajectory time `t_s` and how far to extrapolate it.
+    pub fn at(&self, t_s: f64) -> Option<Lookup<'_>> {
         // the sample nearest in time (not merely the last one before: sample times are
         // floating-point and may sit a hair after the state's time)
         let idx = self.samples.partition_point(|s| s.t_s <= t_s);
@@ -127,23 +180,16 @@ impl SetpointBuffer {
         let newest = self.samples.back()?;
         let stale = t_s > newest.t_s + MAX_EXTRAPOLATION_S;
         // before the first sample: the first sample, not extrapolated backwards
-        let dt = if before.is_none() {
+        let extrapolation_s = if before.is_none() {
             0.0
         } else {
             (t_s - s.t_s).clamp(-MAX_EXTRAPOLATION_S, MAX_EXTRAPOLATION_S)
         };
-        let q = (0..s.q.len())
-            .map(|i| s.q[i] + s.qd[i] * dt + 0.5 * s.qdd[i] * dt * dt)
-            .collect();
-        let qd = (0..s.q.len()).map(|i| s.qd[i] + s.qdd[i] * dt).collect();
-        Some((
-            Setpoint {
-                q,
-                qd,
-                qdd: s.qdd.clone(),
-            },
+        Some(Lookup {
+            sample: s,
+            extrapolation_s,
             stale,
-        ))
+        })
     }
 }
 
@@ -228,7 +274,7 @@ impl Ctl {
         }
         self.stats.cycle_start(recv);
         self.n_states += 1;
-        if let StateOutcome::Answered { .. } = self.core.on_state(&self.state, &mut |_| true) {
+        if let StateOutcome::Answered { .. } = self.core.on_state(&self.state) {
             let cmd = &mut self.core.cmd;
             cmd.utime = now_utime();
             cmd.seq += 1;
@@ -402,6 +448,8 @@ mod tests {
 
     fn s(t: f64, q: f64) -> Sample {
         Sample {
+            source_id: 1,
+            seq: (t * 1e3) as i64,
             t_s: t,
             q: vec![q],
             qd: vec![1.0],
@@ -415,14 +463,17 @@ mod tests {
         for k in 0..10 {
             b.push(s(k as f64 * 1e-3, k as f64 * 1e-3));
         }
-        let (sp, stale) = b.at(2.5e-3).expect("sample");
-        assert!((sp.q[0] - 2.5e-3).abs() < 1e-12);
-        assert!(!stale);
-        let (_, stale) = b.at(1.0).expect("sample");
-        assert!(stale);
+        let lk = b.at(2.5e-3).expect("sample");
+        assert!((lk.setpoint().q[0] - 2.5e-3).abs() < 1e-12);
+        assert!(!lk.stale);
+        assert!((lk.extrapolation_s.abs() - 0.5e-3).abs() < 1e-12, "{lk:?}");
+        let lk = b.at(1.0).expect("sample");
+        assert!(lk.stale);
+        assert_eq!(lk.extrapolation_s, MAX_EXTRAPOLATION_S, "held at the limit");
+        assert_eq!(lk.sample.seq, 9, "the newest");
         // before the first sample: the first sample, not extrapolated backwards
-        let (sp, _) = b.at(-1.0).expect("sample");
-        assert_eq!(sp.q[0], 0.0);
+        let lk = b.at(-1.0).expect("sample");
+        assert_eq!((lk.setpoint().q[0], lk.extrapolation_s), (0.0, 0.0));
     }
 
     #[test]
@@ -433,8 +484,8 @@ mod tests {
         assert!(!b.restarted);
         b.push(s(0.0, 0.0)); // the brain restarted
         assert!(b.restarted);
-        let (sp, _) = b.at(0.0).expect("sample");
-        assert_eq!(sp.q[0], 0.0);
+        let lk = b.at(0.0).expect("sample");
+        assert_eq!(lk.setpoint().q[0], 0.0);
     }
 
     #[test]

@@ -11,6 +11,7 @@ pub mod deputy;
 pub mod driver;
 pub mod launch;
 pub mod logger;
+pub mod offline;
 pub mod replay;
 pub mod secure;
 
