@@ -508,7 +508,7 @@ pub fn offline_replay_cores(
     }
     let mut rep = OfflineReport::default();
     let ix = index_commands(path, &mc_ch, &mut rep)?;
-    if let Some(s) = steps.as_deref_mut() {
+    if let Some(s) = steps {
         s.step(&format!(
             "stepping the law on the inputs of {} commands",
             rep.logged_commands
