@@ -19,7 +19,7 @@ use lcmgen::TypeDb;
 use serde_json::Value as Json;
 
 use spine::auth::signed_t;
-use spine::cli_values::OFFSET_S;
+use spine::cli_values::{Real, OFFSET_S};
 use spine::eventlog::{LogEvent, LogReader, LogWriter};
 use spine::msg::Message;
 use spine::node::replay::Selection;
@@ -53,7 +53,8 @@ pub enum LogCmd {
     #[command(after_help = "Examples:\n  \
         spine log filter run.lcmlog states.lcmlog --channels '.*/JOINT_STATE'\n  \
         spine log filter run.lcmlog quiet.lcmlog --channels '.*/STATUS/.*' --invert\n  \
-        spine log filter run.lcmlog part.lcmlog --start-s 1.5 --end-s 3\n\n\
+        spine log filter run.lcmlog part.lcmlog --start-s 1.5 --end-s 3\n  \
+        spine log filter run.lcmlog lossy.lcmlog --drop-fraction 0.05 --drop-channels '.*/SETPOINT'\n\n\
         Exit codes as for `spine log info` (a damaged input still gives OUT).")]
     Filter(FilterArgs),
     /// Plot numeric fields of one channel against log time (PNG); of a signed_t event,
@@ -115,6 +116,65 @@ pub struct FilterArgs {
     /// Keep events up to this many seconds after the first event.
     #[arg(long, value_name = "SECONDS", value_parser = OFFSET_S.parser())]
     pub end_s: Option<f64>,
+    /// Drop this fraction (0 to 1) of the kept events on the --drop-channels, chosen
+    /// pseudo-randomly: the log of a lossy logger, to test replay against.
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        value_name = "F",
+        value_parser = Real::closed(0.0, 1.0, "").parser()
+    )]
+    pub drop_fraction: f64,
+    /// The channels --drop-fraction applies to (regex, whole name).
+    #[arg(long, default_value = ".*", value_name = "REGEX")]
+    pub drop_channels: String,
+    /// Seed of --drop-fraction's choice: the same seed drops the same events.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub seed: u64,
+}
+
+/// `log filter --drop-fraction`: drops a reproducible pseudo-random fraction of the
+/// events on some channels.
+pub struct Dropper {
+    channels: regex::Regex,
+    fraction: f64,
+    state: u64,
+    /// Events dropped so far.
+    pub dropped: u64,
+}
+
+impl Dropper {
+    /// Drops `fraction` of the events on channels matching `channels` (whole name).
+    pub fn new(channels: &str, fraction: f64, seed: u64) -> anyhow::Result<Dropper> {
+        let channels = regex::Regex::new(&format!("^(?:{channels})$"))
+            .with_context(|| format!("--drop-channels {channels:?}"))?;
+        Ok(Dropper {
+            channels,
+            fraction,
+            // splitmix64 of the seed: any seed (0 too) gives a non-zero xorshift state
+            state: {
+                let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+                z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+                (z ^ (z >> 31)) | 1
+            },
+            dropped: 0,
+        })
+    }
+
+    /// Whether to drop this event of `channel`.
+    fn drops(&mut self, channel: &str) -> bool {
+        if self.fraction <= 0.0 || !self.channels.is_match(channel) {
+            return false;
+        }
+        self.state ^= self.state << 13;
+        self.state ^= self.state >> 7;
+        self.state ^= self.state << 17;
+        let u = (self.state >> 11) as f64 / (1u64 << 53) as f64;
+        let drop = u < self.fraction;
+        self.dropped += u64::from(drop);
+        drop
+    }
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -626,6 +686,7 @@ pub fn filter(
     input: &Path,
     output: &Path,
     sel: &Selection,
+    dropper: &mut Dropper,
 ) -> anyhow::Result<(u64, u64, Vec<String>)> {
     let mut r = open(input)?;
     let mut w =
@@ -643,7 +704,7 @@ pub fn filter(
             cut = true;
             break;
         }
-        if !sel.in_window(rel) || !selected {
+        if !sel.in_window(rel) || !selected || dropper.drops(&ev.channel) {
             continue;
         }
         w.write_event(ev.utime, sel.name(&ev.channel), &ev.data)
@@ -668,8 +729,17 @@ fn run_filter(a: &FilterArgs) -> anyhow::Result<i32> {
         anyhow::bail!("IN and OUT are the same file");
     }
     let sel = Selection::new(&a.channels, a.invert, &[], a.start_s, a.end_s)?;
-    let (kept, read, damage) = filter(&a.input, &a.output, &sel)?;
+    let mut dropper = Dropper::new(&a.drop_channels, a.drop_fraction, a.seed)?;
+    let (kept, read, damage) = filter(&a.input, &a.output, &sel, &mut dropper)?;
     spine::outln!("{kept} of {read} events written to {}", a.output.display())?;
+    if a.drop_fraction > 0.0 {
+        spine::outln!(
+            "{} events dropped (--drop-fraction {} on {})",
+            dropper.dropped,
+            a.drop_fraction,
+            a.drop_channels
+        )?;
+    }
     Ok(damage_exit("filter", &a.input, &damage))
 }
 
