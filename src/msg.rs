@@ -49,6 +49,11 @@ pub const LCM_SOURCES: &[(&str, &str)] = &[
     ),
 ];
 
+/// Fingerprint of the `motor_command_t` of spine before commands named their law's inputs
+/// ([`LawInputs`]). This spine cannot decode those commands; the log tools and offline
+/// replay name them instead of calling them unknown.
+pub const PRE_INPUTS_COMMAND_FINGERPRINT: u64 = 0xd63b_3f7d_c6c9_fc05;
+
 /// The inputs a `motor_command_t` says its law was given besides the state it answers
 /// (its `reference` … `dt_s` fields): enough for offline replay to feed the law exactly
 /// these, whatever order a logger saw the states and setpoints in.

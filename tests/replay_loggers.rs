@@ -287,7 +287,42 @@ fn replay_from_any_logger() {
 }
 
 #[test]
-#[ignore = "20 runs per robot (about 4 min): cargo test --test replay_loggers -- --ignored"]
+#[ignore = "20 runs per robot (about 6 min): cargo test --test replay_loggers -- --ignored"]
 fn replay_from_any_logger_20_runs() {
     runs(FULL_RUNS);
+}
+
+/// `tests/fixtures/arm2-late-logger.lcmlog` (made by `scripts/fixtures/late-logger.sh`):
+/// a real arm2 run whose log begins at the first motor command, as when a logger joins
+/// between the first answered state and its command. Replay used to compare none of its
+/// 300 commands ("no command … could be compared"): it waited for the state the first
+/// logged command answers. Now that command counts as "input not in log", as do those
+/// whose setpoint the brain sent before the logger joined, and the rest reproduce.
+#[test]
+fn a_log_from_a_late_logger_reproduces_and_names_what_it_lacks() {
+    let fixture = root().join("tests/fixtures/arm2-late-logger.lcmlog");
+    let r = &ROBOTS[0];
+    let rep = replay(r, &fixture);
+    assert!(rep.state_not_in_log >= 1, "{rep:?}");
+    assert!(rep.compared >= 200, "{rep:?}");
+    assert_eq!(rep.compared + rep.input_not_in_log(), rep.logged_commands);
+    assert!(
+        rep.first_divergence.is_none() && rep.not_reproduced == 0,
+        "{rep:?}"
+    );
+    let o = Command::new(common::spine_bin())
+        .current_dir(root())
+        .args(["replay", "--offline"])
+        .arg(&fixture)
+        .args(["--robot", r.name, "--law", r.law])
+        .output()
+        .expect("spine replay");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{text}");
+    assert!(
+        text.contains(&format!("{} compared", rep.compared))
+            && text.contains("input not in log: ")
+            && text.contains("reproduced within tolerance 0e0"),
+        "{text}"
+    );
 }

@@ -2303,7 +2303,7 @@ mod tests {
         assert_eq!(t.accepted, 300);
         assert_eq!(t.sign.len(), 2);
         assert!(t.sign_verify.iter().all(|x| x.is_finite() && *x > 0.0));
-        assert_eq!(t.payload_bytes, 105);
+        assert_eq!(t.payload_bytes, 162);
         assert!(t.envelope_bytes > t.payload_bytes + spine::auth::MAC_LEN);
     }
 

@@ -223,6 +223,12 @@ pub fn decode(db: &TypeDb, data: &[u8]) -> Result<(String, Value), String> {
     let fp = fingerprint(data)
         .ok_or_else(|| format!("{} bytes: too short for a fingerprint", data.len()))?;
     let candidates = db.all_by_fingerprint(fp);
+    if candidates.is_empty() && fp == spine::msg::PRE_INPUTS_COMMAND_FINGERPRINT {
+        return Err(format!(
+            "{fp:#018x} is the motor_command_t of an older spine (before commands named their \
+             law's inputs), which this one does not decode"
+        ));
+    }
     if candidates.is_empty() {
         return Err(format!("no known type has fingerprint {fp:#018x}"));
     }
@@ -443,7 +449,9 @@ fn type_names(db: &TypeDb, fp: u64) -> String {
         .iter()
         .map(|s| s.full_name())
         .collect();
-    if names.is_empty() {
+    if names.is_empty() && fp == spine::msg::PRE_INPUTS_COMMAND_FINGERPRINT {
+        format!("spine.motor_command_t of an older spine, before commands named their inputs ({fp:#018x})")
+    } else if names.is_empty() {
         format!("unknown ({fp:#018x})")
     } else {
         names.join(" | ")

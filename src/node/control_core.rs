@@ -421,6 +421,27 @@ mod tests {
     }
 
     #[test]
+    fn holding_names_the_held_state_and_a_new_session_holds_anew() {
+        let mut c = core();
+        assert!(matches!(
+            c.on_state(&state(3, [0.1, 0.2], [0.0, 0.0])),
+            StateOutcome::Answered { .. }
+        ));
+        let held = LawInputs::of(&c.cmd);
+        assert_eq!(held.reference, motor_command_t::REF_HOLD);
+        assert_eq!((held.setpoint_seq, held.dt_s), (3, 1e-3));
+        assert!(held.t_s.is_nan() && held.setpoint_t_s.is_nan());
+        c.on_state(&state(4, [0.3, 0.2], [0.0, 0.0]));
+        assert_eq!(c.cmd.setpoint_seq, 3, "still holding state 3");
+        // the driver restarted elsewhere: hold where it is now, not where it was
+        let mut s = state(1, [0.5, -0.4], [0.0, 0.0]);
+        s.session_id = 8;
+        c.on_state(&s);
+        assert_eq!((c.cmd.session_id, c.cmd.setpoint_seq), (8, 1));
+        assert_eq!(c.counters.session_changes, 1);
+    }
+
+    #[test]
     fn windows_must_cover_the_law() {
         let gains = include_str!("../../config/robots/arm2/gains.toml");
         let law = controllers::build_law("arm2", "npd_plus", gains).expect("arm2 law");

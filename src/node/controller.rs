@@ -45,7 +45,8 @@ pub struct ControllerArgs {
     /// States outside them get no command and are counted as implausible_states.
     #[arg(long, value_name = "FILE")]
     pub safety: Option<PathBuf>,
-    /// Without setpoints, hold the first state received (default: wait for the brain).
+    /// Without setpoints, hold the first state received in each driver session (default:
+    /// wait for the brain).
     #[arg(long)]
     pub hold_without_setpoint: bool,
     /// With --keys: sign motor commands with a key of this role.

@@ -31,16 +31,15 @@ use super::control_core::{ControllerCore, StateOutcome};
 use super::controller::Sample;
 use crate::auth::payload_of;
 use crate::eventlog::LogReader;
-use crate::msg::{joint_state_t, motor_command_t, setpoint_t, Channels, LawInputs, Message};
+use crate::msg::{
+    joint_state_t, motor_command_t, setpoint_t, Channels, LawInputs, Message,
+    PRE_INPUTS_COMMAND_FINGERPRINT,
+};
 use crate::progress::Steps;
 
 /// Exit code of `spine replay --offline` when the replayed commands differ from the logged
 /// ones by more than `--tolerance` (1 is any other error).
 pub const EXIT_DIVERGED: i32 = 2;
-
-/// Fingerprint of `motor_command_t` before commands named their law's inputs: such logs
-/// cannot be replayed exactly, and replay says so instead of "undecodable".
-const PRE_INPUTS_COMMAND_FINGERPRINT: u64 = 0xd63b_3f7d_c6c9_fc05;
 
 /// A state whose command's setpoint has not appeared in the log is given up (its
 /// command counted as "setpoint not in log") once the log is this far past it, µs. A
@@ -940,6 +939,34 @@ mod tests {
         let rep = offline(&write_log(&process, &cmds));
         assert_eq!(rep.sources, 2);
         assert_exact(&rep, cmds.len());
+    }
+
+    #[test]
+    fn commands_of_the_older_type_are_named_not_just_undecodable() {
+        let f = tempfile::NamedTempFile::new().expect("temp file");
+        let ch = Channels::for_robot("arm2");
+        let mut w = crate::eventlog::LogWriter::create(f.path()).expect("create");
+        let mut old = PRE_INPUTS_COMMAND_FINGERPRINT.to_be_bytes().to_vec();
+        old.extend_from_slice(&[0; 60]);
+        for t in 0..3 {
+            w.write_event(t, &ch.motor_command(), &old).expect("write");
+        }
+        w.into_inner().expect("flush");
+        let rep = offline(&f);
+        assert_eq!((rep.undecodable, rep.pre_inputs_commands), (3, 3));
+        let why = nothing_compared(&rep, f.path(), "arm2", &ch);
+        assert!(why.contains("older motor_command_t"), "{why}");
+        // an empty log is another story
+        let e = tempfile::NamedTempFile::new().expect("temp file");
+        crate::eventlog::LogWriter::create(e.path())
+            .expect("create")
+            .into_inner()
+            .expect("flush");
+        let why = nothing_compared(&offline(&e), e.path(), "arm2", &ch);
+        assert!(
+            why.contains("no motor_command_t on ARM2/MOTOR_COMMAND"),
+            "{why}"
+        );
     }
 
     #[test]
