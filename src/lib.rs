@@ -11,6 +11,7 @@ pub mod auth;
 pub mod cli_values;
 pub mod config;
 pub mod eventlog;
+pub mod inspect;
 pub mod lcm;
 pub mod msg;
 pub mod node;

@@ -819,7 +819,7 @@ channels = ["MOTOR_COMMAND"]
 /// Goal of the signed-channels issue: sign + verify of a 6-joint command, ns.
 const AUTH_GOAL_NS: f64 = 2000.0;
 
-/// A 6-joint torque command from the bench's controller: the 162-byte payload of
+/// A 6-joint torque command from the bench's controller: the 154-byte payload of
 /// SECURITY.md (no inner-loop arrays).
 fn auth_command(seq: i64) -> motor_command_t {
     motor_command_t {
@@ -2303,7 +2303,7 @@ mod tests {
         assert_eq!(t.accepted, 300);
         assert_eq!(t.sign.len(), 2);
         assert!(t.sign_verify.iter().all(|x| x.is_finite() && *x > 0.0));
-        assert_eq!(t.payload_bytes, 162);
+        assert_eq!(t.payload_bytes, 154);
         assert!(t.envelope_bytes > t.payload_bytes + spine::auth::MAC_LEN);
     }
 

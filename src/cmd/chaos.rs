@@ -263,11 +263,13 @@ fn valid_samples() -> Vec<(Vec<u8>, usize)> {
         ..Default::default()
     };
     // joint_state_t: utime, seq, source_id, session_id, then num_joints
-    // motor_command_t: utime, seq, source_id, session_id, state_seq, mode, then num_joints
+    // motor_command_t: utime, seq, source_id, session_id, state_seq, reference,
+    // setpoint_source_id, setpoint_seq, setpoint_t_s, extrapolation_s, t_s, dt_s, mode,
+    // then num_joints
     // setpoint_t: utime, seq, source_id, mode, t_s, then num_joints
     [
         (js.encode(), 8 + 32),
-        (mc.encode(), 8 + 41),
+        (mc.encode(), 8 + 90),
         (sp.encode(), 8 + 33),
     ]
     .into_iter()

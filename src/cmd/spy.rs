@@ -134,7 +134,7 @@ fn render(
 
 /// The latest message as text: `type {json}`, after the envelope's metadata if signed.
 fn latest_text(db: &lcmgen::TypeDb, data: &[u8]) -> String {
-    let u = super::log::unwrap_decode(db, data);
+    let u = spine::inspect::unwrap_decode(db, data);
     let msg = match u.decoded {
         Ok((ty, v)) => format!("{ty} {}", v.to_json()),
         Err(e) => format!("(undecoded: {e})"),
@@ -149,7 +149,7 @@ pub fn run(a: &SpyArgs) -> anyhow::Result<()> {
     if !(a.refresh_s.is_finite() && a.refresh_s > 0.0) {
         anyhow::bail!("--refresh-s must be positive");
     }
-    let db = super::log::type_db(&a.types)?;
+    let db = spine::inspect::type_db(&a.types)?;
     let mut lcm = Lcm::new(a.lcm_url.as_deref()).map_err(|e| anyhow::anyhow!("{e}"))?;
     let (sub, rx) = lcm
         .subscribe_raw_channel(&a.channels, 100_000)
@@ -221,7 +221,7 @@ mod tests {
     fn signed_messages_show_envelope_and_inner_message() {
         use spine::auth::{Key, KeyRing, Signer};
         use spine::msg::{estop_t, Message};
-        let db = super::super::log::type_db(&[]).expect("db");
+        let db = spine::inspect::type_db(&[]).expect("db");
         let msg = estop_t {
             utime: 7,
             asserted: true,
