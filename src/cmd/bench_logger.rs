@@ -13,7 +13,7 @@ use serde_json::json;
 
 use spine::eventlog::LogReader;
 use spine::lcm::Lcm;
-use spine::node::launch::stop_child;
+use spine::node::procs::stop_child;
 use spine::timing::Ticker;
 
 const CHANNELS: usize = 10;

@@ -9,14 +9,14 @@
 //! [`MAX_QUICK_EXITS`] tries, and the last lines of its output go into the report.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::PathBuf;
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use nix::sys::signal::Signal;
-use nix::unistd::Pid;
 
+use super::procs::{self, gave_up_line, log_tail, signal, Respawn};
 use super::secure::{AuthArgs, Reloader};
 use super::{shutdown_flag, stopping, CommonArgs};
 use crate::cli_values::Real;
@@ -60,109 +60,6 @@ pub struct DeputyArgs {
     pub auth: AuthArgs,
     #[command(flatten)]
     pub common: CommonArgs,
-}
-
-/// Initial and largest respawn backoff, and how long a process must run for the
-/// backoff to reset.
-const BACKOFF_MIN: Duration = Duration::from_millis(100);
-const BACKOFF_MAX: Duration = Duration::from_secs(5);
-const HEALTHY_RUN: Duration = Duration::from_secs(10);
-/// A run shorter than this is a quick exit: the process fails at start (a bad argument,
-/// a missing file), and respawning it will not help for long.
-pub const QUICK_EXIT: Duration = Duration::from_secs(1);
-/// After this many quick exits in a row a process is no longer respawned.
-pub const MAX_QUICK_EXITS: u32 = 5;
-/// How many of a process's last output lines are kept to show why it ended.
-pub const TAIL_LINES: usize = 10;
-/// At most this many bytes of output are read for those lines.
-const TAIL_BYTES: u64 = 2048;
-
-/// Respawn bookkeeping of one process, shared by the deputy and `spine launch`:
-/// exponential backoff, and giving up on a process that keeps ending within
-/// [`QUICK_EXIT`] of starting.
-#[derive(Clone, Debug)]
-pub struct Respawn {
-    backoff: Duration,
-    quick_exits: u32,
-    /// Ended quickly [`MAX_QUICK_EXITS`] times in a row: not restarted any more.
-    pub gave_up: bool,
-}
-
-impl Default for Respawn {
-    fn default() -> Self {
-        Respawn {
-            backoff: BACKOFF_MIN,
-            quick_exits: 0,
-            gave_up: false,
-        }
-    }
-}
-
-impl Respawn {
-    /// Records an unexpected end after running for `ran` (`None`: it could not be
-    /// started). Returns how long to wait before the next start, or `None` when it gives
-    /// up on the process.
-    pub fn ended(&mut self, ran: Option<Duration>) -> Option<Duration> {
-        match ran {
-            Some(r) if r >= QUICK_EXIT => self.quick_exits = 0,
-            _ => self.quick_exits += 1,
-        }
-        if ran.is_some_and(|r| r >= HEALTHY_RUN) {
-            self.backoff = BACKOFF_MIN;
-        }
-        if self.quick_exits >= MAX_QUICK_EXITS {
-            self.gave_up = true;
-            return None;
-        }
-        let wait = self.backoff;
-        self.backoff = (self.backoff * 2).min(BACKOFF_MAX);
-        Some(wait)
-    }
-
-    /// Quick exits in a row so far.
-    pub fn quick_exits(&self) -> u32 {
-        self.quick_exits
-    }
-}
-
-/// The line saying that a process is given up on.
-pub fn gave_up_line(name: &str) -> String {
-    format!(
-        "{name} ended within {} s of starting {MAX_QUICK_EXITS} times in a row; it is not \
-         restarted again",
-        QUICK_EXIT.as_secs_f64()
-    )
-}
-
-/// The last [`TAIL_LINES`] lines written to `path` after byte `from` (at most
-/// [`TAIL_BYTES`] of them), for saying why a process ended. Empty when there are none
-/// or the file cannot be read.
-pub fn log_tail(path: &Path, from: u64) -> String {
-    use std::io::{Read, Seek, SeekFrom};
-    let Ok(mut f) = std::fs::File::open(path) else {
-        return String::new();
-    };
-    let len = f.metadata().map_or(0, |m| m.len());
-    let start = from.max(len.saturating_sub(TAIL_BYTES)).min(len);
-    let mut buf = Vec::new();
-    if f.seek(SeekFrom::Start(start)).is_err() || f.take(TAIL_BYTES).read_to_end(&mut buf).is_err()
-    {
-        return String::new();
-    }
-    let text = String::from_utf8_lossy(&buf);
-    let mut lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
-    if start > from && !lines.is_empty() {
-        lines.remove(0); // cut mid-line
-    }
-    let keep = lines.len().saturating_sub(TAIL_LINES);
-    lines[keep..].join("\n")
-}
-
-/// Sends `sig` to a child (it may have exited already: errors are ignored).
-pub fn signal(child: &Child, sig: Signal) {
-    if let Ok(pid) = i32::try_from(child.id()) {
-        let _ = nix::sys::signal::kill(Pid::from_raw(pid), sig);
-    }
 }
 
 enum Stopping {
@@ -251,31 +148,16 @@ impl Deputy {
     /// Starts a process; with --log-dir its output goes to `<log-dir>/<name>.log`, whose
     /// path and length at the start are returned.
     fn spawn(&self, m: &deputy_proc_order_t) -> anyhow::Result<(Child, Option<(PathBuf, u64)>)> {
-        let mut cmd = if m.rt_priority > 0 && super::realtime_available("spine deputy") {
-            let mut c = Command::new("chrt");
-            c.args(["-f", &m.rt_priority.clamp(1, 99).to_string()])
-                .arg(&self.spine);
-            c
-        } else {
-            Command::new(&self.spine)
-        };
+        let rt = (m.rt_priority > 0).then_some(i32::from(m.rt_priority));
+        let mut cmd = procs::command(&self.spine, rt, "spine deputy");
         cmd.args(&m.args).stdin(Stdio::null());
         let mut log = None;
         if let Some(dir) = &self.log_dir {
             std::fs::create_dir_all(dir)
                 .with_context(|| format!("creating log folder {}", dir.display()))?;
             let path = dir.join(format!("{}.log", m.name));
-            let f = std::fs::File::options()
-                .create(true)
-                .append(true)
-                .open(&path)
-                .with_context(|| format!("opening {}", path.display()))?;
-            let len = f.metadata().map_or(0, |md| md.len());
-            cmd.stdout(
-                f.try_clone()
-                    .with_context(|| format!("opening {}", path.display()))?,
-            )
-            .stderr(f);
+            let (out, err, len) = procs::append_log(&path)?;
+            cmd.stdout(out).stderr(err);
             log = Some((path, len));
         }
         let child = cmd
@@ -596,70 +478,4 @@ pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
     let info = d.info(source_id, seq);
     let _ = lcm.publish(&ch.deputy_info(), &info);
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn respawn_gives_up_after_quick_exits_in_a_row_only() {
-        let mut r = Respawn::default();
-        let quick = Some(Duration::from_millis(50));
-        let waits: Vec<Option<Duration>> = (0..4).map(|_| r.ended(quick)).collect();
-        assert_eq!(
-            waits,
-            [100, 200, 400, 800].map(|ms| Some(Duration::from_millis(ms)))
-        );
-        // a run past the first second breaks the series
-        assert!(r.ended(Some(Duration::from_secs(2))).is_some());
-        assert_eq!(r.quick_exits(), 0);
-        for _ in 0..MAX_QUICK_EXITS - 1 {
-            assert!(r.ended(quick).is_some());
-        }
-        // a process that cannot even be started counts as a quick exit
-        assert_eq!(r.ended(None), None);
-        assert!(r.gave_up);
-        // a healthy run resets the backoff
-        let mut r = Respawn::default();
-        for _ in 0..3 {
-            r.ended(Some(Duration::from_secs(2)));
-        }
-        assert_eq!(
-            r.ended(Some(HEALTHY_RUN)),
-            Some(BACKOFF_MIN),
-            "backoff after a healthy run"
-        );
-    }
-
-    #[test]
-    fn log_tail_is_the_last_lines_of_the_last_run() {
-        let dir = tempfile::tempdir().expect("tempdir");
-        let p = dir.path().join("x.log");
-        std::fs::write(&p, "old run\nold error\n").expect("write");
-        let from = std::fs::metadata(&p).expect("len").len();
-        let mut text = String::new();
-        for i in 0..30 {
-            text.push_str(&format!("line {i}\n"));
-        }
-        text.push_str("\nerror: the last words\n");
-        std::fs::OpenOptions::new()
-            .append(true)
-            .open(&p)
-            .and_then(|mut f| std::io::Write::write_all(&mut f, text.as_bytes()))
-            .expect("append");
-        let tail = log_tail(&p, from);
-        let lines: Vec<&str> = tail.lines().collect();
-        assert_eq!(lines.len(), TAIL_LINES, "{tail}");
-        assert_eq!(lines.last(), Some(&"error: the last words"));
-        assert_eq!(lines.first(), Some(&"line 21"));
-        assert!(!tail.contains("old"), "{tail}");
-        // nothing written since `from`, or no file: nothing
-        let len = std::fs::metadata(&p).expect("len").len();
-        assert_eq!(log_tail(&p, len), "");
-        assert_eq!(log_tail(&dir.path().join("none.log"), 0), "");
-        // a line cut by the byte limit is dropped, not shown in part
-        std::fs::write(&p, "x".repeat(5000) + "\nshort\n").expect("write");
-        assert_eq!(log_tail(&p, 0), "short");
-    }
 }

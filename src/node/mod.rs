@@ -12,6 +12,7 @@ pub mod driver;
 pub mod launch;
 pub mod logger;
 pub mod offline;
+pub mod procs;
 pub mod replay;
 pub mod secure;
 

@@ -3,21 +3,21 @@
 //! SIGKILL, each after a timeout, in reverse start order so the logger stops last), and
 //! writes a run folder: each process's output, the log, CSV, PNG figures and a summary.
 
-use std::fs::File;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use serde::Deserialize;
 
-use nix::sys::signal::Signal;
+mod file;
+mod summary;
 
-use super::deputy::{self, gave_up_line, Respawn, MAX_QUICK_EXITS};
+pub use file::{LaunchFile, ProcessSpec};
+
+use super::procs::{self, gave_up_line, stop_child, Respawn, MAX_QUICK_EXITS};
 use super::{shutdown_flag, stopping};
-use crate::analysis::{self, Run};
+
 use crate::msg::{deputy_info_t, deputy_orders_t, deputy_proc_order_t, Channels};
-use crate::node::brain::Scenario;
 
 #[derive(clap::Args, Debug, Clone)]
 #[command(after_help = "Example launch file:\n\n  \
@@ -53,85 +53,6 @@ pub struct LaunchArgs {
     /// --keys: the sheriff's key, for deputies that check orders (--policy is not used).
     #[command(flatten)]
     pub auth: super::secure::AuthArgs,
-}
-
-#[derive(Deserialize, Debug, Clone)]
-#[serde(deny_unknown_fields)]
-pub struct LaunchFile {
-    pub name: String,
-    /// Robot whose channels the summary reads.
-    pub robot: Option<String>,
-    /// Brain scenario, for tracking errors in the summary.
-    pub scenario: Option<String>,
-    #[serde(default = "default_duration")]
-    pub duration_s: f64,
-    pub run_root: Option<PathBuf>,
-    /// Seconds to wait after each of SIGINT and SIGTERM.
-    #[serde(
-        default = "default_stop_timeout",
-        deserialize_with = "crate::cli_values::de_offset_s"
-    )]
-    pub stop_timeout_s: f64,
-    #[serde(rename = "process")]
-    pub processes: Vec<ProcessSpec>,
-}
-
-fn default_duration() -> f64 {
-    10.0
-}
-fn default_stop_timeout() -> f64 {
-    2.0
-}
-
-#[derive(Deserialize, Debug, Clone)]
-#[serde(deny_unknown_fields)]
-pub struct ProcessSpec {
-    pub name: String,
-    /// Arguments to `spine`.
-    pub args: Vec<String>,
-    /// Host that runs it; omitted or "localhost" = this one.
-    pub host: Option<String>,
-    /// Restart it when it exits before the stop, with exponential backoff.
-    #[serde(default)]
-    pub respawn: bool,
-    /// Wait this long after starting it before starting the next process, s.
-    #[serde(default, deserialize_with = "crate::cli_values::de_offset_s")]
-    pub start_delay_s: f64,
-    /// Run it with SCHED_FIFO at this priority (1-99), as drivers and controllers should
-    /// run on a robot. Needs root (or CAP_SYS_NICE); without it the process runs at
-    /// normal priority and launch says so. Local processes only.
-    pub rt_priority: Option<u8>,
-}
-
-impl LaunchFile {
-    /// Reads exactly the launch file `path`.
-    pub fn load(path: &Path) -> anyhow::Result<LaunchFile> {
-        let src = crate::config::Source::read_as(path, "launch file")?;
-        LaunchFile::parse(&src)
-    }
-
-    /// Parses a launch file's text; errors name where it came from.
-    pub fn parse(src: &crate::config::Source) -> anyhow::Result<LaunchFile> {
-        let path = &src.origin;
-        let f: LaunchFile =
-            toml::from_str(&src.text).map_err(|e| anyhow::anyhow!("{path}: {e}"))?;
-        if f.processes.is_empty() {
-            anyhow::bail!("{}: no [[process]] entries", path);
-        }
-        if !(f.duration_s.is_finite() && f.duration_s > 0.0) {
-            anyhow::bail!("{}: duration_s must be positive", path);
-        }
-        let mut names = std::collections::HashSet::new();
-        for p in &f.processes {
-            if !names.insert(&p.name) {
-                anyhow::bail!("{}: process name {:?} used twice", path, p.name);
-            }
-            if p.args.is_empty() {
-                anyhow::bail!("{}: process {:?} has no args", path, p.name);
-            }
-        }
-        Ok(f)
-    }
 }
 
 /// Latest report of a remote process by its deputy, for this launch.
@@ -284,23 +205,8 @@ fn spawn(spine: &Path, spec: &ProcessSpec, run: &Path) -> anyhow::Result<(Child,
         .map(|a| a.replace("{run}", &run.display().to_string()))
         .collect();
     let path = log_path(run, spec);
-    let out = File::options()
-        .create(true)
-        .append(true)
-        .open(&path)
-        .with_context(|| format!("opening {}", path.display()))?;
-    let from = out.metadata().map_or(0, |m| m.len());
-    let err = out
-        .try_clone()
-        .with_context(|| format!("opening {}", path.display()))?;
-    let mut cmd = match spec.rt_priority {
-        Some(p) if super::realtime_available("spine launch") => {
-            let mut c = Command::new("chrt");
-            c.args(["-f", &p.clamp(1, 99).to_string()]).arg(spine);
-            c
-        }
-        _ => Command::new(spine),
-    };
+    let (out, err, from) = procs::append_log(&path)?;
+    let mut cmd = procs::command(spine, spec.rt_priority.map(i32::from), "spine launch");
     let child = cmd
         .args(&args)
         .stdin(Stdio::null())
@@ -309,26 +215,6 @@ fn spawn(spine: &Path, spec: &ProcessSpec, run: &Path) -> anyhow::Result<(Child,
         .spawn()
         .with_context(|| format!("starting {}: spine {}", spec.name, args.join(" ")))?;
     Ok((child, from))
-}
-
-/// Stops a child: SIGINT, wait, SIGTERM, wait, SIGKILL. Returns how it ended.
-pub fn stop_child(child: &mut Child, timeout: Duration) -> String {
-    for (sig, name) in [(Signal::SIGINT, "SIGINT"), (Signal::SIGTERM, "SIGTERM")] {
-        if let Ok(Some(st)) = child.try_wait() {
-            return format!("exited ({st}) before {name}");
-        }
-        deputy::signal(child, sig);
-        let t = Instant::now();
-        while t.elapsed() < timeout {
-            if let Ok(Some(st)) = child.try_wait() {
-                return format!("stopped by {name} ({st})");
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-    let _ = child.kill();
-    let _ = child.wait();
-    "killed (SIGKILL)".into()
 }
 
 /// A random launch id, never 0 (deputies tell launches apart by it).
@@ -402,7 +288,7 @@ fn reap_local(p: &mut Proc, run_dir: &Path, started: Instant) {
     p.last_end = Some((!st.success(), st.to_string()));
     if !st.success() || p.spec.respawn {
         let path = log_path(run_dir, &p.spec);
-        let tail = deputy::log_tail(&path, p.log_from);
+        let tail = procs::log_tail(&path, p.log_from);
         p.show_tail(&tail, &path.display().to_string());
     }
     if p.spec.respawn {
@@ -586,7 +472,7 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         }
     }
     if !args.no_summary {
-        summarize(&file, &run_dir, &procs)?;
+        summary::summarize(&file, &run_dir, &procs)?;
     }
     if problems.is_empty() {
         return Ok(());
@@ -784,117 +670,11 @@ impl Sheriff {
     }
 }
 
+/// The UTC time now as `YYYYMMDD-HHMMSS`, for run folder names.
 fn chrono_stamp() -> String {
     let secs = crate::timing::now_utime() / 1_000_000;
-    // UTC date-time without a date library: days since epoch to civil date.
-    let days = secs.div_euclid(86_400);
     let rem = secs.rem_euclid(86_400);
     let (h, m, s) = (rem / 3600, (rem % 3600) / 60, rem % 60);
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let mo = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(mo <= 2);
+    let (y, mo, d) = crate::auth::keys::civil_from_days(secs.div_euclid(86_400));
     format!("{y:04}{mo:02}{d:02}-{h:02}{m:02}{s:02}")
-}
-
-fn summarize(file: &LaunchFile, run_dir: &Path, procs: &[Proc]) -> anyhow::Result<()> {
-    let Some(robot) = &file.robot else {
-        return Ok(());
-    };
-    let log = run_dir.join("run.lcmlog");
-    if !log.exists() {
-        println!("no run.lcmlog in the run folder (no logger process?): no summary");
-        return Ok(());
-    }
-    let ch = Channels::for_robot(robot);
-    let run = Run::from_log(&log, &ch)?;
-    let mut md = format!("# Run {}\n\n| metric | value |\n|---|---|\n", file.name);
-    let mut line = |k: &str, v: String| {
-        println!("  {k:<34} {v}");
-        md.push_str(&format!("| {k} | {v} |\n"));
-    };
-    println!("summary ({}):", log.display());
-    line("log duration", format!("{:.2} s", run.log_duration_s));
-    line("joint states logged", run.states.len().to_string());
-    line("commands logged", run.commands.len().to_string());
-    line(
-        "commands per second",
-        format!("{:.1}", run.command_rate_hz()),
-    );
-    line(
-        "dropped (seq gaps: states, commands)",
-        format!("{}, {}", run.state_gaps(), run.command_gaps()),
-    );
-    if let Some(d) = run.counter("logger", "dropped_queue_full") {
-        line("logger queue drops", d.to_string());
-    }
-    if let Some(late) = run.counter("driver", "answers_late") {
-        let on = run.counter("driver", "answers_on_time").unwrap_or(0);
-        line("driver: answers on time / late", format!("{on} / {late}"));
-    }
-    if let Some(w) = run.counter("driver", "watchdog_trips") {
-        line("driver: watchdog trips", w.to_string());
-    }
-    match run.counter("driver", "auth_enabled") {
-        Some(1) => {
-            let rejected: i64 = run
-                .last_status
-                .values()
-                .filter(|s| s.role == "driver")
-                .flat_map(|s| s.counter_names.iter().zip(&s.counter_values))
-                .filter(|(n, _)| n.starts_with("auth_rejected_"))
-                .map(|(_, v)| *v)
-                .sum();
-            let accepted = run.counter("driver", "auth_accepted").unwrap_or(0);
-            line(
-                "driver: auth accepted / rejected",
-                format!("{accepted} / {rejected}"),
-            );
-        }
-        Some(_) => line("driver: command authentication", "off (no --keys)".into()),
-        None => {}
-    }
-    if robot == "balancer" {
-        let (tilt, settle, speed) = analysis::balancer_metrics(&run, 0.01);
-        line(
-            "max tilt",
-            format!("{tilt:.4} rad ({:.2} deg)", tilt.to_degrees()),
-        );
-        line(
-            "settling time (|theta| < 0.01 rad)",
-            settle.map_or("never commanded".into(), |t| format!("{t:.2} s")),
-        );
-        line("peak axle speed", format!("{speed:.3} m/s"));
-    } else if let Some(name) = &file.scenario {
-        let mut sc = Scenario::parse(robot, Some(name))?;
-        let errs = run.tracking_errors(&mut sc)?;
-        let m = analysis::max_abs_err(&errs, 0.0, f64::INFINITY);
-        line("max |e| per joint", format!("{m:.5?} rad"));
-    }
-    for p in procs {
-        if !p.exits.is_empty() {
-            line(&format!("{} exits", p.spec.name), p.exits.join("; "));
-        }
-    }
-    if !run.damage.is_empty() {
-        line("log damage", run.damage.join("; "));
-    }
-    let csv = run_dir.join("joint_state.csv");
-    analysis::write_states_csv(&run, &csv)?;
-    let png = run_dir.join(format!("{robot}.png"));
-    analysis::write_states_figure(&run, &png, &format!("{} over LCM", file.name))?;
-    let summary = run_dir.join("summary.md");
-    std::fs::write(&summary, &md).with_context(|| format!("writing {}", summary.display()))?;
-    println!(
-        "figures: {}\ntable:   {}\nsummary: {}",
-        png.display(),
-        csv.display(),
-        run_dir.join("summary.md").display()
-    );
-    Ok(())
 }

@@ -1,0 +1,85 @@
+//! The launch file (TOML): the stack's processes, where they run, respawn and start
+//! delays, real-time priority, and the stop timeout; parsed with every field checked.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct LaunchFile {
+    pub name: String,
+    /// Robot whose channels the summary reads.
+    pub robot: Option<String>,
+    /// Brain scenario, for tracking errors in the summary.
+    pub scenario: Option<String>,
+    #[serde(default = "default_duration")]
+    pub duration_s: f64,
+    pub run_root: Option<PathBuf>,
+    /// Seconds to wait after each of SIGINT and SIGTERM.
+    #[serde(
+        default = "default_stop_timeout",
+        deserialize_with = "crate::cli_values::de_offset_s"
+    )]
+    pub stop_timeout_s: f64,
+    #[serde(rename = "process")]
+    pub processes: Vec<ProcessSpec>,
+}
+
+fn default_duration() -> f64 {
+    10.0
+}
+fn default_stop_timeout() -> f64 {
+    2.0
+}
+
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessSpec {
+    pub name: String,
+    /// Arguments to `spine`.
+    pub args: Vec<String>,
+    /// Host that runs it; omitted or "localhost" = this one.
+    pub host: Option<String>,
+    /// Restart it when it exits before the stop, with exponential backoff.
+    #[serde(default)]
+    pub respawn: bool,
+    /// Wait this long after starting it before starting the next process, s.
+    #[serde(default, deserialize_with = "crate::cli_values::de_offset_s")]
+    pub start_delay_s: f64,
+    /// Run it with SCHED_FIFO at this priority (1-99), as drivers and controllers should
+    /// run on a robot. Needs root (or CAP_SYS_NICE); without it the process runs at
+    /// normal priority and launch says so. Local processes only.
+    pub rt_priority: Option<u8>,
+}
+
+impl LaunchFile {
+    /// Reads exactly the launch file `path`.
+    pub fn load(path: &Path) -> anyhow::Result<LaunchFile> {
+        let src = crate::config::Source::read_as(path, "launch file")?;
+        LaunchFile::parse(&src)
+    }
+
+    /// Parses a launch file's text; errors name where it came from.
+    pub fn parse(src: &crate::config::Source) -> anyhow::Result<LaunchFile> {
+        let path = &src.origin;
+        let f: LaunchFile =
+            toml::from_str(&src.text).map_err(|e| anyhow::anyhow!("{path}: {e}"))?;
+        if f.processes.is_empty() {
+            anyhow::bail!("{}: no [[process]] entries", path);
+        }
+        if !(f.duration_s.is_finite() && f.duration_s > 0.0) {
+            anyhow::bail!("{}: duration_s must be positive", path);
+        }
+        let mut names = std::collections::HashSet::new();
+        for p in &f.processes {
+            if !names.insert(&p.name) {
+                anyhow::bail!("{}: process name {:?} used twice", path, p.name);
+            }
+            if p.args.is_empty() {
+                anyhow::bail!("{}: process {:?} has no args", path, p.name);
+            }
+        }
+        Ok(f)
+    }
+}
