@@ -28,7 +28,7 @@ pub fn type_db(extra: &[PathBuf]) -> anyhow::Result<TypeDb> {
         .iter()
         .map(|(a, b)| (a.as_str(), b.as_str()))
         .collect();
-    TypeDb::from_sources(&refs).map_err(|e| anyhow::anyhow!("{e}"))
+    TypeDb::from_sources(&refs).map_err(anyhow::Error::from)
 }
 
 pub fn fingerprint(data: &[u8]) -> Option<u64> {

@@ -168,7 +168,7 @@ fn replay(r: &Robot, log: &Path) -> OfflineReport {
     let mut make = || {
         controllers::build_law(r.name, r.law, &gains)
             .map(|law| spine::node::control_core::ControllerCore::new(law, false))
-            .map_err(|e| anyhow::anyhow!("{e}"))
+            .map_err(anyhow::Error::from)
     };
     offline_replay_cores(log, &Channels::for_robot(r.name), &mut make, 0.0, None)
         .expect("offline replay")

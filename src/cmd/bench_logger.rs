@@ -50,7 +50,7 @@ fn one_run(dir: &Path, per_channel_hz: u32, secs: f64) -> Result<(u64, u64, u64)
         .spawn()
         .context("starting /usr/bin/lcm-logger (apt-get install liblcm-bin)")?;
     std::thread::sleep(Duration::from_millis(700));
-    let lcm = Lcm::new(None).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let lcm = Lcm::new(None)?;
     let names: Vec<String> = (0..CHANNELS).map(|i| format!("BENCH/CH{i}")).collect();
     let mut payload = vec![0u8; PAYLOAD_BYTES];
     let per_ms = f64::from(per_channel_hz) / 1000.0;

@@ -366,8 +366,7 @@ fn run_garbage(a: &GarbageArgs) -> anyhow::Result<()> {
             owed -= 1.0;
             let c = &channels[(sent % channels.len() as u64) as usize];
             let msg = garbage(&mut rng, sent / channels.len() as u64, &samples);
-            lcm.publish_raw(c, &msg)
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            lcm.publish_raw(c, &msg)?;
             sent += 1;
         }
     }
@@ -388,10 +387,7 @@ fn run_command(a: &CommandArgs) -> anyhow::Result<()> {
     let jump_us = (a.clock_jump_s * 1e6) as i64;
     let stop = shutdown_flag()?;
     while started.elapsed() < stray.deadline && !stopping(&stop) {
-        stray
-            .lcm
-            .handle_timeout(Duration::from_millis(10))
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        stray.lcm.handle_timeout(Duration::from_millis(10))?;
         while let Some(st) = next_state(&stray.rx) {
             seq += 1;
             let m = motor_command_t {
@@ -506,9 +502,7 @@ impl Stray {
         let mut lcm = common.open_lcm()?;
         let publisher = lcm.publisher();
         let signer = auth.signer(sign_as, source_id)?;
-        let (_sub, rx) = lcm
-            .subscribe_raw_channel(&regex::escape(&ch.joint_state()), 64)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let (_sub, rx) = lcm.subscribe_raw_channel(&regex::escape(&ch.joint_state()), 64)?;
         Ok(Stray {
             ch,
             source_id,
@@ -546,10 +540,7 @@ fn run_state(a: &StateArgs) -> anyhow::Result<()> {
     let mut sent = 0u64;
     let mut target: Option<i64> = None;
     while started.elapsed() < stray.deadline && !stopping(&stop) {
-        stray
-            .lcm
-            .handle_timeout(Duration::from_millis(10))
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        stray.lcm.handle_timeout(Duration::from_millis(10))?;
         while let Some(mut st) = next_state(&stray.rx) {
             // fake only the first source heard (the driver), not our own copies or
             // another stray's fakes
@@ -588,9 +579,7 @@ fn run_replay(a: &ReplayArgs) -> anyhow::Result<()> {
         .collect::<Vec<_>>()
         .join("|");
     let mut lcm = a.common.open_lcm()?;
-    let (_sub, rx) = lcm
-        .subscribe_raw_channel(&pattern, 4096)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (_sub, rx) = lcm.subscribe_raw_channel(&pattern, 4096)?;
     let delay = Duration::from_millis(a.delay_ms);
     let started = Instant::now();
     let deadline = Duration::from_secs_f64(a.common.duration_s.unwrap_or(5.0));
@@ -607,8 +596,7 @@ fn run_replay(a: &ReplayArgs) -> anyhow::Result<()> {
     };
     let mut sent = 0u64;
     while started.elapsed() < deadline && !stopping(&stop) {
-        lcm.handle_timeout(Duration::from_millis(1))
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        lcm.handle_timeout(Duration::from_millis(1))?;
         while let Ok(m) = rx.try_recv() {
             let d = digest(&m.msg);
             if let Some(n) = ours.get_mut(&d) {
@@ -628,8 +616,7 @@ fn run_replay(a: &ReplayArgs) -> anyhow::Result<()> {
                 if ours.len() < 100_000 {
                     *ours.entry(digest(&data)).or_insert(0) += 1;
                 }
-                lcm.publish_raw(&c, &data)
-                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                lcm.publish_raw(&c, &data)?;
                 sent += 1;
             }
         }

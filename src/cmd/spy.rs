@@ -150,12 +150,9 @@ pub fn run(a: &SpyArgs) -> anyhow::Result<()> {
         anyhow::bail!("--refresh-s must be positive");
     }
     let db = spine::inspect::type_db(&a.types)?;
-    let mut lcm = Lcm::new(a.lcm_url.as_deref()).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let (sub, rx) = lcm
-        .subscribe_raw_channel(&a.channels, 100_000)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    lcm.set_queue_capacity(&sub, 100_000)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut lcm = Lcm::new(a.lcm_url.as_deref())?;
+    let (sub, rx) = lcm.subscribe_raw_channel(&a.channels, 100_000)?;
+    lcm.set_queue_capacity(&sub, 100_000)?;
     let stop = shutdown_flag()?;
     let started = Instant::now();
     let deadline = a.duration_s.map(Duration::from_secs_f64);
@@ -164,8 +161,7 @@ pub fn run(a: &SpyArgs) -> anyhow::Result<()> {
     let mut chans: BTreeMap<String, ChannelStats> = BTreeMap::new();
     let mut now_us = spine::timing::now_utime();
     while !stopping(&stop) && deadline.is_none_or(|d| started.elapsed() < d) {
-        lcm.handle_timeout(Duration::from_millis(20))
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        lcm.handle_timeout(Duration::from_millis(20))?;
         while let Ok(m) = rx.try_recv() {
             now_us = now_us.max(m.recv_utime);
             chans

@@ -177,8 +177,7 @@ pub fn run(args: &BoardEmulatorArgs) -> anyhow::Result<()> {
     let n = plant.joint_names().len();
     let q0 = vec_or_zero(&args.q0, n, "q0")?;
     let qd0 = vec_or_zero(&args.qd0, n, "qd0")?;
-    let mut board = EmulatedBoard::new(plant, &hw, &q0, &qd0, args.period_us)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut board = EmulatedBoard::new(plant, &hw, &q0, &qd0, args.period_us)?;
     board.set_run_before_command(args.run_before_command);
     let mut plan = FaultPlan {
         drop_every: args.drop_every,

@@ -281,15 +281,12 @@ pub fn run(args: &BrainArgs) -> anyhow::Result<()> {
         eprintln!("brain: waiting for {}", ch.joint_state());
         // any joint state, plain or signed (the brain only waits for the driver; it
         // does not act on the state, so it does not check the signature)
-        let (_s, rx) = lcm
-            .subscribe_raw_channel(&regex::escape(&ch.joint_state()), 16)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let (_s, rx) = lcm.subscribe_raw_channel(&regex::escape(&ch.joint_state()), 16)?;
         loop {
             if stopping(&stop) || deadline.is_some_and(|d| started.elapsed() >= d) {
                 return Ok(());
             }
-            lcm.handle_timeout(Duration::from_millis(50))
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            lcm.handle_timeout(Duration::from_millis(50))?;
             if rx
                 .try_iter()
                 .any(|m| joint_state_t::decode(&crate::auth::payload_of(&m.msg)).is_ok())

@@ -349,20 +349,17 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
     let (state_ch, sp_ch) = (ch.joint_state(), ch.setpoint());
     let c2 = Arc::clone(&ctl);
     let pattern = format!("{}|{}", regex::escape(&state_ch), regex::escape(&sp_ch));
-    let sub = lcm
-        .subscribe_raw(&pattern, move |m| {
-            let recv = Instant::now();
-            if let Ok(mut c) = c2.lock() {
-                if m.channel == state_ch {
-                    c.on_state(m.channel, m.data, m.recv_utime, recv);
-                } else {
-                    c.on_setpoint(m.channel, m.data, m.recv_utime);
-                }
+    let sub = lcm.subscribe_raw(&pattern, move |m| {
+        let recv = Instant::now();
+        if let Ok(mut c) = c2.lock() {
+            if m.channel == state_ch {
+                c.on_state(m.channel, m.data, m.recv_utime, recv);
+            } else {
+                c.on_setpoint(m.channel, m.data, m.recv_utime);
             }
-        })
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    lcm.set_queue_capacity(&sub, 1000)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+    })?;
+    lcm.set_queue_capacity(&sub, 1000)?;
     let started = Instant::now();
     let deadline = args.common.duration_s.map(Duration::from_secs_f64);
     eprintln!(
@@ -371,8 +368,7 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
         ch.setpoint()
     );
     while !stopping(&stop) && deadline.is_none_or(|d| started.elapsed() < d) {
-        lcm.handle_timeout(Duration::from_millis(20))
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        lcm.handle_timeout(Duration::from_millis(20))?;
         if reloader.asked() {
             let Ok(mut c) = ctl.lock() else { break };
             let c = &mut *c;

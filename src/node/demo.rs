@@ -43,12 +43,9 @@ pub fn pubsub(args: &PubSubArgs) -> anyhow::Result<()> {
     }
     let ch = args.common.channels("demo");
     let mut lcm = args.common.open_lcm()?;
-    let (sub, rx) = lcm
-        .subscribe_channel::<joint_state_t>(&ch.joint_state(), args.count.max(1))
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (sub, rx) = lcm.subscribe_channel::<joint_state_t>(&ch.joint_state(), args.count.max(1))?;
     // liblcm's own queue (30 by default) must not be where a busy host loses messages
-    lcm.set_queue_capacity(&sub, args.count.clamp(30, 100_000))
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    lcm.set_queue_capacity(&sub, args.count.clamp(30, 100_000))?;
     let publisher = lcm.publisher();
     let count = args.count;
     let period = Duration::from_secs_f64(1.0 / args.rate_hz);
@@ -69,9 +66,7 @@ pub fn pubsub(args: &PubSubArgs) -> anyhow::Result<()> {
                 status: vec![0],
                 ..Default::default()
             };
-            publisher
-                .publish(&chan, &m)
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            publisher.publish(&chan, &m)?;
         }
         Ok(())
     });
@@ -83,8 +78,7 @@ pub fn pubsub(args: &PubSubArgs) -> anyhow::Result<()> {
         if sent_at.is_none() && tx.is_finished() {
             sent_at = Some(Instant::now());
         }
-        lcm.handle_timeout(Duration::from_millis(50))
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        lcm.handle_timeout(Duration::from_millis(50))?;
         while let Ok(r) = rx.try_recv() {
             lat_us.push((r.recv_utime - r.msg.utime) as f64);
             got += 1;

@@ -406,9 +406,7 @@ pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
             args.host
         );
     }
-    let (_sub, rx) = lcm
-        .subscribe_raw_channel(&regex::escape(&ch.deputy_orders()), 64)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (_sub, rx) = lcm.subscribe_raw_channel(&regex::escape(&ch.deputy_orders()), 64)?;
     let mut d = Deputy {
         host: args.host.clone(),
         spine: std::env::current_exe().context("locating the spine binary")?,
@@ -433,8 +431,7 @@ pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
         ch.deputy_orders()
     );
     while !stopping(&stop) && deadline.is_none_or(|t| started.elapsed() < t) {
-        lcm.handle_timeout(Duration::from_millis(20))
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        lcm.handle_timeout(Duration::from_millis(20))?;
         while let Ok(m) = rx.try_recv() {
             let orders = match gate.as_mut() {
                 None => deputy_orders_t::decode(&m.msg).map_err(|e| e.to_string()),

@@ -259,12 +259,9 @@ pub fn run(args: &LoggerArgs) -> anyhow::Result<()> {
         .clone()
         .or_else(|| std::env::var("LCM_DEFAULT_URL").ok())
         .unwrap_or_else(|| LOGGER_DEFAULT_URL.to_owned());
-    let mut lcm = Lcm::new(Some(&url)).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let (sub, rx) = lcm
-        .subscribe_raw_channel(".*", args.queue)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    lcm.set_queue_capacity(&sub, args.queue)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut lcm = Lcm::new(Some(&url))?;
+    let (sub, rx) = lcm.subscribe_raw_channel(".*", args.queue)?;
+    lcm.set_queue_capacity(&sub, args.queue)?;
 
     let counters = Arc::new(LoggerCounters::default());
     let existing = if args.append {
@@ -303,8 +300,7 @@ pub fn run(args: &LoggerArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let deadline = args.common.duration_s.map(Duration::from_secs_f64);
     while !stopping(&stop) && deadline.is_none_or(|d| started.elapsed() < d) {
-        lcm.handle_timeout(Duration::from_millis(20))
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        lcm.handle_timeout(Duration::from_millis(20))?;
         let now = now_utime();
         if hb.due(now) {
             let st = sub.stats();

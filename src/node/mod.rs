@@ -62,7 +62,7 @@ impl CommonArgs {
         self.source_id.unwrap_or_else(default_source_id)
     }
     pub fn open_lcm(&self) -> anyhow::Result<Lcm> {
-        Lcm::new(self.lcm_url.as_deref()).map_err(|e| anyhow::anyhow!("{e}"))
+        Lcm::new(self.lcm_url.as_deref()).map_err(anyhow::Error::from)
     }
 }
 
@@ -213,6 +213,6 @@ impl Heartbeat {
         m.num_counters = i32::try_from(m.counter_names.len()).unwrap_or(i32::MAX);
         self.publisher
             .publish(&self.channel, &self.msg)
-            .map_err(|e| anyhow::anyhow!("{e}"))
+            .map_err(anyhow::Error::from)
     }
 }

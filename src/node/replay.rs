@@ -168,7 +168,7 @@ impl Resigner {
         let env = signer
             .sign(channel, crate::timing::now_utime(), &payload)
             .map_err(|e| anyhow::anyhow!("--resign: signing for {channel}: {e}"))?;
-        Ok(Some(env.encode().map_err(|e| anyhow::anyhow!("{e}"))?))
+        Ok(Some(env.encode()?))
     }
 }
 
@@ -297,8 +297,7 @@ fn run_live(args: &ReplayArgs) -> anyhow::Result<()> {
         (false, _) => None,
         (true, false) => anyhow::bail!("--resign needs --keys with the keys to sign with"),
         (true, true) => Some(Resigner {
-            ring: crate::auth::KeyRing::load(&args.auth.keys)
-                .map_err(|e| anyhow::anyhow!("{e}"))?,
+            ring: crate::auth::KeyRing::load(&args.auth.keys)?,
             signers: HashMap::new(),
         }),
     };

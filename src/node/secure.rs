@@ -34,13 +34,13 @@ impl AuthArgs {
     }
 
     fn ring(&self) -> anyhow::Result<KeyRing> {
-        KeyRing::load(&self.keys).map_err(|e| anyhow::anyhow!("{e}"))
+        KeyRing::load(&self.keys).map_err(anyhow::Error::from)
     }
 
     fn load_policy(&self) -> anyhow::Result<Option<Policy>> {
         self.policy
             .as_deref()
-            .map(|p| Policy::load(p).map_err(|e| anyhow::anyhow!("{e}")))
+            .map(|p| Policy::load(p).map_err(anyhow::Error::from))
             .transpose()
     }
 
@@ -177,11 +177,9 @@ pub fn publish<T: Message>(
                 .map_err(|e| anyhow::anyhow!("signing for {channel}: {e}"))?;
             publisher
                 .publish_raw(channel, &bytes)
-                .map_err(|e| anyhow::anyhow!("{e}"))
+                .map_err(anyhow::Error::from)
         }
-        None => publisher
-            .publish(channel, msg)
-            .map_err(|e| anyhow::anyhow!("{e}")),
+        None => publisher.publish(channel, msg).map_err(anyhow::Error::from),
     }
 }
 

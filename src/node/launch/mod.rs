@@ -517,11 +517,9 @@ impl Sheriff {
     ) -> anyhow::Result<Sheriff> {
         let source_id = super::default_source_id();
         let signer = auth.signer(sign_as, source_id)?;
-        let mut lcm = crate::lcm::Lcm::new(None).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let mut lcm = crate::lcm::Lcm::new(None)?;
         let ch = Channels::for_robot("spine");
-        let (_sub, rx) = lcm
-            .subscribe_channel::<deputy_info_t>(&ch.deputy_info(), 256)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let (_sub, rx) = lcm.subscribe_channel::<deputy_info_t>(&ch.deputy_info(), 256)?;
         Ok(Sheriff {
             lcm,
             rx,
@@ -594,9 +592,7 @@ impl Sheriff {
 
     /// Handles reports for up to `wait`, and re-sends the orders every second.
     fn pump(&mut self, wait: Duration) -> anyhow::Result<()> {
-        self.lcm
-            .handle_timeout(wait)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        self.lcm.handle_timeout(wait)?;
         while let Ok(r) = self.rx.try_recv() {
             self.infos.insert(r.msg.host.clone(), r.msg);
         }
