@@ -57,7 +57,7 @@ impl Saturation {
     }
 
     /// Valid when 0 < α < 1 and 0 < δ < β, all finite.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), sim::ParamError> {
         let ok = [self.alpha, self.beta, self.delta]
             .iter()
             .all(|v| v.is_finite())
@@ -68,9 +68,12 @@ impl Saturation {
         if ok {
             Ok(())
         } else {
-            Err(format!(
-                "need 0 < alpha < 1 and 0 < delta < beta (alpha={}, beta={}, delta={})",
-                self.alpha, self.beta, self.delta
+            Err(sim::ParamError::new(
+                "saturation",
+                format!(
+                    "need 0 < alpha < 1 and 0 < delta < beta (alpha={}, beta={}, delta={})",
+                    self.alpha, self.beta, self.delta
+                ),
             ))
         }
     }

@@ -28,7 +28,7 @@ use sim::balancer::{Balancer, BalancerParams};
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
     #[error("gain file is not valid TOML: {0}")]
-    Toml(String),
+    Toml(#[from] toml::de::Error),
     #[error("no table [{name}] in the gain file; its laws are: {}", .tables.join(", "))]
     MissingTable { name: String, tables: Vec<String> },
     #[error("{key}: missing")]
@@ -180,9 +180,7 @@ fn unknown_key(
 /// table of `text` that is not in `valid`, with its line, the valid keys and the one
 /// probably meant. `what` names the file's kind, e.g. "a matrices file".
 pub fn check_root_keys(text: &str, what: &str, valid: &[&str]) -> Result<(), ConfigError> {
-    let root: toml::Table = text
-        .parse()
-        .map_err(|e: toml::de::Error| ConfigError::Toml(e.to_string()))?;
+    let root: toml::Table = text.parse().map_err(ConfigError::Toml)?;
     match root.keys().find(|k| !valid.contains(&k.as_str())) {
         None => Ok(()),
         Some(k) => Err(unknown_key(
@@ -198,9 +196,7 @@ pub fn check_root_keys(text: &str, what: &str, valid: &[&str]) -> Result<(), Con
 impl GainTable {
     /// Parse `toml_text` and pick table `name`.
     pub fn parse(toml_text: &str, name: &str) -> Result<Self, ConfigError> {
-        let root: toml::Table = toml_text
-            .parse()
-            .map_err(|e: toml::de::Error| ConfigError::Toml(e.to_string()))?;
+        let root: toml::Table = toml_text.parse().map_err(ConfigError::Toml)?;
         if let Some((k, _)) = root.iter().find(|(_, v)| !v.is_table()) {
             return Err(ConfigError::OutsideTable {
                 key: k.clone(),
@@ -567,7 +563,7 @@ pub fn arm2_law(t: &GainTable) -> Result<PdPlus<Arm2, 2>, ConfigError> {
                 beta: t.scalar_or("beta", d.beta, true)?,
                 delta: t.scalar_or("delta", d.delta, true)?,
             };
-            s.validate().map_err(|m| t.invalid("alpha", m))?;
+            s.validate().map_err(|e| t.invalid("alpha", e.rule))?;
             Shape::Saturated(s)
         }
         _ => return Err(unknown_law("arm2", kind, ARM2_KINDS)),
@@ -595,9 +591,7 @@ pub fn build_law(robot: &str, law: &str, gains_toml: &str) -> Result<Box<dyn Dyn
 
 /// Table names in a gain file (in file order is not guaranteed by TOML; sorted).
 pub fn table_names(gains_toml: &str) -> Result<Vec<String>, ConfigError> {
-    let root: toml::Table = gains_toml
-        .parse()
-        .map_err(|e: toml::de::Error| ConfigError::Toml(e.to_string()))?;
+    let root: toml::Table = gains_toml.parse().map_err(ConfigError::Toml)?;
     Ok(sorted_tables(&root))
 }
 

@@ -10,12 +10,19 @@ use serde::Deserialize;
 use crate::units::{wrapped_count_delta, EncoderSpec, MotorSpec};
 
 /// A hardware description that cannot be used.
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Debug, thiserror::Error)]
 pub enum HwConfigError {
-    #[error("reading {path}: {msg}")]
-    Read { path: String, msg: String },
-    #[error("parsing the hardware config: {0}")]
-    Toml(String),
+    #[error("reading {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("parsing the hardware config{}: {source}", .path.as_ref().map_or(String::new(), |p| format!(" {p}")))]
+    Toml {
+        /// The file, when the text came from one.
+        path: Option<String>,
+        source: toml::de::Error,
+    },
     #[error("hardware config: {0}")]
     Invalid(String),
 }
@@ -240,18 +247,21 @@ pub struct HardwareConfig {
 impl HardwareConfig {
     pub fn from_toml_str(s: &str) -> Result<Self, HwConfigError> {
         let c: HardwareConfig =
-            toml::from_str(s).map_err(|e| HwConfigError::Toml(e.to_string()))?;
+            toml::from_str(s).map_err(|source| HwConfigError::Toml { path: None, source })?;
         c.validate()?;
         Ok(c)
     }
 
     pub fn from_file(path: &Path) -> Result<Self, HwConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| HwConfigError::Read {
+        let text = std::fs::read_to_string(path).map_err(|source| HwConfigError::Read {
             path: path.display().to_string(),
-            msg: e.to_string(),
+            source,
         })?;
         Self::from_toml_str(&text).map_err(|e| match e {
-            HwConfigError::Toml(m) => HwConfigError::Toml(format!("{}: {m}", path.display())),
+            HwConfigError::Toml { source, .. } => HwConfigError::Toml {
+                path: Some(path.display().to_string()),
+                source,
+            },
             HwConfigError::Invalid(m) => HwConfigError::Invalid(format!("{}: {m}", path.display())),
             other => other,
         })

@@ -52,23 +52,35 @@ impl Arm2Params {
     }
 
     /// Checks finiteness, positive definiteness of M for all q and non-negative friction.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::params::ParamError> {
         let t = &self.theta;
         if t.iter()
             .chain([&self.fc1_pos_nm, &self.fc1_neg_nm, &self.fc2_nm])
             .any(|v| !v.is_finite())
         {
-            return Err("arm2 parameter is not finite".into());
+            return Err(crate::params::ParamError::new(
+                "arm2",
+                "parameter is not finite",
+            ));
         }
         // M22 = θ3 > 0 and det = θ1θ3 − θ3² − θ2² cos² q2 ≥ θ1θ3 − θ3² − θ2² > 0
         if !(t[2] > 0.0 && t[0] * t[2] - t[2] * t[2] - t[1] * t[1] > 0.0) {
-            return Err("arm2 inertia parameters do not give a positive-definite M".into());
+            return Err(crate::params::ParamError::new(
+                "arm2",
+                "inertia parameters do not give a positive-definite M",
+            ));
         }
         if t[5] < 0.0 || t[6] < 0.0 || self.fc1_pos_nm < 0.0 || self.fc1_neg_nm < 0.0 {
-            return Err("arm2 friction must be >= 0".into());
+            return Err(crate::params::ParamError::new(
+                "arm2",
+                "friction must be >= 0",
+            ));
         }
         if self.fc2_nm < 0.0 {
-            return Err("arm2 friction must be >= 0".into());
+            return Err(crate::params::ParamError::new(
+                "arm2",
+                "friction must be >= 0",
+            ));
         }
         Ok(())
     }

@@ -67,7 +67,7 @@ impl Arm3Params {
     }
 
     /// Checks that every parameter is finite and physically meaningful.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::params::ParamError> {
         let all = self
             .h_m
             .iter()
@@ -77,16 +77,28 @@ impl Arm3Params {
             .chain(&self.damping_nms)
             .chain(std::iter::once(&self.gravity_mps2));
         if all.into_iter().any(|v| !v.is_finite()) {
-            return Err("arm3 parameter is not finite".into());
+            return Err(crate::params::ParamError::new(
+                "arm3",
+                "parameter is not finite",
+            ));
         }
         if self.h_m.iter().any(|&h| h <= 0.0) {
-            return Err("arm3 link lengths must be > 0".into());
+            return Err(crate::params::ParamError::new(
+                "arm3",
+                "link lengths must be > 0",
+            ));
         }
         if self.mass_kg.iter().any(|&m| m <= 0.0) || self.inertia_kgm2.iter().any(|&j| j < 0.0) {
-            return Err("arm3 masses must be > 0 and inertias >= 0".into());
+            return Err(crate::params::ParamError::new(
+                "arm3",
+                "masses must be > 0 and inertias >= 0",
+            ));
         }
         if self.damping_nms.iter().any(|&d| d < 0.0) {
-            return Err("arm3 damping must be >= 0".into());
+            return Err(crate::params::ParamError::new(
+                "arm3",
+                "damping must be >= 0",
+            ));
         }
         Ok(())
     }

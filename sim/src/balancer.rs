@@ -103,7 +103,7 @@ impl BalancerParams {
     }
 
     /// Checks finiteness and signs.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::params::ParamError> {
         let v = [
             self.m1_kg,
             self.m2_kg,
@@ -119,19 +119,34 @@ impl BalancerParams {
             self.wheel_inertia_kgm2,
         ];
         if v.iter().any(|x| !x.is_finite()) {
-            return Err("balancer parameter is not finite".into());
+            return Err(crate::params::ParamError::new(
+                "balancer",
+                "parameter is not finite",
+            ));
         }
         if self.m1_kg < 0.0 || self.m2_kg <= 0.0 || self.m3_kg < 0.0 {
-            return Err("balancer masses must be >= 0 (m2 > 0)".into());
+            return Err(crate::params::ParamError::new(
+                "balancer",
+                "masses must be >= 0 (m2 > 0)",
+            ));
         }
         if self.l1_m <= 0.0 || self.l2_m < 0.0 || self.wheel_radius_m <= 0.0 {
-            return Err("balancer lengths and wheel radius must be > 0".into());
+            return Err(crate::params::ParamError::new(
+                "balancer",
+                "lengths and wheel radius must be > 0",
+            ));
         }
         if self.track_width_m <= 0.0 || self.wheel_inertia_kgm2 < 0.0 {
-            return Err("track width must be > 0 and wheel inertia >= 0".into());
+            return Err(crate::params::ParamError::new(
+                "balancer",
+                "track width must be > 0 and wheel inertia >= 0",
+            ));
         }
         if self.lumbar_stiffness_nm_per_rad < 0.0 || self.lumbar_damping_nms_per_rad < 0.0 {
-            return Err("lumbar stiffness/damping must be >= 0".into());
+            return Err(crate::params::ParamError::new(
+                "balancer",
+                "lumbar stiffness/damping must be >= 0",
+            ));
         }
         Ok(())
     }

@@ -27,6 +27,13 @@ pub enum ConfigError {
     Parse(#[from] toml::de::Error),
     #[error("invalid plant config: {0}")]
     Invalid(String),
+    #[error("invalid plant config: {0}")]
+    Params(#[from] crate::params::ParamError),
+    #[error("invalid plant config: motor {index}: {source}")]
+    Motor {
+        index: usize,
+        source: crate::params::ParamError,
+    },
 }
 
 /// Simulation options of a plant.
@@ -116,11 +123,11 @@ impl<P> RobotConfig<P> {
         }
         for (i, m) in self.motor.iter().enumerate() {
             m.validate()
-                .map_err(|e| ConfigError::Invalid(format!("motor {i}: {e}")))?;
+                .map_err(|source| ConfigError::Motor { index: i, source })?;
         }
-        self.encoder.validate().map_err(ConfigError::Invalid)?;
+        self.encoder.validate()?;
         if let Some(imu) = &self.imu {
-            imu.validate().map_err(ConfigError::Invalid)?;
+            imu.validate()?;
         }
         Ok(())
     }
@@ -137,7 +144,7 @@ impl Arm3Config {
     pub fn from_toml_str(s: &str) -> Result<Self, ConfigError> {
         let c: Self = toml::from_str(s)?;
         c.check_common("arm3", 3)?;
-        c.plant.validate().map_err(ConfigError::Invalid)?;
+        c.plant.validate()?;
         Ok(c)
     }
 
@@ -156,7 +163,7 @@ impl Arm2Config {
     pub fn from_toml_str(s: &str) -> Result<Self, ConfigError> {
         let c: Self = toml::from_str(s)?;
         c.check_common("arm2", 2)?;
-        c.plant.validate().map_err(ConfigError::Invalid)?;
+        c.plant.validate()?;
         Ok(c)
     }
 
@@ -176,7 +183,7 @@ impl BalancerConfig {
     pub fn from_toml_str(s: &str) -> Result<Self, ConfigError> {
         let c: Self = toml::from_str(s)?;
         c.check_common("balancer", 2)?;
-        c.plant.validate().map_err(ConfigError::Invalid)?;
+        c.plant.validate()?;
         Ok(c)
     }
 

@@ -73,21 +73,30 @@ impl EncoderParams {
     }
 
     /// Checks ranges.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::params::ParamError> {
         if self.lines_per_rev == 0 || !(self.shaft_ratio.is_finite() && self.shaft_ratio > 0.0) {
-            return Err("encoder lines_per_rev and shaft_ratio must be > 0".into());
+            return Err(crate::params::ParamError::new(
+                "encoder",
+                "lines_per_rev and shaft_ratio must be > 0",
+            ));
         }
         if CounterBits::from_bits(self.counter_bits).is_none() {
-            return Err(format!(
-                "encoder counter_bits must be 16 or 32, got {}",
-                self.counter_bits
+            return Err(crate::params::ParamError::new(
+                "encoder",
+                format!("counter_bits must be 16 or 32, got {}", self.counter_bits),
             ));
         }
         if !(self.noise_counts.is_finite() && self.noise_counts >= 0.0) {
-            return Err("encoder noise_counts must be finite and >= 0".into());
+            return Err(crate::params::ParamError::new(
+                "encoder",
+                "noise_counts must be finite and >= 0",
+            ));
         }
         if !(0.0..=1.0).contains(&self.missed_count_prob) {
-            return Err("encoder missed_count_prob must be in [0, 1]".into());
+            return Err(crate::params::ParamError::new(
+                "encoder",
+                "missed_count_prob must be in [0, 1]",
+            ));
         }
         Ok(())
     }
@@ -97,7 +106,7 @@ impl EncoderParams {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EncoderError {
     #[error("invalid encoder parameters: {0}")]
-    Params(String),
+    Params(#[source] crate::params::ParamError),
     #[error("encoder input angle is not finite")]
     NonFinite,
 }
@@ -118,8 +127,12 @@ pub struct QuadEncoder {
 impl QuadEncoder {
     pub fn new(params: EncoderParams) -> Result<Self, EncoderError> {
         params.validate().map_err(EncoderError::Params)?;
-        let bits = CounterBits::from_bits(params.counter_bits)
-            .ok_or_else(|| EncoderError::Params("counter_bits".into()))?;
+        let bits = CounterBits::from_bits(params.counter_bits).ok_or_else(|| {
+            EncoderError::Params(crate::ParamError::new(
+                "encoder",
+                "counter_bits must be 16 or 32",
+            ))
+        })?;
         Ok(Self {
             counts_per_rad: params.counts_per_rev() / std::f64::consts::TAU,
             bits,

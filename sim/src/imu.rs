@@ -29,7 +29,7 @@ pub struct TiltSensorParams {
 }
 
 impl TiltSensorParams {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::params::ParamError> {
         let v = [
             self.angle_noise_rad,
             self.angle_bias_rad,
@@ -38,13 +38,19 @@ impl TiltSensorParams {
             self.rate_bias_walk_radps_per_sqrt_s,
         ];
         if v.iter().any(|x| !x.is_finite()) {
-            return Err("tilt sensor parameter not finite".into());
+            return Err(crate::params::ParamError::new(
+                "tilt sensor",
+                "parameter not finite",
+            ));
         }
         if self.angle_noise_rad < 0.0
             || self.rate_noise_radps < 0.0
             || self.rate_bias_walk_radps_per_sqrt_s < 0.0
         {
-            return Err("tilt sensor noise levels must be >= 0".into());
+            return Err(crate::params::ParamError::new(
+                "tilt sensor",
+                "noise levels must be >= 0",
+            ));
         }
         Ok(())
     }

@@ -38,7 +38,7 @@ pub struct DcMotorParams {
 
 impl DcMotorParams {
     /// Checks finiteness and signs.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::params::ParamError> {
         let v = [
             self.resistance_ohm,
             self.inductance_h,
@@ -53,10 +53,16 @@ impl DcMotorParams {
             self.current_loop_tau_s,
         ];
         if v.iter().any(|x| !x.is_finite() || *x < 0.0) {
-            return Err("motor parameters must be finite and >= 0".into());
+            return Err(crate::params::ParamError::new(
+                "motor",
+                "parameters must be finite and >= 0",
+            ));
         }
         if self.resistance_ohm <= 0.0 || self.kt_nm_per_a <= 0.0 || self.gear_ratio <= 0.0 {
-            return Err("motor R, Kt and gear ratio must be > 0".into());
+            return Err(crate::params::ParamError::new(
+                "motor",
+                "R, Kt and gear ratio must be > 0",
+            ));
         }
         Ok(())
     }

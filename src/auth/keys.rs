@@ -81,7 +81,7 @@ pub enum KeyError {
     #[error("{0}")]
     Invalid(String),
     #[error("the operating system's random number generator failed: {0}")]
-    Random(String),
+    Random(#[source] getrandom::Error),
 }
 
 /// One key: an id, the role it authenticates, the secret and its validity window.
@@ -172,7 +172,7 @@ impl Key {
     pub fn generate(role: &str, not_before_us: Option<i64>) -> Result<Key, KeyError> {
         check_name("role", role, MAX_KEY_ID_LEN - 17)?;
         let mut secret = vec![0u8; SECRET_LEN];
-        getrandom::getrandom(&mut secret).map_err(|e| KeyError::Random(e.to_string()))?;
+        getrandom::getrandom(&mut secret).map_err(KeyError::Random)?;
         let fp = fingerprint_of(&secret);
         Key::new(&format!("{role}-{fp}"), role, secret, not_before_us, None)
     }
