@@ -1,6 +1,6 @@
 //! The hardware-adapter trait every driver backend implements, and the simulated backend.
 //!
-//! A driver process owns one [`Backend`]. Each period it calls [`Backend::read`], publishes
+//! A driver process owns one [`Backend`]. Each period it calls [`Backend::read_into`], publishes
 //! the sample, asks the [`crate::Supervisor`] what to apply, and hands that to
 //! [`Backend::write`]. The real backends implement the same trait: [`crate::serial`] (a
 //! motor-controller board over `spine-proto`) and [`crate::linux`] (counter/PWM sysfs and
@@ -41,8 +41,16 @@ pub trait Backend: Send {
     fn open(&mut self) -> Result<(), DriverError>;
     /// Switch the amplifier on. Requires `open`.
     fn enable(&mut self) -> Result<(), DriverError>;
-    /// The joint state now, SI units.
-    fn read(&mut self) -> Result<JointSample, DriverError>;
+    /// The joint state now, SI units, into a caller-owned sample whose buffers are reused:
+    /// the driver's 1 kHz loop calls this every tick, and once `out` has been filled it
+    /// allocates nothing. On error `out` may hold a partial update and must not be used.
+    fn read_into(&mut self, out: &mut JointSample) -> Result<(), DriverError>;
+    /// The joint state now, in a new sample (allocates; see [`Self::read_into`]).
+    fn read(&mut self) -> Result<JointSample, DriverError> {
+        let mut s = JointSample::default();
+        self.read_into(&mut s)?;
+        Ok(s)
+    }
     /// Apply `cmd` for the next `dt_s` seconds (a simulation is stepped by `dt_s` with the
     /// command held). `dt_s = 0` means "apply now" without advancing time (shut-down and
     /// error paths); negative or non-finite `dt_s` is an error. Before `enable` (or after
@@ -61,10 +69,17 @@ pub trait Backend: Send {
     fn counters(&self) -> Vec<(&'static str, i64)> {
         Vec::new()
     }
-    /// The encoder channels as counted by the hardware (for `encoder_t`), in joint order;
-    /// `None` when the backend has no counters of its own (a simulation).
+    /// The encoder channels as counted by the hardware (for `encoder_t`), in joint order,
+    /// into a reused buffer (no allocation once it holds every channel); false, with
+    /// `out` untouched, when the backend has no counters of its own (a simulation).
+    fn encoder_readings_into(&self, out: &mut Vec<EncoderReading>) -> bool {
+        let _ = out;
+        false
+    }
+    /// [`Self::encoder_readings_into`] into a new vector; `None` without counters.
     fn encoder_readings(&self) -> Option<Vec<EncoderReading>> {
-        None
+        let mut v = Vec::new();
+        self.encoder_readings_into(&mut v).then_some(v)
     }
 }
 
@@ -182,11 +197,13 @@ impl Backend for SimBackend {
         Ok(())
     }
 
-    fn read(&mut self) -> Result<JointSample, DriverError> {
+    fn read_into(&mut self, out: &mut JointSample) -> Result<(), DriverError> {
         self.require_open()?;
-        let s = self.plant.sample();
-        self.last_sample = Some(s.clone());
-        Ok(s)
+        self.plant.sample_into(out);
+        self.last_sample
+            .get_or_insert_with(JointSample::default)
+            .copy_from(out);
+        Ok(())
     }
 
     fn write(&mut self, cmd: &ActuatorCommand, dt_s: f64) -> Result<(), DriverError> {
@@ -294,14 +311,11 @@ mod tests {
             self.last = Some(cmd.clone());
             Ok(())
         }
-        fn sample(&self) -> JointSample {
-            JointSample {
-                names: self.joint_names(),
-                position: self.q.clone(),
-                velocity: self.qd.clone(),
-                acceleration: vec![0.0; self.q.len()],
-                effort: vec![0.0; self.q.len()],
-            }
+        fn sample_into(&self, out: &mut JointSample) {
+            let zeros = vec![0.0; self.q.len()];
+            let names = self.joint_names();
+            let names: Vec<&str> = names.iter().map(String::as_str).collect();
+            out.fill(&names, &self.q, &self.qd, &zeros, &zeros);
         }
         fn time_s(&self) -> f64 {
             self.t_s

@@ -73,21 +73,50 @@ impl EncoderChannels {
 
     /// Joint positions, rad (or m), per channel.
     pub fn positions(&self) -> Vec<f64> {
-        self.channels.iter().map(ChannelState::position).collect()
+        let mut v = Vec::new();
+        self.positions_into(&mut v);
+        v
+    }
+
+    /// [`Self::positions`] into a reused buffer (no allocation once it is big enough).
+    pub fn positions_into(&self, out: &mut Vec<f64>) {
+        out.clear();
+        out.extend(self.channels.iter().map(ChannelState::position));
     }
 
     /// Joint velocities, rad/s (or m/s), for count rates in counts/s, per channel.
     pub fn velocities(&self, counts_per_s: &[f64]) -> Vec<f64> {
-        self.channels
-            .iter()
-            .zip(counts_per_s)
-            .map(|(c, r)| c.velocity(*r))
-            .collect()
+        let mut v = Vec::new();
+        self.velocities_into(counts_per_s, &mut v);
+        v
+    }
+
+    /// [`Self::velocities`] into a reused buffer.
+    pub fn velocities_into(&self, counts_per_s: &[f64], out: &mut Vec<f64>) {
+        out.clear();
+        out.extend(
+            self.channels
+                .iter()
+                .zip(counts_per_s)
+                .map(|(c, r)| c.velocity(*r)),
+        );
     }
 
     /// Every channel as an [`EncoderReading`].
     pub fn readings(&self) -> Vec<EncoderReading> {
         self.channels.iter().map(ChannelState::reading).collect()
+    }
+
+    /// [`Self::readings`] into a reused buffer (no allocation once it holds every channel
+    /// with its joint name).
+    pub fn readings_into(&self, out: &mut Vec<EncoderReading>) {
+        out.truncate(self.channels.len());
+        for (i, c) in self.channels.iter().enumerate() {
+            match out.get_mut(i) {
+                Some(r) => c.reading_into(r),
+                None => out.push(c.reading()),
+            }
+        }
     }
 }
 
@@ -167,13 +196,20 @@ impl Actuators {
     /// Joint efforts, N·m, of `n_joints` joints from motor currents in A (per actuator);
     /// a joint no actuator drives has 0, and where two drive one joint the later wins.
     pub fn joint_efforts_nm(&self, current_a: &[f64], n_joints: usize) -> Vec<f64> {
-        let mut effort = vec![0.0; n_joints];
+        let mut effort = Vec::new();
+        self.joint_efforts_nm_into(current_a, n_joints, &mut effort);
+        effort
+    }
+
+    /// [`Self::joint_efforts_nm`] into a reused buffer.
+    pub fn joint_efforts_nm_into(&self, current_a: &[f64], n_joints: usize, out: &mut Vec<f64>) {
+        out.clear();
+        out.resize(n_joints, 0.0);
         for ((m, j), i) in self.motors.iter().zip(&self.joint).zip(current_a) {
-            if let Some(e) = j.and_then(|j| effort.get_mut(j)) {
+            if let Some(e) = j.and_then(|j| out.get_mut(j)) {
                 *e = m.current_to_joint_torque_nm(*i);
             }
         }
-        effort
     }
 }
 

@@ -446,6 +446,15 @@ impl ChannelState {
         }
     }
 
+    /// [`Self::reading`] into an existing reading, keeping its `joint` buffer.
+    pub fn reading_into(&self, r: &mut crate::backend::EncoderReading) {
+        r.joint.clone_from(&self.cfg.joint);
+        r.running_count = self.total;
+        r.counter_bits = self.cfg.counter_bits;
+        r.counts_per_rev = self.cfg.counts_per_rev;
+        r.gear_ratio = self.cfg.gear_ratio;
+    }
+
     /// Joint position for the current running count, rad (or m).
     pub fn position(&self) -> f64 {
         self.cfg.offset_rad + (self.total - self.reference) as f64 * self.scale

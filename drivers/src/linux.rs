@@ -262,7 +262,7 @@ impl Backend for LinuxBackend {
         Ok(())
     }
 
-    fn read(&mut self) -> Result<JointSample, DriverError> {
+    fn read_into(&mut self, out: &mut JointSample) -> Result<(), DriverError> {
         if self.lifecycle == Lifecycle::Closed {
             return Err(DriverError::NotOpen(self.name.clone()));
         }
@@ -277,26 +277,33 @@ impl Backend for LinuxBackend {
             };
             self.channels.update(i, raw);
         }
-        let pos = self.channels.positions();
+        self.channels.positions_into(&mut out.position);
+        let pos = &out.position;
         self.counters.reads += 1;
         if let Some((t0, p0)) = &self.last {
             let dt = now.saturating_duration_since(*t0).as_secs_f64();
             if dt > 0.0 {
                 let a = dt / (dt + self.sec.velocity_tau_s);
-                for ((v, p), q) in self.velocity.iter_mut().zip(&pos).zip(p0) {
+                for ((v, p), q) in self.velocity.iter_mut().zip(pos).zip(p0) {
                     *v += a * ((p - q) / dt - *v);
                 }
             }
         }
-        self.last = Some((now, pos.clone()));
+        match &mut self.last {
+            Some((t, p)) => {
+                *t = now;
+                p.clone_from(pos);
+            }
+            None => self.last = Some((now, pos.clone())),
+        }
         let n = pos.len();
-        Ok(JointSample {
-            names: self.hw.joints.clone(),
-            position: pos,
-            velocity: self.velocity.clone(),
-            acceleration: vec![0.0; n],
-            effort: vec![0.0; n],
-        })
+        out.names.clone_from(&self.hw.joints);
+        out.velocity.clone_from(&self.velocity);
+        for v in [&mut out.acceleration, &mut out.effort] {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+        Ok(())
     }
 
     fn write(&mut self, cmd: &ActuatorCommand, dt_s: f64) -> Result<(), DriverError> {
@@ -345,8 +352,9 @@ impl Backend for LinuxBackend {
         ActuatorCommand::Disabled
     }
 
-    fn encoder_readings(&self) -> Option<Vec<crate::backend::EncoderReading>> {
-        Some(self.channels.readings())
+    fn encoder_readings_into(&self, out: &mut Vec<crate::backend::EncoderReading>) -> bool {
+        self.channels.readings_into(out);
+        true
     }
 
     fn counters(&self) -> Vec<(&'static str, i64)> {

@@ -597,7 +597,7 @@ impl Backend for SerialBackend {
         Ok(())
     }
 
-    fn read(&mut self) -> Result<JointSample, DriverError> {
+    fn read_into(&mut self, out: &mut JointSample) -> Result<(), DriverError> {
         if self.lifecycle == Lifecycle::Closed {
             return Err(DriverError::NotOpen(self.name.clone()));
         }
@@ -623,17 +623,16 @@ impl Backend for SerialBackend {
         }
         self.in_timeout = false;
         let n = self.channels.len();
-        let position = self.channels.positions();
-        let velocity = self.channels.velocities(&self.rates);
-        let effort = self.actuators.joint_efforts_nm(&self.currents_a, n);
-        self.last_velocity.clone_from(&velocity);
-        Ok(JointSample {
-            names: self.hw.joints.clone(),
-            position,
-            velocity,
-            acceleration: vec![0.0; n],
-            effort,
-        })
+        out.names.clone_from(&self.hw.joints);
+        self.channels.positions_into(&mut out.position);
+        self.channels
+            .velocities_into(&self.rates, &mut out.velocity);
+        self.actuators
+            .joint_efforts_nm_into(&self.currents_a, n, &mut out.effort);
+        out.acceleration.clear();
+        out.acceleration.resize(n, 0.0);
+        self.last_velocity.clone_from(&out.velocity);
+        Ok(())
     }
 
     fn write(&mut self, cmd: &ActuatorCommand, dt_s: f64) -> Result<(), DriverError> {
@@ -671,8 +670,9 @@ impl Backend for SerialBackend {
         ActuatorCommand::Disabled
     }
 
-    fn encoder_readings(&self) -> Option<Vec<crate::backend::EncoderReading>> {
-        Some(self.channels.readings())
+    fn encoder_readings_into(&self, out: &mut Vec<crate::backend::EncoderReading>) -> bool {
+        self.channels.readings_into(out);
+        true
     }
 
     fn counters(&self) -> Vec<(&'static str, i64)> {

@@ -35,6 +35,43 @@ impl ActuatorCommand {
             ActuatorCommand::Velocity(_) => "velocity",
         }
     }
+
+    /// `*self = other.clone()`, reusing `self`'s vectors when both are of the same kind
+    /// (the derived `clone_from` would allocate a fresh copy).
+    pub fn copy_from(&mut self, other: &ActuatorCommand) {
+        use ActuatorCommand as C;
+        match (self, other) {
+            (C::Torque(a), C::Torque(b))
+            | (C::Acceleration(a), C::Acceleration(b))
+            | (C::Velocity(a), C::Velocity(b)) => a.clone_from(b),
+            (
+                C::AccelLoop { u0_nm, k4, qdd_ref },
+                C::AccelLoop {
+                    u0_nm: u,
+                    k4: k,
+                    qdd_ref: q,
+                },
+            ) => {
+                u0_nm.clone_from(u);
+                k4.clone_from(k);
+                qdd_ref.clone_from(q);
+            }
+            (s, o) => *s = o.clone(),
+        }
+    }
+
+    /// Empties `self` (it becomes `Disabled`) and hands back its vectors for reuse: the
+    /// values (or `u0_nm`), then `k4` and `qdd_ref` (empty for the other kinds).
+    pub fn take_buffers(&mut self) -> [Vec<f64>; 3] {
+        use ActuatorCommand as C;
+        let mut bufs = match std::mem::replace(self, C::Disabled) {
+            C::Disabled => [Vec::new(), Vec::new(), Vec::new()],
+            C::Torque(v) | C::Acceleration(v) | C::Velocity(v) => [v, Vec::new(), Vec::new()],
+            C::AccelLoop { u0_nm, k4, qdd_ref } => [u0_nm, k4, qdd_ref],
+        };
+        bufs.iter_mut().for_each(Vec::clear);
+        bufs
+    }
 }
 
 /// The true state of a plant's joints, in SI units (rad, rad/s, rad/s², N·m; m for `x`).
@@ -45,6 +82,49 @@ pub struct JointSample {
     pub velocity: Vec<f64>,
     pub acceleration: Vec<f64>,
     pub effort: Vec<f64>,
+}
+
+impl JointSample {
+    /// Overwrites every field, reusing the buffers: once the vectors have their length and
+    /// `names` holds these names, this allocates nothing (a 1 kHz driver calls it per tick).
+    pub fn fill(
+        &mut self,
+        names: &[&str],
+        position: &[f64],
+        velocity: &[f64],
+        acceleration: &[f64],
+        effort: &[f64],
+    ) {
+        if !self
+            .names
+            .iter()
+            .map(String::as_str)
+            .eq(names.iter().copied())
+        {
+            self.names.clear();
+            self.names.extend(names.iter().map(|n| n.to_string()));
+        }
+        copy_into(&mut self.position, position);
+        copy_into(&mut self.velocity, velocity);
+        copy_into(&mut self.acceleration, acceleration);
+        copy_into(&mut self.effort, effort);
+    }
+
+    /// `*self = other.clone()`, reusing the buffers (no allocation once they are big
+    /// enough; the derived `clone_from` would allocate a fresh copy).
+    pub fn copy_from(&mut self, other: &JointSample) {
+        self.names.clone_from(&other.names);
+        copy_into(&mut self.position, &other.position);
+        copy_into(&mut self.velocity, &other.velocity);
+        copy_into(&mut self.acceleration, &other.acceleration);
+        copy_into(&mut self.effort, &other.effort);
+    }
+}
+
+/// `dst = src`, keeping `dst`'s buffer.
+fn copy_into(dst: &mut Vec<f64>, src: &[f64]) {
+    dst.clear();
+    dst.extend_from_slice(src);
 }
 
 /// Errors a plant reports instead of producing a bad state.
@@ -75,8 +155,15 @@ pub trait SimPlant: Send {
     fn reset(&mut self, q0: &[f64], qd0: &[f64]) -> Result<(), PlantError>;
     /// Integrate over `dt_s` with the command held (internal RK4 substeps).
     fn step(&mut self, cmd: &ActuatorCommand, dt_s: f64) -> Result<(), PlantError>;
-    /// The true joint state now.
-    fn sample(&self) -> JointSample;
+    /// The true joint state now, into a caller-owned sample whose buffers are reused
+    /// (see [`JointSample::fill`]): no allocation once `out` has been filled once.
+    fn sample_into(&self, out: &mut JointSample);
+    /// The true joint state now, in a new sample (allocates; see [`Self::sample_into`]).
+    fn sample(&self) -> JointSample {
+        let mut s = JointSample::default();
+        self.sample_into(&mut s);
+        s
+    }
     /// Simulated time since the last reset, s.
     fn time_s(&self) -> f64;
 }

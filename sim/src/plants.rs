@@ -88,6 +88,11 @@ where
     }
 }
 
+/// Joint names of each plant, in `JointSample` order.
+const ARM3_JOINTS: [&str; 3] = ["q1", "q2", "q3"];
+const ARM2_JOINTS: [&str; 2] = ["q1", "q2"];
+const BALANCER_JOINTS: [&str; 4] = ["x", "theta1", "theta2", "psi"];
+
 fn names(v: &[&str]) -> Vec<String> {
     v.iter().map(|s| s.to_string()).collect()
 }
@@ -178,15 +183,15 @@ impl<const N: usize, const S: usize, E: Copy + Default> JointState<N, S, E> {
         Ok(())
     }
 
-    /// `SimPlant::sample`, with the plant's joint names and effort.
-    fn sample(&self, names: Vec<String>, effort: Vec<f64>) -> JointSample {
-        JointSample {
+    /// `SimPlant::sample_into`, with the plant's joint names and effort.
+    fn sample_into(&self, names: &[&str], effort: &[f64], out: &mut JointSample) {
+        out.fill(
             names,
-            position: self.position().as_slice().to_vec(),
-            velocity: self.velocity().as_slice().to_vec(),
-            acceleration: self.acc.as_slice().to_vec(),
+            self.position().as_slice(),
+            self.velocity().as_slice(),
+            self.acc.as_slice(),
             effort,
-        }
+        );
     }
 }
 
@@ -341,7 +346,7 @@ impl SimPlant for Arm3Plant {
         "arm3"
     }
     fn joint_names(&self) -> Vec<String> {
-        names(&["q1", "q2", "q3"])
+        names(&ARM3_JOINTS)
     }
     fn actuator_count(&self) -> usize {
         3
@@ -364,9 +369,9 @@ impl SimPlant for Arm3Plant {
             other => Err(unsupported(other)),
         }
     }
-    fn sample(&self) -> JointSample {
-        let effort = self.state.effort.as_slice().to_vec();
-        self.state.sample(self.joint_names(), effort)
+    fn sample_into(&self, out: &mut JointSample) {
+        self.state
+            .sample_into(&ARM3_JOINTS, self.state.effort.as_slice(), out);
     }
     fn time_s(&self) -> f64 {
         self.state.t_s
@@ -470,7 +475,7 @@ impl SimPlant for Arm2Plant {
         "arm2"
     }
     fn joint_names(&self) -> Vec<String> {
-        names(&["q1", "q2"])
+        names(&ARM2_JOINTS)
     }
     fn actuator_count(&self) -> usize {
         2
@@ -485,9 +490,9 @@ impl SimPlant for Arm2Plant {
             other => Err(unsupported(other)),
         }
     }
-    fn sample(&self) -> JointSample {
-        let effort = self.state.effort.as_slice().to_vec();
-        self.state.sample(self.joint_names(), effort)
+    fn sample_into(&self, out: &mut JointSample) {
+        self.state
+            .sample_into(&ARM2_JOINTS, self.state.effort.as_slice(), out);
     }
     fn time_s(&self) -> f64 {
         self.state.t_s
@@ -631,7 +636,7 @@ impl SimPlant for BalancerPlant {
         "balancer"
     }
     fn joint_names(&self) -> Vec<String> {
-        names(&["x", "theta1", "theta2", "psi"])
+        names(&BALANCER_JOINTS)
     }
     fn actuator_count(&self) -> usize {
         2
@@ -646,9 +651,9 @@ impl SimPlant for BalancerPlant {
             other => Err(unsupported(other)),
         }
     }
-    fn sample(&self) -> JointSample {
-        let effort = vec![self.state.effort, 0.0, 0.0, 0.0];
-        self.state.sample(self.joint_names(), effort)
+    fn sample_into(&self, out: &mut JointSample) {
+        let effort = [self.state.effort, 0.0, 0.0, 0.0];
+        self.state.sample_into(&BALANCER_JOINTS, &effort, out);
     }
     fn time_s(&self) -> f64 {
         self.state.t_s
