@@ -78,6 +78,8 @@ pub struct Supervisor {
     conflict_await: bool,
     watchdog_tripped: bool,
     hold_target: Option<Vec<f64>>,
+    /// The buffers of the command the latest one replaced, reused by the next accept.
+    spare: ActuatorCommand,
     last_rejected: bool,
     state_flags: u32,
     counters: Counters,
@@ -85,17 +87,17 @@ pub struct Supervisor {
     last_mode: Mode,
 }
 
-fn clamp_all(v: &[f64], limit: &[f64], clamped: &mut bool) -> Vec<f64> {
-    v.iter()
-        .zip(limit)
-        .map(|(x, l)| {
-            let y = x.clamp(-l, *l);
-            if y != *x {
-                *clamped = true;
-            }
-            y
-        })
-        .collect()
+/// `v` clamped to ±`limit`, into `out` (emptied first; its buffer is reused).
+fn clamp_all(mut out: Vec<f64>, v: &[f64], limit: &[f64], clamped: &mut bool) -> Vec<f64> {
+    out.clear();
+    out.extend(v.iter().zip(limit).map(|(x, l)| {
+        let y = x.clamp(-l, *l);
+        if y != *x {
+            *clamped = true;
+        }
+        y
+    }));
+    out
 }
 
 impl Supervisor {
@@ -133,6 +135,7 @@ impl Supervisor {
             conflict_await: false,
             watchdog_tripped: false,
             hold_target: None,
+            spare: ActuatorCommand::Disabled,
             last_rejected: false,
             state_flags: 0,
             counters: Counters::default(),
@@ -263,43 +266,47 @@ impl Supervisor {
         }
     }
 
-    /// The actuator command for a validated incoming command, clamped to the limits.
-    fn to_actuator(&self, cmd: &IncomingCommand) -> Option<(ActuatorCommand, bool)> {
+    /// The actuator command for a validated incoming command, clamped to the limits, built
+    /// in `out`'s buffers (so accepting a command of the same kind as the last allocates
+    /// nothing); returns whether a value was clamped. `None` (and `out` emptied) when the
+    /// mode has no limits configured.
+    fn to_actuator(&self, cmd: &IncomingCommand, out: &mut ActuatorCommand) -> Option<bool> {
         let mut clamped = false;
-        let out = match cmd.mode {
+        let [a, b, c] = out.take_buffers();
+        *out = match cmd.mode {
             CommandMode::Disabled => ActuatorCommand::Disabled,
             CommandMode::Torque => ActuatorCommand::Torque(clamp_all(
+                a,
                 &cmd.values,
                 &self.cfg.effort_limit,
                 &mut clamped,
             )),
             CommandMode::Velocity => ActuatorCommand::Velocity(clamp_all(
+                a,
                 &cmd.values,
                 self.cfg.velocity_command_limit.as_deref()?,
                 &mut clamped,
             )),
             CommandMode::Acceleration => ActuatorCommand::Acceleration(clamp_all(
+                a,
                 &cmd.values,
                 self.cfg.acceleration_limit.as_deref()?,
                 &mut clamped,
             )),
             CommandMode::AccelLoop => {
                 let k4_max = self.cfg.k4_max.as_deref()?;
-                let k4 = cmd
-                    .k4
-                    .iter()
-                    .zip(k4_max)
-                    .map(|(k, m)| {
-                        if k > m {
-                            clamped = true;
-                        }
-                        k.min(*m)
-                    })
-                    .collect();
+                let mut k4 = b;
+                k4.extend(cmd.k4.iter().zip(k4_max).map(|(k, m)| {
+                    if k > m {
+                        clamped = true;
+                    }
+                    k.min(*m)
+                }));
                 ActuatorCommand::AccelLoop {
-                    u0_nm: clamp_all(&cmd.values, &self.cfg.effort_limit, &mut clamped),
+                    u0_nm: clamp_all(a, &cmd.values, &self.cfg.effort_limit, &mut clamped),
                     k4,
                     qdd_ref: clamp_all(
+                        c,
                         &cmd.qdd_ref,
                         self.cfg.acceleration_limit.as_deref()?,
                         &mut clamped,
@@ -308,7 +315,7 @@ impl Supervisor {
             }
             CommandMode::Current | CommandMode::Voltage | CommandMode::Unknown(_) => return None,
         };
-        Some((out, clamped))
+        Some(clamped)
     }
 
     fn track_source(&mut self, source_id: i64, seq: i64, recv_us: i64) {
@@ -402,15 +409,24 @@ impl Supervisor {
             }
             return Err(Rejection::Conflict);
         }
-        // 9. Accept, clamped.
-        let (command, clamped) = self.to_actuator(cmd).ok_or(Rejection::UnsupportedMode)?;
-        self.latest = Some(Latest {
+        // 9. Accept, clamped: built in the spare buffers, which then swap with the latest
+        // command's (no allocation in the steady state).
+        let mut command = std::mem::replace(&mut self.spare, ActuatorCommand::Disabled);
+        let clamped = self.to_actuator(cmd, &mut command);
+        let Some(clamped) = clamped else {
+            self.spare = command;
+            return Err(Rejection::UnsupportedMode);
+        };
+        let fresh = Latest {
             command,
             recv_us,
             source_id: cmd.source_id,
             seq: cmd.seq,
             clamped,
-        });
+        };
+        if let Some(old) = self.latest.replace(fresh) {
+            self.spare = old.command;
+        }
         self.ever_accepted = true;
         self.watchdog_tripped = false;
         self.counters.accepted += 1;
@@ -516,16 +532,19 @@ impl Supervisor {
         f
     }
 
-    /// The safe command for this tick (zero torque, or the PD hold).
-    fn safe_command(&mut self, mode: Mode, state: &JointSample) -> ActuatorCommand {
+    /// The safe command for this tick (zero torque, or the PD hold), into `out` (its
+    /// buffers are reused).
+    fn safe_command(&mut self, mode: Mode, state: &JointSample, out: &mut ActuatorCommand) {
         if mode == Mode::Disabled
             || self.cfg.safe_mode == SafeMode::ZeroTorque
             || self.state_flags & faults::STATE_INVALID != 0
         {
-            return ActuatorCommand::Disabled;
+            *out = ActuatorCommand::Disabled;
+            return;
         }
         let (Some(kp), Some(kd)) = (&self.cfg.hold_kp, &self.cfg.hold_kd) else {
-            return ActuatorCommand::Disabled;
+            *out = ActuatorCommand::Disabled;
+            return;
         };
         let (lo, hi) = (&self.cfg.position_min, &self.cfg.position_max);
         let target = self.hold_target.get_or_insert_with(|| {
@@ -536,22 +555,33 @@ impl Supervisor {
                 .map(|(j, q)| q.clamp(lo[j], hi[j]))
                 .collect()
         });
-        let tau: Vec<f64> = (0..self.dims.actuators)
-            .map(|j| {
-                let e = self.cfg.effort_limit[j];
-                (kp[j] * (target[j] - state.position[j]) - kd[j] * state.velocity[j]).clamp(-e, e)
-            })
-            .collect();
+        let [mut tau, _, _] = out.take_buffers();
+        tau.extend((0..self.dims.actuators).map(|j| {
+            let e = self.cfg.effort_limit[j];
+            (kp[j] * (target[j] - state.position[j]) - kd[j] * state.velocity[j]).clamp(-e, e)
+        }));
         if tau.iter().all(|t| t.is_finite()) {
-            ActuatorCommand::Torque(tau)
-        } else {
-            ActuatorCommand::Disabled
+            *out = ActuatorCommand::Torque(tau);
         }
     }
 
     /// One driver period at local time `now_us`, with the state just measured: what to
-    /// apply until the next tick.
+    /// apply until the next tick. Allocates the command; see [`Self::tick_into`].
     pub fn tick(&mut self, now_us: i64, state: &JointSample) -> Applied {
+        let mut applied = Applied {
+            command: ActuatorCommand::Disabled,
+            mode: Mode::Startup,
+            faults: 0,
+            source_id: None,
+            seq: None,
+        };
+        self.tick_into(now_us, state, &mut applied);
+        applied
+    }
+
+    /// [`Self::tick`] into a caller-owned `Applied`, every field overwritten, whose command
+    /// buffers are reused: in a steady mode this allocates nothing.
+    pub fn tick_into(&mut self, now_us: i64, state: &JointSample, out: &mut Applied) {
         self.now_us = now_us;
         self.state_flags = self.check_state(state);
         if self.state_flags != 0 {
@@ -570,21 +600,19 @@ impl Supervisor {
         }
         let mode = self.mode_at(now_us);
         self.last_mode = mode;
-        let (command, source_id, seq) = match (&self.latest, mode) {
+        match (&self.latest, mode) {
             (Some(l), Mode::Active) => {
-                let out = (l.command.clone(), Some(l.source_id), Some(l.seq));
+                out.command.copy_from(&l.command);
+                (out.source_id, out.seq) = (Some(l.source_id), Some(l.seq));
                 self.hold_target = None;
-                out
             }
-            _ => (self.safe_command(mode, state), None, None),
-        };
-        Applied {
-            command,
-            mode,
-            faults: self.faults_at(now_us, mode),
-            source_id,
-            seq,
+            _ => {
+                self.safe_command(mode, state, &mut out.command);
+                (out.source_id, out.seq) = (None, None);
+            }
         }
+        out.mode = mode;
+        out.faults = self.faults_at(now_us, mode);
     }
 
     /// Everything visible, as of the last tick.
