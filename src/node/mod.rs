@@ -9,6 +9,8 @@ pub mod controller;
 pub mod demo;
 pub mod deputy;
 pub mod driver;
+pub mod driver_core;
+mod driver_loop;
 pub mod launch;
 pub mod logger;
 pub mod replay;
