@@ -1,0 +1,138 @@
+//! The driver's 1 kHz hot path allocates nothing. After a warm-up that sizes the buffers,
+//! many ticks of `Backend::read_into` on the simulated arm2 and every `DriverCore` step
+//! (a command answering each state, the supervisor's decision, the state and encoder
+//! messages filled in place) and the write that steps the plant make 0 heap allocations,
+//! in the active mode and in the watchdog's hold. Counted on this thread by
+//! `allocation-counter`'s global allocator.
+
+use allocation_counter::measure;
+use drivers::{Backend, Dims, Mode, SafetyConfig, SimBackend, Supervisor};
+use sim::JointSample;
+use spine::msg::motor_command_t;
+use spine::node::driver_core::{DriverCore, DriverCoreConfig};
+
+const P_US: i64 = 1000;
+const SESSION: i64 = 99;
+const TICKS: usize = 5000;
+
+/// A driver loop without the bus: the sim backend, the core and a controller whose one
+/// command message is rewritten in place every tick.
+struct Rig {
+    backend: SimBackend,
+    core: DriverCore,
+    sample: JointSample,
+    cmd: motor_command_t,
+}
+
+impl Rig {
+    fn new() -> Rig {
+        let plant =
+            sim::config::plant_from_toml_str(include_str!("../config/robots/arm2/plant.toml"))
+                .expect("arm2 plant.toml");
+        let mut backend = SimBackend::new(plant).with_initial_state(vec![0.3, -0.2], vec![0.0; 2]);
+        backend.open().expect("open");
+        backend.enable().expect("enable");
+        let safety = SafetyConfig::from_toml_str(include_str!("../config/robots/arm2/safety.toml"))
+            .expect("arm2 safety.toml");
+        let dims = Dims {
+            actuators: 2,
+            joints: 2,
+        };
+        let sup = Supervisor::new(safety, dims, SESSION).expect("supervisor");
+        let core = DriverCore::new(
+            sup,
+            DriverCoreConfig {
+                period_us: P_US,
+                freeze_before_command: false,
+                source_id: 1,
+                start_utime: 0,
+            },
+        );
+        let cmd = motor_command_t {
+            source_id: 7,
+            session_id: SESSION,
+            mode: motor_command_t::MODE_TORQUE,
+            num_joints: 2,
+            value: vec![0.0; 2],
+            ..Default::default()
+        };
+        Rig {
+            backend,
+            core,
+            sample: JointSample::default(),
+            cmd,
+        }
+    }
+
+    /// One period; `answer`: the controller answers the state inside its window with a
+    /// PD torque towards zero.
+    fn tick(&mut self, answer: bool) {
+        let t_us = self.core.begin_tick();
+        self.backend.read_into(&mut self.sample).expect("read");
+        self.core.read_ok();
+        let seq = self.core.state(&self.sample).seq;
+        self.core.state_sent(true, t_us);
+        if answer {
+            self.cmd.seq += 1;
+            self.cmd.state_seq = seq;
+            let s = &self.sample;
+            for (i, v) in self.cmd.value.iter_mut().enumerate() {
+                *v = -40.0 * s.position[i] - 8.0 * s.velocity[i];
+            }
+            assert!(self.core.on_command(&self.cmd, t_us + 300).is_accepted());
+        }
+        if let Some(c) = self.core.decide(t_us + 600, &self.sample) {
+            self.backend.write(c, P_US as f64 * 1e-6).expect("write");
+        }
+        let _ = self.core.encoder(None, &self.sample);
+        self.core.encoder_sent(true);
+    }
+}
+
+#[test]
+fn a_tick_of_read_into_the_core_and_write_allocates_nothing() {
+    let mut r = Rig::new();
+    // warm-up: the first ticks size every buffer (states, command, hold, encoder)
+    for _ in 0..10 {
+        r.tick(true);
+    }
+    assert_eq!(r.core.applied().mode, Mode::Active);
+    let active = measure(|| {
+        for _ in 0..TICKS {
+            r.tick(true);
+        }
+    });
+    assert_eq!(r.core.applied().mode, Mode::Active);
+    // the controller stops: the watchdog trips and the supervisor holds (safe_mode = hold)
+    for _ in 0..10 {
+        r.tick(false);
+    }
+    assert_eq!(r.core.applied().mode, Mode::SafeWatchdog);
+    let hold = measure(|| {
+        for _ in 0..TICKS {
+            r.tick(false);
+        }
+    });
+    assert_eq!(r.core.applied().mode, Mode::SafeWatchdog);
+    eprintln!(
+        "allocations over {TICKS} ticks: active {} ({} bytes), hold {} ({} bytes)",
+        active.count_total, active.bytes_total, hold.count_total, hold.bytes_total
+    );
+    assert_eq!(active.count_total, 0, "active ticks allocated");
+    assert_eq!(hold.count_total, 0, "hold ticks allocated");
+}
+
+#[test]
+fn the_counter_counts() {
+    // the allocator is really installed: a tick of the allocating `read` is seen
+    let mut r = Rig::new();
+    r.tick(true);
+    let info = measure(|| {
+        let s = r.backend.read().expect("read");
+        assert_eq!(s.position.len(), 2);
+    });
+    assert!(
+        info.count_total >= 5,
+        "read() allocates its sample: {info:?}"
+    );
+}
