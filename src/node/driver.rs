@@ -7,7 +7,7 @@
 //! a serial port (`spine-proto`), or Linux counter/PWM/GPIO devices. Every safety
 //! decision lives in `drivers::Supervisor`, and the per-tick bookkeeping around it (seqs,
 //! the answer window, the counters, the messages) in [`super::driver_core::DriverCore`];
-//! [`super::driver_loop`] moves messages between LCM, the backend and the core, and keeps
+//! `driver_loop` moves messages between LCM, the backend and the core, and keeps
 //! the wall clock, the heartbeat and shutdown. This module holds the command line and
 //! builds the backend. The backend's own counters (protocol faults, I/O errors) go into
 //! `status_t` too.
