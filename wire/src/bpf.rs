@@ -31,10 +31,13 @@ pub const LEN: u16 = 0x80;
 pub const ADD: u16 = 0x00;
 pub const SUB: u16 = 0x10;
 pub const MUL: u16 = 0x20;
+pub const AND: u16 = 0x50;
+pub const RSH: u16 = 0x70;
 pub const JA: u16 = 0x00;
 pub const JEQ: u16 = 0x10;
 pub const JGT: u16 = 0x20;
 pub const JGE: u16 = 0x30;
+pub const JSET: u16 = 0x40;
 pub const K: u16 = 0x00;
 pub const X: u16 = 0x08;
 pub const A: u16 = 0x10;
@@ -55,7 +58,13 @@ pub enum Target {
     Skip(u8),
     /// A label placed with [`Asm::label`].
     Label(&'static str),
+    /// The `n`th of a family of labels placed with [`Asm::label_nth`] (for code that a
+    /// loop emits once per step).
+    Nth(&'static str, u32),
 }
+
+/// A label's name, and its number within a family of [`Target::Nth`] labels.
+type Key = (&'static str, Option<u32>);
 
 #[derive(Clone, Copy, Debug)]
 enum Pending {
@@ -66,7 +75,7 @@ enum Pending {
         jt: Target,
         jf: Target,
     },
-    Always(&'static str),
+    Always(Key),
 }
 
 /// Why a program could not be assembled.
@@ -102,7 +111,7 @@ impl std::error::Error for AsmError {}
 #[derive(Debug, Default)]
 pub struct Asm {
     code: Vec<Pending>,
-    labels: Vec<(&'static str, usize)>,
+    labels: Vec<(Key, usize)>,
     duplicate: Option<&'static str>,
 }
 
@@ -120,10 +129,17 @@ impl Asm {
     }
     /// Places `name` at the next instruction.
     pub fn label(&mut self, name: &'static str) -> &mut Self {
-        if self.labels.iter().any(|(l, _)| *l == name) {
-            self.duplicate = Some(name);
+        self.place((name, None))
+    }
+    /// Places label `n` of family `name` at the next instruction ([`Target::Nth`]).
+    pub fn label_nth(&mut self, name: &'static str, n: u32) -> &mut Self {
+        self.place((name, Some(n)))
+    }
+    fn place(&mut self, key: Key) -> &mut Self {
+        if self.labels.iter().any(|(l, _)| *l == key) {
+            self.duplicate = Some(key.0);
         }
-        self.labels.push((name, self.code.len()));
+        self.labels.push((key, self.code.len()));
         self
     }
     /// Any non-jump instruction.
@@ -143,7 +159,12 @@ impl Asm {
     }
     /// An unconditional jump (32-bit offset).
     pub fn ja(&mut self, label: &'static str) -> &mut Self {
-        self.code.push(Pending::Always(label));
+        self.code.push(Pending::Always((label, None)));
+        self
+    }
+    /// An unconditional jump to label `n` of family `name`.
+    pub fn ja_nth(&mut self, name: &'static str, n: u32) -> &mut Self {
+        self.code.push(Pending::Always((name, Some(n))));
         self
     }
 
@@ -151,19 +172,22 @@ impl Asm {
         match t {
             Target::Next => Ok(0),
             Target::Skip(n) => Ok(usize::from(n)),
-            Target::Label(name) => {
-                let to = self
-                    .labels
-                    .iter()
-                    .find(|(l, _)| *l == name)
-                    .map(|(_, i)| *i)
-                    .ok_or(AsmError::UnknownLabel(name))?;
-                if to <= at {
-                    return Err(AsmError::BackwardJump(name));
-                }
-                Ok(to - at - 1)
-            }
+            Target::Label(name) => self.resolve_key(at, (name, None)),
+            Target::Nth(name, n) => self.resolve_key(at, (name, Some(n))),
         }
+    }
+
+    fn resolve_key(&self, at: usize, key: Key) -> Result<usize, AsmError> {
+        let to = self
+            .labels
+            .iter()
+            .find(|(l, _)| *l == key)
+            .map(|(_, i)| *i)
+            .ok_or(AsmError::UnknownLabel(key.0))?;
+        if to <= at {
+            return Err(AsmError::BackwardJump(key.0));
+        }
+        Ok(to - at - 1)
     }
 
     /// The finished program.
@@ -183,7 +207,7 @@ impl Asm {
                         let off = self.resolve(at, t)?;
                         u8::try_from(off).map_err(|_| {
                             AsmError::TooFar(match t {
-                                Target::Label(l) => l,
+                                Target::Label(l) | Target::Nth(l, _) => l,
                                 Target::Next | Target::Skip(_) => "next",
                             })
                         })
@@ -195,12 +219,12 @@ impl Asm {
                         k,
                     }
                 }
-                Pending::Always(l) => Insn {
+                Pending::Always(key) => Insn {
                     code: JMP | JA,
                     jt: 0,
                     jf: 0,
-                    k: u32::try_from(self.resolve(at, Target::Label(l))?)
-                        .map_err(|_| AsmError::TooFar(l))?,
+                    k: u32::try_from(self.resolve_key(at, key)?)
+                        .map_err(|_| AsmError::TooFar(key.0))?,
                 },
             });
         }
@@ -213,6 +237,33 @@ impl Asm {
 /// as in the kernel; so does an invalid instruction or a jump out of the program (which
 /// the kernel would have refused to attach).
 pub fn run(prog: &[Insn], packet: &[u8]) -> u32 {
+    trace(prog, packet).verdict
+}
+
+/// What one [`trace`]d run did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Trace {
+    /// [`run`]'s verdict.
+    pub verdict: u32,
+    /// Loads from the packet (`LD`/`LDX` `ABS`). On a large datagram, whose payload the
+    /// kernel keeps in page fragments, each of them costs a call to `skb_copy_bits`.
+    pub loads: usize,
+    /// Whether the run ended on a load outside the packet (verdict 0).
+    pub out_of_bounds: bool,
+}
+
+/// [`run`], and what it took.
+pub fn trace(prog: &[Insn], packet: &[u8]) -> Trace {
+    let mut t = Trace {
+        verdict: 0,
+        loads: 0,
+        out_of_bounds: false,
+    };
+    t.verdict = interpret(prog, packet, &mut t);
+    t
+}
+
+fn interpret(prog: &[Insn], packet: &[u8], t: &mut Trace) -> u32 {
     let mut a: u32 = 0;
     let mut x: u32 = 0;
     let mut mem = [0u32; MEMWORDS as usize];
@@ -235,7 +286,12 @@ pub fn run(prog: &[Insn], packet: &[u8]) -> u32 {
                 };
                 let v = match i.code & 0xe0 {
                     IMM => Some(i.k),
-                    ABS => load(i.k, size),
+                    ABS => {
+                        t.loads += 1;
+                        let v = load(i.k, size);
+                        t.out_of_bounds = v.is_none();
+                        v
+                    }
                     MEM => mem.get(i.k as usize).copied(),
                     LEN => Some(len),
                     _ => None,
@@ -264,9 +320,9 @@ pub fn run(prog: &[Insn], packet: &[u8]) -> u32 {
                         None => return 0,
                     },
                     0x40 => a | src,
-                    0x50 => a & src,
+                    AND => a & src,
                     0x60 => a.checked_shl(src).unwrap_or(0),
-                    0x70 => a.checked_shr(src).unwrap_or(0),
+                    RSH => a.checked_shr(src).unwrap_or(0),
                     0x80 => a.wrapping_neg(),
                     _ => return 0,
                 };
@@ -284,7 +340,7 @@ pub fn run(prog: &[Insn], packet: &[u8]) -> u32 {
                     JEQ => a == src,
                     JGT => a > src,
                     JGE => a >= src,
-                    0x40 => a & src != 0,
+                    JSET => a & src != 0,
                     _ => return 0,
                 };
                 pc += usize::from(if taken { i.jt } else { i.jf });
@@ -328,6 +384,31 @@ mod tests {
     }
 
     #[test]
+    fn numbered_labels_are_distinct_from_each_other_and_from_plain_ones() {
+        let mut a = Asm::new();
+        a.op(LD | W | LEN, 0)
+            .jump(JMP | JEQ | K, 1, Target::Nth("n", 1), Target::Next)
+            .jump(JMP | JEQ | K, 2, Target::Nth("n", 2), Target::Label("n"))
+            .label_nth("n", 1)
+            .op(RET | K, 1)
+            .label_nth("n", 2)
+            .op(RET | K, 2)
+            .label("n")
+            .op(RET | K, 3);
+        let p = a.finish().expect("assembles");
+        assert_eq!(
+            (run(&p, &[0]), run(&p, &[0; 2]), run(&p, &[0; 3])),
+            (1, 2, 3)
+        );
+        let mut a = Asm::new();
+        a.label_nth("n", 1).label_nth("n", 1).op(RET | K, 0);
+        assert_eq!(a.finish(), Err(AsmError::DuplicateLabel("n")));
+        let mut a = Asm::new();
+        a.ja_nth("n", 0).label_nth("n", 1).op(RET | K, 0);
+        assert_eq!(a.finish(), Err(AsmError::UnknownLabel("n")));
+    }
+
+    #[test]
     fn assembler_errors() {
         let mut a = Asm::new();
         a.label("x").op(RET | K, 0).ja("x");
@@ -351,5 +432,12 @@ mod tests {
         let p = a.finish().expect("assembles");
         assert_eq!(run(&p, &[0x00, 0x12, 0x34]), 0x1234);
         assert_eq!(run(&p, &[0x00, 0x12]), 0, "out of bounds ends with 0");
+        let t = trace(&p, &[0x00, 0x12]);
+        assert!(t.out_of_bounds && t.loads == 1, "{t:?}");
+        let t = trace(&p, &[0x00, 0x12, 0x34]);
+        assert!(
+            !t.out_of_bounds && t.loads == 1 && t.verdict == 0x1234,
+            "{t:?}"
+        );
     }
 }
