@@ -8,7 +8,7 @@
 //!   decode and the 2 µs goal.
 //! * `transport` — publish → receive round trip through the safe wrapper against raw
 //!   liblcm (bench/pingpong.c) and raw UDP, 64 B … 64 KB; and what the datagram guard
-//!   costs per datagram (`bench_guard`).
+//!   costs per datagram (`bench_guard`; `guard` runs that part alone).
 //! * `stack` — the driver → controller → driver round trip and the driver's period
 //!   jitter for each robot, against the C ping-pong with the same message sizes, and the
 //!   same stack with signed channels (`--keys`/`--policy`) against the unsigned one.
@@ -54,6 +54,8 @@ pub enum Which {
     /// Sign and verify cost of a signed 6-joint motor command (no network).
     Auth,
     Transport,
+    /// transport's datagram-guard case alone (private namespace).
+    Guard,
     Stack,
     Laws,
     Sim,
@@ -77,6 +79,7 @@ pub enum Which {
     spine bench                  everything (< 5 min on 2 cores; network parts need root)\n  \
     spine bench codec --reps 15  codec only, more repetitions\n  \
     spine bench auth             sign/verify cost of a signed motor command\n  \
+    spine bench guard            the datagram guard's cost per datagram only\n  \
     spine bench stack --stack-s 10\n\n\
     Each line is a JSON object: bench, case, unit, spine, baseline_name, baseline, ratio\n\
     (spine / baseline), goal and met, plus details. Figures are medians of the\n\
@@ -212,10 +215,11 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             steps.step("sim");
             sim(a)
         }
-        Which::Transport | Which::Stack | Which::Net | Which::Logger => {
+        Which::Transport | Which::Guard | Which::Stack | Which::Net | Which::Logger => {
             if std::env::var_os(INSIDE_VAR).is_none() {
                 let name = match a.which {
                     Which::Transport => "transport",
+                    Which::Guard => "guard",
                     Which::Stack => "stack",
                     Which::Logger => "logger",
                     _ => "net",
@@ -225,6 +229,10 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             if a.which == Which::Logger {
                 steps.step("logger");
                 return super::bench_logger::logger(a.logger_s, &emit);
+            }
+            if a.which == Which::Guard {
+                steps.step("guard");
+                return guard_case(a);
             }
             let dir = BuildDir::new()?;
             let pingpong = build_pingpong(&dir.0)?;
@@ -1386,7 +1394,12 @@ fn transport(a: &BenchArgs, pingpong: &Path) -> Result<()> {
             "lost": {"spine": lost(&vs), "c": lost(&vc), "udp": lost(&vu)},
         }))?;
     }
-    super::bench_guard::guard_cost(a.round_trips.div_ceil(20), &emit)
+    guard_case(a)
+}
+
+/// The guard case of `transport`: one round of four batches per 10 round trips.
+fn guard_case(a: &BenchArgs) -> Result<()> {
+    super::bench_guard::guard_cost(a.round_trips.div_ceil(10), &emit)
 }
 
 // ---------------------------------------------------------------- stack

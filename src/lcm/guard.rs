@@ -20,6 +20,9 @@
 //!   kernel, so it exists only once something has been dropped.
 //! * `SPINE_LCM_GUARD=off` leaves liblcm unguarded, for benchmarks and negative-control
 //!   tests only; processes then say so on stderr and report `guard_enabled = 0`.
+//!   `SPINE_LCM_GUARD=accept-all` is the benchmark's control: an unguarded socket with a
+//!   one-instruction filter that keeps everything, to tell what any filter costs from
+//!   what the guard's program costs.
 //!
 //! Every `unsafe` block here is a plain socket call on a descriptor this module checked.
 
@@ -35,8 +38,12 @@ use spine_wire::bpf::Insn;
 use spine_wire::filter::{program, Verdicts};
 use spine_wire::{classify, Reject};
 
-/// The environment variable that turns the guard off (`off`); anything else leaves it on.
+/// The environment variable that turns the guard off (`off`, or `accept-all` for a
+/// benchmark's control); anything else leaves it on.
 pub const GUARD_ENV: &str = "SPINE_LCM_GUARD";
+/// The value of [`GUARD_ENV`] for the benchmark control: no guard, but a filter that
+/// keeps every datagram.
+pub const GUARD_ACCEPT_ALL: &str = "accept-all";
 
 const REASONS: usize = Reject::ALL.len();
 static DROPPED: [AtomicU64; REASONS] = [const { AtomicU64::new(0) }; REASONS];
@@ -60,10 +67,45 @@ const DROPPED_NAMES: [&str; REASONS] = [
     "guard_dropped_impossible_fragment_count",
 ];
 
-/// Whether the guard is on for this process (`SPINE_LCM_GUARD` is not `off`).
-pub fn enabled() -> bool {
-    !std::env::var(GUARD_ENV).is_ok_and(|v| v.eq_ignore_ascii_case("off"))
+/// What [`GUARD_ENV`] asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Mode {
+    On,
+    Off,
+    /// No guard, but [`ACCEPT_ALL`] on the socket (the benchmark's control).
+    AcceptAll,
 }
+
+fn mode() -> Mode {
+    match std::env::var(GUARD_ENV) {
+        Ok(v) if v.eq_ignore_ascii_case("off") => Mode::Off,
+        Ok(v) if v.eq_ignore_ascii_case(GUARD_ACCEPT_ALL) => Mode::AcceptAll,
+        _ => Mode::On,
+    }
+}
+
+/// The value of [`GUARD_ENV`] that turned the guard off.
+fn off_value() -> &'static str {
+    if mode() == Mode::AcceptAll {
+        GUARD_ACCEPT_ALL
+    } else {
+        "off"
+    }
+}
+
+/// Whether the guard is on for this process (`SPINE_LCM_GUARD` is neither `off` nor
+/// `accept-all`).
+pub fn enabled() -> bool {
+    mode() == Mode::On
+}
+
+/// The control filter: keep every datagram whole.
+const ACCEPT_ALL: [libc::sock_filter; 1] = [libc::sock_filter {
+    code: spine_wire::bpf::RET | spine_wire::bpf::K,
+    jt: 0,
+    jf: 0,
+    k: u32::MAX,
+}];
 
 /// The process-wide guard counters, as `status_t` counters:
 /// * `guard_enabled`: 1 when the filter is on every receive socket of this process;
@@ -97,7 +139,8 @@ pub fn counters() -> Vec<(&'static str, i64)> {
 /// e.g. `guard: 40 malformed datagrams dropped (unterminated_channel 20, …)`.
 pub fn summary() -> String {
     if !enabled() {
-        return format!("guard: OFF ({GUARD_ENV}=off): liblcm receives unguarded");
+        let what = off_value();
+        return format!("guard: OFF ({GUARD_ENV}={what}): liblcm receives unguarded");
     }
     let mut parts = Vec::new();
     let mut total = 0u64;
@@ -317,21 +360,37 @@ pub(super) fn install(
             "liblcm could not open its receive socket (is a multicast route set up?)",
         ));
     }
+    let (group, port) = endpoint;
+    let receive_sockets = || {
+        let mut fds: Vec<RawFd> = open_sockets()
+            .difference(&before)
+            .map(|(fd, _)| *fd)
+            .filter(|fd| udp_port(*fd) == Some(port))
+            .collect();
+        fds.sort_unstable();
+        fds
+    };
     if !enabled() {
         if !WARNED_OFF.swap(true, Ordering::Relaxed) {
+            let what = off_value();
             eprintln!(
-                "spine: {GUARD_ENV}=off: liblcm's receive path is NOT guarded against malformed datagrams (benchmarks and tests only)"
+                "spine: {GUARD_ENV}={what}: liblcm's receive path is NOT guarded against malformed datagrams (benchmarks and tests only)"
             );
+        }
+        if mode() == Mode::AcceptAll {
+            let fds = receive_sockets();
+            if fds.is_empty() {
+                return Err(io::Error::other(format!(
+                    "could not find liblcm's receive socket on port {port} for the {GUARD_ACCEPT_ALL} filter"
+                )));
+            }
+            for fd in fds {
+                attach_raw(fd, &ACCEPT_ALL)?;
+            }
         }
         return Ok(());
     }
-    let (group, port) = endpoint;
-    let mut fds: Vec<RawFd> = open_sockets()
-        .difference(&before)
-        .map(|(fd, _)| *fd)
-        .filter(|fd| udp_port(*fd) == Some(port))
-        .collect();
-    fds.sort_unstable();
+    let fds = receive_sockets();
     if fds.is_empty() {
         return Err(io::Error::other(format!(
             "could not find liblcm's receive socket on port {port} to guard it; refusing to receive unguarded"
