@@ -877,11 +877,11 @@ fn time_auth(iters: usize, reps: usize) -> Result<AuthTimes> {
     use spine::auth::{compute_mac, decode_envelope, Key, KeyRing, Policy, Signer, Verifier};
     let key = Key::generate("controller", None).map_err(|e| anyhow!("generating a key: {e}"))?;
     let mut ring = KeyRing::new();
-    ring.add(key.clone()).map_err(|e| anyhow!("{e}"))?;
+    ring.add(key.clone()).map_err(anyhow::Error::from)?;
     let policy = Policy::from_toml_str(AUTH_POLICY, "the auth bench's policy")
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(anyhow::Error::from)?;
     let mut signer =
-        Signer::new(ring.clone(), "controller", AUTH_SOURCE_ID).map_err(|e| anyhow!("{e}"))?;
+        Signer::new(ring.clone(), "controller", AUTH_SOURCE_ID).map_err(anyhow::Error::from)?;
     let mut verifier = Verifier::new(ring, policy);
     let mut cmd = auth_command(1);
     let plain = cmd
@@ -1103,7 +1103,7 @@ fn read_u32(b: &[u8], at: usize) -> Option<u32> {
 
 /// `spine bench pong-lcm`: answers each request on PING through the safe wrapper.
 fn pong_lcm(url: Option<&str>) -> Result<()> {
-    let mut lcm = Lcm::new(url).map_err(|e| anyhow!("{e}"))?;
+    let mut lcm = Lcm::new(url).map_err(anyhow::Error::from)?;
     let publisher = lcm.publisher();
     // every byte written, as in bench/pingpong.c: a zeroed allocation maps the kernel's
     // zero page, and sendmsg copies from it at a speed no real message sees
@@ -1116,9 +1116,9 @@ fn pong_lcm(url: Option<&str>) -> Result<()> {
         header(&mut out, seq, 0);
         let _ = publisher.publish_raw("PONG", &out[..n]);
     })
-    .map_err(|e| anyhow!("{e}"))?;
+    .map_err(anyhow::Error::from)?;
     loop {
-        lcm.handle().map_err(|e| anyhow!("{e}"))?;
+        lcm.handle().map_err(anyhow::Error::from)?;
     }
 }
 
@@ -1211,7 +1211,7 @@ struct SpinePinger {
 
 impl SpinePinger {
     fn new(url: &str) -> Result<SpinePinger> {
-        let mut lcm = Lcm::new(Some(url)).map_err(|e| anyhow!("{e}"))?;
+        let mut lcm = Lcm::new(Some(url)).map_err(anyhow::Error::from)?;
         let got = Arc::new(AtomicU64::new(u64::MAX));
         let g = Arc::clone(&got);
         lcm.subscribe_raw("PONG", move |m| {
@@ -1219,7 +1219,7 @@ impl SpinePinger {
                 g.store(u64::from(s), Ordering::Relaxed);
             }
         })
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(anyhow::Error::from)?;
         Ok(SpinePinger {
             lcm,
             got,
@@ -1239,12 +1239,12 @@ impl Pinger for SpinePinger {
             let t0 = Instant::now();
             self.lcm
                 .publish_raw("PING", &self.buf[..size])
-                .map_err(|e| anyhow!("{e}"))?;
+                .map_err(anyhow::Error::from)?;
             let mut rtt = f64::NAN;
             while self
                 .lcm
                 .handle_timeout(Duration::from_secs(1))
-                .map_err(|e| anyhow!("{e}"))?
+                .map_err(anyhow::Error::from)?
             {
                 if self.got.load(Ordering::Relaxed) == u64::from(self.seq) {
                     rtt = t0.elapsed().as_nanos() as f64;
@@ -2132,7 +2132,7 @@ fn sim(a: &BenchArgs) -> Result<()> {
     use sim::SimPlant as _;
     const DT_S: f64 = 1e-3;
     let n = (a.sim_s / DT_S) as usize;
-    let err = |e: sim::PlantError| anyhow!("{e}");
+    let err = anyhow::Error::from;
     // the loops of sim/benches/realtime.rs: 1 kHz control, `sub` RK4 substeps per period;
     // each returns the final position, to compare substep counts
     let arm3 = |sub: usize, record: bool| -> Result<Vec<f64>> {

@@ -254,8 +254,8 @@ fn run_serial(args: &SerialDriverArgs) -> anyhow::Result<()> {
         .clone()
         .or_else(|| sec.port.clone())
         .ok_or_else(|| anyhow::anyhow!("no --port given and no [serial].port in the config"))?;
-    let link = SerialLink::open(&port, sec.baud).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let backend = SerialBackend::new(hw, Box::new(link)).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let link = SerialLink::open(&port, sec.baud)?;
+    let backend = SerialBackend::new(hw, Box::new(link))?;
     run_loop(
         Box::new(backend),
         &LoopSpec {
@@ -282,9 +282,7 @@ fn run_linux(args: &LinuxDriverArgs) -> anyhow::Result<()> {
         .ok_or_else(|| anyhow::anyhow!("{} has no [linux] section", args.config.display()))?;
     let gpio: Box<dyn drivers::gpio::Gpio> = match &sec.gpio_chip {
         #[cfg(feature = "gpio-cdev")]
-        Some(chip) => {
-            Box::new(drivers::gpio::CdevGpio::open(chip).map_err(|e| anyhow::anyhow!("{e}"))?)
-        }
+        Some(chip) => Box::new(drivers::gpio::CdevGpio::open(chip)?),
         #[cfg(not(feature = "gpio-cdev"))]
         Some(chip) => anyhow::bail!(
             "{}: gpio_chip = {} needs spine built with --features gpio-cdev; \
@@ -294,7 +292,7 @@ fn run_linux(args: &LinuxDriverArgs) -> anyhow::Result<()> {
         ),
         None => Box::new(drivers::gpio::SysfsGpio::new(sec.gpio_root.clone())),
     };
-    let backend = LinuxBackend::new(hw, gpio).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let backend = LinuxBackend::new(hw, gpio)?;
     let safety = config::robot_file(&args.robot, args.safety.as_deref(), "safety.toml")?;
     run_loop(
         Box::new(backend),

@@ -199,16 +199,15 @@ fn open_bus(
             )
         }
     };
-    let cmd_sub = cmd_sub.map_err(|e| anyhow::anyhow!("{e}"))?;
-    let estop_sub = estop_sub.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let cmd_sub = cmd_sub?;
+    let estop_sub = estop_sub?;
     // A dispatch thread owns the Lcm; the loop only publishes.
     let stop_d = Arc::clone(stop);
     let dispatch = std::thread::Builder::new()
         .name("driver-lcm".into())
         .spawn(move || -> anyhow::Result<(u64, u64)> {
             while !stopping(&stop_d) {
-                lcm.handle_timeout(Duration::from_millis(20))
-                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                lcm.handle_timeout(Duration::from_millis(20))?;
             }
             Ok((
                 cmd_sub.stats().decode_errors() + estop_sub.stats().decode_errors(),
