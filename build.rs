@@ -62,7 +62,7 @@ fn main() {
         for f in &files {
             println!("cargo:rerun-if-changed={}", f.display());
         }
-        if let Err(e) = lcmgen::generate_rust(&files, &out_dir.join(dst)) {
+        if let Err(e) = spine_lcmgen::generate_rust(&files, &out_dir.join(dst)) {
             panic!("generating Rust from {src}/*.lcm failed:\n{e}");
         }
     }

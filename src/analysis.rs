@@ -317,7 +317,7 @@ pub fn effort_unit(names: &[String]) -> &'static str {
 
 /// One panel per joint position, plus a panel of efforts.
 pub fn write_states_figure(run: &Run, path: &Path, title: &str) -> anyhow::Result<()> {
-    use experiments::plot::{thin, write_figure, Panel, Series};
+    use spine_experiments::plot::{thin, write_figure, Panel, Series};
     let mut panels = Vec::new();
     for (j, n) in run.names.iter().enumerate() {
         let pts: Vec<(f64, f64)> = run

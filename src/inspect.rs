@@ -5,9 +5,9 @@
 //! the message inside. Shared by `spine log` and `spine spy`.
 
 use anyhow::Context;
-use lcmgen::dynamic::{self, Value};
-use lcmgen::TypeDb;
 use serde_json::Value as Json;
+use spine_lcmgen::dynamic::{self, Value};
+use spine_lcmgen::TypeDb;
 use std::path::PathBuf;
 
 use crate::auth::signed_t;

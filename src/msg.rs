@@ -6,11 +6,11 @@ pub mod lcmtypes {
     include!(concat!(env!("OUT_DIR"), "/lcmtypes/mod.rs"));
 }
 
-pub use lcmgen::runtime::Message;
 pub use lcmtypes::spine::{
     deputy_info_t, deputy_orders_t, deputy_proc_info_t, deputy_proc_order_t, encoder_t, estop_t,
     joint_state_t, motor_command_t, setpoint_t, status_t,
 };
+pub use spine_lcmgen::runtime::Message;
 
 /// The `.lcm` sources of spine's own message types, built in so that tools work anywhere
 /// (`spine log`, `spine spy`, the fuzz targets).

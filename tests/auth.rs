@@ -7,7 +7,6 @@ use std::os::unix::fs::PermissionsExt;
 use std::process::Command;
 
 use hmac::Mac;
-use lcmgen::runtime::Message;
 use proptest::prelude::*;
 use spine::auth::keys::{self, Key, KeyError, KeyRing};
 use spine::auth::{
@@ -15,6 +14,7 @@ use spine::auth::{
     Verifier, MAC_DOMAIN,
 };
 use spine::msg::{estop_t, motor_command_t, setpoint_t};
+use spine_lcmgen::runtime::Message;
 
 const T0: i64 = 1_781_000_000_000_000; // µs since the epoch, a fixed "now" (2026)
 const CMD: &str = "BALANCER/MOTOR_COMMAND";

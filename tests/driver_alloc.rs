@@ -6,10 +6,10 @@
 //! `allocation-counter`'s global allocator.
 
 use allocation_counter::measure;
-use drivers::{Backend, Dims, Mode, SafetyConfig, SimBackend, Supervisor};
-use sim::JointSample;
 use spine::msg::motor_command_t;
 use spine::node::driver_core::{DriverCore, DriverCoreConfig};
+use spine_drivers::{Backend, Dims, Mode, SafetyConfig, SimBackend, Supervisor};
+use spine_sim::JointSample;
 
 const P_US: i64 = 1000;
 const SESSION: i64 = 99;
@@ -26,9 +26,10 @@ struct Rig {
 
 impl Rig {
     fn new() -> Rig {
-        let plant =
-            sim::config::plant_from_toml_str(include_str!("../config/robots/arm2/plant.toml"))
-                .expect("arm2 plant.toml");
+        let plant = spine_sim::config::plant_from_toml_str(include_str!(
+            "../config/robots/arm2/plant.toml"
+        ))
+        .expect("arm2 plant.toml");
         let mut backend = SimBackend::new(plant).with_initial_state(vec![0.3, -0.2], vec![0.0; 2]);
         backend.open().expect("open");
         backend.enable().expect("enable");

@@ -15,12 +15,12 @@ use std::collections::BTreeMap;
 use std::fmt::Debug;
 
 use corpus::{corpus_a, corpus_b, corpus_c};
-use lcmgen::dynamic;
-use lcmgen::runtime::{EncodeError, Message};
-use lcmgen::TypeDb;
 use proptest::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use spine_lcmgen::dynamic;
+use spine_lcmgen::runtime::{EncodeError, Message};
+use spine_lcmgen::TypeDb;
 
 /// Per-type checks, instantiated for every generated corpus type.
 struct Ops {
@@ -260,8 +260,8 @@ fn decode_errors_and_recursion() {
     }
     assert_eq!(
         corpus_b::node_t::decode(&deep),
-        Err(lcmgen::runtime::DecodeError::TooDeep {
-            max: lcmgen::runtime::MAX_DEPTH
+        Err(spine_lcmgen::runtime::DecodeError::TooDeep {
+            max: spine_lcmgen::runtime::MAX_DEPTH
         })
     );
     // nonzero boolean bytes decode as true

@@ -6,9 +6,9 @@
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
-use drivers::gpio::{Gpio, SysfsGpio};
-use drivers::{Backend, DriverError, HardwareConfig, Lifecycle, LinuxBackend};
-use sim::ActuatorCommand;
+use spine_drivers::gpio::{Gpio, SysfsGpio};
+use spine_drivers::{Backend, DriverError, HardwareConfig, Lifecycle, LinuxBackend};
+use spine_sim::ActuatorCommand;
 
 fn example() -> HardwareConfig {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config/hardware/arm2-linux.toml");

@@ -597,14 +597,14 @@ fn log_dump_filter_and_plot() {
         "package mine;\nstruct point_t { int64_t utime; double xy[2]; string label; }\n",
     )
     .expect("types");
-    let db = lcmgen::TypeDb::from_files(&[&types]).expect("type db");
-    let v = lcmgen::dynamic::from_json(
+    let db = spine_lcmgen::TypeDb::from_files(&[&types]).expect("type db");
+    let v = spine_lcmgen::dynamic::from_json(
         &db,
         "mine.point_t",
         &serde_json::json!({"utime": 5, "xy": [0.5, -2.0], "label": "p"}),
     )
     .expect("value");
-    let bytes = lcmgen::dynamic::encode(&db, "mine.point_t", &v).expect("encode");
+    let bytes = spine_lcmgen::dynamic::encode(&db, "mine.point_t", &v).expect("encode");
     let mine = dir.join("mine.lcmlog");
     let mut w = LogWriter::create(&mine).expect("create");
     w.write_event(1, "MINE/POINT", &bytes).expect("write");
@@ -744,7 +744,7 @@ fn offline_replay_reproduces_an_arm2_npd_plus_run_bit_for_bit() {
     let ls = log.to_str().expect("utf8");
     let gains =
         std::fs::read_to_string(root().join("config/robots/arm2/gains.toml")).expect("gains");
-    let law = || controllers::build_law("arm2", "npd_plus", &gains).expect("law");
+    let law = || spine_controllers::build_law("arm2", "npd_plus", &gains).expect("law");
     let rep = spine::node::offline::offline_replay(log, &Channels::for_robot("arm2"), law, 0.0)
         .expect("offline replay");
     eprintln!(

@@ -36,9 +36,9 @@ fn gains_path() -> PathBuf {
     root().join("config/robots/arm2/gains.toml")
 }
 
-fn arm2_law() -> Box<dyn controllers::DynLaw> {
+fn arm2_law() -> Box<dyn spine_controllers::DynLaw> {
     let gains = std::fs::read_to_string(gains_path()).expect("arm2 gains");
-    controllers::build_law(ROBOT, "npd_plus", &gains).expect("arm2 law")
+    spine_controllers::build_law(ROBOT, "npd_plus", &gains).expect("arm2 law")
 }
 
 fn signer(role: &str, source_id: i64, first_seq: i64) -> (Signer, String) {

@@ -166,7 +166,7 @@ fn replay(r: &Robot, log: &Path) -> OfflineReport {
         std::fs::read_to_string(root().join(format!("config/robots/{}/gains.toml", r.name)))
             .expect("gains");
     let mut make = || {
-        controllers::build_law(r.name, r.law, &gains)
+        spine_controllers::build_law(r.name, r.law, &gains)
             .map(|law| spine::node::control_core::ControllerCore::new(law, false))
             .map_err(anyhow::Error::from)
     };

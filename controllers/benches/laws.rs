@@ -1,13 +1,13 @@
 //! One control step per law, in ns (std `Instant`, no harness): `cargo bench -p controllers`.
 //! The headline comparison of seed 000: partial computed torque (PCT) against full computed
 //! torque (CT) on the 3-DOF arm.
-use controllers::arm2::{PdPlus, Saturation, Shape};
-use controllers::arm3::{ComputedTorque, Pct, PctAcc, PctFull, PdGravity};
-use controllers::balancer::BalancerLqr;
-use controllers::{Law, Reference, State};
 use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
-use sim::arm2::Arm2;
-use sim::arm3::Arm3;
+use spine_controllers::arm2::{PdPlus, Saturation, Shape};
+use spine_controllers::arm3::{ComputedTorque, Pct, PctAcc, PctFull, PdGravity};
+use spine_controllers::balancer::BalancerLqr;
+use spine_controllers::{Law, Reference, State};
+use spine_sim::arm2::Arm2;
+use spine_sim::arm3::Arm3;
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -33,11 +33,11 @@ fn bench<const N: usize>(name: &str, law: &mut dyn Law<N>) -> f64 {
     ns
 }
 
-fn format_sum<const N: usize>(c: &controllers::Command<N>) -> f64 {
+fn format_sum<const N: usize>(c: &spine_controllers::Command<N>) -> f64 {
     match c {
-        controllers::Command::Torque(t) => t.sum(),
-        controllers::Command::AccelLoop { u0_nm, .. } => u0_nm.sum(),
-        controllers::Command::WheelAccel {
+        spine_controllers::Command::Torque(t) => t.sum(),
+        spine_controllers::Command::AccelLoop { u0_nm, .. } => u0_nm.sum(),
+        spine_controllers::Command::WheelAccel {
             left_mps2,
             right_mps2,
         } => left_mps2 + right_mps2,

@@ -7,7 +7,7 @@
 
 use crate::law::{Command, Law, Reference, State};
 use nalgebra::{SMatrix, SVector};
-use sim::Manipulator;
+use spine_sim::Manipulator;
 
 /// Parameters of the saturation s(x) of eq. 7: power α ∈ (0, 1), break-points 0 < δ < β.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -57,7 +57,7 @@ impl Saturation {
     }
 
     /// Valid when 0 < α < 1 and 0 < δ < β, all finite.
-    pub fn validate(&self) -> Result<(), sim::ParamError> {
+    pub fn validate(&self) -> Result<(), spine_sim::ParamError> {
         let ok = [self.alpha, self.beta, self.delta]
             .iter()
             .all(|v| v.is_finite())
@@ -68,7 +68,7 @@ impl Saturation {
         if ok {
             Ok(())
         } else {
-            Err(sim::ParamError::new(
+            Err(spine_sim::ParamError::new(
                 "saturation",
                 format!(
                     "need 0 < alpha < 1 and 0 < delta < beta (alpha={}, beta={}, delta={})",

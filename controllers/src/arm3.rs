@@ -16,7 +16,7 @@
 
 use crate::law::{Command, Law, Reference, State};
 use nalgebra::{SMatrix, SVector};
-use sim::Manipulator;
+use spine_sim::Manipulator;
 
 type Mat<const N: usize> = SMatrix<f64, N, N>;
 type Vect<const N: usize> = SVector<f64, N>;
@@ -178,7 +178,7 @@ impl<M: Manipulator<N> + Send, const N: usize> Law<N> for ComputedTorque<M, N> {
 mod tests {
     use super::*;
     use nalgebra::{Matrix3, Vector3};
-    use sim::arm3::Arm3;
+    use spine_sim::arm3::Arm3;
 
     #[test]
     fn dtdq_identity_matches_finite_difference() {

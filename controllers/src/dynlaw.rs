@@ -1,10 +1,10 @@
-//! The object-safe adapter over the fixed-size laws: slices in (`sim::JointSample`, [`Setpoint`]),
-//! `sim::ActuatorCommand` out, with dimension and NaN checks. The LCM controller process and the
+//! The object-safe adapter over the fixed-size laws: slices in (`spine_sim::JointSample`, [`Setpoint`]),
+//! `spine_sim::ActuatorCommand` out, with dimension and NaN checks. The LCM controller process and the
 //! offline log replay hold a `Box<dyn DynLaw>` built by [`crate::build_law`].
 
 use crate::law::{Law, Reference, State};
 use nalgebra::SVector;
-use sim::{ActuatorCommand, JointSample};
+use spine_sim::{ActuatorCommand, JointSample};
 
 /// A setpoint as it travels on the bus: q*, q̇*, q̈* in joint order (rad, rad/s, rad/s²; m for
 /// the balancer's x). Empty `qd`/`qdd` mean zero.

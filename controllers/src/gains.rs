@@ -20,9 +20,9 @@ use crate::balancer::BalancerLqr;
 use crate::dynlaw::{DynAdapter, DynLaw};
 use crate::lqr;
 use nalgebra::{DMatrix, SMatrix, SVector};
-use sim::arm2::Arm2;
-use sim::arm3::Arm3;
-use sim::balancer::{Balancer, BalancerParams};
+use spine_sim::arm2::Arm2;
+use spine_sim::arm3::Arm3;
+use spine_sim::balancer::{Balancer, BalancerParams};
 
 /// Why a gain file or table was rejected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -609,7 +609,7 @@ fn sorted_tables(root: &toml::Table) -> Vec<String> {
 mod tests {
     use super::*;
     use crate::dynlaw::{LawError, Setpoint};
-    use sim::JointSample;
+    use spine_sim::JointSample;
 
     const ARM3: &str = include_str!("../../config/robots/arm3/gains.toml");
     const ARM2: &str = include_str!("../../config/robots/arm2/gains.toml");

@@ -4,7 +4,7 @@
 //! for the LCM process and offline replay.
 
 use nalgebra::SVector;
-use sim::ActuatorCommand;
+use spine_sim::ActuatorCommand;
 
 /// Measured joint state, SI units (rad, rad/s, rad/s²; m, m/s for the balancer's x).
 #[derive(Clone, Copy, Debug, PartialEq)]

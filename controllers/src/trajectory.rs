@@ -8,7 +8,7 @@
 
 use crate::law::Reference;
 use nalgebra::{SVector, Vector2, Vector3, Vector4};
-use sim::arm3::{Arm3, KinematicsError};
+use spine_sim::arm3::{Arm3, KinematicsError};
 
 /// The two timing cases of seed 000.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -2,13 +2,13 @@
 //! trajectory: at every sample V̇ = ėᵀMë + ½ėᵀṀė + Σ kpᵢ s(eᵢ) ėᵢ is evaluated with the true
 //! closed-loop acceleration and must equal −ėᵀ Kd s(ė) ≤ 0 (this needs the Christoffel C:
 //! Ṁ − 2C skew-symmetric).
-use controllers::arm2::{PdPlus, Saturation, Shape};
-use controllers::trajectory::arm2_reference;
-use controllers::{Law, State};
 use nalgebra::{Matrix2, Vector2};
-use sim::arm2::{Arm2, Arm2Params};
-use sim::plants::Arm2Plant;
-use sim::Manipulator;
+use spine_controllers::arm2::{PdPlus, Saturation, Shape};
+use spine_controllers::trajectory::arm2_reference;
+use spine_controllers::{Law, State};
+use spine_sim::arm2::{Arm2, Arm2Params};
+use spine_sim::plants::Arm2Plant;
+use spine_sim::Manipulator;
 
 #[test]
 fn npd_plus_lyapunov_derivative_is_non_positive() {

@@ -10,7 +10,7 @@
 //! While `Open` but not enabled, `write` applies zero torque whatever it is given (the
 //! amplifier is off) and, for a simulated plant, still advances time.
 
-use sim::{ActuatorCommand, JointSample, SimPlant};
+use spine_sim::{ActuatorCommand, JointSample, SimPlant};
 
 use crate::error::DriverError;
 
@@ -98,7 +98,7 @@ pub struct EncoderReading {
     pub gear_ratio: f64,
 }
 
-/// A simulated backend: any `sim::SimPlant` behind the [`Backend`] trait.
+/// A simulated backend: any `spine_sim::SimPlant` behind the [`Backend`] trait.
 ///
 /// Its safe command is zero torque unless [`SimBackend::with_brake`] configures a dynamic
 /// brake, `τ = −d ⊙ q̇` from the last sample read, which is what shorting a DC motor's
@@ -248,7 +248,7 @@ impl Backend for SimBackend {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use sim::PlantError;
+    use spine_sim::PlantError;
 
     /// A unit-inertia double integrator per joint: q̈ = τ (Torque) or 0 (Disabled).
     struct Toy {

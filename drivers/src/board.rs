@@ -15,12 +15,12 @@
 //! - a reset restarts the board: new boot id, outputs off, limits and mode forgotten,
 //!   encoder counters restart at 0 — the plant (the robot) keeps moving.
 
-use sim::encoder::{EncoderParams, QuadEncoder};
-use sim::{ActuatorCommand, SimPlant};
 use spine_proto::{
     fault, flags, mode, result, Ack, Frame, FrameReader, HelloAck, Msg, Telemetry, MAX_ACTUATORS,
     MAX_CHANNELS, MAX_WIRE, PROTO_VERSION,
 };
+use spine_sim::encoder::{EncoderParams, QuadEncoder};
+use spine_sim::{ActuatorCommand, SimPlant};
 
 use crate::convert::Actuators;
 use crate::error::DriverError;

@@ -1,6 +1,6 @@
 //! The error type every [`crate::Backend`] operation returns.
 
-use sim::PlantError;
+use spine_sim::PlantError;
 
 /// Why a backend operation failed. A driver loop reacts to any of these by applying the
 /// backend's safe command (if it still can) and reporting the error in its status.

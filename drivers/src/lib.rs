@@ -1,7 +1,7 @@
 //! drivers: hardware adapters behind one trait, and the driver safety supervisor. No LCM.
 //!
 //! - [`backend`]: the object-safe [`Backend`] trait shared by simulated and real hardware,
-//!   and [`SimBackend`], which wraps a `sim::SimPlant`.
+//!   and [`SimBackend`], which wraps a `spine_sim::SimPlant`.
 //! - [`serial`]: [`SerialBackend`], a motor-controller board speaking `spine-proto` over
 //!   a serial [`link::Link`]; [`board`]: the emulated board (firmware side) over `sim`.
 //! - [`linux`]: [`LinuxBackend`], Linux counter-subsystem encoders, sysfs PWM and GPIO

@@ -17,7 +17,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use sim::{ActuatorCommand, JointSample};
+use spine_sim::{ActuatorCommand, JointSample};
 
 use crate::backend::{Backend, Lifecycle};
 use crate::convert::{Actuators, EncoderChannels};

@@ -14,11 +14,11 @@
 
 use std::time::{Duration, Instant};
 
-use sim::{ActuatorCommand, JointSample};
 use spine_proto::{
     fault, flags, mode, result, Frame, FrameError, FrameReader, Hello, Limits, Msg, Setpoint,
     Telemetry, MAX_ACTUATORS, MAX_WIRE, PROTO_VERSION,
 };
+use spine_sim::{ActuatorCommand, JointSample};
 
 use crate::backend::{Backend, Lifecycle};
 use crate::convert::{Actuators, EncoderChannels};

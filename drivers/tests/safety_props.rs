@@ -6,11 +6,11 @@
 
 use std::collections::BTreeMap;
 
-use drivers::safety::{
+use proptest::prelude::*;
+use spine_drivers::safety::{
     CommandMode, Dims, IncomingCommand, Mode, SafeMode, SafetyConfig, Supervisor, Verdict,
 };
-use proptest::prelude::*;
-use sim::{ActuatorCommand, JointSample};
+use spine_sim::{ActuatorCommand, JointSample};
 
 const SESSION: i64 = 77;
 const P: i64 = 1000;

@@ -10,14 +10,14 @@ use std::sync::{mpsc, Arc};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use drivers::board::{BoardCounters, EmulatedBoard, FaultPlan};
-use drivers::link::Link;
-use drivers::{Backend, HardwareConfig, Lifecycle, SerialBackend};
-use sim::ActuatorCommand;
+use spine_drivers::board::{BoardCounters, EmulatedBoard, FaultPlan};
+use spine_drivers::link::Link;
+use spine_drivers::{Backend, HardwareConfig, Lifecycle, SerialBackend};
 use spine_proto::{
     encode, flags, kind, result, Ack, Frame, FrameReader, HelloAck, Msg, Telemetry, MAX_CHANNELS,
     MAX_WIRE, PROTO_VERSION,
 };
+use spine_sim::ActuatorCommand;
 
 fn hw() -> HardwareConfig {
     let p =
@@ -25,9 +25,9 @@ fn hw() -> HardwareConfig {
     HardwareConfig::from_file(&p).expect("balancer-serial.toml")
 }
 
-fn plant() -> Box<dyn sim::SimPlant> {
+fn plant() -> Box<dyn spine_sim::SimPlant> {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/robots/balancer/plant.toml");
-    sim::config::plant_from_file(&p).expect("plant")
+    spine_sim::config::plant_from_file(&p).expect("plant")
 }
 
 enum Ctl {

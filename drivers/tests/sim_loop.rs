@@ -3,13 +3,13 @@
 //! silent (and zero torque does not), control resumes, commands from another run never
 //! reach the plant, and the balancer's acceleration commands are clamped and applied.
 
-use drivers::safety::{
+use nalgebra::Vector3;
+use spine_drivers::safety::{
     CommandMode, Dims, IncomingCommand, Mode, SafeMode, SafetyConfig, Supervisor,
 };
-use drivers::{Backend, SimBackend};
-use nalgebra::Vector3;
-use sim::arm3::Arm3;
-use sim::{ActuatorCommand, JointSample, Manipulator};
+use spine_drivers::{Backend, SimBackend};
+use spine_sim::arm3::Arm3;
+use spine_sim::{ActuatorCommand, JointSample, Manipulator};
 
 const SESSION: i64 = 0x5EED;
 const Q0: [f64; 3] = [-0.88, 1.34, 0.33];
@@ -47,7 +47,7 @@ struct DriverLoop {
 
 impl DriverLoop {
     fn new(robot: &str, cfg: SafetyConfig, q0: Vec<f64>, qd0: Vec<f64>) -> Self {
-        let plant = sim::plants::by_name(robot).expect("plant");
+        let plant = spine_sim::plants::by_name(robot).expect("plant");
         let dims = Dims {
             actuators: plant.actuator_count(),
             joints: plant.joint_names().len(),
@@ -110,7 +110,7 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
 #[test]
 fn example_configs_fit_their_plants() {
     for robot in ["arm3", "arm2", "balancer"] {
-        let plant = sim::plants::by_name(robot).expect("plant");
+        let plant = spine_sim::plants::by_name(robot).expect("plant");
         let dims = Dims {
             actuators: plant.actuator_count(),
             joints: plant.joint_names().len(),

@@ -3,8 +3,8 @@
 //! default), a `dyn DynLaw` answering each sample, and a setpoint function. Deterministic.
 
 use anyhow::Result;
-use controllers::{DynLaw, Setpoint};
-use sim::{ActuatorCommand, PlantError, SimPlant};
+use spine_controllers::{DynLaw, Setpoint};
+use spine_sim::{ActuatorCommand, PlantError, SimPlant};
 
 /// Everything recorded at each control sample (before the command is applied).
 #[derive(Clone, Debug, Default)]

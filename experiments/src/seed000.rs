@@ -10,11 +10,11 @@ use crate::output::{f, md_table, subdir, write_csv, Summary};
 use crate::plot::{write_figure, Panel, Series};
 use crate::runner::{run_loop, Trace};
 use anyhow::{anyhow, Result};
-use controllers::trajectory::{Arm3Line, LineCase};
-use controllers::{build_law, Setpoint};
-use sim::arm3::Arm3;
-use sim::plants::Arm3Plant;
-use sim::SimPlant;
+use spine_controllers::trajectory::{Arm3Line, LineCase};
+use spine_controllers::{build_law, Setpoint};
+use spine_sim::arm3::Arm3;
+use spine_sim::plants::Arm3Plant;
+use spine_sim::SimPlant;
 use std::path::Path;
 
 /// The shipped arm3 gains.

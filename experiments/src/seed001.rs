@@ -15,15 +15,15 @@ use crate::output::{f, md_table, subdir, write_csv, Summary};
 use crate::plot::{write_figure, Panel, Series};
 use crate::runner::{run_loop, Trace};
 use anyhow::{anyhow, Result};
-use controllers::gains::{balancer_law, GainTable};
-use controllers::lqr;
-use controllers::trajectory::{BalancerProfile, Trapezoid};
-use controllers::{DynAdapter, Setpoint};
 use nalgebra::{DMatrix, SMatrix, SVector};
-use sim::balancer::Balancer;
-use sim::integrate::zoh_rk4;
-use sim::plants::BalancerPlant;
-use sim::SimPlant;
+use spine_controllers::gains::{balancer_law, GainTable};
+use spine_controllers::lqr;
+use spine_controllers::trajectory::{BalancerProfile, Trapezoid};
+use spine_controllers::{DynAdapter, Setpoint};
+use spine_sim::balancer::Balancer;
+use spine_sim::integrate::zoh_rk4;
+use spine_sim::plants::BalancerPlant;
+use spine_sim::SimPlant;
 use std::path::Path;
 
 /// The shipped balancer gains.

@@ -7,12 +7,12 @@ use crate::output::{f, md_table, subdir, write_csv, Summary};
 use crate::plot::{write_figure, Panel, Series};
 use crate::runner::{run_loop, Trace};
 use anyhow::Result;
-use controllers::arm2::Saturation;
-use controllers::trajectory::arm2_reference;
-use controllers::{build_law, Setpoint};
-use sim::arm2::Arm2;
-use sim::plants::Arm2Plant;
-use sim::SimPlant;
+use spine_controllers::arm2::Saturation;
+use spine_controllers::trajectory::arm2_reference;
+use spine_controllers::{build_law, Setpoint};
+use spine_sim::arm2::Arm2;
+use spine_sim::plants::Arm2Plant;
+use spine_sim::SimPlant;
 use std::path::Path;
 
 /// The shipped arm2 gains.

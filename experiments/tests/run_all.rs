@@ -1,11 +1,12 @@
-//! `experiments::run("all")` writes every experiment's CSV, PNG and summary, with progress.
+//! `spine_experiments::run("all")` writes every experiment's CSV, PNG and summary, with progress.
 #[test]
 fn run_all_writes_outputs() {
     let dir = std::env::temp_dir().join(format!("spine-exp-{}", std::process::id()));
     let mut msgs = Vec::new();
-    let s = experiments::run("all", &dir, &mut |m: &str| msgs.push(m.to_string())).expect("run");
+    let s =
+        spine_experiments::run("all", &dir, &mut |m: &str| msgs.push(m.to_string())).expect("run");
     assert!(msgs.len() >= 10, "{} progress messages", msgs.len());
-    for name in experiments::NAMES {
+    for name in spine_experiments::NAMES {
         assert!(dir.join(name).join("summary.md").exists(), "{name}");
     }
     assert!(dir.join("summary.md").exists());
@@ -28,6 +29,6 @@ fn run_all_writes_outputs() {
         );
     }
     assert!(s.metric("seed001.derived, tuned Q.max_tilt_deg").unwrap() >= 28.66);
-    assert!(experiments::run("nope", &dir, &mut |_: &str| {}).is_err());
+    assert!(spine_experiments::run("nope", &dir, &mut |_: &str| {}).is_err());
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,6 +1,6 @@
 //! Acceptance checks for seed 000 (MODELS.md A), computed from the simulated model.
-use experiments::runner::Trace;
-use experiments::seed000::{naive_run, runs, simulate};
+use spine_experiments::runner::Trace;
+use spine_experiments::seed000::{naive_run, runs, simulate};
 use std::collections::HashMap;
 
 fn all() -> HashMap<&'static str, Trace> {
@@ -58,8 +58,8 @@ fn naive_sampled_acceleration_feedback_diverges() {
 
 #[test]
 fn outcome_is_computed_from_the_run_not_quoted() {
-    use experiments::outcome::Class;
-    use experiments::seed000::outcome;
+    use spine_experiments::outcome::Class;
+    use spine_experiments::seed000::outcome;
     let t = all();
     let class = |n: &str| outcome(&t[n]).class;
     assert_eq!(class("U4"), Class::Converged, "{}", outcome(&t["U4"]));

@@ -1,5 +1,5 @@
 //! Acceptance checks for seed 001 (MODELS.md C), computed from the models.
-use experiments::seed001::*;
+use spine_experiments::seed001::*;
 
 #[test]
 fn paper_gain_is_reproduced_and_fails_on_the_derived_model() {
@@ -58,7 +58,7 @@ fn tuned_gain_recovers_from_the_papers_tilt() {
 
 #[test]
 fn drive_and_turn_profiles_reach_their_targets() {
-    use controllers::trajectory::{BalancerProfile, Trapezoid};
+    use spine_controllers::trajectory::{BalancerProfile, Trapezoid};
     let drive = BalancerProfile::Drive {
         x0_m: 0.0,
         psi_rad: 0.0,

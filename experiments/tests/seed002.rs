@@ -1,5 +1,5 @@
 //! Acceptance checks for seed 002 (MODELS.md B), computed from the simulated model.
-use experiments::seed002::{metrics, simulate, LAWS, STARTS};
+use spine_experiments::seed002::{metrics, simulate, LAWS, STARTS};
 
 #[test]
 fn seed002_acceptance() {

@@ -8,8 +8,8 @@
 
 use std::sync::OnceLock;
 
-use lcmgen::dynamic::{self, Value};
-use lcmgen::TypeDb;
+use spine_lcmgen::dynamic::{self, Value};
+use spine_lcmgen::TypeDb;
 use libfuzzer_sys::fuzz_target;
 
 include!("sources.rs");

@@ -12,17 +12,17 @@ fuzz_target!(|data: &[u8]| {
         Some(i) => (&src[..i], &src[i + '\u{FFFD}'.len_utf8()..]),
         None => (&src[..], ""),
     };
-    let single = lcmgen::TypeDb::from_sources(&[("fuzz.lcm", &src)]);
-    let _ = lcmgen::TypeDb::from_sources(&[("a.lcm", a), ("b.lcm", b)]);
+    let single = spine_lcmgen::TypeDb::from_sources(&[("fuzz.lcm", &src)]);
+    let _ = spine_lcmgen::TypeDb::from_sources(&[("a.lcm", a), ("b.lcm", b)]);
     if let Ok(db) = single {
-        let _ = lcmgen::generate_rust_source(&db);
+        let _ = spine_lcmgen::generate_rust_source(&db);
         for s in db.structs() {
             let name = s.full_name();
             let _ = db.min_body_size(&name);
             let _ = db.fixed_body_size(&name);
             assert_eq!(db.fingerprint(&name), Some(s.fingerprint));
             // An empty body must be rejected or decode to a struct, never panic.
-            let _ = lcmgen::dynamic::decode(&db, &name, &s.fingerprint.to_be_bytes());
+            let _ = spine_lcmgen::dynamic::decode(&db, &name, &s.fingerprint.to_be_bytes());
         }
     }
 });

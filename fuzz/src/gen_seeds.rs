@@ -7,8 +7,8 @@
 use std::fs;
 use std::path::Path;
 
-use lcmgen::dynamic::{self, Value};
-use lcmgen::{Dim, MemberType, Prim, StructDef, TypeDb};
+use spine_lcmgen::dynamic::{self, Value};
+use spine_lcmgen::{Dim, MemberType, Prim, StructDef, TypeDb};
 
 include!("../fuzz_targets/sources.rs");
 

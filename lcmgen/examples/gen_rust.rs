@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     let result = match args.split_first() {
         Some((flag, files)) if flag == "--fingerprints" => {
             let files: Vec<PathBuf> = files.iter().map(PathBuf::from).collect();
-            lcmgen::TypeDb::from_files(&files).map(|db| {
+            spine_lcmgen::TypeDb::from_files(&files).map(|db| {
                 for s in db.structs() {
                     println!("{} {:#018x}", s.full_name(), s.fingerprint);
                 }
@@ -17,7 +17,7 @@ fn main() -> ExitCode {
         }
         Some((out, files)) => {
             let files: Vec<PathBuf> = files.iter().map(PathBuf::from).collect();
-            lcmgen::generate_rust(&files, &PathBuf::from(out))
+            spine_lcmgen::generate_rust(&files, &PathBuf::from(out))
         }
         None => {
             eprintln!("usage: gen_rust OUT_DIR FILE.lcm... | --fingerprints FILE.lcm...");

@@ -196,7 +196,7 @@ fn emit_node(out: &mut String, db: &TypeDb, node: &ModNode<'_>, path: &mut Vec<S
     let ind = "    ".repeat(path.len());
     if !node.types.is_empty() {
         let _ = writeln!(out, "{ind}#[allow(unused_imports)]");
-        let _ = writeln!(out, "{ind}use ::lcmgen::runtime as {RT};");
+        let _ = writeln!(out, "{ind}use ::spine_lcmgen::runtime as {RT};");
         out.push('\n');
     }
     for s in &node.types {

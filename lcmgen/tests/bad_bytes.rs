@@ -3,10 +3,10 @@
 
 mod common;
 
-use lcmgen::{dynamic, TypeDb};
 use proptest::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use spine_lcmgen::{dynamic, TypeDb};
 
 fn setup() -> (TypeDb, Vec<(String, Vec<u8>)>) {
     let db = TypeDb::from_files(&common::corpus_files()).unwrap_or_else(|e| panic!("{e}"));

@@ -12,9 +12,9 @@ use std::fmt::Write as _;
 use std::io::Write as _;
 use std::process::{Command, Stdio};
 
-use lcmgen::{dynamic, TypeDb};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use spine_lcmgen::{dynamic, TypeDb};
 
 const C_SKIP: &[&str] = &["corpus_b.mutual_a_t", "corpus_b.mutual_b_t"];
 

@@ -3,10 +3,10 @@
 
 mod common;
 
-use lcmgen::dynamic::{self, Value};
-use lcmgen::TypeDb;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use spine_lcmgen::dynamic::{self, Value};
+use spine_lcmgen::TypeDb;
 
 fn corpus_db() -> TypeDb {
     TypeDb::from_files(&common::corpus_files()).unwrap_or_else(|e| panic!("{e}"))
@@ -170,7 +170,7 @@ fn large_fixed_dimension_is_checked_before_allocating() {
     let b = db.fingerprint("big_t").unwrap().to_be_bytes();
     let e = dynamic::decode(&db, "big_t", &b).unwrap_err().to_string();
     assert!(e.contains("cannot fit"), "{e}");
-    let out = lcmgen::generate_rust_source(&db);
+    let out = spine_lcmgen::generate_rust_source(&db);
     assert!(
         out.contains("r.check_dims(\"big_t.s\", &[100000000], 5)?;"),
         "{out}"

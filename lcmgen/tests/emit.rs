@@ -5,7 +5,7 @@
 
 mod common;
 
-use lcmgen::{generate_rust, generate_rust_source, TypeDb};
+use spine_lcmgen::{generate_rust, generate_rust_source, TypeDb};
 
 #[test]
 fn corpus_output_shape() {

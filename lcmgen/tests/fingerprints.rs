@@ -7,7 +7,7 @@ mod common;
 use std::path::PathBuf;
 
 fn check(files: &[PathBuf]) -> usize {
-    let db = lcmgen::TypeDb::from_files(files).expect("parse");
+    let db = spine_lcmgen::TypeDb::from_files(files).expect("parse");
     let dir = tempfile::tempdir().expect("tempdir");
     common::run_lcm_gen_python(files, dir.path());
     let types: Vec<String> = db.structs().iter().map(|s| s.full_name()).collect();
@@ -44,15 +44,15 @@ fn fingerprint_properties() {
     let a = "package p; struct a_t { int32_t x; } struct b_t { a_t v; }";
     let b = "package p; struct z_t { int32_t x; } struct b_t { z_t v; }";
     let c = "package p; struct a_t { int32_t y; } struct b_t { a_t v; }";
-    let fa = lcmgen::TypeDb::from_sources(&[("a.lcm", a)]).unwrap();
-    let fb = lcmgen::TypeDb::from_sources(&[("b.lcm", b)]).unwrap();
-    let fc = lcmgen::TypeDb::from_sources(&[("c.lcm", c)]).unwrap();
+    let fa = spine_lcmgen::TypeDb::from_sources(&[("a.lcm", a)]).unwrap();
+    let fb = spine_lcmgen::TypeDb::from_sources(&[("b.lcm", b)]).unwrap();
+    let fc = spine_lcmgen::TypeDb::from_sources(&[("c.lcm", c)]).unwrap();
     assert_eq!(fa.fingerprint("p.a_t"), fb.fingerprint("p.z_t"));
     assert_eq!(fa.fingerprint("p.b_t"), fb.fingerprint("p.b_t"));
     assert_ne!(fa.fingerprint("p.a_t"), fc.fingerprint("p.a_t"));
     assert_ne!(fa.fingerprint("p.b_t"), fc.fingerprint("p.b_t"));
     // consts do not enter the hash
     let d = "package p; struct a_t { const int8_t K = 3; int32_t x; }";
-    let fd = lcmgen::TypeDb::from_sources(&[("d.lcm", d)]).unwrap();
+    let fd = spine_lcmgen::TypeDb::from_sources(&[("d.lcm", d)]).unwrap();
     assert_eq!(fa.fingerprint("p.a_t"), fd.fingerprint("p.a_t"));
 }

@@ -1,6 +1,6 @@
 //! Parser tests: the whole type language, doc comments, and errors with `file:line:col`.
 
-use lcmgen::{ConstValue, Dim, MemberType, Prim, TypeDb};
+use spine_lcmgen::{ConstValue, Dim, MemberType, Prim, TypeDb};
 
 fn db(src: &str) -> TypeDb {
     TypeDb::from_sources(&[("t.lcm", src)]).unwrap_or_else(|e| panic!("{e}"))

@@ -3,11 +3,11 @@
 //! Run with `cargo bench -p sim --bench realtime` (release profile, one core).
 
 use nalgebra::{Vector2, Vector3};
-use sim::arm2::Arm2;
-use sim::arm3::Arm3;
-use sim::balancer::Balancer;
-use sim::plants::{Arm2Plant, Arm3Plant, BalancerPlant};
-use sim::{ActuatorCommand, SimPlant};
+use spine_sim::arm2::Arm2;
+use spine_sim::arm3::Arm3;
+use spine_sim::balancer::Balancer;
+use spine_sim::plants::{Arm2Plant, Arm3Plant, BalancerPlant};
+use spine_sim::{ActuatorCommand, SimPlant};
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -57,7 +57,7 @@ fn arm3_direct(sim_s: f64) -> (f64, f64) {
     let mut p = Arm3Plant::new(Arm3::paper());
     let q0 = Vector3::new(-0.88, 1.34, 0.33);
     p.set_state(&q0, &Vector3::zeros()).expect("finite");
-    let g0 = p.model.gravity_trig(&sim::arm3::Arm3Trig::new(&q0));
+    let g0 = p.model.gravity_trig(&spine_sim::arm3::Arm3Trig::new(&q0));
     let kp = Vector3::new(230.0, 150.0, 40.0);
     let kd = Vector3::new(10.0, 10.0, 10.0);
     let n = (sim_s / DT_S) as usize;
@@ -76,7 +76,7 @@ fn arm3_accel_loop(sim_s: f64) -> (f64, f64) {
     let mut p = Arm3Plant::new(Arm3::paper());
     let q0 = Vector3::new(-0.88, 1.34, 0.33);
     p.set_state(&q0, &Vector3::zeros()).expect("finite");
-    let g0 = p.model.gravity_trig(&sim::arm3::Arm3Trig::new(&q0));
+    let g0 = p.model.gravity_trig(&spine_sim::arm3::Arm3Trig::new(&q0));
     let k4 = Vector3::new(25.0, 20.0, 10.0);
     let n = (sim_s / DT_S) as usize;
     let t0 = Timer::start();

@@ -3,10 +3,10 @@
 //! the paper's gain on the derived model (an unstable eigenvalue near +40).
 
 use nalgebra::{RowSVector, Vector2, Vector3};
-use sim::arm3::Arm3;
-use sim::balancer::Balancer;
-use sim::plants::Arm3Plant;
-use sim::Manipulator;
+use spine_sim::arm3::Arm3;
+use spine_sim::balancer::Balancer;
+use spine_sim::plants::Arm3Plant;
+use spine_sim::Manipulator;
 
 /// Case U desired state at time t: the tip moves uniformly from (0.8, 0) to (0, 0.8) in 4 s.
 fn case_u(arm: &Arm3, t: f64, hint: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {

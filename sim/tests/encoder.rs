@@ -1,7 +1,7 @@
 //! Acceptance test 6: encoder counts unwrap correctly across ≥ 3 counter wraps in each
 //! direction, for 16- and 32-bit counters; plus quantisation, noise and missed counts.
 
-use sim::encoder::{CounterBits, EncoderParams, QuadEncoder, Unwrapper};
+use spine_sim::encoder::{CounterBits, EncoderParams, QuadEncoder, Unwrapper};
 use std::f64::consts::TAU;
 
 fn params(lines: u32, bits: u32) -> EncoderParams {

@@ -2,10 +2,10 @@
 //! models (integrated with the adaptive Dormand–Prince): relative drift < 1e-6 over 10 s.
 
 use nalgebra::{SVector, Vector2, Vector3};
-use sim::arm2::{Arm2, Arm2Params};
-use sim::arm3::Arm3;
-use sim::balancer::{Balancer, BalancerParams, SVector6};
-use sim::integrate::{dopri5, DopriOptions};
+use spine_sim::arm2::{Arm2, Arm2Params};
+use spine_sim::arm3::Arm3;
+use spine_sim::balancer::{Balancer, BalancerParams, SVector6};
+use spine_sim::integrate::{dopri5, DopriOptions};
 
 fn opts() -> DopriOptions {
     DopriOptions {

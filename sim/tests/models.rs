@@ -4,10 +4,10 @@
 use nalgebra::{SMatrix, SVector, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sim::arm2::{Arm2, Arm2Params};
-use sim::arm3::Arm3;
-use sim::balancer::{Balancer, BalancerParams, SVector6};
-use sim::Manipulator;
+use spine_sim::arm2::{Arm2, Arm2Params};
+use spine_sim::arm3::Arm3;
+use spine_sim::balancer::{Balancer, BalancerParams, SVector6};
+use spine_sim::Manipulator;
 
 fn rand_vec<const N: usize>(rng: &mut ChaCha8Rng, s: f64) -> SVector<f64, N> {
     SVector::from_fn(|_, _| rng.gen_range(-s..s))

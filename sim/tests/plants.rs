@@ -4,12 +4,12 @@
 //! sampled version, and the balancer's wheel/heading kinematics and free-wheel mode.
 
 use nalgebra::{Vector2, Vector3};
-use sim::arm2::Arm2;
-use sim::arm3::Arm3;
-use sim::balancer::Balancer;
-use sim::config::{plant_from_file, plant_toml_path, Arm2Config, Arm3Config, BalancerConfig};
-use sim::plants::{by_name, Arm2Plant, Arm3Plant, BalancerPlant};
-use sim::{ActuatorCommand, PlantError, SimPlant};
+use spine_sim::arm2::Arm2;
+use spine_sim::arm3::Arm3;
+use spine_sim::balancer::Balancer;
+use spine_sim::config::{plant_from_file, plant_toml_path, Arm2Config, Arm3Config, BalancerConfig};
+use spine_sim::plants::{by_name, Arm2Plant, Arm3Plant, BalancerPlant};
+use spine_sim::{ActuatorCommand, PlantError, SimPlant};
 use std::path::Path;
 
 fn repo_root() -> &'static Path {
@@ -46,7 +46,7 @@ fn config_files_load_and_match_paper_defaults() {
     }
     let s = std::fs::read_to_string(plant_toml_path(repo_root(), "arm3")).expect("file");
     let c = Arm3Config::from_toml_str(&s).expect("valid");
-    assert_eq!(c.plant, sim::arm3::Arm3Params::paper());
+    assert_eq!(c.plant, spine_sim::arm3::Arm3Params::paper());
     assert_eq!(c.motor.len(), 3);
     // motors sized above the worst static gravity torque, computed from the model
     let arm = Arm3::paper();
@@ -57,15 +57,15 @@ fn config_files_load_and_match_paper_defaults() {
     let s = std::fs::read_to_string(plant_toml_path(repo_root(), "arm2")).expect("file");
     assert_eq!(
         Arm2Config::from_toml_str(&s).expect("valid").plant,
-        sim::arm2::Arm2Params::paper()
+        spine_sim::arm2::Arm2Params::paper()
     );
     let s = std::fs::read_to_string(plant_toml_path(repo_root(), "balancer")).expect("file");
     let b = BalancerConfig::from_toml_str(&s).expect("valid");
-    assert_eq!(b.plant, sim::balancer::BalancerParams::paper());
+    assert_eq!(b.plant, spine_sim::balancer::BalancerParams::paper());
     assert!(b.imu.is_some());
     // wrong robot, bad TOML, missing motors, NaN parameter, missing file
     assert!(Arm2Config::from_toml_str(&s).is_err());
-    assert!(sim::config::plant_from_toml_str("robot = [").is_err());
+    assert!(spine_sim::config::plant_from_toml_str("robot = [").is_err());
     let no_motor = s.replace("[[motor]]", "[[motorx]]");
     assert!(BalancerConfig::from_toml_str(&no_motor).is_err());
     let nan = s.replace("m2_kg = 10.0", "m2_kg = nan");
@@ -73,7 +73,7 @@ fn config_files_load_and_match_paper_defaults() {
     assert!(plant_from_file(Path::new("/nonexistent/plant.toml")).is_err());
 }
 
-use sim::Manipulator;
+use spine_sim::Manipulator;
 
 #[test]
 fn commands_are_validated() {

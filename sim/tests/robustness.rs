@@ -2,8 +2,8 @@
 //! makes a plant panic; it either steps or returns a `PlantError`, and its state stays finite.
 
 use proptest::prelude::*;
-use sim::plants::by_name;
-use sim::ActuatorCommand;
+use spine_sim::plants::by_name;
+use spine_sim::ActuatorCommand;
 
 fn any_f64() -> impl Strategy<Value = f64> {
     prop_oneof![

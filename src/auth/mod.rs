@@ -16,7 +16,7 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use hmac::Mac;
-use lcmgen::runtime::Message;
+use spine_lcmgen::runtime::Message;
 
 pub use keys::{Key, KeyError, KeyRing, Validity};
 pub use policy::{Policy, PolicyError, Principal};

@@ -1864,17 +1864,17 @@ fn stack(a: &BenchArgs, pingpong: &Path) -> Result<()> {
 
 // ---------------------------------------------------------------- laws
 
-use controllers::arm2::{PdPlus, Saturation, Shape};
-use controllers::arm3::{ComputedTorque, Pct, PctAcc, PctFull, PdGravity};
-use controllers::balancer::BalancerLqr;
-use controllers::{Law, Reference, State};
 use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
+use spine_controllers::arm2::{PdPlus, Saturation, Shape};
+use spine_controllers::arm3::{ComputedTorque, Pct, PctAcc, PctFull, PdGravity};
+use spine_controllers::balancer::BalancerLqr;
+use spine_controllers::{Law, Reference, State};
 
-fn command_sum<const N: usize>(c: &controllers::Command<N>) -> f64 {
+fn command_sum<const N: usize>(c: &spine_controllers::Command<N>) -> f64 {
     match c {
-        controllers::Command::Torque(t) => t.sum(),
-        controllers::Command::AccelLoop { u0_nm, .. } => u0_nm.sum(),
-        controllers::Command::WheelAccel {
+        spine_controllers::Command::Torque(t) => t.sum(),
+        spine_controllers::Command::AccelLoop { u0_nm, .. } => u0_nm.sum(),
+        spine_controllers::Command::WheelAccel {
             left_mps2,
             right_mps2,
         } => left_mps2 + right_mps2,
@@ -1907,18 +1907,18 @@ fn time_law<const N: usize>(law: &mut dyn Law<N>, iters: usize, reps: usize) -> 
 /// process calls it (slices in, an allocated `ActuatorCommand` out), per repetition.
 fn time_dyn_law(robot: &str, law: &str, iters: usize, reps: usize) -> Result<Vec<f64>> {
     let gains = spine::config::gains_file(robot, None)?;
-    let mut l = controllers::build_law(robot, law, &gains.text)
+    let mut l = spine_controllers::build_law(robot, law, &gains.text)
         .map_err(|e| anyhow!("{}: {law}: {e}", gains.origin))?;
     let n = l.joint_count();
     let base: Vec<f64> = (0..n).map(|i| 0.3 + 0.1 * i as f64).collect();
-    let mut x = sim::JointSample {
+    let mut x = spine_sim::JointSample {
         names: (0..n).map(|i| format!("q{i}")).collect(),
         position: base.clone(),
         velocity: base.clone(),
         acceleration: vec![0.0; n],
         effort: vec![0.0; n],
     };
-    let sp = controllers::Setpoint {
+    let sp = spine_controllers::Setpoint {
         q: base.iter().map(|b| b * 1.01).collect(),
         qd: base.iter().map(|b| b * 0.5).collect(),
         qdd: base.iter().map(|b| b * 0.2).collect(),
@@ -1967,7 +1967,7 @@ fn law_line(
 
 fn laws(a: &BenchArgs) -> Result<()> {
     let (it, reps) = (a.law_iters, a.reps);
-    let arm = sim::arm3::Arm3::paper();
+    let arm = spine_sim::arm3::Arm3::paper();
     let k2 = Matrix3::from_diagonal(&Vector3::new(230.0, 150.0, 40.0));
     let k3 = Matrix3::from_diagonal(&Vector3::new(10.0, 10.0, 10.0));
     // computed torque first and last: its median over both brackets the others
@@ -2045,7 +2045,7 @@ fn laws(a: &BenchArgs) -> Result<()> {
     ] {
         let v = time_law::<2>(
             &mut PdPlus {
-                model: sim::arm2::Arm2::paper(),
+                model: spine_sim::arm2::Arm2::paper(),
                 kp,
                 kd,
                 shape,
@@ -2128,8 +2128,8 @@ fn timed(f: impl FnOnce() -> Result<()>) -> Result<(f64, f64)> {
 }
 
 fn sim(a: &BenchArgs) -> Result<()> {
-    use sim::plants::{Arm2Plant, Arm3Plant, BalancerPlant};
-    use sim::SimPlant as _;
+    use spine_sim::plants::{Arm2Plant, Arm3Plant, BalancerPlant};
+    use spine_sim::SimPlant as _;
     const DT_S: f64 = 1e-3;
     let n = (a.sim_s / DT_S) as usize;
     let err = anyhow::Error::from;
@@ -2137,10 +2137,10 @@ fn sim(a: &BenchArgs) -> Result<()> {
     // each returns the final position, to compare substep counts
     let arm3 = |sub: usize, record: bool| -> Result<Vec<f64>> {
         let mut traj = Vec::new();
-        let mut p = Arm3Plant::new(sim::arm3::Arm3::paper()).with_substeps(sub);
+        let mut p = Arm3Plant::new(spine_sim::arm3::Arm3::paper()).with_substeps(sub);
         let q0 = Vector3::new(-0.88, 1.34, 0.33);
         p.set_state(&q0, &Vector3::zeros()).map_err(err)?;
-        let g0 = p.model.gravity_trig(&sim::arm3::Arm3Trig::new(&q0));
+        let g0 = p.model.gravity_trig(&spine_sim::arm3::Arm3Trig::new(&q0));
         let kp = Vector3::new(230.0, 150.0, 40.0);
         let kd = Vector3::new(10.0, 10.0, 10.0);
         for k in 0..n {
@@ -2159,7 +2159,7 @@ fn sim(a: &BenchArgs) -> Result<()> {
     };
     let arm2 = |sub: usize, record: bool| -> Result<Vec<f64>> {
         let mut traj = Vec::new();
-        let mut p = Arm2Plant::new(sim::arm2::Arm2::paper()).with_substeps(sub);
+        let mut p = Arm2Plant::new(spine_sim::arm2::Arm2::paper()).with_substeps(sub);
         p.set_state(&Vector2::new(1.0, 0.5), &Vector2::new(-1.0, 1.0))
             .map_err(err)?;
         for k in 0..n {
@@ -2182,7 +2182,7 @@ fn sim(a: &BenchArgs) -> Result<()> {
     };
     let balancer = |sub: usize, record: bool| -> Result<Vec<f64>> {
         let mut traj = Vec::new();
-        let mut p = BalancerPlant::new(sim::balancer::Balancer::paper()).with_substeps(sub);
+        let mut p = BalancerPlant::new(spine_sim::balancer::Balancer::paper()).with_substeps(sub);
         for k in 0..n {
             if k % 500 == 0 {
                 p.reset(&[0.0; 4], &[0.0; 4]).map_err(err)?;
@@ -2206,7 +2206,7 @@ fn sim(a: &BenchArgs) -> Result<()> {
         Option<f64>,
         usize,
     );
-    let d = sim::plants::DEFAULT_SUBSTEPS;
+    let d = spine_sim::plants::DEFAULT_SUBSTEPS;
     let cases: [Case; 7] = [
         ("arm2 torque + Karnopp friction", &arm2, Some(20_000.0), d),
         ("arm3 torque", &arm3, Some(5_000.0), d),

@@ -27,7 +27,7 @@ pub struct ExperimentArgs {
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     // progress on stderr: a numbered line per experiment, then one per run inside it
     let total = if args.name == "all" {
-        experiments::NAMES.len()
+        spine_experiments::NAMES.len()
     } else {
         1
     };
@@ -41,7 +41,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         }
         eprintln!("experiment: {msg}");
     };
-    let summary = experiments::run(&args.name, &args.out, &mut progress)?;
+    let summary = spine_experiments::run(&args.name, &args.out, &mut progress)?;
     steps.finish();
     spine::outln!("{}", summary.markdown)?;
     eprintln!(

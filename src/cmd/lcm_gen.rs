@@ -32,7 +32,7 @@ pub struct LcmGenArgs {
 
 /// `package.type 0x<fingerprint>` lines for every type in `files`, in declaration order.
 pub fn fingerprint_lines(files: &[PathBuf]) -> anyhow::Result<String> {
-    let db = lcmgen::TypeDb::from_files(files)?;
+    let db = spine_lcmgen::TypeDb::from_files(files)?;
     let mut s = String::new();
     for t in db.structs() {
         s.push_str(&format!("{} {:#018x}\n", t.full_name(), t.fingerprint));
@@ -52,7 +52,7 @@ pub fn run(args: &LcmGenArgs) -> anyhow::Result<()> {
         let Some(out) = &args.out else {
             bail!("--rust needs an output directory: -o DIR");
         };
-        lcmgen::generate_rust(&args.files, out)
+        spine_lcmgen::generate_rust(&args.files, out)
             .with_context(|| format!("generating Rust into {}", out.display()))?;
     }
     if args.fingerprints {

@@ -6,9 +6,9 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
-use controllers::lqr;
 use nalgebra::{DMatrix, DVector};
 use spine::cli_values::Real;
+use spine_controllers::lqr;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -117,7 +117,7 @@ pub struct Problem {
 }
 
 fn balancer(model: LqrModel) -> (DMatrix<f64>, DMatrix<f64>) {
-    let bal = sim::balancer::Balancer::paper();
+    let bal = spine_sim::balancer::Balancer::paper();
     let (a, b) = match model {
         LqrModel::BalancerPaper => bal.paper_linear_model(),
         LqrModel::BalancerDerived => bal.derived_linearisation(),
@@ -172,7 +172,7 @@ fn toml_matrix(v: &toml::Value, key: &str) -> Result<DMatrix<f64>> {
 /// Parse the `--matrices` TOML format.
 pub fn parse_matrices(text: &str) -> Result<Problem> {
     let root: toml::Table = text.parse().context("matrices file is not valid TOML")?;
-    controllers::check_root_keys(
+    spine_controllers::check_root_keys(
         text,
         "a matrices file",
         &["a", "b", "q", "r", "c", "dt", "discrete"],

@@ -107,7 +107,7 @@ impl ChannelStats {
 }
 
 fn render(
-    db: &lcmgen::TypeDb,
+    db: &spine_lcmgen::TypeDb,
     chans: &BTreeMap<String, ChannelStats>,
     now_us: i64,
     width: usize,
@@ -133,7 +133,7 @@ fn render(
 }
 
 /// The latest message as text: `type {json}`, after the envelope's metadata if signed.
-fn latest_text(db: &lcmgen::TypeDb, data: &[u8]) -> String {
+fn latest_text(db: &spine_lcmgen::TypeDb, data: &[u8]) -> String {
     let u = spine::inspect::unwrap_decode(db, data);
     let msg = match u.decoded {
         Ok((ty, v)) => format!("{ty} {}", v.to_json()),

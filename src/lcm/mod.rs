@@ -36,7 +36,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use crossbeam_channel::{Receiver, Sender, TrySendError};
-use lcmgen::runtime::Message;
+use spine_lcmgen::runtime::Message;
 
 /// liblcm's limit on channel name length, in bytes.
 pub const MAX_CHANNEL_LEN: usize = sys::LCM_MAX_CHANNEL_NAME_LENGTH as usize;

@@ -1,5 +1,5 @@
 //! `spine board-emulator --pty`: a motor-controller board made of `sim`'s models
-//! (`drivers::board::EmulatedBoard`: plant, actuators, wrapping quadrature counters)
+//! (`spine_drivers::board::EmulatedBoard`: plant, actuators, wrapping quadrature counters)
 //! behind a pseudo-terminal, speaking spine-proto in real time, so that
 //! `spine driver serial --port <slave>` runs the serial path end to end without
 //! hardware. Faults are injected from flags or, while running, from a control file
@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use drivers::board::{EmulatedBoard, FaultPlan};
+use spine_drivers::board::{EmulatedBoard, FaultPlan};
 
 use super::driver::{load_hw, load_plant};
 use super::{shutdown_flag, stopping};

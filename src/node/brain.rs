@@ -5,7 +5,9 @@
 
 use std::time::{Duration, Instant};
 
-use controllers::trajectory::{arm2_reference, Arm3Line, BalancerProfile, LineCase, Trapezoid};
+use spine_controllers::trajectory::{
+    arm2_reference, Arm3Line, BalancerProfile, LineCase, Trapezoid,
+};
 
 use super::secure::{self, AuthArgs, Reloader};
 use super::{shutdown_flag, stopping, CommonArgs, Health, Heartbeat};

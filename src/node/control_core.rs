@@ -12,8 +12,8 @@
 use std::path::Path;
 
 use anyhow::Context;
-use controllers::{DynLaw, Setpoint};
-use sim::JointSample;
+use spine_controllers::{DynLaw, Setpoint};
+use spine_sim::JointSample;
 
 use super::controller::{fill_command, Sample, SetpointBuffer};
 pub use crate::msg::LawInputs;
@@ -60,7 +60,7 @@ impl StateWindows {
 
     /// The windows of a safety file's text; errors name its origin.
     pub fn from_safety(src: &crate::config::Source) -> anyhow::Result<StateWindows> {
-        let c = drivers::safety::SafetyConfig::from_toml_str(&src.text)
+        let c = spine_drivers::safety::SafetyConfig::from_toml_str(&src.text)
             .with_context(|| format!("safety file {}", src.origin))?;
         Ok(StateWindows {
             position_min: c.position_min,
@@ -359,7 +359,7 @@ mod tests {
 
     fn core() -> ControllerCore {
         let gains = include_str!("../../config/robots/arm2/gains.toml");
-        let law = controllers::build_law("arm2", "npd_plus", gains).expect("arm2 law");
+        let law = spine_controllers::build_law("arm2", "npd_plus", gains).expect("arm2 law");
         let windows = StateWindows::from_safety_file(Path::new(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/config/robots/arm2/safety.toml"
@@ -444,7 +444,7 @@ mod tests {
     #[test]
     fn windows_must_cover_the_law() {
         let gains = include_str!("../../config/robots/arm2/gains.toml");
-        let law = controllers::build_law("arm2", "npd_plus", gains).expect("arm2 law");
+        let law = spine_controllers::build_law("arm2", "npd_plus", gains).expect("arm2 law");
         let w = StateWindows {
             position_min: vec![-1.0; 3],
             position_max: vec![1.0; 3],

@@ -1,6 +1,6 @@
 //! `spine controller <law>`: the cerebellum. Event-driven: each `joint_state_t` is
 //! answered at once with a `motor_command_t` carrying the state's seq and the driver's
-//! session id. The law is a pure `controllers::DynLaw`; this module only times it.
+//! session id. The law is a pure `spine_controllers::DynLaw`; this module only times it.
 //!
 //! Trajectory time is the controller's: t = 0 at the first state it answers in a driver
 //! session, and advances with the driver's sample stamps (`joint_state_t.utime`), so no
@@ -15,8 +15,8 @@ use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use controllers::Setpoint;
-use sim::ActuatorCommand;
+use spine_controllers::Setpoint;
+use spine_sim::ActuatorCommand;
 
 use super::control_core::{ControllerCore, StateOutcome};
 use super::secure::{self, AuthArgs, Reloader};
@@ -300,7 +300,7 @@ impl Ctl {
 
 pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
     let gains = crate::config::gains_file(&args.robot, args.gains.as_deref())?;
-    let law = controllers::build_law(&args.robot, &args.law, &gains.text)
+    let law = spine_controllers::build_law(&args.robot, &args.law, &gains.text)
         .map_err(|e| anyhow::anyhow!("{}: law {:?}: {e}", gains.origin, args.law))?;
     eprintln!(
         "controller-{}-{}: gains from {}",

@@ -3,9 +3,9 @@
 //! period to answer (Franka-FCI style lock-step: a command answering this state is
 //! applied over this period if it arrives in time, otherwise the latest accepted one
 //! is), and applies what the safety supervisor decides. The loop is the same for every
-//! backend (`Box<dyn drivers::Backend>`): a simulated plant, a motor-controller board on
+//! backend (`Box<dyn spine_drivers::Backend>`): a simulated plant, a motor-controller board on
 //! a serial port (`spine-proto`), or Linux counter/PWM/GPIO devices. Every safety
-//! decision lives in `drivers::Supervisor`, and the per-tick bookkeeping around it (seqs,
+//! decision lives in `spine_drivers::Supervisor`, and the per-tick bookkeeping around it (seqs,
 //! the answer window, the counters, the messages) in [`super::driver_core::DriverCore`];
 //! `driver_loop` moves messages between LCM, the backend and the core, and keeps
 //! the wall clock, the heartbeat and shutdown. This module holds the command line and
@@ -15,8 +15,8 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use drivers::link::SerialLink;
-use drivers::{Backend, HardwareConfig, LinuxBackend, SerialBackend, SimBackend};
+use spine_drivers::link::SerialLink;
+use spine_drivers::{Backend, HardwareConfig, LinuxBackend, SerialBackend, SimBackend};
 
 use super::driver_loop::{run_loop, LoopSpec};
 use super::secure::AuthArgs;
@@ -190,8 +190,9 @@ pub struct SimDriverArgs {
 }
 
 /// Builds the simulated plant of a `plant.toml`'s text; errors name its origin once.
-pub fn load_plant(src: &Source) -> anyhow::Result<Box<dyn sim::plant::SimPlant>> {
-    sim::config::plant_from_toml_str(&src.text).map_err(|e| anyhow::anyhow!("{}: {e}", src.origin))
+pub fn load_plant(src: &Source) -> anyhow::Result<Box<dyn spine_sim::plant::SimPlant>> {
+    spine_sim::config::plant_from_toml_str(&src.text)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", src.origin))
 }
 
 fn parse_vec(v: &Option<Vec<f64>>, n: usize, what: &str) -> anyhow::Result<Vec<f64>> {
@@ -280,9 +281,9 @@ fn run_linux(args: &LinuxDriverArgs) -> anyhow::Result<()> {
         .linux
         .clone()
         .ok_or_else(|| anyhow::anyhow!("{} has no [linux] section", args.config.display()))?;
-    let gpio: Box<dyn drivers::gpio::Gpio> = match &sec.gpio_chip {
+    let gpio: Box<dyn spine_drivers::gpio::Gpio> = match &sec.gpio_chip {
         #[cfg(feature = "gpio-cdev")]
-        Some(chip) => Box::new(drivers::gpio::CdevGpio::open(chip)?),
+        Some(chip) => Box::new(spine_drivers::gpio::CdevGpio::open(chip)?),
         #[cfg(not(feature = "gpio-cdev"))]
         Some(chip) => anyhow::bail!(
             "{}: gpio_chip = {} needs spine built with --features gpio-cdev; \
@@ -290,7 +291,7 @@ fn run_linux(args: &LinuxDriverArgs) -> anyhow::Result<()> {
             args.config.display(),
             chip.display()
         ),
-        None => Box::new(drivers::gpio::SysfsGpio::new(sec.gpio_root.clone())),
+        None => Box::new(spine_drivers::gpio::SysfsGpio::new(sec.gpio_root.clone())),
     };
     let backend = LinuxBackend::new(hw, gpio)?;
     let safety = config::robot_file(&args.robot, args.safety.as_deref(), "safety.toml")?;

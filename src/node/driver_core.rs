@@ -27,8 +27,10 @@
 //! After the first tick of each kind has sized the buffers, a tick allocates nothing
 //! (`tests/driver_alloc.rs` counts).
 
-use drivers::{Applied, CommandMode, EncoderReading, IncomingCommand, Mode, Supervisor, Verdict};
-use sim::{ActuatorCommand, JointSample};
+use spine_drivers::{
+    Applied, CommandMode, EncoderReading, IncomingCommand, Mode, Supervisor, Verdict,
+};
+use spine_sim::{ActuatorCommand, JointSample};
 
 use crate::msg::{encoder_t, joint_state_t, motor_command_t};
 

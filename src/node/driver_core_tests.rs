@@ -1,7 +1,7 @@
 //! Unit tests of the driver core: one supervisor path per test, on simulated time (tick k
 //! starts at k · 1000 µs), with the arm2 safety file and no network.
 
-use drivers::{Dims, Rejection, SafetyConfig};
+use spine_drivers::{Dims, Rejection, SafetyConfig};
 
 use super::*;
 
@@ -195,7 +195,7 @@ fn watchdog_applies_the_hold_after_n_silent_periods() {
     assert!(!safe_bits(&s4));
     let applied = r.decide();
     assert_eq!(r.mode(), Mode::SafeWatchdog);
-    assert!(r.core.applied().faults & drivers::faults::WATCHDOG != 0);
+    assert!(r.core.applied().faults & spine_drivers::faults::WATCHDOG != 0);
     // safe_mode = "hold": a PD torque towards the position at the trip, not the command
     match applied {
         Some(ActuatorCommand::Torque(t)) => assert!(t.iter().all(|x| x.abs() < 1e-9), "{t:?}"),
@@ -230,7 +230,7 @@ fn estop_latches_until_released_and_a_fresh_command_arrives() {
     assert!(!r.core.on_estop(false, r.t_us + 100));
     r.decide();
     assert_eq!(r.mode(), Mode::SafeEstop);
-    assert!(r.core.applied().faults & drivers::faults::ESTOP_AWAIT_COMMAND != 0);
+    assert!(r.core.applied().faults & spine_drivers::faults::ESTOP_AWAIT_COMMAND != 0);
     assert_eq!(r.answered_tick(2.0), torque(2.0));
     assert_eq!(r.mode(), Mode::Active);
     assert_eq!(r.core.supervisor().counters().estops, 1);
@@ -282,7 +282,7 @@ fn stale_sequence_numbers_are_refused_and_leave_the_window_open() {
     );
     assert_eq!(r.core.counters().answers_late, 1);
     assert_eq!(r.core.supervisor().counters().rejected_stale, 2);
-    assert!(r.core.applied().faults & drivers::faults::LAST_REJECTED != 0);
+    assert!(r.core.applied().faults & spine_drivers::faults::LAST_REJECTED != 0);
 }
 
 #[test]

@@ -10,8 +10,8 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Receiver, RecvTimeoutError};
-use drivers::{Backend, Dims, SafetyConfig, Supervisor};
-use sim::{ActuatorCommand, JointSample};
+use spine_drivers::{Backend, Dims, SafetyConfig, Supervisor};
+use spine_sim::{ActuatorCommand, JointSample};
 
 use super::driver_core::{DriverCore, DriverCoreConfig};
 use super::secure::{self, AuthArgs, Reloader};
@@ -255,7 +255,7 @@ pub(super) fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> an
         actuators: backend.actuator_count(),
         joints: n_joints,
     };
-    let session = drivers::safety::session_nonce(run_entropy());
+    let session = spine_drivers::safety::session_nonce(run_entropy());
     let sup =
         Supervisor::new(cfg, dims, session).map_err(|e| anyhow::anyhow!("{safety_path}: {e}"))?;
 
@@ -370,7 +370,7 @@ struct Live<'a> {
     /// The backend's sample of this tick, read in place.
     sample: JointSample,
     /// The backend's encoder counts of this tick, read in place.
-    readings: Vec<drivers::EncoderReading>,
+    readings: Vec<spine_drivers::EncoderReading>,
     rejected_seen: u64,
     last_reason: String,
 }

@@ -76,7 +76,7 @@ pub fn default_source_id() -> i64 {
 }
 
 /// Per-run entropy for nonces: the start time in µs mixed with the pid. Feed it to
-/// `drivers::safety::session_nonce`, which mixes it and never returns 0 (a zero session
+/// `spine_drivers::safety::session_nonce`, which mixes it and never returns 0 (a zero session
 /// id is what a sender that forgot the field sends, and `Supervisor::new` refuses it).
 pub fn run_entropy() -> u64 {
     (now_utime() as u64) ^ (u64::from(std::process::id()) << 40)

@@ -242,10 +242,10 @@ pub fn run_stack(spec: &StackSpec<'_>) -> (Run, PathBuf) {
 /// The same law and plant stepped in-process at 1 kHz: (t, q) samples.
 pub fn in_process(spec: &StackSpec<'_>) -> Vec<(f64, Vec<f64>)> {
     let cfg = root().join("config/robots").join(spec.robot);
-    let mut plant = sim::config::plant_from_file(&cfg.join("plant.toml")).expect("plant");
+    let mut plant = spine_sim::config::plant_from_file(&cfg.join("plant.toml")).expect("plant");
     plant.reset(spec.q0, spec.qd0).expect("reset");
     let gains = std::fs::read_to_string(cfg.join("gains.toml")).expect("gains");
-    let mut law = controllers::build_law(spec.robot, spec.law, &gains).expect("law");
+    let mut law = spine_controllers::build_law(spec.robot, spec.law, &gains).expect("law");
     let mut sc = Scenario::parse(spec.robot, Some(spec.scenario)).expect("scenario");
     let dt = 1e-3;
     let mut out = Vec::new();
@@ -255,7 +255,7 @@ pub fn in_process(spec: &StackSpec<'_>) -> Vec<(f64, Vec<f64>)> {
         let s = plant.sample();
         out.push((t, s.position.clone()));
         let r = sc.at(t).expect("setpoint");
-        let sp = controllers::Setpoint {
+        let sp = spine_controllers::Setpoint {
             q: r.q,
             qd: r.qd,
             qdd: r.qdd,

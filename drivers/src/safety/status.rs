@@ -1,7 +1,7 @@
 //! What the supervisor reports: its mode, fault bits, counters, per-command verdicts and
 //! the per-tick applied command. The driver copies [`SafetyStatus`] into `status_t`.
 
-use sim::ActuatorCommand;
+use spine_sim::ActuatorCommand;
 
 /// The supervisor's mode. Every mode but `Active` applies the safe command (or, for
 /// `Disabled`, zero torque). Listed with the wire code `status_t.mode` should carry.

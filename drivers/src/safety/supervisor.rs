@@ -22,7 +22,7 @@
 
 use std::collections::BTreeMap;
 
-use sim::{ActuatorCommand, JointSample};
+use spine_sim::{ActuatorCommand, JointSample};
 
 use super::command::{CommandMode, IncomingCommand};
 use super::config::{ConfigError, Dims, SafeMode, SafetyConfig};

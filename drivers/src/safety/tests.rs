@@ -2,7 +2,7 @@
 
 use std::collections::BTreeMap;
 
-use sim::{ActuatorCommand, JointSample};
+use spine_sim::{ActuatorCommand, JointSample};
 
 use super::*;
 

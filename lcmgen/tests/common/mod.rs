@@ -7,10 +7,10 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-use lcmgen::dynamic::Value;
-use lcmgen::{Dim, MemberType, Prim, TypeDb};
 use rand::Rng;
 use serde_json::{json, Value as Json};
+use spine_lcmgen::dynamic::Value;
+use spine_lcmgen::{Dim, MemberType, Prim, TypeDb};
 
 pub const LCM_GEN: &str = "/usr/bin/lcm-gen";
 

@@ -16,8 +16,8 @@ use std::io::{BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use lcmgen::TypeDb;
 use serde_json::Value as Json;
+use spine_lcmgen::TypeDb;
 
 use spine::auth::signed_t;
 use spine::cli_values::{Real, OFFSET_S};

@@ -2,8 +2,8 @@
 //! paths like `position[1]`, axis labels with the field's unit from its `.lcm` comment.
 
 use anyhow::Context;
-use lcmgen::dynamic::Value;
-use lcmgen::TypeDb;
+use spine_lcmgen::dynamic::Value;
+use spine_lcmgen::TypeDb;
 
 use std::collections::BTreeSet;
 
@@ -69,12 +69,12 @@ fn field_unit(db: &TypeDb, type_name: &str, path: &[(String, Vec<usize>)]) -> Op
         doc = m.doc.as_deref();
         if k + 1 < path.len() {
             match &m.ty {
-                lcmgen::MemberType::Struct(t) => {
+                spine_lcmgen::MemberType::Struct(t) => {
                     ty = db
                         .get(t)
                         .or_else(|| db.get(&format!("{}.{t}", ty.package)))?;
                 }
-                lcmgen::MemberType::Prim(_) => return None,
+                spine_lcmgen::MemberType::Prim(_) => return None,
             }
         }
     }
@@ -116,7 +116,7 @@ fn plot_y_label(fields: &[String], units: &[Option<String>]) -> String {
 }
 
 pub(super) fn run_plot(a: &PlotArgs) -> anyhow::Result<i32> {
-    use experiments::plot::{thin, write_figure, Panel, Series};
+    use spine_experiments::plot::{thin, write_figure, Panel, Series};
     let db = type_db(&a.types)?;
     let paths: Vec<_> = a
         .field

@@ -222,7 +222,7 @@ fn new_launch_id() -> i64 {
     let mut b = [0u8; 8];
     let id = match getrandom::getrandom(&mut b) {
         Ok(()) => i64::from_ne_bytes(b),
-        Err(_) => drivers::safety::session_nonce(super::run_entropy()),
+        Err(_) => spine_drivers::safety::session_nonce(super::run_entropy()),
     };
     if id == 0 {
         1

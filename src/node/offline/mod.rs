@@ -25,7 +25,7 @@ use std::io::BufReader;
 use std::path::Path;
 
 use anyhow::Context;
-use controllers::{DynLaw, Setpoint};
+use spine_controllers::{DynLaw, Setpoint};
 
 use super::control_core::{ControllerCore, StateOutcome};
 use super::controller::Sample;
@@ -556,11 +556,11 @@ pub fn run(
 ) -> anyhow::Result<i32> {
     let gains = crate::config::gains_file(robot, gains)?;
     // the law is built once here so that a bad gains file is an error before any work
-    controllers::build_law(robot, law_name, &gains.text)
+    spine_controllers::build_law(robot, law_name, &gains.text)
         .map_err(|e| anyhow::anyhow!("{}: law {law_name:?}: {e}", gains.origin))?;
     let windows = super::control_core::windows_for(robot, safety)?;
     let mut make = || -> anyhow::Result<ControllerCore> {
-        let law = controllers::build_law(robot, law_name, &gains.text)
+        let law = spine_controllers::build_law(robot, law_name, &gains.text)
             .map_err(|e| anyhow::anyhow!("{}: law {law_name:?}: {e}", gains.origin))?;
         let core = ControllerCore::new(law, false);
         match &windows {

@@ -5,7 +5,7 @@ use super::*;
 
 fn arm2_law() -> Box<dyn DynLaw> {
     let gains = include_str!("../../../config/robots/arm2/gains.toml");
-    controllers::build_law("arm2", "npd_plus", gains).expect("arm2 law")
+    spine_controllers::build_law("arm2", "npd_plus", gains).expect("arm2 law")
 }
 
 #[derive(Clone)]
