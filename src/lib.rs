@@ -1,19 +1,25 @@
 //! spine: an LCM-based, distributed hardware-abstraction stack for robots.
 //!
-//! The root crate wires the pure libraries (`sim`, `controllers`, `drivers`) to LCM:
-//! the safe liblcm wrapper ([`lcm`]), event logs ([`eventlog`]), the generated message
-//! types ([`msg`]), one module per process role ([`node`]), and the validated parsers
-//! of command-line numbers ([`cli_values`]), progress lines of long commands
-//! ([`progress`]), and where configuration files come from ([`config`]).
+//! The root crate wires the pure libraries (`spine-sim`, `spine-controllers`,
+//! `spine-drivers`) to LCM: one module per process role ([`node`]), message inspection
+//! ([`inspect`]), run analysis ([`analysis`]), the validated parsers of command-line
+//! numbers ([`cli_values`]), progress lines of long commands ([`progress`]), and where
+//! configuration files come from ([`config`]). It re-exports the crates it builds on
+//! under short names: the generated message types ([`msg`], `spine-msg`), event logs
+//! ([`eventlog`], `spine-eventlog`), signed channels ([`auth`], `spine-auth`) and the
+//! safe liblcm wrapper ([`lcm`], `spine-lcm`, the workspace's one unsafe layer).
+
+#![forbid(unsafe_code)]
+
+pub use spine_auth as auth;
+pub use spine_eventlog as eventlog;
+pub use spine_lcm as lcm;
+pub use spine_msg as msg;
 
 pub mod analysis;
-pub mod auth;
 pub mod cli_values;
 pub mod config;
-pub mod eventlog;
 pub mod inspect;
-pub mod lcm;
-pub mod msg;
 pub mod node;
 pub mod progress;
 pub mod stdout;

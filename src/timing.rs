@@ -2,14 +2,9 @@
 //! (LCM's `utime` convention), a monotonic clock for deadlines, and the loop-period,
 //! jitter and compute-time statistics that `status_t` reports.
 
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
-/// Wall-clock microseconds since the UNIX epoch (the `utime` of every message).
-pub fn now_utime() -> i64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| i64::try_from(d.as_micros()).unwrap_or(i64::MAX))
-}
+pub use spine_msg::now_utime;
 
 /// A fixed-rate schedule on the monotonic clock with absolute deadlines, so that a late
 /// cycle does not shift every later one.

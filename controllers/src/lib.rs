@@ -8,6 +8,8 @@
 //! - [`arm3`], [`arm2`], [`balancer`]: the papers' laws.
 //! - [`trajectory`]: the papers' desired trajectories and balancer setpoint profiles.
 //! - [`lqr`]: CARE/DARE solvers and checks.
+
+#![forbid(unsafe_code)]
 pub mod arm2;
 pub mod arm3;
 pub mod balancer;

@@ -18,6 +18,8 @@
 //!
 //! See `drivers/README.md` for the safety behaviours and the status bit table.
 
+#![forbid(unsafe_code)]
+
 pub mod backend;
 pub mod board;
 pub mod convert;

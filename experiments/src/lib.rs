@@ -4,6 +4,8 @@
 //! - `seed000`: partial computed torque on the 3-DOF arm (U1–U5, A1–A4, CT, naive acc. feedback);
 //! - `seed001`: the two-wheel balancer's LQR (paper vs derived model, recoverable tilt);
 //! - `seed002`: PD+, NPD+, NPD+Tanh on the 2-DOF arm with friction.
+
+#![forbid(unsafe_code)]
 use anyhow::{bail, Result};
 use std::path::Path;
 

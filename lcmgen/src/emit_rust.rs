@@ -17,6 +17,16 @@ const RT: &str = "lcm_rt";
 const ALLOW: &str =
     "#[allow(non_camel_case_types, non_snake_case, non_upper_case_globals, clippy::all)]";
 
+/// The `.lcm` files directly in `dir`, sorted by name (for build scripts).
+pub fn lcm_files(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "lcm"))
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
 /// Parses `files` and writes `out_dir/mod.rs` (creating `out_dir`). The file is only
 /// rewritten when its content changes. An empty file list gives an empty module.
 pub fn generate_rust(files: &[PathBuf], out_dir: &Path) -> Result<(), Error> {

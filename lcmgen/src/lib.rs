@@ -4,6 +4,8 @@
 //!
 //! See `README.md` in this crate for the supported language and the design choices.
 
+#![forbid(unsafe_code)]
+
 pub mod dynamic;
 mod emit_rust;
 mod fingerprint;
@@ -14,7 +16,7 @@ mod schema;
 
 use std::path::{Path, PathBuf};
 
-pub use emit_rust::{generate_rust, generate_rust_source};
+pub use emit_rust::{generate_rust, generate_rust_source, lcm_files};
 pub use schema::{Const, ConstValue, Dim, Loc, Member, MemberType, Prim, StructDef, TypeDb};
 
 /// Errors from reading, parsing, checking or generating LCM types.

@@ -4,6 +4,8 @@
 //! - integrators: [`integrate`] (RK4, zero-order hold, Dormand–Prince 5(4));
 //! - actuators and sensors: [`motor`], [`encoder`], [`imu`];
 //! - plants: [`plants`] (`SimPlant` impls, `by_name`) and [`config`] (plant.toml loading).
+
+#![forbid(unsafe_code)]
 pub mod arm2;
 pub mod arm3;
 pub mod balancer;

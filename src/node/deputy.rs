@@ -444,7 +444,7 @@ pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
                 Ok(o) => d.on_orders(o),
                 Err(e) => {
                     rejected += 1;
-                    if rejected == 1 || rejected.is_multiple_of(100) {
+                    if rejected == 1 || rejected % 100 == 0 {
                         eprintln!("deputy {}: ignored orders ({e}); {rejected} so far", d.host);
                     }
                 }

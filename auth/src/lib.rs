@@ -1,13 +1,15 @@
-//! Authenticated, access-controlled command channels (GitHub issue 10): the `signed_t`
+//! Authenticated, access-controlled command channels: the `signed_t`
 //! envelope, its HMAC-SHA256 over a canonical encoding, the [`Signer`] a commanding
 //! process holds, the [`Verifier`] a commanded process holds (MAC, key validity, time
 //! window, access policy, per-(key, source) replay protection), the e-stop rule (assertion
 //! always accepted; release only signed by an authorised role) and the reject counters
 //! that go into `status_t`. Pure: no LCM calls. Design and threat model: SECURITY.md.
 //!
-//! The processes use it through `crate::node::secure` (`--keys`/`--policy`, SIGHUP reload,
+//! The processes use it through `spine::node::secure` (`--keys`/`--policy`, SIGHUP reload,
 //! signed publish): the controller signs with [`Signer::sign_message`], the driver checks
 //! with [`Verifier::open_from`] and [`Verifier::estop`].
+
+#![forbid(unsafe_code)]
 
 pub mod keys;
 pub mod policy;
@@ -21,8 +23,8 @@ use spine_lcmgen::runtime::Message;
 pub use keys::{Key, KeyError, KeyRing, Validity};
 pub use policy::{Policy, PolicyError, Principal};
 
-use crate::msg::estop_t;
-pub use crate::msg::lcmtypes::spine::signed_t;
+use spine_msg::estop_t;
+pub use spine_msg::lcmtypes::spine::signed_t;
 
 /// Domain separation for the MAC input: the scheme and its version.
 pub const MAC_DOMAIN: &[u8] = b"spine.signed_t.v1";
@@ -269,7 +271,7 @@ impl Signer {
     /// µs, so a restarted process continues above its previous run's numbers as long as
     /// it sent fewer than one message per µs and the clock did not step back.
     pub fn new(ring: KeyRing, role: &str, source_id: i64) -> Result<Signer, SignError> {
-        Signer::with_first_seq(ring, role, source_id, crate::timing::now_utime())
+        Signer::with_first_seq(ring, role, source_id, spine_msg::now_utime())
     }
 
     /// As [`Signer::new`] with an explicit first sequence number.

@@ -23,6 +23,12 @@
 //! kernel filter to liblcm's receive socket that passes only datagrams liblcm can parse
 //! safely, and the handler trampoline refuses any delivery whose size exceeds what liblcm
 //! can deliver before it builds a slice. See SECURITY.md, "Datagram guard".
+//!
+//! This crate is the one unsafe layer of the workspace (every other crate forbids
+//! `unsafe`): the raw bindings in `sys`, and this safe wrapper above them.
+
+#![deny(unsafe_op_in_unsafe_fn)]
+#![deny(clippy::undocumented_unsafe_blocks)]
 
 pub mod guard;
 mod sys;

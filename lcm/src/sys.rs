@@ -1,5 +1,5 @@
 //! Raw bindgen output for liblcm (<lcm/lcm.h>, <lcm/eventlog.h>). Nothing outside
-//! `crate::lcm` touches these items; the safe wrapper in `super` owns every invariant.
+//! `crate` (the safe wrapper) touches these items and owns every invariant.
 #![allow(
     non_camel_case_types,
     non_upper_case_globals,

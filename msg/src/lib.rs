@@ -1,5 +1,8 @@
 //! The robot's message types, generated at build time from `lcmtypes/*.lcm` into
-//! OUT_DIR by `lcmgen` (never checked in), plus channel naming.
+//! OUT_DIR by `spine-lcmgen` (never checked in), channel naming, the law inputs a
+//! command names, and the clock every `utime` field is stamped with. Pure: no liblcm.
+
+#![forbid(unsafe_code)]
 
 #[allow(non_camel_case_types, non_snake_case, clippy::all)]
 pub mod lcmtypes {
@@ -17,37 +20,44 @@ pub use spine_lcmgen::runtime::Message;
 pub const LCM_SOURCES: &[(&str, &str)] = &[
     (
         "lcmtypes/joint_state_t.lcm",
-        include_str!("../lcmtypes/joint_state_t.lcm"),
+        include_str!("../../lcmtypes/joint_state_t.lcm"),
     ),
     (
         "lcmtypes/motor_command_t.lcm",
-        include_str!("../lcmtypes/motor_command_t.lcm"),
+        include_str!("../../lcmtypes/motor_command_t.lcm"),
     ),
     (
         "lcmtypes/setpoint_t.lcm",
-        include_str!("../lcmtypes/setpoint_t.lcm"),
+        include_str!("../../lcmtypes/setpoint_t.lcm"),
     ),
     (
         "lcmtypes/status_t.lcm",
-        include_str!("../lcmtypes/status_t.lcm"),
+        include_str!("../../lcmtypes/status_t.lcm"),
     ),
     (
         "lcmtypes/encoder_t.lcm",
-        include_str!("../lcmtypes/encoder_t.lcm"),
+        include_str!("../../lcmtypes/encoder_t.lcm"),
     ),
     (
         "lcmtypes/estop_t.lcm",
-        include_str!("../lcmtypes/estop_t.lcm"),
+        include_str!("../../lcmtypes/estop_t.lcm"),
     ),
     (
         "lcmtypes/deputy_t.lcm",
-        include_str!("../lcmtypes/deputy_t.lcm"),
+        include_str!("../../lcmtypes/deputy_t.lcm"),
     ),
     (
         "lcmtypes/signed_t.lcm",
-        include_str!("../lcmtypes/signed_t.lcm"),
+        include_str!("../../lcmtypes/signed_t.lcm"),
     ),
 ];
+
+/// Wall-clock microseconds since the UNIX epoch: the `utime` of every message.
+pub fn now_utime() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_micros()).unwrap_or(i64::MAX))
+}
 
 /// Fingerprint of the `motor_command_t` of spine before commands named their law's inputs
 /// ([`LawInputs`]). This spine cannot decode those commands; the log tools and offline
@@ -163,7 +173,7 @@ impl Channels {
 mod tests {
     #[test]
     fn lcm_sources_cover_every_lcm_file() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("lcmtypes");
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../lcmtypes");
         for e in std::fs::read_dir(&dir).expect("lcmtypes/") {
             let name = format!(
                 "lcmtypes/{}",

@@ -1,6 +1,6 @@
 //! Access policy: which roles and source ids may send on which protected channels, the
 //! binding of source ids to roles, and the verifier's time tolerance. Loaded from TOML
-//! (format in SECURITY.md; example in the module docs of [`crate::auth`]).
+//! (format in SECURITY.md; example in the module docs of [`crate`]).
 //!
 //! A channel is `<PREFIX>/<SUFFIX>`, split at the first `/`: the prefix names the robot
 //! (its driver), e.g. `BALANCER`, or `SPINE` for the deputies; the suffix is the channel

@@ -12,6 +12,8 @@
 //! starts inside its claimed extent was cut short (e.g. a log appended to after a
 //! crash): its header is reported as garbage and reading resumes at the inner header.
 
+#![forbid(unsafe_code)]
+
 use std::fs::File;
 use std::io::{self, BufReader, BufWriter, Read, Write};
 use std::path::Path;
