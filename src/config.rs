@@ -1,4 +1,4 @@
-//! Where configuration files come from (issue 15, scope 7): the search path and the
+//! Where configuration files come from: the search path and the
 //! built-in copies of every file shipped under `config/`, so that an installed `spine`
 //! runs from any directory with no source tree. A relative name such as
 //! `robots/balancer/gains.toml` is looked up in, first to last:

@@ -15,8 +15,8 @@
 use std::time::{Duration, Instant};
 
 use spine_proto::{
-    fault, flags, mode, result, Frame, FrameError, FrameReader, Hello, Limits, Msg, Setpoint,
-    Telemetry, MAX_ACTUATORS, MAX_WIRE, PROTO_VERSION,
+    fault, mode, result, Frame, FrameError, FrameReader, Hello, Limits, Msg, Setpoint, Telemetry,
+    MAX_ACTUATORS, MAX_WIRE, PROTO_VERSION,
 };
 use spine_sim::{ActuatorCommand, JointSample};
 
@@ -678,9 +678,4 @@ impl Backend for SerialBackend {
     fn counters(&self) -> Vec<(&'static str, i64)> {
         self.counters.named()
     }
-}
-
-/// True if the telemetry reports the outputs enabled.
-pub fn telemetry_enabled(t: &Telemetry) -> bool {
-    t.flags & flags::ENABLED != 0
 }

@@ -396,11 +396,6 @@ impl<W: Write> LogWriter<W> {
         self.bytes_written
     }
 
-    /// Events written so far.
-    pub fn events_written(&self) -> i64 {
-        self.next_eventnum
-    }
-
     /// Flushes buffered events to the OS.
     pub fn flush(&mut self) -> io::Result<()> {
         self.w.flush()

@@ -99,14 +99,6 @@ impl Trace {
             .fold(0.0, f64::max)
     }
 
-    /// max |cmd_j|.
-    pub fn peak_cmd(&self, j: usize) -> f64 {
-        self.cmd
-            .iter()
-            .map(|e| e.get(j).map(|v| v.abs()).unwrap_or(0.0))
-            .fold(0.0, f64::max)
-    }
-
     /// (t, value) pairs for plotting.
     pub fn series(&self, pick: impl Fn(usize) -> f64) -> Vec<(f64, f64)> {
         (0..self.t.len()).map(|i| (self.t[i], pick(i))).collect()

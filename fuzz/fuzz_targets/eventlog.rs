@@ -1,11 +1,11 @@
-//! Fuzz target for `spine::eventlog::LogReader`: arbitrary bytes read to the end (with and
+//! Fuzz target for `spine_eventlog::LogReader`: arbitrary bytes read to the end (with and
 //! without resync) must never panic or loop forever, and the reader must never report more
 //! events, or more event bytes, than the input could hold (each event is a 28-byte header
 //! plus a non-empty channel plus its data), nor an offset past the end.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use spine::eventlog::{LogReader, HEADER_LEN};
+use spine_eventlog::{LogReader, HEADER_LEN};
 
 fn read_all(data: &[u8], resync: bool) {
     let mut r = LogReader::new(data).resync(resync);
@@ -39,8 +39,8 @@ fn read_all(data: &[u8], resync: bool) {
     // Damage offsets lie inside the input.
     for d in r.damage() {
         match *d {
-            spine::eventlog::Damage::Truncated { offset } => assert!(offset < data.len() as u64),
-            spine::eventlog::Damage::Garbage { offset, skipped } => {
+            spine_eventlog::Damage::Truncated { offset } => assert!(offset < data.len() as u64),
+            spine_eventlog::Damage::Garbage { offset, skipped } => {
                 assert!(offset.saturating_add(skipped) <= data.len() as u64)
             }
         }

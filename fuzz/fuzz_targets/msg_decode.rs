@@ -1,4 +1,4 @@
-//! Fuzz target for spine's generated LCM decoders (`spine::msg::*`): arbitrary bytes through
+//! Fuzz target for spine's generated LCM decoders (`spine_msg::*`): arbitrary bytes through
 //! `Message::decode` and `decode_into` on a reused value must never panic; whatever decodes
 //! must re-encode, the re-encoding must decode to the same bytes again (canonical), and a
 //! reused value must decode to exactly what a fresh one does.
@@ -7,7 +7,7 @@
 use std::cell::RefCell;
 
 use libfuzzer_sys::fuzz_target;
-use spine::msg::{
+use spine_msg::{
     deputy_info_t, deputy_orders_t, encoder_t, estop_t, joint_state_t, motor_command_t, setpoint_t,
     status_t, Message,
 };

@@ -1,4 +1,4 @@
-// The .lcm sources the fuzz targets parse: spine's own (spine::msg::LCM_SOURCES, the list
+// The .lcm sources the fuzz targets parse: spine's own (spine_msg::LCM_SOURCES, the list
 // `spine log` uses) and the lcm-gen test corpus (shared by dynamic_codec and gen_seeds via
 // include!).
 const CORPUS: &[(&str, &str)] = &[
@@ -25,7 +25,7 @@ const CORPUS: &[(&str, &str)] = &[
 ];
 
 fn sources() -> Vec<(&'static str, &'static str)> {
-    spine::msg::LCM_SOURCES
+    spine_msg::LCM_SOURCES
         .iter()
         .chain(CORPUS)
         .copied()

@@ -94,7 +94,7 @@ fn main() {
         "spine.deputy_info_t",
     ];
     let mut rng = Rng(0x5EED_1234_ABCD_0001);
-    let mut log = spine::eventlog::LogWriter::new(Vec::new());
+    let mut log = spine_eventlog::LogWriter::new(Vec::new());
     for (i, name) in names.iter().enumerate() {
         let Some(s) = db.get(name) else { continue };
         for k in 0..3 {

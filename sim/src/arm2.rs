@@ -165,27 +165,6 @@ impl Arm2 {
         Matrix2::new(-2.0 * b * qd[1], -b * qd[1], b * qd[0], 0.0)
     }
 
-    /// Kinetic Coulomb friction `[θ8± sgn q̇1, θ9 sgn q̇2]`, N·m, with sgn(0) = 0 (the plant
-    /// uses [`Arm2::friction_karnopp`] instead to define sticking).
-    pub fn coulomb(&self, qd: &Vector2<f64>) -> Vector2<f64> {
-        let p = &self.params;
-        let f1 = if qd[0] > 0.0 {
-            p.fc1_pos_nm
-        } else if qd[0] < 0.0 {
-            -p.fc1_neg_nm
-        } else {
-            0.0
-        };
-        let f2 = if qd[1] > 0.0 {
-            p.fc2_nm
-        } else if qd[1] < 0.0 {
-            -p.fc2_nm
-        } else {
-            0.0
-        };
-        Vector2::new(f1, f2)
-    }
-
     /// Friction torque `f_c` (on the left-hand side of `M q̈ + C q̇ + D q̇ + g + f_c = τ`) under
     /// the Karnopp stick model; `tau_net_nm = τ − C q̇ − D q̇ − g`, `m_diag` = (M11, M22).
     #[inline]

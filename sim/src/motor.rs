@@ -71,11 +71,6 @@ impl DcMotorParams {
     pub fn peak_joint_torque_nm(&self) -> f64 {
         self.gear_ratio * self.kt_nm_per_a * self.current_limit_a
     }
-
-    /// Rotor inertia reflected to the joint, N² J, kg·m².
-    pub fn reflected_inertia_kgm2(&self) -> f64 {
-        self.gear_ratio * self.gear_ratio * self.rotor_inertia_kgm2
-    }
 }
 
 /// Velocity-loop gains of the amplifier (current command from the velocity error).

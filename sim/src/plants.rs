@@ -551,10 +551,6 @@ impl BalancerPlant {
         let x = &self.state.x;
         SVector::<f64, 6>::new(x[0], x[1], x[2], x[4], x[5], x[6])
     }
-    /// Generalised axle force (total over both wheels) at the end of the last step, N.
-    pub fn axle_force_n(&self) -> f64 {
-        self.state.effort
-    }
     /// Wheel rotation angles [φ_L, φ_R], rad (for encoders).
     pub fn wheel_angles(&self) -> [f64; 2] {
         self.model.wheel_angles(self.state.x[0], self.state.x[3])

@@ -161,6 +161,41 @@ fn poll_control(path: &Path, board: &mut EmulatedBoard, plan: &mut FaultPlan) {
     }
 }
 
+/// A pseudo-terminal pair: the master (non-blocking) that the emulator drives, the raw
+/// slave (kept open so the master never sees EIO), its path, and `link`, a symlink to it
+/// (an old symlink is replaced; anything else there is refused).
+fn open_pty(
+    link: Option<&std::path::Path>,
+) -> anyhow::Result<(File, std::os::fd::OwnedFd, std::path::PathBuf)> {
+    // the pseudo-terminal: raw slave, non-blocking master
+    let pty = nix::pty::openpty(None, None).context("openpty")?;
+    let mut tio = nix::sys::termios::tcgetattr(&pty.slave).context("tcgetattr on the pty slave")?;
+    nix::sys::termios::cfmakeraw(&mut tio);
+    nix::sys::termios::tcsetattr(&pty.slave, nix::sys::termios::SetArg::TCSANOW, &tio)
+        .context("tcsetattr on the pty slave")?;
+    let slave_path = nix::unistd::ttyname(pty.slave.as_raw_fd()).context("ttyname")?;
+    let flags = nix::fcntl::fcntl(pty.master.as_raw_fd(), nix::fcntl::FcntlArg::F_GETFL)
+        .context("fcntl F_GETFL")?;
+    let flags = nix::fcntl::OFlag::from_bits_truncate(flags) | nix::fcntl::OFlag::O_NONBLOCK;
+    nix::fcntl::fcntl(pty.master.as_raw_fd(), nix::fcntl::FcntlArg::F_SETFL(flags))
+        .context("fcntl F_SETFL O_NONBLOCK")?;
+    let master = File::from(pty.master);
+    if let Some(link) = link {
+        match link.symlink_metadata() {
+            Ok(m) if m.file_type().is_symlink() => std::fs::remove_file(link)
+                .with_context(|| format!("replacing the old link {}", link.display()))?,
+            Ok(_) => anyhow::bail!(
+                "--link {}: exists and is not a symlink; refusing to replace it",
+                link.display()
+            ),
+            Err(_) => {}
+        }
+        std::os::unix::fs::symlink(&slave_path, link)
+            .with_context(|| format!("symlink {} → {}", link.display(), slave_path.display()))?;
+    }
+    Ok((master, pty.slave, slave_path))
+}
+
 pub fn run(args: &BoardEmulatorArgs) -> anyhow::Result<()> {
     if !args.pty {
         anyhow::bail!("only the pseudo-terminal transport exists: pass --pty");
@@ -187,33 +222,7 @@ pub fn run(args: &BoardEmulatorArgs) -> anyhow::Result<()> {
     };
     board.set_faults(plan.clone());
 
-    // the pseudo-terminal: raw slave, non-blocking master
-    let pty = nix::pty::openpty(None, None).context("openpty")?;
-    let mut tio = nix::sys::termios::tcgetattr(&pty.slave).context("tcgetattr on the pty slave")?;
-    nix::sys::termios::cfmakeraw(&mut tio);
-    nix::sys::termios::tcsetattr(&pty.slave, nix::sys::termios::SetArg::TCSANOW, &tio)
-        .context("tcsetattr on the pty slave")?;
-    let slave_path = nix::unistd::ttyname(pty.slave.as_raw_fd()).context("ttyname")?;
-    let flags = nix::fcntl::fcntl(pty.master.as_raw_fd(), nix::fcntl::FcntlArg::F_GETFL)
-        .context("fcntl F_GETFL")?;
-    let flags = nix::fcntl::OFlag::from_bits_truncate(flags) | nix::fcntl::OFlag::O_NONBLOCK;
-    nix::fcntl::fcntl(pty.master.as_raw_fd(), nix::fcntl::FcntlArg::F_SETFL(flags))
-        .context("fcntl F_SETFL O_NONBLOCK")?;
-    let mut master = File::from(pty.master);
-    let _slave_keepalive = pty.slave;
-    if let Some(link) = &args.link {
-        match link.symlink_metadata() {
-            Ok(m) if m.file_type().is_symlink() => std::fs::remove_file(link)
-                .with_context(|| format!("replacing the old link {}", link.display()))?,
-            Ok(_) => anyhow::bail!(
-                "--link {}: exists and is not a symlink; refusing to replace it",
-                link.display()
-            ),
-            Err(_) => {}
-        }
-        std::os::unix::fs::symlink(&slave_path, link)
-            .with_context(|| format!("symlink {} → {}", link.display(), slave_path.display()))?;
-    }
+    let (mut master, _slave_keepalive, slave_path) = open_pty(args.link.as_deref())?;
     crate::outln!("{}", slave_path.display())?;
     std::io::stdout().flush().ok();
     eprintln!(

@@ -11,7 +11,6 @@
 
 use std::collections::VecDeque;
 use std::path::PathBuf;
-use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -435,7 +434,6 @@ pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
         c.n_decode_errors,
         c.core.counters.implausible_states
     );
-    let _ = stop.load(Ordering::Relaxed);
     Ok(())
 }
 

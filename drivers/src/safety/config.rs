@@ -2,7 +2,7 @@
 //! driver's dimensions.
 //!
 //! ```toml
-//! period_us = 1000            # driver period, µs
+//! period_us = 1000            # optional: driver period, µs (`spine driver` sets it from --rate-hz)
 //! watchdog_periods = 20       # N: no fresh accepted command within N periods → safe mode
 //! safe_mode = "hold"          # or "zero_torque"
 //! effort_limit = [250.0, 150.0, 50.0]  # N·m per ACTUATOR (clamped, see README)
@@ -54,11 +54,18 @@ fn default_conflict_latch_us() -> i64 {
     DEFAULT_CONFLICT_LATCH_US
 }
 
+fn default_period_us() -> i64 {
+    1000
+}
+
 /// The supervisor's settings. See the module docs for a TOML example.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SafetyConfig {
-    /// Driver period, µs (> 0).
+    /// Driver period, µs (> 0). Optional in the file (default 1000): `spine driver`
+    /// replaces it with its own period, 1e6 / `--rate-hz`; code that runs a
+    /// [`super::Supervisor`] directly sets it.
+    #[serde(default = "default_period_us")]
     pub period_us: i64,
     /// Watchdog length N in periods (≥ 1).
     pub watchdog_periods: u32,

@@ -441,28 +441,7 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
     );
     for p in procs.iter_mut().rev() {
         if let Some(host) = p.remote.clone() {
-            sheriff.order(&host, &p.spec, false);
-            sheriff.publish()?;
-            let how = if sheriff
-                .state(&host, &p.spec.name)
-                .is_some_and(|s| s.running)
-            {
-                let t = Instant::now();
-                let limit = timeout * 3 + Duration::from_secs(2);
-                let mut how = "no report from its deputy".to_string();
-                while t.elapsed() < limit {
-                    sheriff.pump(Duration::from_millis(20))?;
-                    if let Some(s) = sheriff.state(&host, &p.spec.name) {
-                        if !s.running {
-                            how = format!("stopped by its deputy on {host} ({})", s.last_exit);
-                            break;
-                        }
-                    }
-                }
-                how
-            } else {
-                format!("not running on {host}")
-            };
+            let how = stop_remote(&mut sheriff, &host, &p.spec, timeout)?;
             let _ = crate::outln!("  {:<12} {how}", p.spec.name);
             continue;
         }
@@ -487,6 +466,32 @@ pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
         procs.len(),
         names.join(", ")
     )
+}
+
+/// Orders `spec` stopped on `host` and waits for its deputy to say so (up to three
+/// stop timeouts and 2 s); returns how it ended.
+fn stop_remote(
+    sheriff: &mut Sheriff,
+    host: &str,
+    spec: &ProcessSpec,
+    timeout: Duration,
+) -> anyhow::Result<String> {
+    sheriff.order(host, spec, false);
+    sheriff.publish()?;
+    if !sheriff.state(host, &spec.name).is_some_and(|s| s.running) {
+        return Ok(format!("not running on {host}"));
+    }
+    let t = Instant::now();
+    let limit = timeout * 3 + Duration::from_secs(2);
+    while t.elapsed() < limit {
+        sheriff.pump(Duration::from_millis(20))?;
+        if let Some(s) = sheriff.state(host, &spec.name) {
+            if !s.running {
+                return Ok(format!("stopped by its deputy on {host} ({})", s.last_exit));
+            }
+        }
+    }
+    Ok("no report from its deputy".to_string())
 }
 
 /// The sheriff side of procman: full-state orders per host, about 1 Hz, and the
