@@ -20,7 +20,7 @@ use serde_json::Value as Json;
 use spine_lcmgen::TypeDb;
 
 use spine::auth::signed_t;
-use spine::cli_values::{Real, OFFSET_S};
+use spine::cli_values::{Real, Whole, OFFSET_S};
 use spine::eventlog::{LogEvent, LogReader};
 use spine::inspect::{fingerprint, type_db, type_names, unwrap_decode, Envelope};
 use spine::msg::Message;
@@ -134,7 +134,12 @@ pub struct FilterArgs {
     #[arg(long, default_value = ".*", value_name = "REGEX")]
     pub drop_channels: String,
     /// Seed of --drop-fraction's choice: the same seed drops the same events.
-    #[arg(long, default_value_t = 1, value_name = "N")]
+    #[arg(
+        long,
+        default_value_t = 1,
+        value_name = "N",
+        value_parser = Whole::<u64>::new(0, u64::MAX, "").parser()
+    )]
     pub seed: u64,
 }
 
