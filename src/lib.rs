@@ -22,5 +22,6 @@ pub mod config;
 pub mod inspect;
 pub mod node;
 pub mod progress;
+pub mod selection;
 pub mod stdout;
 pub mod timing;

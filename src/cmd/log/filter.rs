@@ -7,7 +7,7 @@ use std::path::Path;
 
 use anyhow::Context;
 use spine::eventlog::LogWriter;
-use spine::node::replay::Selection;
+use spine::selection::Selection;
 
 use super::{damage_exit, open, seen_selected, FilterArgs};
 

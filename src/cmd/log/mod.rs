@@ -24,7 +24,7 @@ use spine::cli_values::{Real, Whole, OFFSET_S};
 use spine::eventlog::{LogEvent, LogReader};
 use spine::inspect::{fingerprint, type_db, type_names, unwrap_decode, Envelope};
 use spine::msg::Message;
-use spine::node::replay::Selection;
+use spine::selection::Selection;
 
 /// Exit code when a log was read up to damage (see the module docs).
 pub const EXIT_DAMAGED: i32 = 2;
