@@ -1,7 +1,9 @@
-//! One control step per law, in ns (std `Instant`, no harness): `cargo bench -p controllers`.
+//! One control step per law, in ns (the timing loop of `spine_bench_harness`, as `spine
+//! bench laws` uses): `cargo bench -p spine-controllers`.
 //! The headline comparison of seed 000: partial computed torque (PCT) against full computed
 //! torque (CT) on the 3-DOF arm.
 use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
+use spine_bench_harness::batches;
 use spine_controllers::arm2::{PdPlus, Saturation, Shape};
 use spine_controllers::arm3::{ComputedTorque, Pct, PctAcc, PctFull, PdGravity};
 use spine_controllers::balancer::BalancerLqr;
@@ -9,25 +11,19 @@ use spine_controllers::{Law, Reference, State};
 use spine_sim::arm2::Arm2;
 use spine_sim::arm3::Arm3;
 use std::hint::black_box;
-use std::time::Instant;
 
 const ITERS: usize = 2_000_000;
 
 fn bench<const N: usize>(name: &str, law: &mut dyn Law<N>) -> f64 {
     let base = SVector::<f64, N>::from_fn(|i, _| 0.3 + 0.1 * i as f64);
     let r = Reference::new(base, base * 0.5, base * 0.2);
-    // Warm up, then time; the state changes every call so nothing is hoisted.
+    // Warm up, then time one batch; the state changes every call so nothing is hoisted.
     let mut acc = 0.0;
-    for k in 0..ITERS / 10 {
+    let v = batches(ITERS / 10, ITERS, 1, |k| {
         let x = State::new(base * (1.0 + 1e-9 * k as f64), base);
         acc += format_sum(&law.step(black_box(&x), black_box(&r), 1e-3));
-    }
-    let t0 = Instant::now();
-    for k in 0..ITERS {
-        let x = State::new(base * (1.0 + 1e-9 * k as f64), base);
-        acc += format_sum(&law.step(black_box(&x), black_box(&r), 1e-3));
-    }
-    let ns = t0.elapsed().as_nanos() as f64 / ITERS as f64;
+    });
+    let ns = v[0];
     black_box(acc);
     println!("{name:<28} {ns:8.1} ns/step");
     ns

@@ -1,48 +1,18 @@
 //! Real-time factor benchmark: simulated seconds per wall-clock second for each plant at
 //! 1 kHz control with 4 RK4 substeps, through the direct API and through `dyn SimPlant`.
-//! Run with `cargo bench -p sim --bench realtime` (release profile, one core).
+//! Run with `cargo bench -p spine-sim --bench realtime` (release profile, one core). The
+//! clocks and best-of-N are `spine_bench_harness`'s, as `spine bench sim` uses.
 
 use nalgebra::{Vector2, Vector3};
+use spine_bench_harness::{best_of, Stopwatch, WallCpu};
 use spine_sim::arm2::Arm2;
 use spine_sim::arm3::Arm3;
 use spine_sim::balancer::Balancer;
 use spine_sim::plants::{Arm2Plant, Arm3Plant, BalancerPlant};
 use spine_sim::{ActuatorCommand, SimPlant};
 use std::hint::black_box;
-use std::time::Instant;
 
 const DT_S: f64 = 1e-3;
-
-/// On-CPU time of this thread, s, from /proc/thread-self/schedstat (Linux); `None` elsewhere.
-/// The machine is shared, so wall time includes waiting for a core; on-CPU time does not.
-fn cpu_time_s() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let ns: f64 = s.split_whitespace().next()?.parse().ok()?;
-    Some(ns * 1e-9)
-}
-
-/// Wall and on-CPU seconds of `f`.
-struct Timer {
-    wall: Instant,
-    cpu: Option<f64>,
-}
-
-impl Timer {
-    fn start() -> Self {
-        Self {
-            cpu: cpu_time_s(),
-            wall: Instant::now(),
-        }
-    }
-    fn stop(&self) -> (f64, f64) {
-        let wall = self.wall.elapsed().as_secs_f64();
-        let cpu = match (self.cpu, cpu_time_s()) {
-            (Some(a), Some(b)) => b - a,
-            _ => wall,
-        };
-        (wall, cpu)
-    }
-}
 
 fn report(name: &str, sim_s: f64, wall_s: f64, cpu_s: f64) {
     println!(
@@ -53,7 +23,7 @@ fn report(name: &str, sim_s: f64, wall_s: f64, cpu_s: f64) {
     );
 }
 
-fn arm3_direct(sim_s: f64) -> (f64, f64) {
+fn arm3_direct(sim_s: f64) -> WallCpu {
     let mut p = Arm3Plant::new(Arm3::paper());
     let q0 = Vector3::new(-0.88, 1.34, 0.33);
     p.set_state(&q0, &Vector3::zeros()).expect("finite");
@@ -61,7 +31,7 @@ fn arm3_direct(sim_s: f64) -> (f64, f64) {
     let kp = Vector3::new(230.0, 150.0, 40.0);
     let kd = Vector3::new(10.0, 10.0, 10.0);
     let n = (sim_s / DT_S) as usize;
-    let t0 = Timer::start();
+    let t0 = Stopwatch::start();
     for k in 0..n {
         let t = k as f64 * DT_S;
         let qs = q0 + Vector3::new(0.1, -0.1, 0.05) * t.sin();
@@ -72,14 +42,14 @@ fn arm3_direct(sim_s: f64) -> (f64, f64) {
     t0.stop()
 }
 
-fn arm3_accel_loop(sim_s: f64) -> (f64, f64) {
+fn arm3_accel_loop(sim_s: f64) -> WallCpu {
     let mut p = Arm3Plant::new(Arm3::paper());
     let q0 = Vector3::new(-0.88, 1.34, 0.33);
     p.set_state(&q0, &Vector3::zeros()).expect("finite");
     let g0 = p.model.gravity_trig(&spine_sim::arm3::Arm3Trig::new(&q0));
     let k4 = Vector3::new(25.0, 20.0, 10.0);
     let n = (sim_s / DT_S) as usize;
-    let t0 = Timer::start();
+    let t0 = Stopwatch::start();
     for _ in 0..n {
         let u0 = g0 - Vector3::new(230.0, 150.0, 40.0).component_mul(&(p.q() - q0));
         p.step_accel_loop(&u0, &k4, &Vector3::zeros(), DT_S)
@@ -89,12 +59,12 @@ fn arm3_accel_loop(sim_s: f64) -> (f64, f64) {
     t0.stop()
 }
 
-fn arm2_direct(sim_s: f64) -> (f64, f64) {
+fn arm2_direct(sim_s: f64) -> WallCpu {
     let mut p = Arm2Plant::new(Arm2::paper());
     p.set_state(&Vector2::new(1.0, 0.5), &Vector2::new(-1.0, 1.0))
         .expect("finite");
     let n = (sim_s / DT_S) as usize;
-    let t0 = Timer::start();
+    let t0 = Stopwatch::start();
     for k in 0..n {
         let t = k as f64 * DT_S;
         let qd = Vector2::new(1.5 * (2.0 * t).sin(), (3.0 * t).sin());
@@ -109,11 +79,11 @@ fn arm2_direct(sim_s: f64) -> (f64, f64) {
     t0.stop()
 }
 
-fn balancer_direct(sim_s: f64) -> (f64, f64) {
+fn balancer_direct(sim_s: f64) -> WallCpu {
     let b = Balancer::paper();
     let mut p = BalancerPlant::new(b);
     let n = (sim_s / DT_S) as usize;
-    let t0 = Timer::start();
+    let t0 = Stopwatch::start();
     for k in 0..n {
         // a bounded, smooth excitation (the open loop is unstable, so no feedback here; reset
         // when the body has fallen)
@@ -128,10 +98,10 @@ fn balancer_direct(sim_s: f64) -> (f64, f64) {
     t0.stop()
 }
 
-fn dyn_plant(mut p: Box<dyn SimPlant>, cmd: ActuatorCommand, sim_s: f64) -> (f64, f64) {
+fn dyn_plant(mut p: Box<dyn SimPlant>, cmd: ActuatorCommand, sim_s: f64) -> WallCpu {
     let n = (sim_s / DT_S) as usize;
     let nj = p.joint_names().len();
-    let t0 = Timer::start();
+    let t0 = Stopwatch::start();
     for k in 0..n {
         if k % 500 == 0 {
             p.reset(&vec![0.0; nj], &vec![0.0; nj]).expect("finite");
@@ -142,16 +112,8 @@ fn dyn_plant(mut p: Box<dyn SimPlant>, cmd: ActuatorCommand, sim_s: f64) -> (f64
     t0.stop()
 }
 
-/// Best (least-disturbed) of `reps` runs, by wall time and by on-CPU time.
-fn best_of(reps: usize, mut run: impl FnMut() -> (f64, f64)) -> (f64, f64) {
-    let v: Vec<(f64, f64)> = (0..reps).map(|_| run()).collect();
-    let wall = v.iter().map(|r| r.0).fold(f64::INFINITY, f64::min);
-    let cpu = v.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
-    (wall, cpu)
-}
-
-fn show(name: &str, sim_s: f64, (wall, cpu): (f64, f64)) {
-    report(name, sim_s, wall, cpu);
+fn show(name: &str, sim_s: f64, t: WallCpu) {
+    report(name, sim_s, t.wall_s, t.cpu_s);
 }
 
 fn main() {
