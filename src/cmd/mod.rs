@@ -1,9 +1,7 @@
 //! Subcommand implementations that are tools rather than process roles: LCM type
 //! tools, LQR design and the papers' experiments.
 
-pub mod bench;
-pub mod bench_guard;
-pub mod bench_logger;
+pub(crate) mod bench;
 pub mod chaos;
 pub mod chaos_datagrams;
 pub mod config;

@@ -16,6 +16,8 @@ use spine::lcm::Lcm;
 use spine::node::procs::stop_child;
 use spine::timing::Ticker;
 
+use super::emit;
+
 const CHANNELS: usize = 10;
 const PAYLOAD_BYTES: usize = 200;
 
@@ -78,7 +80,7 @@ fn one_run(dir: &Path, per_channel_hz: u32, secs: f64) -> Result<(u64, u64, u64)
 }
 
 /// Runs the logger benchmark (inside the private namespace) and prints its result lines.
-pub fn logger(logger_s: f64, emit: &dyn Fn(&serde_json::Value) -> Result<()>) -> Result<()> {
+pub(super) fn run(logger_s: f64) -> Result<()> {
     let dir = tempfile_dir()?;
     let mut best_lossless = 0u32;
     for (hz, secs) in [(1000u32, logger_s), (2000, 5.0), (4000, 5.0), (8000, 5.0)] {

@@ -16,13 +16,16 @@
 //! between two receivers, with its quartiles and the medians of each fifth of the run.
 
 use std::net::{Ipv4Addr, SocketAddrV4, UdpSocket};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use serde_json::{json, Value};
 use spine::lcm::guard::{GUARD_ACCEPT_ALL, GUARD_ENV};
+use spine_bench_harness::{differences, permutation, quantile_rounded, try_ns_per};
 use spine_wire::udpm::short_datagram;
+
+use super::{emit, BenchArgs, Reaped};
 
 const GROUP: Ipv4Addr = Ipv4Addr::new(239, 255, 76, 67);
 const SIZES: [usize; 4] = [64, 1024, 16_384, 65_000];
@@ -41,16 +44,8 @@ const KINDS: [(&str, u16, Option<&str>); 4] = [
     ("guard_counting", 7724, None),
 ];
 
-struct Receiver(Child);
-
-impl Drop for Receiver {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn receiver(port: u16, guard: Option<&str>, rcvbuf: u64) -> Result<Receiver> {
+/// One of the four receivers: `spine bench pong-lcm` on `port`, killed on drop.
+fn receiver(port: u16, guard: Option<&str>, rcvbuf: u64) -> Result<Reaped> {
     let url = format!("udpm://{GROUP}:{port}?ttl=0&recv_buf_size={rcvbuf}");
     let mut c = Command::new(std::env::current_exe()?);
     c.args(["bench", "pong-lcm", "--url", &url])
@@ -60,7 +55,7 @@ fn receiver(port: u16, guard: Option<&str>, rcvbuf: u64) -> Result<Receiver> {
     if let Some(v) = guard {
         c.env(GUARD_ENV, v);
     }
-    Ok(Receiver(c.spawn().context("starting a receiver")?))
+    Ok(Reaped(c.spawn().context("starting a receiver")?))
 }
 
 /// The UDP sockets of this namespace on `port`: their drop counts (`/proc/net/udp`).
@@ -83,40 +78,19 @@ fn socket_drops(port: u16) -> Vec<u64> {
 /// ns per `sendto` of `d` to `port`, over one batch.
 fn batch_ns(tx: &UdpSocket, d: &[u8], port: u16) -> Result<f64> {
     let dest = SocketAddrV4::new(GROUP, port);
-    let t = Instant::now();
-    for _ in 0..BATCH {
-        tx.send_to(d, dest).context("sendto")?;
-    }
-    Ok(t.elapsed().as_secs_f64() * 1e9 / BATCH as f64)
+    try_ns_per(BATCH, || {
+        (0..BATCH).try_for_each(|_| tx.send_to(d, dest).map(drop).context("sendto"))
+    })
 }
 
-/// The `q` quantile (0 … 1) of `v`, NaN for none.
+/// The `q` quantile (0 … 1) of `v` by rounded index, NaN for none.
 fn quantile(v: &[f64], q: f64) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    if s.is_empty() {
-        return f64::NAN;
-    }
-    let at = ((s.len() - 1) as f64 * q).round() as usize;
-    s.get(at).copied().unwrap_or(f64::NAN)
+    quantile_rounded(v, q)
 }
 
+/// The median by rounded index (the upper middle value of an even count).
 fn median(v: &[f64]) -> f64 {
-    quantile(v, 0.5)
-}
-
-/// The `k`th of the 24 orders of the four receivers.
-fn order(k: usize) -> [usize; 4] {
-    let mut left = vec![0usize, 1, 2, 3];
-    let mut out = [0; 4];
-    let mut code = k % 24;
-    for (i, slot) in out.iter_mut().enumerate() {
-        let n = 4 - i;
-        let f = (1..n).product::<usize>(); // (n - 1)!
-        *slot = left.remove(code / f);
-        code %= f;
-    }
-    out
+    quantile_rounded(v, 0.5)
 }
 
 /// Opens the counting socket of the receiver on `port` by sending it one malformed
@@ -136,8 +110,13 @@ fn prime_counting(tx: &UdpSocket, port: u16) -> Result<()> {
     bail!("the guarded receiver on port {port} did not open its counting socket")
 }
 
+/// The guard case of `transport`: one round of four batches per 10 round trips.
+pub(super) fn run(a: &BenchArgs) -> Result<()> {
+    guard_cost(a.round_trips.div_ceil(10))
+}
+
 /// One result line per datagram size.
-pub fn guard_cost(batches: usize, emit: &dyn Fn(&Value) -> Result<()>) -> Result<()> {
+fn guard_cost(batches: usize) -> Result<()> {
     let rcvbuf: u64 = std::fs::read_to_string("/proc/sys/net/core/rmem_max")
         .ok()
         .and_then(|s| s.trim().parse().ok())
@@ -163,7 +142,7 @@ pub fn guard_cost(batches: usize, emit: &dyn Fn(&Value) -> Result<()>) -> Result
         }
         let mut t: [Vec<f64>; 4] = Default::default();
         for r in 0..rounds {
-            for i in order(r) {
+            for i in permutation::<4>(r) {
                 t[i].push(batch_ns(&tx, &d, KINDS[i].1)?);
                 std::thread::sleep(Duration::from_millis(2));
             }
@@ -183,9 +162,7 @@ pub fn guard_cost(batches: usize, emit: &dyn Fn(&Value) -> Result<()>) -> Result
                 (k.0.to_owned(), json!(d))
             })
             .collect();
-        let diff = |a: usize, b: usize| -> Vec<f64> {
-            t[a].iter().zip(&t[b]).map(|(x, y)| x - y).collect()
-        };
+        let diff = |a: usize, b: usize| differences(&t[a], &t[b]);
         let cost = diff(GUARD, OFF);
         let fifths: Vec<f64> = cost
             .chunks(cost.len().div_ceil(5).max(1))
@@ -217,20 +194,4 @@ pub fn guard_cost(batches: usize, emit: &dyn Fn(&Value) -> Result<()>) -> Result
         }))?;
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn orders_are_the_24_permutations() {
-        let all: std::collections::HashSet<[usize; 4]> = (0..24).map(order).collect();
-        assert_eq!(all.len(), 24);
-        for o in &all {
-            let mut s = *o;
-            s.sort_unstable();
-            assert_eq!(s, [0, 1, 2, 3]);
-        }
-    }
 }
