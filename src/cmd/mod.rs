@@ -1,5 +1,8 @@
-//! Subcommand implementations that are tools rather than process roles: LCM type
-//! tools, LQR design and the papers' experiments.
+//! Subcommands that are tools rather than process roles (those are in `spine::node`):
+//! benchmarks (`bench`), fault injection (`chaos`, `chaos_datagrams`), configuration
+//! files (`config`), the e-stop (`estop`), the papers' runs in-process (`experiment`),
+//! key files (`keys`), LCM type tools (`lcm_gen`), log tools (`log`), LQR design
+//! (`lqr`) and the live bus view (`spy`).
 
 pub(crate) mod bench;
 pub mod chaos;
