@@ -6,7 +6,7 @@
 //! lcm-gen 1.3.1's C cannot compile mutually recursive types (each header needs the other's
 //! typedef first), so `corpus_b.mutual_a_t`/`mutual_b_t` are left out here; Python covers them.
 
-mod common;
+use crate::common;
 
 use std::fmt::Write as _;
 use std::io::Write as _;

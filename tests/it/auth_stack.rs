@@ -14,7 +14,7 @@
 //!
 //! Runs are serialised so that the stacks do not compete for the two cores.
 
-mod common;
+use crate::common;
 
 use std::collections::HashMap;
 use std::path::Path;

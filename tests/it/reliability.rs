@@ -3,7 +3,7 @@
 //! setpoints, a stray controller, and duplicated, reordered and time-warped commands.
 //! No motor may move on bad data, no process may crash, and the status says why.
 
-mod common;
+use crate::common;
 
 use std::sync::Mutex;
 use std::time::Duration;

@@ -8,7 +8,7 @@ mod corpus {
     include!(concat!(env!("OUT_DIR"), "/corpus/mod.rs"));
 }
 
-#[path = "../lcmgen/tests/common/mod.rs"]
+#[path = "../../lcmgen/tests/it/common/mod.rs"]
 mod common;
 
 use std::collections::BTreeMap;
@@ -336,7 +336,7 @@ proptest! {
 
 // ---- `spine lcm-gen` (src/cmd/lcm_gen.rs), tested through its run() ----
 
-#[path = "../src/cmd/lcm_gen.rs"]
+#[path = "../../src/cmd/lcm_gen.rs"]
 #[allow(dead_code)]
 mod lcm_gen;
 

@@ -8,42 +8,35 @@
 //!
 //! Both need root (CI runs as root). Nothing here touches a real interface.
 
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+/// Set in the child that [`reexec_in_private_netns`] starts.
 const INSIDE_VAR: &str = "SPINE_TEST_IN_NETNS";
 
 /// Commands run inside a fresh namespace before anything else.
 pub const LO_SETUP: &str =
     "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo";
 
+/// Whether this process is the child of [`reexec_in_private_netns`], inside its namespace.
+pub fn inside() -> bool {
+    std::env::var_os(INSIDE_VAR).is_some()
+}
+
 /// Returns `true` when the caller is already inside a private namespace and should run
-/// its body. Otherwise re-executes the current test binary, filtered to `test_name`,
-/// inside `unshare -n`, asserts that it passed, and returns `false`.
-pub fn reexec_in_private_netns(test_name: &str) -> bool {
-    if std::env::var_os(INSIDE_VAR).is_some() {
+/// its body. Otherwise re-executes the current test binary inside `unshare -n` (needs root
+/// and util-linux), filtered to test `test` of module `module` — pass `module_path!()`:
+/// in the one test binary a test's name is `<module>::<test>` — asserts that it ran and
+/// passed, and returns `false`.
+pub fn reexec_in_private_netns(module: &str, test: &str) -> bool {
+    if inside() {
         return true;
     }
     let exe = std::env::current_exe().expect("current test executable");
     let script = format!("{LO_SETUP} && exec \"$0\" \"$@\"");
-    let out = Command::new("unshare")
-        .args(["-n", "--", "sh", "-c", &script])
-        .arg(&exe)
-        .args([test_name, "--exact", "--nocapture", "--test-threads=1"])
-        .env(INSIDE_VAR, "1")
-        .stdin(Stdio::null())
-        .output()
-        .expect("run unshare -n (needs root and util-linux)");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        out.status.success(),
-        "test {test_name} failed inside its private netns:\n{stdout}\n{stderr}"
-    );
-    assert!(
-        stdout.contains("1 passed"),
-        "test {test_name} did not run inside the netns:\n{stdout}\n{stderr}"
-    );
+    let mut unshare = Command::new("unshare");
+    unshare.args(["-n", "--", "sh", "-c", &script]).arg(&exe);
+    super::run_child(unshare, INSIDE_VAR, module, test);
     false
 }
 

@@ -11,7 +11,7 @@ use spine_drivers::{Backend, DriverError, HardwareConfig, Lifecycle, LinuxBacken
 use spine_sim::ActuatorCommand;
 
 fn example() -> HardwareConfig {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config/hardware/arm2-linux.toml");
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/hardware/arm2-linux.toml");
     HardwareConfig::from_file(&p).expect("arm2-linux.toml")
 }
 

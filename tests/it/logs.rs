@@ -7,7 +7,7 @@
 //! live controller reproduces its commands. Every test that uses UDP multicast runs in
 //! a private network namespace it creates itself.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -167,7 +167,7 @@ fn text(o: &Output) -> String {
 
 #[test]
 fn spine_reads_a_log_written_by_lcm_logger() {
-    if !reexec_in_private_netns("spine_reads_a_log_written_by_lcm_logger") {
+    if !reexec_in_private_netns(module_path!(), "spine_reads_a_log_written_by_lcm_logger") {
         return;
     }
     let dir = tmpdir();
@@ -236,6 +236,7 @@ fn spine_reads_a_log_written_by_lcm_logger() {
 #[test]
 fn spine_logger_file_round_trips_through_lcm_logplayer_and_lcm_logger() {
     if !reexec_in_private_netns(
+        module_path!(),
         "spine_logger_file_round_trips_through_lcm_logplayer_and_lcm_logger",
     ) {
         return;
@@ -307,6 +308,7 @@ fn spine_logger_file_round_trips_through_lcm_logplayer_and_lcm_logger() {
 #[test]
 fn logger_sigint_gives_a_clean_file_and_sigkill_ends_on_an_event_boundary() {
     if !reexec_in_private_netns(
+        module_path!(),
         "logger_sigint_gives_a_clean_file_and_sigkill_ends_on_an_event_boundary",
     ) {
         return;
@@ -1054,7 +1056,10 @@ fn replay_and_receive(lcm: &mut Lcm, log: &Path, args: &[&str]) -> (Vec<Event>, 
 
 #[test]
 fn replay_speed_window_channels_remap_and_loop() {
-    if !reexec_in_private_netns("replay_speed_window_channels_remap_and_loop") {
+    if !reexec_in_private_netns(
+        module_path!(),
+        "replay_speed_window_channels_remap_and_loop",
+    ) {
         return;
     }
     let dir = tmpdir();

@@ -7,10 +7,10 @@
 //! copy's other commands are counted as "input not in log", none as a divergence.
 //!
 //! The suite runs [`SUITE_RUNS`] runs per robot; `replay_from_any_logger_20_runs`
-//! (ignored; `cargo test --test replay_loggers -- --ignored`) runs the full 20.
+//! (ignored; `cargo test --test it replay_loggers:: -- --ignored`) runs the full 20.
 //! Each run has a private network namespace of its own.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -287,7 +287,7 @@ fn replay_from_any_logger() {
 }
 
 #[test]
-#[ignore = "20 runs per robot (about 6 min): cargo test --test replay_loggers -- --ignored"]
+#[ignore = "20 runs per robot (about 6 min): cargo test --test it replay_loggers:: -- --ignored"]
 fn replay_from_any_logger_20_runs() {
     runs(FULL_RUNS);
 }

@@ -5,7 +5,7 @@
 //! again for the next, also after a sheriff that was killed mid-run. Each test runs in a
 //! private network namespace it creates (the three-host relaunch is in tests/stack.rs).
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};

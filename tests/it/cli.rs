@@ -4,7 +4,7 @@
 //! `spine` panic. The command tree is read from the binary's own `--help` output, so
 //! new subcommands, options and arguments are covered without editing this file.
 
-mod common;
+use crate::common;
 
 use std::collections::{BTreeSet, VecDeque};
 use std::ffi::{OsStr, OsString};
@@ -841,7 +841,10 @@ fn show(args: &[OsString]) -> String {
 
 #[test]
 fn no_hostile_value_makes_any_subcommand_panic() {
-    if !common::netns::reexec_in_private_netns("no_hostile_value_makes_any_subcommand_panic") {
+    if !common::netns::reexec_in_private_netns(
+        module_path!(),
+        "no_hostile_value_makes_any_subcommand_panic",
+    ) {
         return;
     }
     let started = Instant::now();

@@ -12,7 +12,7 @@
 //!   messages all delivered;
 //! * the negative control: with the guard off, the same datagram kills the logger.
 
-mod common;
+use crate::common;
 
 use std::collections::HashMap;
 use std::net::{Ipv4Addr, SocketAddrV4, UdpSocket};
@@ -46,7 +46,10 @@ fn group_socket(port: u16) -> UdpSocket {
 
 #[test]
 fn kernel_filter_keeps_exactly_what_classify_accepts() {
-    if !reexec_in_private_netns("kernel_filter_keeps_exactly_what_classify_accepts") {
+    if !reexec_in_private_netns(
+        module_path!(),
+        "kernel_filter_keeps_exactly_what_classify_accepts",
+    ) {
         return;
     }
     // two receivers on two ports, the same datagrams sent to both
@@ -153,10 +156,10 @@ for n in sizes:
 #[test]
 fn well_formed_messages_up_to_1_mib_arrive_intact() {
     const NAME: &str = "well_formed_messages_up_to_1_mib_arrive_intact";
-    if std::env::var_os("SPINE_TEST_IN_NETNS").is_none() {
+    if !common::netns::inside() {
         ensure_venv().unwrap_or_else(|why| panic!("Python's lcm is needed here: {why}"));
     }
-    if !reexec_in_private_netns(NAME) {
+    if !reexec_in_private_netns(module_path!(), NAME) {
         return;
     }
     // a 1 MiB message is 17 datagrams in one burst: the receive buffer must hold them
@@ -648,7 +651,10 @@ fn without_the_guard_one_datagram_kills_the_logger() {
 
 #[test]
 fn receiving_before_subscribing_is_guarded_too() {
-    if !reexec_in_private_netns("receiving_before_subscribing_is_guarded_too") {
+    if !reexec_in_private_netns(
+        module_path!(),
+        "receiving_before_subscribing_is_guarded_too",
+    ) {
         return;
     }
     let counter = |name: &str| {

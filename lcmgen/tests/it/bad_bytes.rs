@@ -1,7 +1,7 @@
 //! Property test: truncated, mutated and random input never panics the dynamic codec; every
 //! successful decode re-encodes to a valid message of the same type.
 
-mod common;
+use crate::common;
 
 use proptest::prelude::*;
 use rand::SeedableRng;

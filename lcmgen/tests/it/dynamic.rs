@@ -1,7 +1,7 @@
 //! Dynamic codec: byte-identical to lcm-gen's Python for seeded random values of every corpus
 //! type, round trips, JSON round trips, and clear errors on inconsistent values.
 
-mod common;
+use crate::common;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

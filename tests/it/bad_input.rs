@@ -6,7 +6,7 @@
 //! with success. Everything runs inside `unshare -n` (no network at all) except the
 //! logger, which runs in a private namespace of its own.
 
-mod common;
+use crate::common;
 
 use std::io::{BufRead, BufReader};
 use std::os::unix::fs::PermissionsExt;

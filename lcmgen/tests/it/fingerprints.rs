@@ -2,7 +2,7 @@
 //! ours must match `_get_packed_fingerprint()` of the Python that `/usr/bin/lcm-gen -p`
 //! generates.
 
-mod common;
+use crate::common;
 
 use std::path::PathBuf;
 

@@ -898,7 +898,7 @@ fn keys_cli_generates_fingerprints_and_rotates() {
 /// Cost of sign + verify of a 6-joint `motor_command_t`, ns per message: 15 batches of
 /// 20 000, reporting the fastest and the median batch (the machine is shared, so the
 /// fastest batch is the code's cost and the median what a loaded host sees). Run with
-/// `cargo test -p spine --test auth -- --ignored --nocapture sign_verify_cost`.
+/// `cargo test -p spine --test it auth::sign_verify_cost -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn sign_verify_cost() {

@@ -5,7 +5,7 @@
 //! bus. The balancer must balance through the serial path; with faults injected on the
 //! line, the driver's `status_t` must count each of them and the robot must still stand.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::sync::Mutex;

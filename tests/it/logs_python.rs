@@ -8,7 +8,7 @@
 //! The venv is made outside the namespace (pip needs PyPI). If it cannot be made, the
 //! test says so on stderr ("SKIPPED: …") and passes; nothing else is skipped.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -176,13 +176,13 @@ fn file_len(p: &Path) -> u64 {
 #[test]
 fn python_lcm_messages_logged_by_spine_decode_exactly() {
     const NAME: &str = "python_lcm_messages_logged_by_spine_decode_exactly";
-    if std::env::var_os("SPINE_TEST_IN_NETNS").is_none() {
+    if !common::netns::inside() {
         if let Err(why) = ensure_venv() {
             eprintln!("SKIPPED {NAME}: no Python lcm module: {why}");
             return;
         }
     }
-    if !reexec_in_private_netns(NAME) {
+    if !reexec_in_private_netns(module_path!(), NAME) {
         return;
     }
     let dir = tempfile::tempdir().expect("tempdir").keep();

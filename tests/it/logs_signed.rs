@@ -7,7 +7,7 @@
 //! truncated) must be counted or reported, never panic. No network: nothing here
 //! touches the bus.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -3,7 +3,7 @@
 //! That the output compiles and is byte-compatible is tested by the root crate's
 //! `tests/lcmgen_interop.rs`, which includes the generated corpus.
 
-mod common;
+use crate::common;
 
 use spine_lcmgen::{generate_rust, generate_rust_source, TypeDb};
 

@@ -7,7 +7,7 @@
 //! it is the same binary (`cargo install` builds it in release mode), with no source
 //! tree next to it. The `#[ignore]`d test at the end runs `cargo install` for real.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};

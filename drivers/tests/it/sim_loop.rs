@@ -24,9 +24,9 @@ fn receipt_to_tick_us(j: usize, period_us: i64) -> i64 {
 
 fn config(robot: &str) -> SafetyConfig {
     let text = match robot {
-        "arm3" => include_str!("../configs/arm3.toml"),
-        "arm2" => include_str!("../configs/arm2.toml"),
-        "balancer" => include_str!("../configs/balancer.toml"),
+        "arm3" => include_str!("../../configs/arm3.toml"),
+        "arm2" => include_str!("../../configs/arm2.toml"),
+        "balancer" => include_str!("../../configs/balancer.toml"),
         other => panic!("no config for {other}"),
     };
     SafetyConfig::from_toml_str(text).expect("example config parses")

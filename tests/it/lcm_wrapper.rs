@@ -2,7 +2,7 @@
 //! udpm:// inside a private network namespace, unsubscribing from inside a handler,
 //! handler panics, channel queues, and bad arguments.
 
-mod common;
+use crate::common;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -75,7 +75,10 @@ fn memq_typed_roundtrip() {
 
 #[test]
 fn udpm_typed_roundtrip_in_private_netns() {
-    if !common::netns::reexec_in_private_netns("udpm_typed_roundtrip_in_private_netns") {
+    if !common::netns::reexec_in_private_netns(
+        module_path!(),
+        "udpm_typed_roundtrip_in_private_netns",
+    ) {
         return;
     }
     typed_roundtrip("udpm://239.255.76.67:7667?ttl=0");

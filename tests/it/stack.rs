@@ -4,7 +4,7 @@
 //! The runs are serialised (one stack at a time) so that they do not compete for the
 //! machine's two cores.
 
-mod common;
+use crate::common;
 
 use std::sync::Mutex;
 use std::time::Duration;

@@ -1,0 +1,26 @@
+//! The root package's integration tests, one module per former `tests/*.rs` file, in one
+//! binary so that a change to the library links one test executable instead of twenty.
+//! Run one file's tests with `cargo test --test it logs::` (a test's name is
+//! `<module>::<test>`). `tests/driver_alloc.rs` stays a binary of its own: it installs a
+//! counting global allocator.
+
+mod common;
+
+mod auth;
+mod auth_stack;
+mod bad_input;
+mod cli;
+mod fuzz_regressions;
+mod guard;
+mod installed;
+mod launch_failures;
+mod lcm_spy_script;
+mod lcm_wrapper;
+mod lcmgen_interop;
+mod logs;
+mod logs_python;
+mod logs_signed;
+mod reliability;
+mod replay_loggers;
+mod serial;
+mod stack;
