@@ -19,7 +19,6 @@ use crate::common;
 use std::collections::HashMap;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
-use std::sync::Mutex;
 use std::time::Duration;
 
 use common::keys::{write_secret, Keys};
@@ -28,8 +27,6 @@ use common::stack::{errors_of, in_process, interrupt, logs, root, run_stack, Ses
 use spine::analysis::{self, Run};
 use spine::eventlog::LogReader;
 use spine::msg::{status_t, Message};
-
-static SERIAL: Mutex<()> = Mutex::new(());
 
 fn balancer_spec(secs: f64) -> StackSpec<'static> {
     StackSpec::new(
@@ -132,7 +129,7 @@ fn arm3_signed_controller_and_brain(sess: &Session, k: &Keys) -> (Child, Child) 
 
 #[test]
 fn signed_balancer_balances_as_the_unsigned_one_does() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let secs = 4.0;
     let (plain, _) = run_stack(&balancer_spec(secs));
     let k = Keys::new();
@@ -210,7 +207,7 @@ fn signed_balancer_balances_as_the_unsigned_one_does() {
 
 #[test]
 fn a_stray_process_cannot_move_any_actuator() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let k = Keys::new();
     // 1. a signed arm3 run to steal valid commands from
     let rec = Session::new("auth-rec");
@@ -421,7 +418,7 @@ fn fake_answers(run: &Run) -> usize {
 
 #[test]
 fn fake_joint_states_steer_an_unsigned_controller_but_not_a_signed_one() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let k = Keys::new();
     let fake = [
         "chaos",
@@ -484,7 +481,7 @@ fn fake_joint_states_steer_an_unsigned_controller_but_not_a_signed_one() {
 
 #[test]
 fn a_live_replay_of_signed_traffic_changes_nothing() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let k = Keys::new();
     let mut spec = signed(arm3_lockstep(3.0), &k);
     let replay = [
@@ -525,7 +522,7 @@ fn a_live_replay_of_signed_traffic_changes_nothing() {
 
 #[test]
 fn estop_asserts_unsigned_but_releases_only_signed() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let k = Keys::new();
     let sess = Session::new("auth-estop");
     let logger = sess.logger("12");
@@ -587,7 +584,7 @@ fn estop_asserts_unsigned_but_releases_only_signed() {
 
 #[test]
 fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let k = Keys::new();
     // each "host" has its own copy of the controller key, as after scp
     let (act, cer) = (k.dir.join("actuators"), k.dir.join("cerebellum"));
@@ -758,7 +755,7 @@ fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
 
 #[test]
 fn deputies_with_the_sheriff_key_obey_only_signed_orders() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let k = Keys::new();
     let sheriff = k.dir.join("sheriff.key");
     let st = Command::new(spine_bin())
@@ -913,7 +910,7 @@ fn bad_key_configuration_is_a_clear_error_before_anything_moves() {
 
 #[test]
 fn a_signed_log_replays_into_a_checking_controller_only_when_resigned() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let k = Keys::new();
     // the stand scenario's setpoint is constant, so the answers do not depend on which
     // state starts the replayed controller's clock

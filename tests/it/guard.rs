@@ -18,7 +18,6 @@ use std::collections::HashMap;
 use std::net::{Ipv4Addr, SocketAddrV4, UdpSocket};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use common::keys::Keys;
@@ -31,8 +30,6 @@ use spine::analysis::{self, Run};
 use spine::msg::Channels;
 use spine_wire::gen::Grammar;
 use spine_wire::udpm::{fragment_datagram, short_datagram};
-
-static SERIAL: Mutex<()> = Mutex::new(());
 
 fn group_socket(port: u16) -> UdpSocket {
     // SO_REUSEADDR is not needed: each socket binds its own port below
@@ -337,7 +334,7 @@ fn assert_upright(run: &Run, what: &str) {
 
 #[test]
 fn both_liblcm_crashes_sent_at_every_role_leave_every_process_alive() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let s = Session::new("guard");
     let keys = Keys::new();
     let run_dir = s.dir.join("run");
@@ -457,7 +454,7 @@ fn both_liblcm_crashes_sent_at_every_role_leave_every_process_alive() {
 
 #[test]
 fn a_60_s_datagram_fuzzer_finds_no_crash_and_no_memory_error() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let fuzz_s = 60;
     let s = Session::new("fuzz");
     let secs = (fuzz_s + 12).to_string();
@@ -610,7 +607,7 @@ fn a_60_s_datagram_fuzzer_finds_no_crash_and_no_memory_error() {
 
 #[test]
 fn without_the_guard_one_datagram_kills_the_logger() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let s = Session::new("noguard");
     let mut cmd = s.ns.command(spine_bin());
     cmd.args([

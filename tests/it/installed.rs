@@ -73,6 +73,8 @@ fn installed_binary_balances_the_balancer_from_the_root_folder() {
         !Path::new("/config").exists(),
         "/config would hide the built-in copies"
     );
+    // `spine launch balancer` runs the driver and the controller at real-time priority
+    let _g = common::stack_lock();
     let tmp = Scratch::new("stack");
     let exe = install(&tmp.0);
     let run = tmp.0.join("run");

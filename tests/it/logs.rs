@@ -11,7 +11,7 @@ use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
-use std::sync::{Mutex, OnceLock};
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use common::netns::{reexec_in_private_netns, NetNs};
@@ -20,9 +20,6 @@ use common::stack::{spawn, wait_all, Session};
 use spine::eventlog::{Damage, LogReader, LogWriter};
 use spine::lcm::Lcm;
 use spine::msg::{joint_state_t, motor_command_t, setpoint_t, status_t, Channels, Message};
-
-/// Stack runs are serialised so that they do not compete for the machine's two cores.
-static SERIAL: Mutex<()> = Mutex::new(());
 
 const PROBE: &str = "T/PROBE";
 
@@ -691,7 +688,7 @@ fn log_dump_filter_and_plot() {
 
 /// Records logger + driver + controller + brain for `secs`; returns the log path.
 fn record(robot: &str, law: &str, scenario: &str, q0: &str, secs: f64, lockstep: bool) -> PathBuf {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let sess = Session::new("logs");
     let logger = sess.logger("60");
     // the driver stops after `secs` of commanded simulated time, whatever the start-up
@@ -915,7 +912,7 @@ fn timed_replay_into_a_live_controller_reproduces_a_balancer_run() {
             ),
         }
     }
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let ns = NetNs::new("replay");
     let dir = tmpdir();
     let log2 = dir.join("replayed.lcmlog");
@@ -1150,7 +1147,7 @@ fn replay_speed_window_channels_remap_and_loop() {
 
 #[test]
 fn spy_shows_rates_sizes_and_decoded_latest_messages() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let ns = NetNs::new("spy");
     let dir = tmpdir();
     let driver = spawn(

@@ -3,6 +3,9 @@
 //! Run one file's tests with `cargo test --test it logs::` (a test's name is
 //! `<module>::<test>`). `tests/driver_alloc.rs` stays a binary of its own: it installs a
 //! counting global allocator.
+//!
+//! Tests that run whole stacks of real-time processes take [`common::stack_lock`], one lock
+//! for the whole binary (each file used to have its own, and the files never ran at once).
 
 mod common;
 

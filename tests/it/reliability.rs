@@ -5,15 +5,12 @@
 
 use crate::common;
 
-use std::sync::Mutex;
 use std::time::Duration;
 
 use common::netns::NetNs;
 use common::stack::{errors_of, in_process, max_tracking_err, run_stack, Session, StackSpec};
 use spine::analysis::{self, Run};
 use spine::msg::Channels;
-
-static SERIAL: Mutex<()> = Mutex::new(());
 
 /// nftables rules dropping `percent` % of LCM's packets at random inside the namespace.
 fn loss_rules(percent: u32) -> String {
@@ -41,7 +38,7 @@ fn tilt_after(run: &Run, t_from: f64) -> (f64, f64) {
 }
 
 fn balancer_under_loss(percent: u32) {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let rules = loss_rules(percent);
     let mut spec = StackSpec::new(
         "balancer",
@@ -88,7 +85,7 @@ fn arm_under_loss(
     secs: f64,
     t_from: f64,
 ) {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let rules = loss_rules(5);
     let max_err = |spec: &StackSpec<'_>| {
         let (run, _) = run_stack(spec);
@@ -155,7 +152,7 @@ fn arm2_tracks_within_twice_nominal_at_5_percent_loss() {
 
 #[test]
 fn garbage_on_every_channel_at_10_khz_while_balancing() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let mut spec = StackSpec::new(
         "balancer",
         "lqr_derived",
@@ -222,7 +219,7 @@ fn garbage_on_every_channel_at_10_khz_while_balancing() {
 
 /// Runs an arm3 driver with `chaos command VALUES` as its only controller.
 fn arm3_with_bad_controller(values: &str, extra: &[&str]) -> (Run, String) {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let sess = Session::new("bad");
     let logger = sess.logger("3.5");
     let driver = sess.arm3_driver("2.5");
@@ -309,7 +306,7 @@ fn out_of_range_commands_are_clamped_to_the_effort_limit() {
 
 #[test]
 fn nan_setpoints_are_rejected_by_the_controller() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let sess = Session::new("nansp");
     let logger = sess.logger("3.5");
     let driver = sess.arm3_driver("2.5");
@@ -348,7 +345,7 @@ fn nan_setpoints_are_rejected_by_the_controller() {
 
 #[test]
 fn a_stray_controller_makes_the_driver_go_safe_instead_of_mixing() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let sess = Session::new("stray");
     let logger = sess.logger("5");
     let driver = sess.arm3_driver("4");
@@ -432,7 +429,7 @@ fn duplicated_reordered_and_time_warped_commands_are_handled() {
 
 #[test]
 fn sigkill_each_role_in_turn_recovers_and_loses_no_logged_data() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let ns = NetNs::new("kill");
     let dir = tempfile::tempdir().expect("tempdir").keep();
     let run_dir = dir.join("run");

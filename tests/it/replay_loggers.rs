@@ -250,6 +250,8 @@ fn assert_lossy_logger(r: &Robot, log: &Path, dir: &Path) {
 
 fn runs(n: usize) {
     python::ensure_venv().expect("PyPI lcm for its lcm-logger");
+    // real-time stacks, one after another: not beside another file's
+    let _g = common::stack_lock();
     let mut totals: Vec<String> = Vec::new();
     for r in &ROBOTS {
         let mut compared = [0u64; 4];

@@ -8,15 +8,12 @@
 use crate::common;
 
 use std::path::Path;
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use common::netns::NetNs;
 use common::stack::{spawn, wait_all};
 use spine::analysis::Run;
 use spine::msg::Channels;
-
-static SERIAL: Mutex<()> = Mutex::new(());
 
 /// Runs emulator, serial driver, controller, brain and logger for `secs` of balancing
 /// from a 0.1 rad tilt; returns the log and the folder with the process logs.
@@ -131,7 +128,7 @@ fn final_tilts(run: &Run) -> (f64, f64) {
 
 #[test]
 fn balancer_balances_through_the_serial_board() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let (run, dir) = run_serial_stack(4.0, &[]);
     let (th1, th2) = final_tilts(&run);
     eprintln!(
@@ -167,7 +164,7 @@ fn balancer_balances_through_the_serial_board() {
 
 #[test]
 fn line_faults_are_counted_in_status_and_the_balancer_still_stands() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     // every 40th frame corrupted, every 97th loses a byte, garbage before every 131st,
     // every 211th lost whole, a board reset 1.5 s into the run, 60 ms of silence at 2.5 s
     let (run, dir) = run_serial_stack(

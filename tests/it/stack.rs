@@ -6,7 +6,6 @@
 
 use crate::common;
 
-use std::sync::Mutex;
 use std::time::Duration;
 
 use common::stack::{errors_of, in_process, run_stack, Session, StackSpec, ThreeHosts};
@@ -14,15 +13,13 @@ use spine::analysis::{self, Run};
 use spine::msg::Channels;
 use spine::node::brain::Scenario;
 
-static SERIAL: Mutex<()> = Mutex::new(());
-
 fn close(lcm: f64, local: f64, rel: f64, abs: f64) -> bool {
     (lcm - local).abs() <= rel * local.abs() + abs
 }
 
 #[test]
 fn balancer_over_lcm_matches_in_process() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let secs = 4.0;
     let spec = StackSpec::new(
         "balancer",
@@ -109,7 +106,7 @@ fn arm_run(
 
 #[test]
 fn arm3_pct_u4_over_lcm_matches_in_process() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     arm_run(
         "arm3",
         "pct",
@@ -123,7 +120,7 @@ fn arm3_pct_u4_over_lcm_matches_in_process() {
 
 #[test]
 fn arm3_pct_u5_perturbed_over_lcm_matches_in_process() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     arm_run(
         "arm3",
         "pct",
@@ -138,7 +135,7 @@ fn arm3_pct_u5_perturbed_over_lcm_matches_in_process() {
 #[test]
 fn arm3_pct_acc_a2_over_lcm_matches_in_process() {
     // the acceleration inner loop travels as MODE_ACCEL_LOOP with K4 and qdd*
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     arm_run(
         "arm3",
         "pct_acc",
@@ -152,7 +149,7 @@ fn arm3_pct_acc_a2_over_lcm_matches_in_process() {
 
 #[test]
 fn arm2_pd_plus_over_lcm_matches_in_process() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     arm_run(
         "arm2",
         "pd_plus",
@@ -166,7 +163,7 @@ fn arm2_pd_plus_over_lcm_matches_in_process() {
 
 #[test]
 fn arm2_npd_plus_over_lcm_matches_in_process() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     arm_run(
         "arm2",
         "npd_plus",
@@ -180,7 +177,7 @@ fn arm2_npd_plus_over_lcm_matches_in_process() {
 
 #[test]
 fn killed_controller_puts_the_driver_in_safe_mode_within_3_periods() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let sess = Session::new("kill");
     let logger = sess.logger("4");
     let driver = sess.arm3_driver("3");
@@ -238,7 +235,7 @@ fn killed_controller_puts_the_driver_in_safe_mode_within_3_periods() {
 
 #[test]
 fn three_hosts_through_deputies_balance_and_respawn() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let three = ThreeHosts::new();
     let dir = three.dir.clone();
     let run_dir = dir.join("run");
@@ -307,7 +304,7 @@ fn three_hosts_through_deputies_balance_and_respawn() {
 
 #[test]
 fn relaunching_twice_against_the_same_three_deputies_runs_every_process() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let three = ThreeHosts::new();
     let dir = three.dir.clone();
     // one launch, then two relaunches against the same running deputies (a relaunch
@@ -369,7 +366,7 @@ fn relaunching_twice_against_the_same_three_deputies_runs_every_process() {
 
 #[test]
 fn controller_first_then_driver_restarted_mid_run_recovers() {
-    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = common::stack_lock();
     let sess = Session::new("order");
     let logger = sess.logger("30");
     // controller and brain first: they wait for a driver

@@ -1,6 +1,7 @@
 //! Shared helpers for integration tests: private network namespaces so that UDP
-//! multicast never leaves a namespace the test made itself, paths to binaries, and
-//! checks of what the binary says on bad input.
+//! multicast never leaves a namespace the test made itself, paths to binaries, checks of
+//! what the binary says on bad input, the lock that keeps real-time stacks from running
+//! at once, and re-running one test of this binary in a child process.
 #![allow(dead_code)]
 
 pub mod cli;
@@ -11,10 +12,23 @@ pub mod stack;
 
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
+use std::sync::{Mutex, MutexGuard};
 
 /// The `spine` binary built for this test run.
 pub fn spine_bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_spine"))
+}
+
+/// Held by every test that runs a whole stack of real-time processes (a driver and a
+/// controller at SCHED_FIFO priority 50, started by the test or by `spine launch`), so
+/// that no two such stacks share the cores of a small test machine. One lock for the
+/// whole binary: each former test file had a `SERIAL` mutex of its own, which was enough
+/// while every file was a binary of its own and cargo ran those one after another. Tests
+/// that only start a logger, a spy, Python or short-lived tools still run beside them,
+/// as they did beside their own file's stack tests.
+pub fn stack_lock() -> MutexGuard<'static, ()> {
+    static STACKS: Mutex<()> = Mutex::new(());
+    STACKS.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// The name libtest gives test `test` of module `module` (pass `module_path!()`): the
@@ -50,3 +64,4 @@ pub fn run_child(mut cmd: Command, marker: &str, module: &str, test: &str) {
         "test {name} did not run in its child process (is the name right?):\n{stdout}\n{stderr}"
     );
 }
+
