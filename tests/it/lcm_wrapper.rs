@@ -86,8 +86,17 @@ fn udpm_typed_roundtrip_in_private_netns() {
 
 #[test]
 fn default_url_honours_lcm_default_url() {
-    // memq:// through the environment: a publish is received in the same instance.
-    std::env::set_var("LCM_DEFAULT_URL", "memq://");
+    // memq:// through the environment: a publish is received in the same instance. The
+    // variable is set for a child run of this test only: set_var here would give every
+    // stack that another test of this binary starts afterwards a memq:// bus.
+    if !common::rerun_alone(
+        module_path!(),
+        "default_url_honours_lcm_default_url",
+        &[("LCM_DEFAULT_URL", "memq://")],
+    ) {
+        return;
+    }
+    assert_eq!(std::env::var("LCM_DEFAULT_URL").as_deref(), Ok("memq://"));
     let mut lcm = Lcm::new(None).expect("create from LCM_DEFAULT_URL");
     let n = Arc::new(AtomicUsize::new(0));
     let n2 = Arc::clone(&n);

@@ -65,3 +65,20 @@ pub fn run_child(mut cmd: Command, marker: &str, module: &str, test: &str) {
     );
 }
 
+/// Set in the child run of [`rerun_alone`].
+const RERUN_VAR: &str = "SPINE_TEST_RERUN";
+
+/// Returns `true` in the child run, where the caller should run its body. Otherwise runs
+/// test `test` of module `module` (pass `module_path!()`) again, alone, in a child of this
+/// test binary with `env` set, asserts that it passed, and returns `false`. For tests
+/// that need an environment variable of their own: `std::env::set_var` would reach every
+/// process that the other tests of this binary start meanwhile.
+pub fn rerun_alone(module: &str, test: &str, env: &[(&str, &str)]) -> bool {
+    if std::env::var_os(RERUN_VAR).is_some() {
+        return true;
+    }
+    let mut cmd = Command::new(std::env::current_exe().expect("current test executable"));
+    cmd.envs(env.iter().copied());
+    run_child(cmd, RERUN_VAR, module, test);
+    false
+}
