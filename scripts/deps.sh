@@ -4,7 +4,7 @@
 set -euo pipefail
 
 # liblcm-java, libjchart2d-java and a JDK: scripts/lcm-spy.sh and its test; valgrind:
-# the datagram fuzzer's memory check (tests/guard.rs)
+# the datagram fuzzer's memory check (tests/it/guard.rs)
 SPINE_DEBS=(liblcm-dev liblcm-bin libglib2.0-dev libclang-dev pkg-config
             iproute2 nftables util-linux python3 fonts-dejavu-core procps
             liblcm-java libjchart2d-java openjdk-17-jdk-headless valgrind)

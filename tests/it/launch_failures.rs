@@ -3,7 +3,7 @@
 //! launch exit non-zero; the same for a process on a deputy's host, whose output comes
 //! with the deputy's report; and a deputy that ran a process for one launch starts it
 //! again for the next, also after a sheriff that was killed mid-run. Each test runs in a
-//! private network namespace it creates (the three-host relaunch is in tests/stack.rs).
+//! private network namespace it creates (the three-host relaunch is in tests/it/stack.rs).
 
 use crate::common;
 

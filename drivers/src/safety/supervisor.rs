@@ -12,7 +12,7 @@
 //! publish status_t from sup.status()
 //! ```
 //!
-//! Guarantees (tested, and property-tested in `tests/safety_props.rs`):
+//! Guarantees (tested, and property-tested in `tests/it/safety_props.rs`):
 //! - `tick` always returns a finite command within the configured limits;
 //! - it returns the safe command whenever the latest accepted command is older than
 //!   `N = watchdog_periods` periods (`age > N·period`), so with ticks every period the

@@ -1,6 +1,6 @@
 //! Byte compatibility with lcm-gen 1.3.1's C output: for seeded random values of the corpus
 //! types, the bytes of the dynamic codec (equal to the generated Rust code's, see the root
-//! `tests/lcmgen_interop.rs`) are decoded by the C code `/usr/bin/lcm-gen -c` emits (all bytes
+//! `tests/it/lcmgen_interop.rs`) are decoded by the C code `/usr/bin/lcm-gen -c` emits (all bytes
 //! consumed) and re-encoded by it to the very same bytes.
 //!
 //! lcm-gen 1.3.1's C cannot compile mutually recursive types (each header needs the other's

@@ -1,7 +1,7 @@
 //! Rust emitter: output shape (no inner attributes, docs from the .lcm files, modules per
 //! package, raw identifiers, array/Vec choice), determinism and write-if-changed.
 //! That the output compiles and is byte-compatible is tested by the root crate's
-//! `tests/lcmgen_interop.rs`, which includes the generated corpus.
+//! `tests/it/lcmgen_interop.rs`, which includes the generated corpus.
 
 use crate::common;
 

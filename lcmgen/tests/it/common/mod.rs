@@ -1,4 +1,4 @@
-//! Test support shared by lcmgen's tests and the root crate's `tests/lcmgen_interop.rs`
+//! Test support shared by lcmgen's tests and the root crate's `tests/it/lcmgen_interop.rs`
 //! (included there by `#[path]`): corpus location, running the real `/usr/bin/lcm-gen -p`,
 //! seeded random values for any type, and encoding them with lcm-gen's Python output.
 #![allow(dead_code)]
