@@ -212,7 +212,7 @@ mod tests {
             k2: k,
             k3: Matrix3::identity() * 10.0,
         };
-        let q = Vector3::new(-0.88, 1.34, 0.33);
+        let q = Vector3::from(spine_sim::arm3::Q_U);
         let r = Reference::hold(q);
         let u = law.step(&State::new(q, Vector3::zeros()), &r, 1e-3);
         assert_eq!(u, Command::Torque(arm.gravity(&q)));

@@ -8,7 +8,7 @@
 
 use crate::law::Reference;
 use nalgebra::{SVector, Vector2, Vector3, Vector4};
-use spine_sim::arm3::{Arm3, KinematicsError};
+use spine_sim::arm3::{Arm3, KinematicsError, Q_U};
 
 /// The two timing cases of seed 000.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -49,7 +49,7 @@ impl Arm3Line {
             start_m: Vector2::new(0.8, 0.0),
             end_m: Vector2::new(0.0, 0.8),
             hand_angle_rad: std::f64::consts::FRAC_PI_4,
-            hint: Vector3::new(-0.88, 1.34, 0.33),
+            hint: Vector3::from(Q_U),
         }
     }
 
@@ -244,11 +244,7 @@ mod tests {
         for case in [LineCase::Uniform, LineCase::Accelerating] {
             let mut line = Arm3Line::paper(case);
             let r0 = line.at(0.0).unwrap();
-            assert!(
-                (r0.q - Vector3::new(-0.88, 1.34, 0.33)).norm() < 0.01,
-                "{:?}",
-                r0.q
-            );
+            assert!((r0.q - Vector3::from(Q_U)).norm() < 0.01, "{:?}", r0.q);
             let tf = case.duration_s();
             let dt = 1e-3;
             let mut prev = r0;
@@ -276,7 +272,7 @@ mod tests {
         // The uniform case's initial joint rates are the table's q̇(0) (MODELS.md A).
         let r = Arm3Line::paper(LineCase::Uniform).at(0.0).unwrap();
         assert!(
-            (r.qd - Vector3::new(-0.22, 0.89, -0.67)).norm() < 0.02,
+            (r.qd - Vector3::from(spine_sim::arm3::QD_U)).norm() < 0.02,
             "{:?}",
             r.qd
         );

@@ -12,7 +12,7 @@ use crate::runner::{run_loop, Trace};
 use anyhow::{anyhow, Result};
 use spine_controllers::trajectory::{Arm3Line, LineCase};
 use spine_controllers::{build_law, Setpoint};
-use spine_sim::arm3::Arm3;
+use spine_sim::arm3::{Arm3, QD_U, QD_UP, Q_P, Q_U};
 use spine_sim::plants::Arm3Plant;
 use spine_sim::SimPlant;
 use std::path::Path;
@@ -34,10 +34,6 @@ pub struct Run {
     pub verdict: &'static str,
 }
 
-const Q_U: [f64; 3] = [-0.88, 1.34, 0.33];
-const QD_U: [f64; 3] = [-0.22, 0.89, -0.67];
-const Q_P: [f64; 3] = [-1.08, 1.54, 0.13];
-const QD_UP: [f64; 3] = [-0.40, 1.09, -0.87];
 const ZERO: [f64; 3] = [0.0; 3];
 
 /// The runs, in table order, then the references.

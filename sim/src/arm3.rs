@@ -20,6 +20,18 @@ use crate::trig::SinCosNear;
 use nalgebra::{Matrix2x3, Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
+/// The papers' initial states of the arm (MODELS.md A, "Initial states"), for the tests,
+/// the experiments and the examples to share instead of retyping: runs U and A start at
+/// `Q_U` (with `QD_U` in U, at rest in A), the perturbed runs at `Q_P` (with `QD_UP` in
+/// U-perturbed). `Q_U` is also the point of the IK branch the line task follows.
+pub const Q_U: [f64; 3] = [-0.88, 1.34, 0.33];
+/// q̇(0) of run U, rad/s.
+pub const QD_U: [f64; 3] = [-0.22, 0.89, -0.67];
+/// q(0) of the perturbed runs, rad.
+pub const Q_P: [f64; 3] = [-1.08, 1.54, 0.13];
+/// q̇(0) of run U-perturbed, rad/s.
+pub const QD_UP: [f64; 3] = [-0.40, 1.09, -0.87];
+
 /// Physical parameters of the 3-link arm (MODELS.md A table).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -27,6 +27,7 @@ use common::stack::{errors_of, in_process, interrupt, logs, root, run_stack, Ses
 use spine::analysis::{self, Run};
 use spine::eventlog::LogReader;
 use spine::msg::{status_t, Message};
+use spine_sim::arm3::Q_U;
 
 fn balancer_spec(secs: f64) -> StackSpec<'static> {
     StackSpec::new(
@@ -111,7 +112,8 @@ fn sighup(c: &Child) {
 /// A simulated arm3 driver at the paper's start q0, checking keys; `run` bounds its run.
 fn arm3_signed_driver(sess: &Session, k: &Keys, run: &[&str]) -> Child {
     let da = k.driver_args();
-    let mut a = vec!["driver", "sim", "--robot", "arm3", "--q0=-0.88,1.34,0.33"];
+    let q0 = format!("--q0={}", common::csv(&Q_U));
+    let mut a = vec!["driver", "sim", "--robot", "arm3", &q0];
     a.extend(run);
     a.extend(da.iter().map(String::as_str));
     sess.spawn("driver", &a)
@@ -299,7 +301,7 @@ fn a_stray_process_cannot_move_any_actuator() {
     sess.stop(vec![], logger);
 
     let run = sess.read("arm3");
-    let q0 = [-0.88, 1.34, 0.33];
+    let q0 = Q_U;
     assert!(run.states.len() > 5000, "{}", logs(&sess.dir));
     let moved = run
         .states
@@ -384,14 +386,7 @@ fn diff_from_in_process(run: &Run, spec: &StackSpec<'_>) -> (f64, usize) {
 }
 
 fn arm3_lockstep(secs: f64) -> StackSpec<'static> {
-    let mut spec = StackSpec::new(
-        "arm3",
-        "pct",
-        "line-u",
-        &[-0.88, 1.34, 0.33],
-        &[0.0; 3],
-        secs,
-    );
+    let mut spec = StackSpec::new("arm3", "pct", "line-u", &Q_U, &[0.0; 3], secs);
     spec.lockstep = true;
     spec
 }

@@ -28,6 +28,7 @@ use common::stack::{interrupt, logs, root, wait_all, Session};
 use rand::SeedableRng;
 use spine::analysis::{self, Run};
 use spine::msg::Channels;
+use spine_sim::arm3::Q_U;
 use spine_wire::gen::Grammar;
 use spine_wire::udpm::{fragment_datagram, short_datagram};
 
@@ -380,7 +381,7 @@ fn both_liblcm_crashes_sent_at_every_role_leave_every_process_alive() {
         "sim".into(),
         "--robot".into(),
         "arm3".into(),
-        "--q0=-0.88,1.34,0.33".into(),
+        format!("--q0={}", common::csv(&Q_U)),
         "--duration-s".into(),
         "9".into(),
     ];

@@ -11,6 +11,7 @@ use common::netns::NetNs;
 use common::stack::{errors_of, in_process, max_tracking_err, run_stack, Session, StackSpec};
 use spine::analysis::{self, Run};
 use spine::msg::Channels;
+use spine_sim::arm3::{QD_U, Q_U};
 
 /// nftables rules dropping `percent` % of LCM's packets at random inside the namespace.
 fn loss_rules(percent: u32) -> String {
@@ -126,15 +127,7 @@ fn arm_under_loss(
 
 #[test]
 fn arm3_tracks_within_twice_nominal_at_5_percent_loss() {
-    arm_under_loss(
-        "arm3",
-        "pct",
-        "line-u",
-        &[-0.88, 1.34, 0.33],
-        &[-0.22, 0.89, -0.67],
-        4.0,
-        0.0,
-    );
+    arm_under_loss("arm3", "pct", "line-u", &Q_U, &QD_U, 4.0, 0.0);
 }
 
 #[test]

@@ -20,6 +20,7 @@ use common::python;
 use common::stack::{interrupt, root, wait_all, Session};
 use spine::msg::Channels;
 use spine::node::offline::{offline_replay_cores, OfflineReport};
+use spine_sim::arm3::Q_U;
 
 const SUITE_RUNS: usize = 2;
 const FULL_RUNS: usize = 20;
@@ -30,7 +31,7 @@ struct Robot {
     name: &'static str,
     law: &'static str,
     scenario: &'static str,
-    q0: Option<&'static str>,
+    q0: Option<&'static [f64]>,
 }
 
 const ROBOTS: [Robot; 3] = [
@@ -38,13 +39,13 @@ const ROBOTS: [Robot; 3] = [
         name: "arm2",
         law: "npd_plus",
         scenario: "sinusoid",
-        q0: Some("1.0,0.5"),
+        q0: Some(&[1.0, 0.5]),
     },
     Robot {
         name: "arm3",
         law: "pct",
         scenario: "line-u",
-        q0: Some("-0.88,1.34,0.33"),
+        q0: Some(&Q_U),
     },
     Robot {
         name: "balancer",
@@ -101,7 +102,7 @@ fn record(r: &Robot) -> (Session, Vec<(&'static str, PathBuf)>) {
         foreign_logger(&sess, &python::venv().join("bin/lcm-logger"), &path("pypi")),
     ];
     std::thread::sleep(Duration::from_millis(500));
-    let q0 = r.q0.map(|q| format!("--q0={q}"));
+    let q0 = r.q0.map(|q| format!("--q0={}", common::csv(q)));
     let mut dargs = vec![
         "driver",
         "sim",

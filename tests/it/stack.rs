@@ -12,6 +12,7 @@ use common::stack::{errors_of, in_process, run_stack, Session, StackSpec, ThreeH
 use spine::analysis::{self, Run};
 use spine::msg::Channels;
 use spine::node::brain::Scenario;
+use spine_sim::arm3::{QD_U, QD_UP, Q_P, Q_U};
 
 fn close(lcm: f64, local: f64, rel: f64, abs: f64) -> bool {
     (lcm - local).abs() <= rel * local.abs() + abs
@@ -107,44 +108,20 @@ fn arm_run(
 #[test]
 fn arm3_pct_u4_over_lcm_matches_in_process() {
     let _g = common::stack_lock();
-    arm_run(
-        "arm3",
-        "pct",
-        "line-u",
-        &[-0.88, 1.34, 0.33],
-        &[-0.22, 0.89, -0.67],
-        4.0,
-        0.0,
-    );
+    arm_run("arm3", "pct", "line-u", &Q_U, &QD_U, 4.0, 0.0);
 }
 
 #[test]
 fn arm3_pct_u5_perturbed_over_lcm_matches_in_process() {
     let _g = common::stack_lock();
-    arm_run(
-        "arm3",
-        "pct",
-        "line-u",
-        &[-1.08, 1.54, 0.13],
-        &[-0.40, 1.09, -0.87],
-        4.0,
-        0.0,
-    );
+    arm_run("arm3", "pct", "line-u", &Q_P, &QD_UP, 4.0, 0.0);
 }
 
 #[test]
 fn arm3_pct_acc_a2_over_lcm_matches_in_process() {
     // the acceleration inner loop travels as MODE_ACCEL_LOOP with K4 and qdd*
     let _g = common::stack_lock();
-    arm_run(
-        "arm3",
-        "pct_acc",
-        "line-a",
-        &[-0.88, 1.34, 0.33],
-        &[0.0; 3],
-        1.05,
-        0.0,
-    );
+    arm_run("arm3", "pct_acc", "line-a", &Q_U, &[0.0; 3], 1.05, 0.0);
 }
 
 #[test]

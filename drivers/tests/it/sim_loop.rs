@@ -12,7 +12,7 @@ use spine_sim::arm3::Arm3;
 use spine_sim::{ActuatorCommand, JointSample, Manipulator};
 
 const SESSION: i64 = 0x5EED;
-const Q0: [f64; 3] = [-0.88, 1.34, 0.33];
+const Q0: [f64; 3] = spine_sim::arm3::Q_U;
 /// Commands arrive this long after the period starts; the tick runs at its end.
 const RECV_OFFSET_US: i64 = 200;
 
@@ -126,7 +126,7 @@ fn example_configs_fit_their_plants() {
 fn arm3_effort_limits_leave_headroom_over_gravity() {
     let arm = Arm3::paper();
     let lim = config("arm3").effort_limit;
-    for q in [Q0, [-1.08, 1.54, 0.13], [0.0, 0.0, 0.0]] {
+    for q in [Q0, spine_sim::arm3::Q_P, [0.0, 0.0, 0.0]] {
         let g = arm.gravity(&Vector3::from_column_slice(&q));
         for j in 0..3 {
             assert!(

@@ -3,7 +3,7 @@
 //! the paper's gain on the derived model (an unstable eigenvalue near +40).
 
 use nalgebra::{RowSVector, Vector2, Vector3};
-use spine_sim::arm3::Arm3;
+use spine_sim::arm3::{Arm3, QD_U, Q_U};
 use spine_sim::balancer::Balancer;
 use spine_sim::plants::Arm3Plant;
 use spine_sim::Manipulator;
@@ -32,11 +32,8 @@ fn run_case_u(gravity: bool, track_rate: bool, k2: Vector3<f64>) -> f64 {
     let arm = Arm3::paper();
     let k3 = Vector3::new(10.0, 10.0, 10.0);
     let mut p = Arm3Plant::new(arm.clone());
-    p.set_state(
-        &Vector3::new(-0.88, 1.34, 0.33),
-        &Vector3::new(-0.22, 0.89, -0.67),
-    )
-    .expect("finite");
+    p.set_state(&Vector3::from(Q_U), &Vector3::from(QD_U))
+        .expect("finite");
     let mut hint = p.q();
     let mut worst: f64 = 0.0;
     for k in 0..4000 {

@@ -3,7 +3,7 @@
 
 use nalgebra::{SVector, Vector2, Vector3};
 use spine_sim::arm2::{Arm2, Arm2Params};
-use spine_sim::arm3::Arm3;
+use spine_sim::arm3::{Arm3, QD_U, Q_U};
 use spine_sim::balancer::{Balancer, BalancerParams, SVector6};
 use spine_sim::integrate::{dopri5, DopriOptions};
 
@@ -35,7 +35,7 @@ where
 #[test]
 fn arm3_energy_conserved() {
     let arm = Arm3::paper();
-    let x0 = SVector::<f64, 6>::new(-0.88, 1.34, 0.33, -0.22, 0.89, -0.67);
+    let x0 = SVector::<f64, 6>::from_iterator(Q_U.into_iter().chain(QD_U));
     let f = |_t: f64, x: &SVector<f64, 6>| {
         let q = Vector3::new(x[0], x[1], x[2]);
         let qd = Vector3::new(x[3], x[4], x[5]);

@@ -5,7 +5,7 @@ use nalgebra::{SMatrix, SVector, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use spine_sim::arm2::{Arm2, Arm2Params};
-use spine_sim::arm3::Arm3;
+use spine_sim::arm3::{Arm3, Q_U};
 use spine_sim::balancer::{Balancer, BalancerParams, SVector6};
 use spine_sim::Manipulator;
 
@@ -124,7 +124,7 @@ fn arm2_params_validate() {
 #[test]
 fn arm3_fk_of_start_point() {
     let arm = Arm3::paper();
-    let p = arm.fk(&Vector3::new(-0.88, 1.34, 0.33));
+    let p = arm.fk(&Vector3::from(Q_U));
     assert!((p.x - 0.800).abs() < 5e-4, "{p}");
     assert!((p.y - 0.002).abs() < 5e-4, "{p}");
 }
@@ -132,7 +132,7 @@ fn arm3_fk_of_start_point() {
 #[test]
 fn arm3_ik_fk_round_trip_along_task_line() {
     let arm = Arm3::paper();
-    let hint = Vector3::new(-0.88, 1.34, 0.33);
+    let hint = Vector3::from(Q_U);
     let hand = std::f64::consts::FRAC_PI_4;
     let q0 = arm
         .ik(Vector2::new(0.8, 0.0), hand, &hint)

@@ -5,7 +5,7 @@
 
 use nalgebra::{Vector2, Vector3};
 use spine_sim::arm2::Arm2;
-use spine_sim::arm3::Arm3;
+use spine_sim::arm3::{Arm3, QD_U, Q_U};
 use spine_sim::balancer::Balancer;
 use spine_sim::config::{plant_from_file, plant_toml_path, Arm2Config, Arm3Config, BalancerConfig};
 use spine_sim::plants::{by_name, Arm2Plant, Arm3Plant, BalancerPlant};
@@ -132,11 +132,8 @@ fn divergence_is_reported_and_state_kept_finite() {
 fn rk4_zoh_fourth_order_on_arm3() {
     let run = |sub: usize| {
         let mut p = Arm3Plant::new(Arm3::paper()).with_substeps(sub);
-        p.set_state(
-            &Vector3::new(-0.88, 1.34, 0.33),
-            &Vector3::new(-0.22, 0.89, -0.67),
-        )
-        .expect("finite");
+        p.set_state(&Vector3::from(Q_U), &Vector3::from(QD_U))
+            .expect("finite");
         let period = 0.02;
         for k in 0..25 {
             let t = k as f64 * period;
@@ -209,7 +206,7 @@ fn arm2_sticks_below_static_friction_and_breaks_away_above() {
 fn accel_loop_is_stable_where_naive_sampled_feedback_diverges() {
     // hold the start pose with gravity compensation, K4 = (25, 20, 10), q̈* = 0
     let arm = Arm3::paper();
-    let q0 = Vector3::new(-0.88, 1.34, 0.33);
+    let q0 = Vector3::from(Q_U);
     let k4 = Vector3::new(25.0, 20.0, 10.0);
     let (kp, kd) = (
         Vector3::new(230.0, 150.0, 40.0),

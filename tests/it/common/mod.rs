@@ -19,6 +19,11 @@ pub fn spine_bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_spine"))
 }
 
+/// `v` as a command-line list, `1.5,-0.25` (shortest round-trip decimals).
+pub fn csv(v: &[f64]) -> String {
+    v.iter().map(f64::to_string).collect::<Vec<_>>().join(",")
+}
+
 /// Held by every test that runs a whole stack of real-time processes (a driver and a
 /// controller at SCHED_FIFO priority 50, started by the test or by `spine launch`), so
 /// that no two such stacks share the cores of a small test machine. One lock for the

@@ -11,6 +11,7 @@ use super::spine_bin;
 use spine::analysis::Run;
 use spine::msg::Channels;
 use spine::node::brain::Scenario;
+use spine_sim::arm3::Q_U;
 
 /// The repository root (tests run processes from there so config/ is found).
 pub fn root() -> PathBuf {
@@ -315,8 +316,9 @@ impl Session {
         spawn(&self.ns, &self.dir, name, args)
     }
 
-    /// A simulated arm3 driver at the paper's start q = (-0.88, 1.34, 0.33), for `secs`.
+    /// A simulated arm3 driver at the paper's start q = `Q_U`, at rest, for `secs`.
     pub fn arm3_driver(&self, secs: &str) -> Child {
+        let q0 = format!("--q0={}", super::csv(&Q_U));
         self.spawn(
             "driver",
             &[
@@ -324,7 +326,7 @@ impl Session {
                 "sim",
                 "--robot",
                 "arm3",
-                "--q0=-0.88,1.34,0.33",
+                &q0,
                 "--duration-s",
                 secs,
             ],
