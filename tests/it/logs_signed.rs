@@ -1,26 +1,27 @@
 //! The offline log tools on a signed stack's log: `spine.signed_t` envelopes on
 //! `<ROBOT>/MOTOR_COMMAND` and `<ROBOT>/SETPOINT` (SECURITY.md). The log is built
-//! in-process (an arm2 NPD+ controller core answering states, its commands and the
-//! brain's setpoints signed with freshly generated keys); `Run::from_log`, offline
-//! replay and `spine log dump` must see the wrapped messages with exact values, the
-//! envelope's metadata marked unverified, and corrupt envelopes (payload_len wrong,
-//! truncated) must be counted or reported, never panic. No network: nothing here
-//! touches the bus.
+//! in-process: an arm2 NPD+ controller core answers offline replay's synthetic run
+//! (`common::arm2_run`, the one the library's unit tests of offline replay use), and its
+//! commands and the brain's setpoints are signed with freshly generated keys.
+//! `Run::from_log`, offline replay and `spine log dump` must see the wrapped messages with
+//! exact values, the envelope's metadata marked unverified, and corrupt envelopes
+//! (payload_len wrong, truncated) must be counted or reported, never panic. No network:
+//! nothing here touches the bus.
 
 use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use common::arm2_run::{self, arm2_law, setpoint, Item, ROBOT};
 use common::spine_bin;
 use spine::analysis::Run;
 use spine::auth::{signed_t, Key, KeyRing, Signer};
 use spine::eventlog::{LogReader, LogWriter};
-use spine::msg::{joint_state_t, motor_command_t, setpoint_t, Channels, Message};
+use spine::msg::{motor_command_t, Channels, Message};
 use spine::node::control_core::{ControllerCore, StateOutcome};
 use spine::node::offline::offline_replay;
 
-const ROBOT: &str = "arm2";
 const CONTROLLER_SOURCE: i64 = 1001;
 const BRAIN_SOURCE: i64 = 2001;
 const FIRST_CMD_SEQ: i64 = 5_000;
@@ -36,11 +37,6 @@ fn gains_path() -> PathBuf {
     root().join("config/robots/arm2/gains.toml")
 }
 
-fn arm2_law() -> Box<dyn spine_controllers::DynLaw> {
-    let gains = std::fs::read_to_string(gains_path()).expect("arm2 gains");
-    spine_controllers::build_law(ROBOT, "npd_plus", &gains).expect("arm2 law")
-}
-
 fn signer(role: &str, source_id: i64, first_seq: i64) -> (Signer, String) {
     let key = Key::generate(role, None).expect("key");
     let key_id = key.key_id.clone();
@@ -48,37 +44,6 @@ fn signer(role: &str, source_id: i64, first_seq: i64) -> (Signer, String) {
     ring.add(key).expect("ring");
     let s = Signer::with_first_seq(ring, role, source_id, first_seq).expect("signer");
     (s, key_id)
-}
-
-fn state(k: i64) -> joint_state_t {
-    let x = k as f64 * 1e-3;
-    joint_state_t {
-        utime: T0_US + k * 1000,
-        seq: k,
-        session_id: 99,
-        num_joints: 2,
-        names: vec!["q1".into(), "q2".into()],
-        position: vec![1.0 - x, 0.5 + x * x],
-        velocity: vec![-1.0, 2.0 * x],
-        acceleration: vec![0.0; 2],
-        effort: vec![0.0; 2],
-        status: vec![0; 2],
-        ..Default::default()
-    }
-}
-
-fn setpoint(k: i64) -> setpoint_t {
-    let t = k as f64 * 1e-3;
-    setpoint_t {
-        seq: k,
-        t_s: t,
-        num_joints: 2,
-        names: vec!["q1".into(), "q2".into()],
-        q: vec![t.sin(), t.cos()],
-        qd: vec![t.cos(), -t.sin()],
-        qdd: vec![-t.sin(), -t.cos()],
-        ..Default::default()
-    }
 }
 
 /// One logged event: (log time µs, channel, bytes).
@@ -94,9 +59,8 @@ struct SignedRun {
     command_sign_us: Vec<i64>,
 }
 
-/// States 0..200; the brain's burst of setpoints for t = 0..50 ms after state 4, then
-/// one per state; the controller core answers in that order. Commands and setpoints
-/// are signed; `tamper` changes one command's value[1] before it is signed (what the
+/// Offline replay's arm2 run ([`arm2_run::stream`]) of 200 states, the setpoint burst after
+/// state 4; the controller core answers in that order. Commands and setpoints are signed; `tamper` changes one command's value[1] before it is signed (what the
 /// controller sent differs from what the law computes).
 fn signed_run(tamper: Option<usize>) -> SignedRun {
     let ch = Channels::for_robot(ROBOT);
@@ -111,39 +75,38 @@ fn signed_run(tamper: Option<usize>) -> SignedRun {
         command_sign_us: Vec::new(),
     };
     let mut t_us = T0_US;
-    let mut next_sp = 0;
-    for k in 0..200 {
-        let s = state(k);
-        t_us += 100;
-        run.events
-            .push((t_us, ch.joint_state(), s.encode().expect("state")));
-        if let StateOutcome::Answered { .. } = core.on_state(&s) {
-            let mut c = core.cmd.clone();
-            c.utime = t_us + 50;
-            c.seq = run.commands.len() as i64;
-            c.source_id = CONTROLLER_SOURCE;
-            if tamper == Some(run.commands.len()) {
-                c.value[1] += 1e-9;
+    for item in arm2_run::stream(200, 4) {
+        match item {
+            Item::State(s) => {
+                t_us += 100;
+                run.events
+                    .push((t_us, ch.joint_state(), s.encode().expect("state")));
+                if let StateOutcome::Answered { .. } = core.on_state(&s) {
+                    let mut c = core.cmd.clone();
+                    c.utime = t_us + 50;
+                    c.seq = run.commands.len() as i64;
+                    c.source_id = CONTROLLER_SOURCE;
+                    if tamper == Some(run.commands.len()) {
+                        c.value[1] += 1e-9;
+                    }
+                    let bytes = ctl
+                        .sign_message(&ch.motor_command(), c.utime, &c)
+                        .expect("sign command");
+                    t_us += 100;
+                    run.events.push((t_us, ch.motor_command(), bytes));
+                    run.command_sign_us.push(c.utime);
+                    run.commands.push(c);
+                }
             }
-            let bytes = ctl
-                .sign_message(&ch.motor_command(), c.utime, &c)
-                .expect("sign command");
-            t_us += 100;
-            run.events.push((t_us, ch.motor_command(), bytes));
-            run.command_sign_us.push(c.utime);
-            run.commands.push(c);
-        }
-        let burst = if k == 4 { 51 } else { usize::from(k > 4) };
-        for _ in 0..burst {
-            let sp = setpoint(next_sp);
-            next_sp += 1;
-            core.on_setpoint(sp.clone());
-            t_us += 10;
-            let bytes = brain
-                .sign_message(&ch.setpoint(), t_us, &sp)
-                .expect("sign setpoint");
-            run.events.push((t_us, ch.setpoint(), bytes));
-            run.setpoints += 1;
+            Item::Setpoint(sp) => {
+                core.on_setpoint(sp.clone());
+                t_us += 10;
+                let bytes = brain
+                    .sign_message(&ch.setpoint(), t_us, &sp)
+                    .expect("sign setpoint");
+                run.events.push((t_us, ch.setpoint(), bytes));
+                run.setpoints += 1;
+            }
         }
     }
     assert!(run.commands.len() > 150, "the core answered too few states");

@@ -3,49 +3,10 @@
 
 use super::*;
 
-fn arm2_law() -> Box<dyn DynLaw> {
-    let gains = include_str!("../../../config/robots/arm2/gains.toml");
-    spine_controllers::build_law("arm2", "npd_plus", gains).expect("arm2 law")
-}
+#[path = "../../../tests/it/common/arm2_run.rs"]
+mod arm2_run;
 
-#[derive(Clone)]
-enum Item {
-    State(joint_state_t),
-    Setpoint(setpoint_t),
-}
-
-fn state(k: i64) -> joint_state_t {
-    let x = k as f64 * 1e-3;
-    joint_state_t {
-        utime: 1_000_000 + k * 1000,
-        seq: k,
-        session_id: 99,
-        num_joints: 2,
-        names: vec!["q1".into(), "q2".into()],
-        position: vec![1.0 - x, 0.5 + x * x],
-        velocity: vec![-1.0, 2.0 * x],
-        acceleration: vec![0.0; 2],
-        effort: vec![0.0; 2],
-        status: vec![0; 2],
-        ..Default::default()
-    }
-}
-
-fn setpoint(k: i64) -> setpoint_t {
-    // samples every 1.3 ms: the controller extrapolates between them
-    let t = k as f64 * 1.3e-3;
-    setpoint_t {
-        source_id: 5,
-        seq: k,
-        t_s: t,
-        num_joints: 2,
-        names: vec!["q1".into(), "q2".into()],
-        q: vec![t.sin(), t.cos()],
-        qd: vec![t.cos(), -t.sin()],
-        qdd: vec![-t.sin(), -t.cos()],
-        ..Default::default()
-    }
-}
+use arm2_run::{arm2_law, setpoint, Item};
 
 /// A controller process (source `source_id`) answering `order` as it receives it:
 /// the commands it publishes.
@@ -106,24 +67,9 @@ fn write_log_without(
     f
 }
 
-/// States 0..300; the brain's burst of setpoints for the first 50 samples after
-/// state `burst_after`, then one setpoint per state.
+/// [`arm2_run::stream`] of 300 states.
 fn stream(burst_after: i64) -> Vec<Item> {
-    let mut v = Vec::new();
-    let mut next_sp = 0;
-    for k in 0..300 {
-        v.push(Item::State(state(k)));
-        if k == burst_after {
-            for j in 0..=50 {
-                v.push(Item::Setpoint(setpoint(j)));
-            }
-            next_sp = 51;
-        } else if k > burst_after {
-            v.push(Item::Setpoint(setpoint(next_sp)));
-            next_sp += 1;
-        }
-    }
-    v
+    arm2_run::stream(300, burst_after)
 }
 
 fn offline(f: &tempfile::NamedTempFile) -> OfflineReport {

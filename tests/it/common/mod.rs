@@ -4,6 +4,7 @@
 //! at once, and re-running one test of this binary in a child process.
 #![allow(dead_code)]
 
+pub mod arm2_run;
 pub mod cli;
 pub mod keys;
 pub mod netns;
@@ -13,6 +14,10 @@ pub mod stack;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::sync::{Mutex, MutexGuard};
+
+// The message types of `arm2_run`, a file shared with the library's unit tests, which
+// takes them from its parent module.
+use spine::msg::{joint_state_t, setpoint_t};
 
 /// The `spine` binary built for this test run.
 pub fn spine_bin() -> PathBuf {
