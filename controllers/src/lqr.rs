@@ -706,33 +706,17 @@ mod tests {
         assert!(care(&a, &b, &q, &r).is_err());
     }
 
-    /// The paper's linear balancer model (MODELS.md C, eq. 17–21), built here from the printed
-    /// formulas so that the solver test does not depend on `sim`.
+    /// The paper's linear balancer model (MODELS.md C, eq. 17–21) as `sim` builds it from the
+    /// printed formulas with the paper's parameters (`Balancer::paper_linear_model`), not a
+    /// copy of them: the solver is what is tested here, and `sim`'s tests check those
+    /// coefficients against MODELS.md's numbers (which are rounded, K22 to three digits,
+    /// so they are not used as the model itself).
     fn paper_balancer() -> (DMatrix<f64>, DMatrix<f64>) {
-        let (m2, m3, l1, l2, g) = (10.0, 1.0, 0.05, 0.3, 9.8);
-        let l12 = l1 + l2;
-        let a = (m2 + 0.5 * m3) * l1 * l1 / 3.0 + m2 / 3.0 * (6.0 * l1 * l2 + 7.0 * l2 * l2);
-        let den1 = (m2 + 0.75 * m3) * l1 * l1 * a - m2 * m2 * l1 * l1 * l12 * l12;
-        let k12 = a * (m2 + m3) * g * l1 / den1;
-        let k13 = g * m2 * m2 * l1 * l12 * l12 / den1;
-        let k17 = (a * (m2 + m3) * l1 + m2 * m2 * l1 * l12 * l12) / den1;
-        let mm = m2 + 0.75 * m3;
-        let den2 = m2 * m2 * l12 * l12 * l1
-            - mm * mm * l1 * l1 / 3.0
-            - (7.0 * l2 * l2 + 6.0 * l1 * l2) * m2 * mm / 3.0;
-        let k22 = l1 * l12 * m2 * mm / den2;
-        let k23 = -g * l12 * m2 * mm * l1 / den2;
-        let k27 = m2 * l1 * mm * l12 / den2;
-        let mut am = DMatrix::zeros(6, 6);
-        am[(0, 3)] = 1.0;
-        am[(1, 4)] = 1.0;
-        am[(2, 5)] = 1.0;
-        am[(4, 1)] = k12;
-        am[(4, 2)] = k13;
-        am[(5, 1)] = k22;
-        am[(5, 2)] = k23;
-        let bm = DMatrix::from_column_slice(6, 1, &[0.0, 0.0, 0.0, 1.0, k17, k27]);
-        (am, bm)
+        let (a, b) = spine_sim::balancer::Balancer::paper().paper_linear_model();
+        (
+            DMatrix::from_column_slice(6, 6, a.as_slice()),
+            DMatrix::from_column_slice(6, 1, b.as_slice()),
+        )
     }
 
     #[test]
