@@ -4,8 +4,9 @@
 set -euo pipefail
 
 # liblcm-java, libjchart2d-java and a JDK: scripts/lcm-spy.sh and its test; valgrind:
-# the datagram fuzzer's memory check (tests/it/guard.rs)
-SPINE_DEBS=(liblcm-dev liblcm-bin libglib2.0-dev libclang-dev pkg-config
+# the datagram fuzzer's memory check (tests/it/guard.rs); g++: libfuzzer-sys compiles
+# libFuzzer when tests/it/pure_crates.rs builds the fuzz targets
+SPINE_DEBS=(liblcm-dev liblcm-bin libglib2.0-dev libclang-dev pkg-config g++
             iproute2 nftables util-linux python3 fonts-dejavu-core procps
             liblcm-java libjchart2d-java openjdk-17-jdk-headless valgrind)
 
