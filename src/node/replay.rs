@@ -173,7 +173,8 @@ impl Resigner {
     }
 }
 
-fn open_log(path: &Path) -> anyhow::Result<LogReader<BufReader<std::fs::File>>> {
+/// Opens a log for reading; the error names it.
+pub(super) fn open_log(path: &Path) -> anyhow::Result<LogReader<BufReader<std::fs::File>>> {
     LogReader::open(path).with_context(|| format!("opening log {}", path.display()))
 }
 

@@ -21,7 +21,6 @@
 //! it; a core still resets its law on a new driver session as the live one does.
 
 use std::collections::{HashMap, HashSet, VecDeque};
-use std::io::BufReader;
 use std::path::Path;
 
 use anyhow::Context;
@@ -29,8 +28,8 @@ use spine_controllers::{DynLaw, Setpoint};
 
 use super::control_core::{ControllerCore, StateOutcome};
 use super::controller::Sample;
+use super::replay::open_log;
 use crate::auth::payload_of;
-use crate::eventlog::LogReader;
 use crate::msg::{
     joint_state_t, motor_command_t, setpoint_t, Channels, LawInputs, Message,
     PRE_INPUTS_COMMAND_FINGERPRINT,
@@ -447,10 +446,6 @@ impl Replayer<'_> {
             .sum();
         self.rep
     }
-}
-
-fn open_log(path: &Path) -> anyhow::Result<LogReader<BufReader<std::fs::File>>> {
-    LogReader::open(path).with_context(|| format!("opening log {}", path.display()))
 }
 
 fn diverge(rep: &mut OfflineReport, d: Divergence) {
