@@ -20,6 +20,7 @@ pub mod noise;
 pub mod params;
 pub mod plant;
 pub mod plants;
+pub mod rbd;
 pub mod trig;
 pub use model::Manipulator;
 pub use params::ParamError;
