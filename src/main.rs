@@ -60,6 +60,8 @@ enum Command {
     Launch(spine::node::launch::LaunchArgs),
     /// LCM type tools: lcm-gen-compatible fingerprints and Rust code generation.
     LcmGen(cmd::lcm_gen::LcmGenArgs),
+    /// A URDF robot's rigid-body terms at one state: M, g, bias, forward dynamics, poses.
+    Dynamics(cmd::dynamics::DynamicsArgs),
     /// Design an LQR gain (CARE/DARE) and print K, eigenvalues and the residual.
     Lqr(cmd::lqr::LqrArgs),
     /// Run a paper's experiment in-process (no LCM): CSV, PNG and a summary table.
@@ -154,6 +156,7 @@ fn main() -> ExitCode {
         Command::Launch(a) => spine::node::launch::run(a).map(|()| 0),
         Command::LcmGen(a) => cmd::lcm_gen::run(a).map(|()| 0),
         Command::Lqr(a) => cmd::lqr::run(a).map(|()| 0),
+        Command::Dynamics(a) => cmd::dynamics::run(a).map(|()| 0),
         Command::Experiment(a) => cmd::experiment::run(a).map(|()| 0),
         Command::Logger(a) => spine::node::logger::run(a).map(|()| 0),
         Command::Bench(a) => cmd::bench::run(a).map(|()| 0),

@@ -8,6 +8,7 @@ pub(crate) mod bench;
 pub mod chaos;
 pub mod chaos_datagrams;
 pub mod config;
+pub mod dynamics;
 pub mod estop;
 pub mod experiment;
 pub mod keys;

@@ -232,8 +232,8 @@ fn check_inertia(i: &RigidInertia) -> Result<(), String> {
     };
     let sym = (i_c + i_c.transpose()) * 0.5;
     let eig = sym.symmetric_eigenvalues();
-    let scale = eig.amax().max(1e-300);
-    if eig.min() < -1e-9 * scale {
+    // up to rounding: URDF files carry moments such as -5.4e-20 kg·m²
+    if eig.min() < -(1e-9 * eig.amax() + 1e-12) {
         return Err(format!(
             "the rotational inertia is not positive semi-definite (eigenvalues {:.3e}, {:.3e}, {:.3e} kg·m²)",
             eig[0], eig[1], eig[2]
