@@ -29,3 +29,14 @@ if ! command -v cargo >/dev/null 2>&1; then
         exit 1
     fi
 fi
+
+# pinocchio (PyPI `pin`) and example-robot-data's URDFs, which the dynamics checks compare
+# against (tests/it/dynamics.rs); a venv under target/, made when missing (about 1 GB)
+spine_rbd_venv() {
+    local venv=target/py-rbd
+    if ! "$venv/bin/python" -c "import pinocchio" >/dev/null 2>&1; then
+        echo "spine: installing pinocchio and example-robot-data into $venv" >&2
+        python3 -m venv "$venv"
+        "$venv/bin/pip" install -q pin example-robot-data
+    fi
+}

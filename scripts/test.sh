@@ -5,6 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/deps.sh
+spine_rbd_venv
 
 export CARGO_TERM_COLOR=never
 echo "== cargo fmt --check"

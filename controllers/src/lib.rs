@@ -15,6 +15,7 @@ pub mod arm3;
 pub mod balancer;
 pub mod dynlaw;
 pub mod gains;
+pub mod generic;
 pub mod law;
 pub mod lqr;
 pub mod trajectory;

@@ -21,6 +21,7 @@ pub mod params;
 pub mod plant;
 pub mod plants;
 pub mod rbd;
+pub mod rigid_plant;
 pub mod trig;
 pub use model::Manipulator;
 pub use params::ParamError;

@@ -150,6 +150,9 @@ pub fn run(a: &DynamicsArgs) -> anyhow::Result<()> {
         locked: a.lock.clone(),
     };
     let mut robot = Robot::load(&a.urdf, &sel)?;
+    for w in &robot.warnings {
+        eprintln!("spine: warning: {}: {w}", a.urdf.display());
+    }
     if let Some(g) = &a.gravity {
         anyhow::ensure!(
             g.len() == 3,

@@ -13,6 +13,7 @@ mod auth;
 mod auth_stack;
 mod bad_input;
 mod cli;
+mod dynamics;
 mod fuzz_regressions;
 mod guard;
 mod installed;

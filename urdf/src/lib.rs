@@ -45,6 +45,9 @@ pub struct Robot {
     order: Vec<usize>,
     /// Movable joints that are locked, with their positions.
     pub locked: Vec<(String, f64)>,
+    /// Problems accepted as pinocchio accepts them (a non-physical inertia), each
+    /// `line N: element: what`, for the caller to show.
+    pub warnings: Vec<String>,
 }
 
 /// The largest URDF read, bytes: far above any real robot's, small enough to refuse a
@@ -52,11 +55,17 @@ pub struct Robot {
 pub const MAX_URDF_BYTES: u64 = 64 << 20;
 
 impl Robot {
-    fn new(model: Model, order: Vec<usize>, locked: Vec<(String, f64)>) -> Self {
+    fn new(
+        model: Model,
+        order: Vec<usize>,
+        locked: Vec<(String, f64)>,
+        warnings: Vec<String>,
+    ) -> Self {
         Self {
             model,
             order,
             locked,
+            warnings,
         }
     }
 
@@ -100,6 +109,16 @@ impl Robot {
     /// The robot's name (`<robot name>`).
     pub fn name(&self) -> &str {
         &self.model.name
+    }
+
+    /// The model with a workspace, taking and giving vectors in joint order (for plants
+    /// and laws).
+    pub fn dynamics(&self) -> spine_sim::rbd::Dynamics {
+        match spine_sim::rbd::Dynamics::new(self.model.clone(), self.order.clone()) {
+            Ok(d) => d,
+            // `order` maps the actuated joints one-to-one onto the bodies (tree::build)
+            Err(_) => spine_sim::rbd::Dynamics::in_model_order(self.model.clone()),
+        }
     }
 
     /// The number of actuated joints.

@@ -22,6 +22,8 @@ pub(crate) struct RawInertial {
     pub mass_kg: f64,
     /// ixx, ixy, ixz, iyy, iyz, izz, kg·m², in the inertial frame.
     pub inertia: [f64; 6],
+    /// Why the inertia is not physical, when it is not (accepted, reported).
+    pub warning: Option<String>,
 }
 
 /// The URDF joint types spine models (others are rejected while parsing).
@@ -58,6 +60,8 @@ pub(crate) struct RawJoint {
 #[derive(Debug, Clone)]
 pub(crate) struct RawRobot {
     pub name: String,
+    /// Problems spine accepts (as pinocchio does) but reports: `line N: element: what`.
+    pub warnings: Vec<String>,
     pub links: Vec<RawLink>,
     pub joints: Vec<RawJoint>,
 }
@@ -166,15 +170,18 @@ impl Ctx<'_, '_> {
 /// `<joint name="x">` or `<inertia>`: how an error names its element.
 fn element_label(node: roxmltree::Node) -> String {
     let tag = node.tag_name().name();
-    match node.attribute("name") {
-        Some(name) => format!("<{tag} name=\"{name}\">"),
-        None => match node
-            .parent_element()
-            .and_then(|p| p.attribute("name").map(|n| (p, n)))
-        {
-            Some((p, n)) => format!("<{tag}> of <{} name=\"{n}\">", p.tag_name().name()),
-            None => format!("<{tag}>"),
-        },
+    if let Some(name) = node.attribute("name") {
+        return format!("<{tag} name=\"{name}\">");
+    }
+    // the nearest named ancestor: `<inertia> of <link name="a">`
+    let named = node
+        .ancestors()
+        .skip(1)
+        .filter(|a| a.is_element())
+        .find_map(|a| a.attribute("name").map(|n| (a.tag_name().name(), n)));
+    match named {
+        Some((ptag, n)) => format!("<{tag}> of <{ptag} name=\"{n}\">"),
+        None => format!("<{tag}>"),
     }
 }
 
@@ -208,8 +215,13 @@ pub(crate) fn parse(text: &str) -> Result<RawRobot, UrdfError> {
             _ => {}
         }
     }
+    let warnings = links
+        .iter()
+        .filter_map(|l: &RawLink| l.inertial.as_ref()?.warning.clone())
+        .collect();
     Ok(RawRobot {
         name,
+        warnings,
         links,
         joints,
     })
@@ -261,25 +273,28 @@ fn parse_inertial(ctx: &Ctx, node: roxmltree::Node) -> Result<RawInertial, UrdfE
     {
         *v = ctx.number(inertia, key, None)?;
     }
-    // positive semi-definite, up to rounding: files carry values such as -5.4e-20
+    // positive semi-definite up to rounding (files carry values such as -5.4e-20); real
+    // robots' files (tiago's) have worse, which pinocchio takes as given: so does spine,
+    // with a warning
     let [ixx, ixy, ixz, iyy, iyz, izz] = values;
     let eig =
         nalgebra::Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz).symmetric_eigenvalues();
-    if eig.min() < -(1e-9 * eig.amax() + 1e-12) {
-        return Err(ctx.err(
-            inertia,
-            What::BadValue,
-            format!(
-                "the inertia matrix is not positive semi-definite (eigenvalues {:.4e}, {:.4e}, {:.4e} kg·m²)",
-                eig[0], eig[1], eig[2]
-            ),
-        ));
-    }
+    let warning = (eig.min() < -(1e-9 * eig.amax() + 1e-12)).then(|| {
+        format!(
+            "line {}: {}: the inertia matrix is not positive semi-definite (eigenvalues {:.4e}, {:.4e}, {:.4e} kg·m²); used as given",
+            ctx.line(inertia),
+            element_label(inertia),
+            eig[0],
+            eig[1],
+            eig[2]
+        )
+    });
     Ok(RawInertial {
         xyz,
         rpy,
         mass_kg,
         inertia: values,
+        warning,
     })
 }
 

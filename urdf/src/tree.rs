@@ -436,5 +436,5 @@ pub(crate) fn build(raw: &RawRobot, sel: &Selection) -> Result<Robot, UrdfError>
                 .map(|q| (raw.joints[k].name.clone(), q))
         })
         .collect();
-    Ok(Robot::new(model, order, locked))
+    Ok(Robot::new(model, order, locked, raw.warnings.clone()))
 }

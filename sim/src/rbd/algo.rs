@@ -193,7 +193,7 @@ fn rnea_terms<'d>(
         data.a[i] = ai;
     }
     for i in (0..n).rev() {
-        data.tau[i] = project(model, i, &data.f[i]);
+        data.tau[i] = project(model, i, &data.f[i]) + a.map_or(0.0, |a| model.armature[i] * a[i]);
         if let Some(p) = model.parent[i] {
             let fp = data.x_up[i].inv_apply_force(&data.f[i]);
             data.f[p] = data.f[p].add(&fp);
@@ -222,7 +222,7 @@ pub fn crba<'d>(
     }
     for i in 0..n {
         let mut f = data.ic[i].mul_motion(&subspace(model, i));
-        data.mass[(i, i)] = project(model, i, &f);
+        data.mass[(i, i)] = project(model, i, &f) + model.armature[i];
         let mut j = i;
         while let Some(p) = model.parent[j] {
             f = data.x_up[j].inv_apply_force(&f);
@@ -268,7 +268,7 @@ pub fn aba<'d>(
     for i in (0..n).rev() {
         let s = subspace(model, i).to_vector6();
         let u_col = data.ia[i] * s;
-        let d = s.dot(&u_col);
+        let d = s.dot(&u_col) + model.armature[i];
         let u = tau[i] - project(model, i, &data.f[i]);
         data.u_col[i] = u_col;
         data.d[i] = d;
@@ -369,11 +369,18 @@ pub fn frame_jacobian(
 }
 
 /// Kinetic energy `½ vᵀ M v`, J, after an [`rnea`], [`bias`] or [`aba`] call at `v`
-/// (which leave the body velocities in `data.v`).
-pub fn kinetic_energy(model: &Model, data: &Data) -> f64 {
-    (0..model.dof())
+/// (which leave the body velocities in `data.v`); `v` adds the rotor inertia (armature).
+pub fn kinetic_energy(model: &Model, data: &Data, v: &[f64]) -> f64 {
+    let bodies: f64 = (0..model.dof())
         .map(|i| 0.5 * data.v[i].dot(&model.inertia[i].mul_motion(&data.v[i])))
-        .sum()
+        .sum();
+    let rotors: f64 = model
+        .armature
+        .iter()
+        .zip(v)
+        .map(|(a, v)| 0.5 * a * v * v)
+        .sum();
+    bodies + rotors
 }
 
 /// Potential energy of gravity, J, after [`forward_kinematics`] (zero at the base origin).

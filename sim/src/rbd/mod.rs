@@ -6,6 +6,7 @@
 //! described by URDF (crate `spine-urdf`), and the tests check one against the other.
 
 pub mod algo;
+pub mod dynamics;
 pub mod model;
 pub mod spatial;
 #[cfg(test)]
@@ -14,5 +15,6 @@ mod tests;
 pub use algo::{
     aba, bias, crba, forward_kinematics, frame_jacobian, gravity, rnea, Data, DimensionError,
 };
+pub use dynamics::Dynamics;
 pub use model::{Frame, JointInfo, JointKind, Model, ModelError};
 pub use spatial::{Force, Motion, RigidInertia, Transform};

@@ -103,7 +103,7 @@ pub enum ModelError {
         /// The joint's name.
         joint: String,
     },
-    /// An inertia that is not finite, has negative mass or is not positive semi-definite.
+    /// An inertia that is not finite or has negative mass.
     #[error("body of joint {joint:?}: {why}")]
     BadInertia {
         /// The joint moving the body.
@@ -128,6 +128,10 @@ pub struct Model {
     pub inertia: Vec<RigidInertia>,
     /// `joint[i]`: joint `i`'s name, limits and friction.
     pub joint: Vec<JointInfo>,
+    /// `armature[i]`: rotor inertia reflected to joint i (N² J_rotor), kg·m² or kg, added to
+    /// M's diagonal by every algorithm (pinocchio's `armature`); 0 from a URDF, set by the
+    /// simulated plant's motor models.
+    pub armature: Vec<f64>,
     /// Every link's frame (for forward kinematics), in URDF order.
     pub frames: Vec<Frame>,
     /// Gravity in the base frame, m/s² (default `[0, 0, −9.81]`).
@@ -144,6 +148,7 @@ impl Model {
             kind: Vec::new(),
             inertia: Vec::new(),
             joint: Vec::new(),
+            armature: Vec::new(),
             frames: Vec::new(),
             gravity_mps2: Vector3::new(0.0, 0.0, -9.81),
         }
@@ -155,8 +160,7 @@ impl Model {
     }
 
     /// Adds a body moved by a joint; returns its index. The axis is normalised; the
-    /// inertia must be finite with non-negative mass and a positive semi-definite
-    /// rotational inertia about the centre of mass.
+    /// inertia must be finite with non-negative mass.
     pub fn add_body(
         &mut self,
         parent: Option<usize>,
@@ -189,6 +193,7 @@ impl Model {
         self.kind.push(kind);
         self.inertia.push(inertia);
         self.joint.push(joint);
+        self.armature.push(0.0);
         Ok(body)
     }
 
@@ -213,7 +218,7 @@ impl Model {
     }
 }
 
-/// Checks that an inertia is physical; the error says why not.
+/// Checks that an inertia is finite with non-negative mass; the error says why not.
 fn check_inertia(i: &RigidInertia) -> Result<(), String> {
     let finite = i.mass_kg.is_finite() && i.h.iter().chain(i.i_o.iter()).all(|v| v.is_finite());
     if !finite {
@@ -222,22 +227,8 @@ fn check_inertia(i: &RigidInertia) -> Result<(), String> {
     if i.mass_kg < 0.0 {
         return Err(format!("negative mass {} kg", i.mass_kg));
     }
-    // rotational inertia about the centre of mass: Ī_c = Ī_o + m [c]×[c]× must be PSD
-    let i_c = match i.com() {
-        Some(c) => {
-            let cx = super::spatial::skew(&c);
-            i.i_o + cx * cx * i.mass_kg
-        }
-        None => i.i_o,
-    };
-    let sym = (i_c + i_c.transpose()) * 0.5;
-    let eig = sym.symmetric_eigenvalues();
-    // up to rounding: URDF files carry moments such as -5.4e-20 kg·m²
-    if eig.min() < -(1e-9 * eig.amax() + 1e-12) {
-        return Err(format!(
-            "the rotational inertia is not positive semi-definite (eigenvalues {:.3e}, {:.3e}, {:.3e} kg·m²)",
-            eig[0], eig[1], eig[2]
-        ));
-    }
+    // a rotational inertia that is not positive semi-definite is not physical, but real
+    // robots' files have them (tiago's) and pinocchio takes them as given: the URDF loader
+    // reports them, the model keeps them
     Ok(())
 }

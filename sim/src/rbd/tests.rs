@@ -65,7 +65,8 @@ fn random_tree(rng: &mut Lcg) -> Model {
 #[test]
 fn crba_equals_the_columns_of_rnea_and_is_symmetric_positive_definite() {
     let mut rng = Lcg(11);
-    let model = random_tree(&mut rng);
+    let mut model = random_tree(&mut rng);
+    model.armature[2] = 0.2;
     let n = model.dof();
     let mut data = Data::new(&model);
     for _ in 0..20 {
@@ -89,7 +90,10 @@ fn crba_equals_the_columns_of_rnea_and_is_symmetric_positive_definite() {
 #[test]
 fn aba_inverts_rnea() {
     let mut rng = Lcg(5);
-    let model = random_tree(&mut rng);
+    let mut model = random_tree(&mut rng);
+    // with rotor inertia on two joints, which every algorithm must add alike
+    model.armature[1] = 0.3;
+    model.armature[4] = 0.05;
     let n = model.dof();
     let mut data = Data::new(&model);
     for _ in 0..20 {
@@ -115,7 +119,7 @@ fn bias_is_the_power_balance_of_the_energy() {
             .collect();
         let vt: Vec<f64> = (0..n).map(|i| v[i] + a[i] * t).collect();
         bias(&model, data, &qt, &vt).expect("sizes");
-        let kinetic = algo::kinetic_energy(&model, data);
+        let kinetic = algo::kinetic_energy(&model, data, &vt);
         forward_kinematics(&model, data, &qt).expect("sizes");
         kinetic + algo::potential_energy(&model, data)
     };

@@ -18,19 +18,59 @@ pub fn py() -> PathBuf {
 
 /// Makes the venv with PyPI's `lcm` unless it is already there. Err: why not.
 pub fn ensure_venv() -> Result<(), String> {
-    let has_lcm = |p: &Path| {
-        Command::new(p)
-            .args(["-c", "import lcm"])
+    ensure_packages(&venv(), &["lcm"], "import lcm")
+}
+
+/// The venv with pinocchio (PyPI `pin`) and `example-robot-data`'s URDFs, for the
+/// dynamics checks; `scripts/py-venvs.sh` makes it in the test set-up.
+pub fn rbd_venv() -> PathBuf {
+    root().join("target/py-rbd")
+}
+
+/// Makes [`rbd_venv`] unless it is already there. Err: why not.
+pub fn ensure_rbd_venv() -> Result<(), String> {
+    ensure_packages(
+        &rbd_venv(),
+        &["pin", "example-robot-data"],
+        "import pinocchio, os, sysconfig; \
+         assert os.path.isdir(sysconfig.get_paths()['purelib'] + '/cmeel.prefix/share/example-robot-data/robots')",
+    )
+}
+
+/// The folder of example-robot-data's robots in [`rbd_venv`].
+pub fn example_robot_data() -> Result<PathBuf, String> {
+    let out = Command::new(rbd_venv().join("bin/python"))
+        .args([
+            "-c",
+            "import sysconfig; print(sysconfig.get_paths()['purelib'] + '/cmeel.prefix/share/example-robot-data')",
+        ])
+        .output()
+        .map_err(|e| format!("python: {e}"))?;
+    if !out.status.success() {
+        return Err(format!(
+            "example-robot-data's path: {}",
+            String::from_utf8_lossy(&out.stderr)
+        ));
+    }
+    Ok(PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()).join("robots"))
+}
+
+/// Makes a venv at `dir` with `packages` unless `check` (Python) already runs in it.
+fn ensure_packages(dir: &Path, packages: &[&str], check: &str) -> Result<(), String> {
+    let python = dir.join("bin/python");
+    let works = || {
+        Command::new(&python)
+            .args(["-c", check])
             .stderr(Stdio::null())
             .status()
             .is_ok_and(|s| s.success())
     };
-    if has_lcm(&py()) {
+    if works() {
         return Ok(());
     }
     let out = Command::new("python3")
         .args(["-m", "venv"])
-        .arg(venv())
+        .arg(dir)
         .output()
         .map_err(|e| format!("python3 -m venv: {e}"))?;
     if !out.status.success() {
@@ -39,19 +79,24 @@ pub fn ensure_venv() -> Result<(), String> {
             String::from_utf8_lossy(&out.stderr)
         ));
     }
-    let out = Command::new(venv().join("bin/pip"))
-        .args(["install", "-q", "lcm"])
+    let out = Command::new(dir.join("bin/pip"))
+        .args(["install", "-q"])
+        .args(packages)
         .output()
         .map_err(|e| format!("pip: {e}"))?;
     if !out.status.success() {
         return Err(format!(
-            "pip install lcm failed: {}",
+            "pip install {} failed: {}",
+            packages.join(" "),
             String::from_utf8_lossy(&out.stderr)
         ));
     }
-    if has_lcm(&py()) {
+    if works() {
         Ok(())
     } else {
-        Err("pip installed lcm but `import lcm` fails".into())
+        Err(format!(
+            "pip installed {} but `{check}` fails",
+            packages.join(" ")
+        ))
     }
 }

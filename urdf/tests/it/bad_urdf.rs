@@ -169,20 +169,21 @@ fn a_massless_link_that_carries_mass_is_accepted() {
 }
 
 #[test]
-fn rounding_noise_in_an_inertia_is_accepted_and_a_negative_moment_is_not() {
+fn rounding_noise_in_an_inertia_is_accepted_and_a_negative_moment_is_reported() {
     let noisy = GOOD.replacen(
         r#"ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01""#,
         r#"ixx="-5.42101e-20" ixy="0" ixz="0" iyy="-5.42101e-20" iyz="0" izz="0""#,
         1,
     );
-    Robot::parse(&noisy, &Selection::default()).expect("noise is zero");
+    let r = Robot::parse(&noisy, &Selection::default()).expect("noise is zero");
+    assert!(r.warnings.is_empty(), "{:?}", r.warnings);
+    // as pinocchio does, a non-physical inertia is used, and reported with its line
     let text = GOOD.replacen(r#"ixx="0.01""#, r#"ixx="-0.01""#, 1);
-    expect(
-        &text,
-        What::BadValue,
-        r#"ixx="-0.01""#,
-        "not positive semi-definite",
-    );
+    let r = Robot::parse(&text, &Selection::default()).expect("accepted");
+    let line = line_of(&text, r#"ixx="-0.01""#);
+    assert_eq!(r.warnings.len(), 1);
+    let want = format!("line {line}: <inertia> of <link name=\"a\">: the inertia matrix is not positive semi-definite");
+    assert!(r.warnings[0].starts_with(&want), "{:?}", r.warnings);
 }
 
 #[test]

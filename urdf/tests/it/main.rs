@@ -3,3 +3,4 @@
 
 mod bad_urdf;
 mod closed_forms;
+mod energy;
