@@ -19,6 +19,7 @@ pub mod generic;
 pub mod law;
 pub mod lqr;
 pub mod trajectory;
+pub mod waypoints;
 
 pub use dynlaw::{DynAdapter, DynLaw, LawError, Setpoint};
 pub use gains::{build_law, check_root_keys, ConfigError, GainTable};
