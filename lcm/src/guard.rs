@@ -5,7 +5,7 @@
 //!
 //! * liblcm 1.3–1.5 opens its receive socket lazily (`_setup_recv_parts`, on the first
 //!   subscribe or `lcm_get_fileno`) and hides it behind a notify pipe. So before the first
-//!   subscription [`install`] asks for the fileno, finds the UDP socket bound to the
+//!   subscription `install` asks for the fileno, finds the UDP socket bound to the
 //!   URL's port that appeared in that call, attaches the filter, and empties the socket's
 //!   queue of anything that arrived before the filter did. Until then no handler exists,
 //!   and liblcm 1.3.1 discards every datagram of a channel without handlers after only

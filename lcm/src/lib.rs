@@ -27,6 +27,10 @@
 //! This crate is the one unsafe layer of the workspace (every other crate forbids
 //! `unsafe`): the raw bindings in `sys`, and this safe wrapper above them.
 
+// The workspace denies `unsafe_code`; this crate is the FFI layer over liblcm, the one
+// place where `unsafe` is allowed. Every unsafe operation must still sit in an explicit
+// `unsafe` block (even inside an `unsafe fn`) with a `// SAFETY:` comment.
+#![allow(unsafe_code)]
 #![deny(unsafe_op_in_unsafe_fn)]
 #![deny(clippy::undocumented_unsafe_blocks)]
 
@@ -52,39 +56,69 @@ pub const MAX_MESSAGE_SIZE: usize = sys::LCM_MAX_MESSAGE_SIZE as usize;
 /// Errors from the LCM layer.
 #[derive(Debug, thiserror::Error)]
 pub enum LcmError {
+    /// `lcm_create` returned NULL.
     #[error(
         "liblcm could not create an instance for URL {url:?} (bad provider, address or options?)"
     )]
-    Create { url: String },
+    Create {
+        /// The URL asked for; for the default, `$LCM_DEFAULT_URL`, or `(default)` if unset.
+        url: String,
+    },
+    /// A URL or channel name (the payload) contains a NUL byte, so it cannot be passed to C.
     #[error("string {0:?} contains a NUL byte")]
     Nul(String),
+    /// A channel name (the payload) is longer than [`MAX_CHANNEL_LEN`].
     #[error("channel name {0:?} is longer than LCM's {MAX_CHANNEL_LEN}-byte limit")]
     ChannelTooLong(String),
+    /// `lcm_publish` failed.
     #[error("liblcm failed to publish on {channel:?} ({len} bytes)")]
-    Publish { channel: String, len: usize },
+    Publish {
+        /// The channel published on.
+        channel: String,
+        /// Size of the encoded message, in bytes.
+        len: usize,
+    },
+    /// `lcm_subscribe` failed for the channel pattern in the payload.
     #[error("liblcm could not subscribe to {0:?} (invalid regex?)")]
     Subscribe(String),
+    /// `lcm_handle` or `lcm_handle_timeout` failed (other than by a signal interrupting it).
     #[error("lcm_handle failed")]
     Handle,
+    /// A handler panicked during dispatch; its subscription has been removed.
     #[error("a handler on {channel:?} panicked: {message}; that subscription was removed")]
-    HandlerPanicked { channel: String, message: String },
-    #[error("could not encode {type_name}: {message}")]
-    Encode {
-        type_name: &'static str,
+    HandlerPanicked {
+        /// The channel of the subscription whose handler panicked.
+        channel: String,
+        /// The panic message.
         message: String,
     },
+    /// A message could not be encoded for publishing.
+    #[error("could not encode {type_name}: {message}")]
+    Encode {
+        /// The LCM type name of the message.
+        type_name: &'static str,
+        /// What the encoder reported.
+        message: String,
+    },
+    /// A queue capacity (the payload) of 0 was asked for.
     #[error("queue capacity must be at least 1, got {0}")]
     Capacity(usize),
+    /// The datagram guard (see [`guard`]) could not read the `udpm` URL or could not be
+    /// attached to liblcm's receive socket; the instance receives nothing unguarded.
     #[error("datagram guard: {0}")]
     Guard(#[source] std::io::Error),
 }
 
+/// The result type of this crate's fallible operations.
 pub type Result<T> = std::result::Result<T, LcmError>;
 
 /// A received message, borrowed for the duration of the handler call.
 #[derive(Debug)]
 pub struct RawMessage<'a> {
+    /// The channel the message arrived on.
     pub channel: &'a str,
+    /// The message bytes as published (an LCM-encoded message starts with its 8-byte
+    /// fingerprint).
     pub data: &'a [u8],
     /// Local receive time, microseconds since the UNIX epoch (liblcm's clock).
     pub recv_utime: i64,
@@ -93,8 +127,11 @@ pub struct RawMessage<'a> {
 /// A received message, owned (what channel subscriptions deliver).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Received<T> {
+    /// The channel the message arrived on.
     pub channel: String,
+    /// Local receive time, microseconds since the UNIX epoch (liblcm's clock).
     pub recv_utime: i64,
+    /// The message: decoded, or the raw bytes for raw subscriptions.
     pub msg: T,
 }
 
