@@ -41,45 +41,99 @@ pub const MAX_KEY_FILE_LEN: u64 = 1 << 20;
 /// Errors loading, parsing or writing keys.
 #[derive(Debug, thiserror::Error)]
 pub enum KeyError {
+    /// Reading or writing a key file failed.
     #[error("{path}: {err}")]
-    Io { path: PathBuf, err: std::io::Error },
+    Io {
+        /// The key file.
+        path: PathBuf,
+        /// What the operating system reported.
+        err: std::io::Error,
+    },
+    /// Group or other may read or write the key file.
     #[error(
         "{path}: permissions {mode:04o} are too open: a key file must not be readable or \
          writable by group or other (like ssh's private keys). Fix with: chmod 600 {path}"
     )]
-    Permissions { path: PathBuf, mode: u32 },
+    Permissions {
+        /// The key file.
+        path: PathBuf,
+        /// Its permission bits (`mode & 0o7777`).
+        mode: u32,
+    },
+    /// The key file belongs to another user than this process's (and not to root).
     #[error(
         "{path}: owned by uid {owner}, but this process runs as uid {me}: a key file must \
          belong to the user that runs spine (or root), like ssh's private keys"
     )]
-    Owner { path: PathBuf, owner: u32, me: u32 },
-    #[error("{path}: not a regular file")]
-    NotAFile { path: PathBuf },
-    #[error("{path}: larger than {MAX_KEY_FILE_LEN} bytes; not a key file")]
-    TooLarge { path: PathBuf },
-    #[error("{path}: already exists (pass --force to overwrite)")]
-    Exists { path: PathBuf },
-    #[error("{path}: invalid key file: {message}")]
-    Parse { path: PathBuf, message: String },
-    #[error("{path}: key {index} ({key_id:?}): {message}")]
-    BadKey {
+    Owner {
+        /// The key file.
         path: PathBuf,
-        index: usize,
-        key_id: String,
+        /// The uid that owns it.
+        owner: u32,
+        /// This process's effective uid.
+        me: u32,
+    },
+    /// The path is not a regular file.
+    #[error("{path}: not a regular file")]
+    NotAFile {
+        /// The path given as a key file.
+        path: PathBuf,
+    },
+    /// The key file is larger than [`MAX_KEY_FILE_LEN`].
+    #[error("{path}: larger than {MAX_KEY_FILE_LEN} bytes; not a key file")]
+    TooLarge {
+        /// The key file.
+        path: PathBuf,
+    },
+    /// Writing would replace an existing file, and overwriting was not asked for.
+    #[error("{path}: already exists (pass --force to overwrite)")]
+    Exists {
+        /// The file that exists.
+        path: PathBuf,
+    },
+    /// The key file is not valid TOML of the key file's shape.
+    #[error("{path}: invalid key file: {message}")]
+    Parse {
+        /// The key file.
+        path: PathBuf,
+        /// What the TOML parser reported.
         message: String,
     },
+    /// One `[[key]]` entry is invalid (bad secret, date, id, role or window).
+    #[error("{path}: key {index} ({key_id:?}): {message}")]
+    BadKey {
+        /// The key file.
+        path: PathBuf,
+        /// Position of the entry in the file, from 0.
+        index: usize,
+        /// The entry's `key_id`, as written.
+        key_id: String,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// The key file holds no `[[key]]` entry.
     #[error("{path}: no [[key]] entries")]
-    Empty { path: PathBuf },
+    Empty {
+        /// The key file.
+        path: PathBuf,
+    },
+    /// A [`KeyRing`] was given two different keys under one id.
     #[error(
         "key id {key_id:?} appears twice with different secrets or roles ({first} and {second})"
     )]
     Conflict {
+        /// The id both keys have.
         key_id: String,
+        /// The key already in the ring: role, fingerprint and validity window.
         first: String,
+        /// The key added, described the same way.
         second: String,
     },
+    /// Invalid arguments: a key's id, role, secret length or window, a file name, or a
+    /// rotation's overlap.
     #[error("{0}")]
     Invalid(String),
+    /// The operating system's random number generator failed while generating a key.
     #[error("the operating system's random number generator failed: {0}")]
     Random(#[source] getrandom::Error),
 }
@@ -87,7 +141,11 @@ pub enum KeyError {
 /// One key: an id, the role it authenticates, the secret and its validity window.
 #[derive(Clone)]
 pub struct Key {
+    /// The key's id, unique in a [`KeyRing`] (`spine keys generate` makes
+    /// `<role>-<fingerprint>`).
     pub key_id: String,
+    /// The role the key authenticates (e.g. `controller`), which the access policy
+    /// grants channels to.
     pub role: String,
     secret: Vec<u8>,
     /// Valid from this time, microseconds since the UNIX epoch (`None`: always was).
@@ -124,8 +182,11 @@ impl fmt::Debug for Key {
 /// Where a time lies relative to a key's validity window.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Validity {
+    /// Before `not_before`.
     NotYetValid,
+    /// Inside the window.
     Valid,
+    /// After `not_after`.
     Expired,
 }
 
@@ -506,6 +567,7 @@ pub struct KeyRing {
 }
 
 impl KeyRing {
+    /// An empty ring.
     pub fn new() -> KeyRing {
         KeyRing::default()
     }
@@ -561,10 +623,12 @@ impl KeyRing {
         v
     }
 
+    /// Number of keys held.
     pub fn len(&self) -> usize {
         self.keys.len()
     }
 
+    /// Whether the ring holds no key.
     pub fn is_empty(&self) -> bool {
         self.keys.is_empty()
     }

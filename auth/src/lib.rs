@@ -111,14 +111,19 @@ impl Reject {
 /// accepted without a valid signature.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct AuthCounters {
+    /// Messages accepted: verified envelopes, including authenticated e-stop messages.
     pub accepted: u64,
+    /// Messages rejected, per reason, in [`Reject::ALL`] order (see
+    /// [`AuthCounters::rejected_for`]).
     pub rejected: [u64; Reject::ALL.len()],
+    /// E-stop assertions obeyed without a valid, authorised signature.
     pub estop_asserts_unauthenticated: u64,
     /// The most recent reject reason.
     pub last_reject: Option<Reject>,
 }
 
 impl AuthCounters {
+    /// Counts one outcome: `Ok` as accepted, `Err` under its reason (and as the last).
     pub fn count(&mut self, r: Result<(), Reject>) {
         match r {
             Ok(()) => self.accepted += 1,
@@ -243,14 +248,27 @@ pub fn payload_of(data: &[u8]) -> std::borrow::Cow<'_, [u8]> {
 /// Why signing failed.
 #[derive(Debug, thiserror::Error)]
 pub enum SignError {
+    /// The ring has keys of the role, but none is valid at the signing time.
     #[error("no key for role {role:?} is valid at {at} (check not_before/not_after, or rotate)")]
-    NoKey { role: String, at: String },
+    NoKey {
+        /// The signer's role.
+        role: String,
+        /// The signing time, RFC 3339.
+        at: String,
+    },
+    /// The ring has no key of the role at all.
     #[error("no key of role {role:?} in the key files (make one with: spine keys generate --role {role} --out FILE)")]
-    NoRoleKey { role: String },
+    NoRoleKey {
+        /// The signer's role.
+        role: String,
+    },
+    /// The payload (of this many bytes) is shorter than an LCM fingerprint.
     #[error("payload of {0} bytes is not an LCM message (needs at least its 8-byte fingerprint)")]
     PayloadTooShort(usize),
+    /// The payload (of this many bytes) is larger than [`MAX_PAYLOAD_LEN`].
     #[error("payload of {0} bytes is larger than {MAX_PAYLOAD_LEN}")]
     PayloadTooLarge(usize),
+    /// LCM encoding of the message or of the envelope failed.
     #[error("encoding the payload or envelope failed: {0}")]
     Encode(String),
 }
@@ -307,9 +325,11 @@ impl Signer {
         Ok(())
     }
 
+    /// The role this signer signs as.
     pub fn role(&self) -> &str {
         &self.role
     }
+    /// The source id stamped on every envelope.
     pub fn source_id(&self) -> i64 {
         self.source_id
     }
@@ -391,10 +411,13 @@ impl Signer {
 /// An accepted envelope, borrowing the message.
 #[derive(Clone, Debug)]
 pub struct Verified<'m> {
+    /// The signing process's id (the authenticated principal).
     pub source_id: i64,
+    /// The envelope's sequence number, above any accepted before from this (key, source).
     pub seq: i64,
     /// Sender's stamp, µs since the UNIX epoch.
     pub utime: i64,
+    /// LCM fingerprint of the wrapped type (the payload's first 8 bytes).
     pub payload_fingerprint: i64,
     /// The wrapped message's bytes (decode with its type).
     pub payload: &'m [u8],
@@ -403,6 +426,7 @@ pub struct Verified<'m> {
 }
 
 impl Verified<'_> {
+    /// The authenticated role: that of the key that made the MAC.
     pub fn role(&self) -> &str {
         &self.key.role
     }
@@ -415,10 +439,16 @@ impl Verified<'_> {
 /// An accepted and decoded message (`Opened<()>`: decoded into the caller's buffer).
 #[derive(Clone, Debug)]
 pub struct Opened<T> {
+    /// The decoded message.
     pub msg: T,
+    /// The signing process's id, which `open_from`/`open_into` checked against the
+    /// message's own.
     pub source_id: i64,
+    /// The envelope's sequence number.
     pub seq: i64,
+    /// Sender's stamp, µs since the UNIX epoch.
     pub utime: i64,
+    /// The key that made the MAC (its role is the authenticated role).
     pub key: Arc<Key>,
 }
 
@@ -446,11 +476,19 @@ struct LastSeen {
 pub enum EstopDecision {
     /// Stop now. `authenticated` says whether it carried a valid, authorised signature
     /// (an assertion is obeyed either way).
-    Assert { msg: estop_t, authenticated: bool },
+    Assert {
+        /// The e-stop message.
+        msg: estop_t,
+        /// Whether it came in a valid envelope from an authorised role.
+        authenticated: bool,
+    },
     /// Release, signed by a role the policy allows to release this robot's e-stop.
     Release {
+        /// The e-stop message (not asserted).
         msg: estop_t,
+        /// The signing process's id.
         source_id: i64,
+        /// The key that signed the release.
         key: Arc<Key>,
     },
     /// Ignore (an unsigned or unauthorised release, or garbage).
@@ -471,6 +509,8 @@ pub struct Verifier {
 }
 
 impl Verifier {
+    /// A verifier accepting the keys of `ring` under `policy`, with no replay state and
+    /// zero counters.
     pub fn new(ring: KeyRing, policy: Policy) -> Verifier {
         Verifier {
             ring,
@@ -489,9 +529,11 @@ impl Verifier {
         self.policy = policy;
     }
 
+    /// The access policy in force.
     pub fn policy(&self) -> &Policy {
         &self.policy
     }
+    /// What was accepted and rejected so far.
     pub fn counters(&self) -> &AuthCounters {
         &self.counters
     }

@@ -21,16 +21,30 @@ pub const DEFAULT_MAX_SOURCES: usize = 1024;
 /// Errors reading a policy.
 #[derive(Debug, thiserror::Error)]
 pub enum PolicyError {
+    /// The policy file could not be read.
     #[error("{path}: {err}")]
-    Io { path: String, err: std::io::Error },
+    Io {
+        /// The policy file.
+        path: String,
+        /// What the operating system reported.
+        err: std::io::Error,
+    },
+    /// The policy is not valid TOML of the policy's shape, or its values are invalid.
     #[error("{path}: invalid policy: {message}")]
-    Parse { path: String, message: String },
+    Parse {
+        /// The policy file, or whatever origin the text was given with.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
 }
 
 /// Who is asking: a role (from the key that made the MAC) or a source id.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Principal<'a> {
+    /// A role, as authenticated by a key.
     Role(&'a str),
+    /// A source id (which also has the permissions of the role it is bound to).
     Source(i64),
 }
 
@@ -39,8 +53,11 @@ pub enum Principal<'a> {
 #[derive(Clone, Debug, PartialEq, Eq, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Rule {
+    /// Roles the rule allows (keys of these roles, and source ids bound to them).
     #[serde(default)]
     pub roles: Vec<String>,
+    /// Source ids the rule allows, whatever role's key signs for them (a source id bound
+    /// to a role still needs a key of that role).
     #[serde(default)]
     pub sources: Vec<i64>,
     /// Channel prefixes (robot names in upper case, `SPINE` for deputies); `*` = any.
@@ -55,7 +72,9 @@ pub struct Rule {
 #[derive(Clone, Debug, PartialEq, Eq, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SourceBinding {
+    /// The source id.
     pub id: i64,
+    /// The role whose keys alone may sign with it.
     pub role: String,
 }
 
@@ -82,6 +101,7 @@ pub struct Policy {
     /// Reject source ids that no `[[source]]` binds (default false: any source id may be
     /// used by a key whose role a rule allows).
     pub require_bound_sources: bool,
+    /// The `[[allow]]` rules; a message is allowed if any rule allows it.
     pub rules: Vec<Rule>,
     sources: HashMap<i64, String>,
 }
