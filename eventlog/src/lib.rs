@@ -30,10 +30,13 @@ pub const MAX_DATA_LEN: usize = 1 << 28;
 /// One logged event.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct LogEvent {
+    /// Event number: 0 for the first event a writer wrote, then counting up.
     pub eventnum: i64,
     /// Receive time, microseconds since the UNIX epoch.
     pub utime: i64,
+    /// The LCM channel the message was received on.
     pub channel: String,
+    /// The message bytes, exactly as published.
     pub data: Vec<u8>,
 }
 
@@ -41,10 +44,18 @@ pub struct LogEvent {
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Damage {
     /// The file ends inside an event that started at `offset`.
-    Truncated { offset: u64 },
+    Truncated {
+        /// File offset of the incomplete event's header.
+        offset: u64,
+    },
     /// Bytes at `offset` are not an event header; `skipped` bytes were passed over
     /// before the next valid header (or the end of the file).
-    Garbage { offset: u64, skipped: u64 },
+    Garbage {
+        /// File offset of the first byte that is not an event header.
+        offset: u64,
+        /// Number of bytes passed over.
+        skipped: u64,
+    },
 }
 
 impl std::fmt::Display for Damage {
@@ -105,6 +116,8 @@ impl LogReader<BufReader<File>> {
 }
 
 impl<R: Read> LogReader<R> {
+    /// A reader over `r`, which must be positioned at the start of a log. It resyncs
+    /// past damage (see [`LogReader::resync`]) unless told otherwise.
     pub fn new(r: R) -> Self {
         LogReader {
             r,
@@ -347,6 +360,7 @@ impl LogWriter<BufWriter<File>> {
 }
 
 impl<W: Write> LogWriter<W> {
+    /// A writer onto `w`, numbering events from 0.
     pub fn new(w: W) -> Self {
         LogWriter {
             w,

@@ -34,7 +34,9 @@ pub const MAX_WIRE: usize = MAX_ENCODED + 1;
 /// (wrapping at 256); gaps tell the receiver that frames were lost.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Frame {
+    /// The sender's frame counter: +1 per frame sent, wrapping 255 → 0.
     pub seq: u8,
+    /// The message the frame carries.
     pub msg: Msg,
 }
 
@@ -48,7 +50,12 @@ pub enum FrameError {
     /// More than [`MAX_ENCODED`] bytes before a delimiter: discarded up to the next one.
     TooLong,
     /// The CRC does not match.
-    Crc { got: u16, computed: u16 },
+    Crc {
+        /// The CRC the frame carries.
+        got: u16,
+        /// The CRC of the frame's kind, seq and body.
+        computed: u16,
+    },
     /// The CRC matches but the body does not fit the layout of its kind.
     Body(BodyError),
 }
@@ -113,6 +120,7 @@ impl Default for FrameReader {
 }
 
 impl FrameReader {
+    /// A reader holding no partial frame.
     pub const fn new() -> Self {
         FrameReader {
             buf: [0; MAX_ENCODED],

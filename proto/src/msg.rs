@@ -10,15 +10,27 @@ pub const MAX_ACTUATORS: usize = 8;
 /// Message type codes (first payload byte). Host → board are 0x01..0x7F, board → host
 /// 0x80..0xFF.
 pub mod kind {
+    /// Host → board: open a session ([`Hello`](super::Hello)); answered by `HELLO_ACK`.
     pub const HELLO: u8 = 0x01;
+    /// Host → board: a liveness probe carrying a nonce; answered by `PONG`.
     pub const PING: u8 = 0x02;
+    /// Host → board: switch the outputs on or off; answered by `ACK`.
     pub const ENABLE: u8 = 0x03;
+    /// Host → board: select the control mode; answered by `ACK`.
     pub const MODE: u8 = 0x04;
+    /// Host → board: one value per actuator ([`Setpoint`](super::Setpoint)); answered
+    /// only when refused, by an `ACK` with an error.
     pub const SETPOINT: u8 = 0x05;
+    /// Host → board: setpoint bounds and the board watchdog ([`Limits`](super::Limits));
+    /// answered by `ACK`.
     pub const LIMITS: u8 = 0x06;
+    /// Board → host: the answer to `HELLO` ([`HelloAck`](super::HelloAck)).
     pub const HELLO_ACK: u8 = 0x81;
+    /// Board → host: the answer to `PING`, echoing its nonce with the board time.
     pub const PONG: u8 = 0x82;
+    /// Board → host: the result of a command ([`Ack`](super::Ack)).
     pub const ACK: u8 = 0x84;
+    /// Board → host: one sample, every board period ([`Telemetry`](super::Telemetry)).
     pub const TELEMETRY: u8 = 0x90;
 }
 
@@ -41,6 +53,7 @@ pub mod mode {
 
 /// `ACK.result` codes.
 pub mod result {
+    /// The command was applied.
     pub const OK: u8 = 0;
     /// Unknown or unsupported mode.
     pub const BAD_MODE: u8 = 1;
@@ -81,29 +94,40 @@ pub mod flags {
 /// HELLO: the host opens a session and states its protocol version.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hello {
+    /// The host's protocol version ([`crate::PROTO_VERSION`]).
     pub proto_version: u16,
 }
 
 /// HELLO_ACK: the board's protocol and firmware versions, boot id and shape.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HelloAck {
+    /// The board's protocol version; the host refuses to go on unless it is its own.
     pub proto_version: u16,
+    /// The board's firmware version.
     pub fw_version: u16,
     /// Changes at every boot (a reset is visible as a new boot id).
     pub boot_id: u16,
+    /// Encoder channels the board counts (at most [`MAX_CHANNELS`]).
     pub n_channels: u8,
+    /// Actuators the board drives (at most [`MAX_ACTUATORS`]).
     pub n_actuators: u8,
     /// Control period of the board, µs.
     pub period_us: u32,
-    /// Width of each channel's hardware counter, bits (16 or 32).
+    /// Width of each channel's hardware counter, bits (16 or 32); the first
+    /// `n_channels` entries are meaningful.
     pub counter_bits: [u8; MAX_CHANNELS],
 }
 
 /// SETPOINT: one value per actuator in the unit of `mode`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Setpoint {
+    /// The [`mode`] the values are meant for; unless it is OFF, the board refuses them
+    /// when it is not the active mode.
     pub mode: u8,
+    /// Number of values carried (at most [`MAX_ACTUATORS`]).
     pub n: u8,
+    /// One value per actuator, in the unit of `mode`; the first `n` are meaningful
+    /// (see [`Setpoint::values`]).
     pub values: [f32; MAX_ACTUATORS],
 }
 
@@ -117,18 +141,24 @@ impl Setpoint {
 /// LIMITS: per-actuator |setpoint| bounds in the unit of `mode`, and the board watchdog.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Limits {
+    /// The [`mode`] whose unit `max_abs` is in.
     pub mode: u8,
     /// Board watchdog: outputs off after this long without a valid setpoint, ms (0 = off).
     pub watchdog_ms: u16,
+    /// Number of bounds carried (at most [`MAX_ACTUATORS`]).
     pub n: u8,
+    /// Largest |setpoint| per actuator; the first `n` are meaningful.
     pub max_abs: [f32; MAX_ACTUATORS],
 }
 
 /// ACK: the result of a HELLO-less command (ENABLE, MODE, SETPOINT refused, LIMITS).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Ack {
+    /// The [`kind`] of the host frame answered.
     pub acked_kind: u8,
+    /// The `seq` of the host frame answered.
     pub acked_seq: u8,
+    /// A [`result`] code.
     pub result: u8,
 }
 
@@ -137,17 +167,23 @@ pub struct Ack {
 pub struct Telemetry {
     /// Board clock, µs since its boot (wraps at 2^32).
     pub board_time_us: u32,
+    /// Changes at every boot, as in [`HelloAck::boot_id`].
     pub boot_id: u16,
+    /// [`fault`] bits.
     pub faults: u16,
+    /// The active [`mode`].
     pub mode: u8,
+    /// [`flags`] bits.
     pub flags: u8,
     /// Sequence number of the last host frame the board accepted.
     pub last_host_seq: u8,
+    /// Channels carried in `counts` and `rates` (at most [`MAX_CHANNELS`]).
     pub n_channels: u8,
     /// Raw hardware counters (the low `counter_bits` bits are meaningful).
     pub counts: [u32; MAX_CHANNELS],
     /// The board's velocity estimate per channel, counts/s.
     pub rates: [i32; MAX_CHANNELS],
+    /// Actuators carried in `current_ma` (at most [`MAX_ACTUATORS`]).
     pub n_actuators: u8,
     /// Measured motor currents, mA.
     pub current_ma: [i16; MAX_ACTUATORS],
@@ -174,15 +210,39 @@ impl Default for Telemetry {
 /// Every message of the protocol.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Msg {
+    /// [`kind::HELLO`].
     Hello(Hello),
-    Ping { nonce: u32 },
-    Enable { on: bool },
-    Mode { mode: u8 },
+    /// [`kind::PING`].
+    Ping {
+        /// Any value; the board echoes it in its `PONG`.
+        nonce: u32,
+    },
+    /// [`kind::ENABLE`].
+    Enable {
+        /// Whether the outputs are to be on.
+        on: bool,
+    },
+    /// [`kind::MODE`].
+    Mode {
+        /// The [`mode`] to make active.
+        mode: u8,
+    },
+    /// [`kind::SETPOINT`].
     Setpoint(Setpoint),
+    /// [`kind::LIMITS`].
     Limits(Limits),
+    /// [`kind::HELLO_ACK`].
     HelloAck(HelloAck),
-    Pong { nonce: u32, board_time_us: u32 },
+    /// [`kind::PONG`].
+    Pong {
+        /// The nonce of the `PING` answered.
+        nonce: u32,
+        /// Board clock when it answered, µs since its boot (wraps at 2^32).
+        board_time_us: u32,
+    },
+    /// [`kind::ACK`].
     Ack(Ack),
+    /// [`kind::TELEMETRY`].
     Telemetry(Telemetry),
 }
 
@@ -207,15 +267,20 @@ impl Msg {
 /// Why a body could not be parsed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BodyError {
+    /// The type code (the payload) is not one of [`kind`].
     UnknownKind(u8),
     /// The body is shorter or longer than its layout.
     Length {
+        /// The message type code.
         kind: u8,
+        /// The body's length, bytes.
         got: usize,
     },
     /// A count field exceeds the fixed maximum.
     Count {
+        /// The message type code.
         kind: u8,
+        /// The count the body claims.
         n: u8,
     },
 }

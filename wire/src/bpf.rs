@@ -7,41 +7,74 @@
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(C)]
 pub struct Insn {
+    /// The opcode: class | size | mode for loads, class | operation | source otherwise.
     pub code: u16,
+    /// For a conditional jump, the instructions to skip when the condition holds.
     pub jt: u8,
+    /// For a conditional jump, the instructions to skip when it does not.
     pub jf: u8,
+    /// The constant operand: a value, an offset, or a scratch-memory index.
     pub k: u32,
 }
 
 // Instruction classes and fields, as in <linux/bpf_common.h>.
+/// Class: load into the accumulator `A`.
 pub const LD: u16 = 0x00;
+/// Class: load into the index register `X`.
 pub const LDX: u16 = 0x01;
+/// Class: store `A` into a scratch-memory word.
 pub const ST: u16 = 0x02;
+/// Class: arithmetic or logic on `A`.
 pub const ALU: u16 = 0x04;
+/// Class: jump.
 pub const JMP: u16 = 0x05;
+/// Class: return, ending the program (the verdict: how many bytes to keep).
 pub const RET: u16 = 0x06;
+/// Class: register transfer ([`TAX`], [`TXA`]).
 pub const MISC: u16 = 0x07;
+/// Load size: a 32-bit word.
 pub const W: u16 = 0x00;
+/// Load size: a 16-bit half-word.
 pub const H: u16 = 0x08;
+/// Load size: one byte.
 pub const B: u16 = 0x10;
+/// Load mode: the constant `k`.
 pub const IMM: u16 = 0x00;
+/// Load mode: the packet bytes at offset `k`.
 pub const ABS: u16 = 0x20;
+/// Load mode: scratch-memory word `k`.
 pub const MEM: u16 = 0x60;
+/// Load mode: the packet length.
 pub const LEN: u16 = 0x80;
+/// ALU operation: `A += operand`.
 pub const ADD: u16 = 0x00;
+/// ALU operation: `A -= operand`.
 pub const SUB: u16 = 0x10;
+/// ALU operation: `A *= operand`.
 pub const MUL: u16 = 0x20;
+/// ALU operation: `A &= operand`.
 pub const AND: u16 = 0x50;
+/// ALU operation: `A >>= operand`.
 pub const RSH: u16 = 0x70;
+/// Jump: always, by `k`.
 pub const JA: u16 = 0x00;
+/// Jump: if `A == operand`.
 pub const JEQ: u16 = 0x10;
+/// Jump: if `A > operand`.
 pub const JGT: u16 = 0x20;
+/// Jump: if `A >= operand`.
 pub const JGE: u16 = 0x30;
+/// Jump: if `A & operand != 0`.
 pub const JSET: u16 = 0x40;
+/// Operand source: the constant `k`.
 pub const K: u16 = 0x00;
+/// Operand source: the index register `X`.
 pub const X: u16 = 0x08;
+/// Return source: the accumulator `A`.
 pub const A: u16 = 0x10;
+/// Register transfer: `X = A`.
 pub const TAX: u16 = 0x00;
+/// Register transfer: `A = X`.
 pub const TXA: u16 = 0x80;
 
 /// Scratch memory words of a classic BPF program.
@@ -116,6 +149,7 @@ pub struct Asm {
 }
 
 impl Asm {
+    /// An empty program.
     pub fn new() -> Asm {
         Asm::default()
     }

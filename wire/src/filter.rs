@@ -22,7 +22,9 @@ pub const UDP_HEADER_LEN: u32 = 8;
 /// What the program returns for a well-formed and for any other datagram.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Verdicts {
+    /// Returned for a well-formed datagram: bytes to keep (`u32::MAX`: all), 0 to drop.
     pub well_formed: u32,
+    /// Returned for any other datagram, likewise.
     pub malformed: u32,
 }
 

@@ -111,18 +111,28 @@ impl std::fmt::Display for Reject {
 pub enum Datagram<'a> {
     /// LC02: a whole message.
     Short {
+        /// The sender's sequence number.
         seqno: u32,
+        /// The channel name, without its NUL.
         channel: &'a [u8],
+        /// The message bytes after the channel's NUL.
         payload: &'a [u8],
     },
     /// LC03: one fragment; `channel` is `Some` for fragment 0.
     Fragment {
+        /// The sender's sequence number of the whole message.
         msg_seqno: u32,
+        /// Size of the whole message's payload (channel not counted), in bytes.
         msg_size: u32,
+        /// Where this fragment's `data` starts within the payload.
         offset: u32,
+        /// This fragment's number, from 0.
         fragment_no: u16,
+        /// How many fragments the message has.
         fragments_in_msg: u16,
+        /// Fragment 0's channel name, without its NUL; `None` for the other fragments.
         channel: Option<&'a [u8]>,
+        /// This fragment's share of the payload (after the channel's NUL in fragment 0).
         data: &'a [u8],
     },
 }
