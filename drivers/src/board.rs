@@ -46,20 +46,37 @@ pub struct FaultPlan {
 /// What the emulator has counted (for its own log line and for tests).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct BoardCounters {
+    /// Valid frames received from the host.
     pub frames_rx: u64,
+    /// Blocks from the host that were not valid frames (COBS, length, CRC or body), plus
+    /// valid frames of a board → host kind.
     pub bad_frames_rx: u64,
+    /// Host frames whose sequence number did not follow the previous one's.
     pub host_seq_gaps: u64,
+    /// Setpoints applied (clamped ones included).
     pub setpoints: u64,
+    /// Setpoints refused (not enabled, mode mismatch, before HELLO, bad count or value).
     pub refused: u64,
+    /// Applied setpoints of which at least one value was clamped to the LIMITS.
     pub clamped: u64,
+    /// Times the board watchdog switched the outputs off for lack of a valid setpoint.
     pub watchdog_trips: u64,
+    /// Board resets ([`EmulatedBoard::reset`]).
     pub resets: u64,
+    /// Frames the board produced, before the fault plan and silence removed any.
     pub frames_tx: u64,
+    /// Frames sent with one byte dropped ([`FaultPlan::drop_every`]).
     pub injected_drops: u64,
+    /// Frames sent with one bit flipped ([`FaultPlan::corrupt_every`]).
     pub injected_corruptions: u64,
+    /// Garbage bursts sent ([`FaultPlan::garbage_every`]).
     pub injected_garbage: u64,
+    /// Whole frames not sent ([`FaultPlan::lose_every`]).
     pub injected_losses: u64,
+    /// Frames not sent because the board was silenced ([`EmulatedBoard::silence_ms`]).
     pub silenced_frames: u64,
+    /// Plant steps that failed (reported as fault `AMPLIFIER`); the plant was then
+    /// stepped with outputs off.
     pub plant_errors: u64,
 }
 
@@ -214,14 +231,18 @@ impl EmulatedBoard {
         self.silent_until_us = self.time_us.saturating_add(ms.saturating_mul(1000));
     }
 
+    /// What the board has counted since it was made (resets do not clear it).
     pub fn counters(&self) -> &BoardCounters {
         &self.counters
     }
 
+    /// The current boot id: 0x5A00 at power-on, +1 (wrapping) at every
+    /// [`EmulatedBoard::reset`].
     pub fn boot_id(&self) -> u16 {
         self.boot_id
     }
 
+    /// Whether the outputs are enabled (the last ENABLE said on, and no reset since).
     pub fn enabled(&self) -> bool {
         self.enabled
     }

@@ -27,6 +27,8 @@ pub struct SysfsGpio {
 }
 
 impl SysfsGpio {
+    /// GPIO lines under `root` (normally /sys/class/gpio); nothing is touched until a
+    /// line is claimed ([`Gpio::claim_output`]).
     pub fn new(root: impl Into<PathBuf>) -> Self {
         SysfsGpio { root: root.into() }
     }

@@ -12,17 +12,24 @@ use crate::units::{wrapped_count_delta, EncoderSpec, MotorSpec};
 /// A hardware description that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum HwConfigError {
+    /// The hardware config file could not be read.
     #[error("reading {path}: {source}")]
     Read {
+        /// The file.
         path: String,
+        /// What the operating system reported.
         source: std::io::Error,
     },
+    /// The text is not TOML of the hardware config's shape (unknown keys included).
     #[error("parsing the hardware config{}: {source}", .path.as_ref().map_or(String::new(), |p| format!(" {p}")))]
     Toml {
         /// The file, when the text came from one.
         path: Option<String>,
+        /// What the TOML parser reported.
         source: toml::de::Error,
     },
+    /// The config parses but a value is out of range or inconsistent (the message names
+    /// the section, the item and the rule).
     #[error("hardware config: {0}")]
     Invalid(String),
 }
@@ -65,15 +72,22 @@ fn one() -> f64 {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ActuatorConfig {
+    /// Name of the actuator, for errors and logs (e.g. `shoulder`).
     pub name: String,
     /// The joint it drives (for effort and back-EMF), if it drives one directly.
     #[serde(default)]
     pub joint: Option<String>,
+    /// Motor torque constant, N·m/A (also the back-EMF constant, V·s/rad); > 0.
     pub kt_nm_per_a: f64,
+    /// Winding resistance, Ω; > 0.
     pub resistance_ohm: f64,
+    /// Motor revolutions per joint revolution; non-zero, negative when the joint turns the
+    /// other way from the motor.
     pub gear_ratio: f64,
+    /// Gear efficiency in (0, 1] (default 1), applied as if the motor always drives.
     #[serde(default = "one")]
     pub gear_efficiency: f64,
+    /// Amplifier supply voltage, V (duty 1 applies it); > 0.
     pub supply_v: f64,
     /// |setpoint| limit applied by the board/amplifier, in the unit of the board mode.
     pub limit: f64,
@@ -136,6 +150,7 @@ pub struct SerialSection {
     /// Device path, e.g. /dev/ttyACM0 (overridden by `--port`).
     #[serde(default)]
     pub port: Option<String>,
+    /// Line speed, bit/s (default 1 000 000); > 0.
     #[serde(default = "default_baud")]
     pub baud: u32,
     /// Newest telemetry older than this → the backend reports an I/O error, ms.
@@ -147,6 +162,7 @@ pub struct SerialSection {
     /// The board's own watchdog, ms (outputs off without a setpoint for this long).
     #[serde(default = "default_board_watchdog_ms")]
     pub board_watchdog_ms: u16,
+    /// The quantity the board is commanded in; the driver's commands are converted to it.
     pub board_mode: BoardMode,
 }
 
@@ -167,7 +183,9 @@ fn default_board_watchdog_ms() -> u16 {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct LinuxEncoder {
+    /// Counter device number N of `counterN`.
     pub counter: u32,
+    /// Count number M of `countM` within that device (default 0).
     #[serde(default)]
     pub count: u32,
 }
@@ -176,8 +194,11 @@ pub struct LinuxEncoder {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct LinuxPwm {
+    /// PWM chip number N of `pwmchipN`.
     pub chip: u32,
+    /// Channel number M of `pwmM` on that chip (exported at `open` if needed).
     pub channel: u32,
+    /// PWM period, ns (duty 1 = `period_ns` high time); > 0.
     pub period_ns: u64,
     /// GPIO line for the H-bridge direction (1 = positive duty).
     pub dir_gpio: u32,
@@ -190,8 +211,10 @@ pub struct LinuxPwm {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct LinuxSection {
+    /// Counter subsystem root (default `/sys/bus/counter/devices`).
     #[serde(default = "default_counter_root")]
     pub counter_root: PathBuf,
+    /// PWM sysfs root (default `/sys/class/pwm`).
     #[serde(default = "default_pwm_root")]
     pub pwm_root: PathBuf,
     /// sysfs GPIO root (value files), used unless `gpio_chip` selects the char device.
@@ -231,20 +254,28 @@ fn default_vel_tau() -> f64 {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct HardwareConfig {
+    /// The robot this file describes; the driver refuses a file of another robot.
     pub robot: String,
     /// Joint names in state order (the plant's `joint_names()` for the emulator).
     pub joints: Vec<String>,
+    /// `[[channel]]`: one encoder channel per joint, in joint order (at most
+    /// [`spine_proto::MAX_CHANNELS`]).
     #[serde(rename = "channel")]
     pub channels: Vec<ChannelConfig>,
+    /// `[[actuator]]`: at least one, at most [`spine_proto::MAX_ACTUATORS`].
     #[serde(rename = "actuator")]
     pub actuators: Vec<ActuatorConfig>,
+    /// The serial board backend's settings, if the file describes one.
     #[serde(default)]
     pub serial: Option<SerialSection>,
+    /// The Linux sysfs backend's settings, if the file describes one.
     #[serde(default)]
     pub linux: Option<LinuxSection>,
 }
 
 impl HardwareConfig {
+    /// Parses and validates a hardware config; errors are [`HwConfigError::Toml`] (with
+    /// no path) or [`HwConfigError::Invalid`].
     pub fn from_toml_str(s: &str) -> Result<Self, HwConfigError> {
         let c: HardwareConfig =
             toml::from_str(s).map_err(|source| HwConfigError::Toml { path: None, source })?;
@@ -252,6 +283,7 @@ impl HardwareConfig {
         Ok(c)
     }
 
+    /// Reads, parses and validates a hardware config file; errors name the file.
     pub fn from_file(path: &Path) -> Result<Self, HwConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| HwConfigError::Read {
             path: path.display().to_string(),
@@ -372,6 +404,8 @@ pub struct ChannelState {
 }
 
 impl ChannelState {
+    /// A channel with no reading yet; fails if the counts per revolution or the gear
+    /// ratio are invalid.
     pub fn new(cfg: &ChannelConfig) -> Result<Self, HwConfigError> {
         let enc = EncoderSpec::new(cfg.counts_per_rev, cfg.gear_ratio)
             .map_err(|e| HwConfigError::Invalid(format!("channel {}: {e}", cfg.joint)))?;
@@ -390,6 +424,7 @@ impl ChannelState {
         self.scale
     }
 
+    /// The channel's configuration.
     pub fn config(&self) -> &ChannelConfig {
         &self.cfg
     }

@@ -49,9 +49,15 @@ struct Pwm {
 /// Counters of the Linux backend.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct LinuxCounters {
+    /// Successful reads of every channel's count.
     pub reads: u64,
+    /// Reads that failed on a count file (missing, unreadable or not a number).
     pub read_errors: u64,
+    /// Writes that failed: a PWM or GPIO write error, or a command the backend cannot
+    /// apply (not torque, or the wrong number of values); all outputs are then set to 0.
     pub write_errors: u64,
+    /// Actuator duties that had to be limited: clamped to ±1, or zeroed for a non-finite
+    /// request (counted per actuator per write).
     pub saturated: u64,
 }
 
@@ -125,6 +131,7 @@ impl LinuxBackend {
         })
     }
 
+    /// What the backend has counted since it was made.
     pub fn linux_counters(&self) -> &LinuxCounters {
         &self.counters
     }

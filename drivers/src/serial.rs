@@ -94,9 +94,14 @@ impl SerialCounters {
 /// What the board answered in its HELLO_ACK.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct BoardInfo {
+    /// The board's protocol version (equal to [`spine_proto::PROTO_VERSION`], or the
+    /// handshake would have failed).
     pub proto_version: u16,
+    /// The board's firmware version.
     pub fw_version: u16,
+    /// The board's boot id at the handshake (a new one in telemetry means it reset).
     pub boot_id: u16,
+    /// The board's control and telemetry period, µs.
     pub period_us: u32,
 }
 

@@ -35,10 +35,20 @@ use std::f64::consts::TAU;
 pub enum UnitsError {
     /// The named parameter must be finite and strictly positive.
     #[error("{name} must be finite and > 0, got {value}")]
-    NotPositive { name: &'static str, value: f64 },
+    NotPositive {
+        /// The parameter, e.g. `resistance_ohm`.
+        name: &'static str,
+        /// The value given.
+        value: f64,
+    },
     /// The named parameter must be finite and non-zero.
     #[error("{name} must be finite and non-zero, got {value}")]
-    ZeroOrNonFinite { name: &'static str, value: f64 },
+    ZeroOrNonFinite {
+        /// The parameter, e.g. `gear_ratio`.
+        name: &'static str,
+        /// The value given.
+        value: f64,
+    },
     /// The efficiency must lie in (0, 1].
     #[error("gear efficiency must be in (0, 1], got {0}")]
     Efficiency(f64),
@@ -141,7 +151,9 @@ pub struct MotorSpec {
 /// A PWM duty cycle in [−1, 1] and whether the request had to be limited to get it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Duty {
+    /// The duty cycle, −1…1 (sign = direction); 0 for a non-finite request.
     pub duty: f64,
+    /// The requested duty was outside −1…1 (or not finite) and was limited.
     pub saturated: bool,
 }
 

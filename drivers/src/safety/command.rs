@@ -24,12 +24,19 @@ pub enum CommandMode {
 }
 
 impl CommandMode {
+    /// `motor_command_t.mode` code of [`CommandMode::Disabled`].
     pub const DISABLED: i32 = 0;
+    /// `motor_command_t.mode` code of [`CommandMode::Torque`].
     pub const TORQUE: i32 = 1;
+    /// `motor_command_t.mode` code of [`CommandMode::Current`].
     pub const CURRENT: i32 = 2;
+    /// `motor_command_t.mode` code of [`CommandMode::Voltage`].
     pub const VOLTAGE: i32 = 3;
+    /// `motor_command_t.mode` code of [`CommandMode::Velocity`].
     pub const VELOCITY: i32 = 4;
+    /// `motor_command_t.mode` code of [`CommandMode::Acceleration`].
     pub const ACCELERATION: i32 = 5;
+    /// `motor_command_t.mode` code of [`CommandMode::AccelLoop`].
     pub const ACCEL_LOOP: i32 = 6;
 
     /// Total: unknown codes map to `Unknown(code)`.

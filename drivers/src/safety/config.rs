@@ -75,8 +75,10 @@ pub struct SafetyConfig {
     pub effort_limit: Vec<f64>,
     /// Largest measured |q̇| per joint, rad/s (or m/s) (> 0, `inf` allowed).
     pub velocity_limit: Vec<f64>,
-    /// Measured position window per joint, rad (or m); `±inf` allowed, min < max.
+    /// Measured position window per joint, rad (or m): its lower end; `-inf` allowed,
+    /// below `position_max`. Leaving the window latches [`SafeLimit`](super::Mode::SafeLimit).
     pub position_min: Vec<f64>,
+    /// The window's upper end per joint, rad (or m); `inf` allowed.
     pub position_max: Vec<f64>,
     /// If given, commands from any other source id are rejected.
     #[serde(default)]
@@ -111,10 +113,18 @@ pub struct SafetyConfig {
 /// A configuration that cannot be parsed or does not fit the robot.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ConfigError {
+    /// The text is not TOML of [`SafetyConfig`]'s shape; the payload is the parser's message.
     #[error("safety config is not valid TOML for SafetyConfig: {0}")]
     Parse(String),
+    /// A value is out of range or does not fit the robot's [`Dims`] (or, from
+    /// [`Supervisor::new`](super::Supervisor::new), the session id is 0).
     #[error("safety config field `{field}`: {reason}")]
-    Invalid { field: &'static str, reason: String },
+    Invalid {
+        /// The field at fault, as the config file names it (or `session_id`).
+        field: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
 }
 
 fn invalid(field: &'static str, reason: impl Into<String>) -> ConfigError {

@@ -176,9 +176,11 @@ impl Counters {
 /// Everything the supervisor exposes, as of the last tick.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SafetyStatus {
+    /// The mode decided at the last tick.
     pub mode: Mode,
     /// Bitwise OR of [`faults`] constants.
     pub faults: u32,
+    /// Event counters since the supervisor was created.
     pub counters: Counters,
     /// Age of the latest accepted command at the last tick, µs; `None` before the first.
     pub last_command_age_us: Option<i64>,
@@ -248,12 +250,18 @@ pub enum Verdict {
     /// tick (not while e-stopped, limited, in conflict or disabled). `clamped`: some values
     /// were limited. `restart`: the source was taken to have restarted (seq went back
     /// after a silence longer than the watchdog).
-    Accepted { clamped: bool, restart: bool },
+    Accepted {
+        /// Some values were limited to the configured bounds.
+        clamped: bool,
+        /// The source was taken to have restarted.
+        restart: bool,
+    },
     /// Dropped and counted; nothing else changed.
     Rejected(Rejection),
 }
 
 impl Verdict {
+    /// Whether the command was accepted (clamped or not).
     pub fn is_accepted(self) -> bool {
         matches!(self, Verdict::Accepted { .. })
     }
@@ -264,9 +272,12 @@ impl Verdict {
 pub struct Applied {
     /// Always finite and within the configured limits.
     pub command: ActuatorCommand,
+    /// The mode this period: `Active` applies the latest command, any other the safe one.
     pub mode: Mode,
+    /// Bitwise OR of [`faults`] constants, as of this tick.
     pub faults: u32,
-    /// Source and seq of the command applied, when `mode == Active`.
+    /// The source id of the command applied, when `mode == Active`.
     pub source_id: Option<i64>,
+    /// The `seq` of the command applied, when `mode == Active`.
     pub seq: Option<i64>,
 }

@@ -144,14 +144,17 @@ impl Supervisor {
         })
     }
 
+    /// The configuration it was made with (validated).
     pub fn config(&self) -> &SafetyConfig {
         &self.cfg
     }
 
+    /// The robot's command and state sizes.
     pub fn dims(&self) -> Dims {
         self.dims
     }
 
+    /// This run's session id: a command must carry it to pass the start-up guard.
     pub fn session_id(&self) -> i64 {
         self.session_id
     }
