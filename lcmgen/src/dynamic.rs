@@ -9,11 +9,13 @@ use crate::schema::{Dim, Member, MemberType, Prim, StructDef, TypeDb};
 /// A decoded LCM value.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Value {
+    /// A `boolean`.
     Bool(bool),
     /// int8..int64 and byte.
     Int(i64),
     /// float (widened exactly) and double.
     Float(f64),
+    /// A `string`.
     String(String),
     /// One array dimension (nested for multi-dimensional arrays).
     Array(Vec<Value>),
@@ -24,26 +26,41 @@ pub enum Value {
 /// Errors of the dynamic codec; `path` names the member (`type.member[3].x`).
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum Error {
+    /// No type of that full name (`package.name`) is in the database.
     #[error("unknown LCM type `{0}`")]
     UnknownType(String),
+    /// No type in the database has the fingerprint the bytes start with.
     #[error("no known LCM type has fingerprint {0:#018x}")]
     UnknownFingerprint(u64),
+    /// The bytes start with another fingerprint than the named type's.
     #[error(
         "fingerprint mismatch for {type_name}: expected {expected:#018x}, found {found:#018x}"
     )]
     Fingerprint {
+        /// The type asked for, `package.name`.
         type_name: String,
+        /// Its fingerprint.
         expected: u64,
+        /// The fingerprint the bytes start with.
         found: u64,
     },
+    /// The bytes are not a valid encoding of the type.
     #[error("{path}: {source}")]
     Decode {
+        /// The member being decoded (`type.member[3].x`).
         path: String,
+        /// What was wrong with the bytes.
         #[source]
         source: DecodeError,
     },
+    /// The value does not fit the type (wrong kind, out of range, wrong array length).
     #[error("{path}: {msg}")]
-    Encode { path: String, msg: String },
+    Encode {
+        /// The member being encoded (`type.member[3].x`).
+        path: String,
+        /// What was wrong with the value.
+        msg: String,
+    },
 }
 
 fn enc_err<T>(path: &str, msg: impl Into<String>) -> Result<T, Error> {

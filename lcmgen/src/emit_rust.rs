@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::schema::{ConstValue, Dim, Member, MemberType, Prim, StructDef, TypeDb};
+use crate::schema::{Const, ConstValue, Dim, Member, MemberType, Prim, StructDef, TypeDb};
 use crate::Error;
 
 /// Fixed dimensions up to this size become Rust arrays `[T; N]` (Default stays derivable);
@@ -160,17 +160,128 @@ fn field_type(m: &Member, from: &[String]) -> String {
     t
 }
 
-/// Writes `///` lines. `[` and `<` are backslash-escaped so comment text such as `x[n]` or
-/// `<ROBOT>` renders literally instead of as rustdoc links or HTML tags.
+/// Writes `///` lines. Outside code spans, `[`, `<` and `*` are backslash-escaped so that
+/// comment text such as `x[n]`, `<ROBOT>` or `N*m` renders literally instead of as rustdoc
+/// links, HTML tags or emphasis.
 fn doc_lines(out: &mut String, indent: &str, doc: &str) {
     for l in doc.lines() {
-        let l = l.replace('[', "\\[").replace('<', "\\<");
         if l.is_empty() {
             let _ = writeln!(out, "{indent}///");
         } else {
-            let _ = writeln!(out, "{indent}/// {l}");
+            let _ = writeln!(out, "{indent}/// {}", escape_doc_line(l));
         }
     }
+}
+
+/// One line of comment text as Markdown that renders it literally: the parts between
+/// pairs of backticks (code spans) as they are, the rest escaped. A line with an odd
+/// number of backticks has no code span and is escaped whole.
+fn escape_doc_line(l: &str) -> String {
+    let parts: Vec<&str> = l.split('`').collect();
+    let spans_balanced = parts.len() % 2 == 1;
+    let mut out = String::with_capacity(l.len());
+    for (i, part) in parts.iter().enumerate() {
+        if i > 0 {
+            out.push('`');
+        }
+        if spans_balanced && i % 2 == 1 {
+            out.push_str(part);
+        } else {
+            for c in part.chars() {
+                if matches!(c, '[' | '<' | '*') {
+                    out.push('\\');
+                }
+                out.push(c);
+            }
+        }
+    }
+    out
+}
+
+/// The .lcm file of a type for the docs: its name with the folder it is in
+/// (`lcmtypes/joint_state_t.lcm`), just its name when the path gives no folder.
+fn source_ref(f: &str) -> String {
+    let p = Path::new(f);
+    match p.parent().and_then(Path::file_name) {
+        Some(dir) => format!("{}/{}", dir.to_string_lossy(), file_name(f)),
+        None => file_name(f),
+    }
+}
+
+/// A member's declaration as the .lcm file writes it: `double value[num_joints]`.
+fn member_decl(m: &Member) -> String {
+    let ty = match &m.ty {
+        MemberType::Prim(p) => p.lcm_name(),
+        MemberType::Struct(t) => t.as_str(),
+    };
+    let mut d = format!("{ty} {}", m.name);
+    for dim in &m.dims {
+        let _ = write!(d, "[{}]", Ctx::size_name(dim));
+    }
+    d
+}
+
+/// A comment that has some text (an empty `//` documents nothing).
+fn non_blank(doc: &Option<String>) -> Option<&str> {
+    doc.as_deref().filter(|d| !d.trim().is_empty())
+}
+
+/// The doc of a field: the .lcm file's comment, else its declaration, its type and file,
+/// and the arrays it sizes.
+fn member_doc(cx: &Ctx<'_>, m: &Member) -> String {
+    if let Some(d) = non_blank(&m.doc) {
+        return d.to_owned();
+    }
+    let sized: Vec<String> =
+        cx.s.members
+            .iter()
+            .filter(|a| {
+                a.dims
+                    .iter()
+                    .any(|d| matches!(d, Dim::Var { member, .. } if *member == m.name))
+            })
+            .map(|a| format!("`{}`", a.name))
+            .collect();
+    let sizes = match sized.split_last() {
+        None => String::new(),
+        Some((last, [])) => format!(": the length of {last}"),
+        Some((last, rest)) => format!(": the length of {} and {last}", rest.join(", ")),
+    };
+    format!(
+        "`{}` field of `{}`{sizes}; see `{}`.",
+        member_decl(m),
+        cx.type_name,
+        source_ref(&cx.s.file)
+    )
+}
+
+/// The doc of a const: the .lcm file's comment, else its declaration, type and file, and
+/// the field whose comment names its family (`one of MODE_*` for `MODE_TORQUE`).
+fn const_doc(cx: &Ctx<'_>, c: &Const) -> String {
+    if let Some(d) = non_blank(&c.doc) {
+        return d.to_owned();
+    }
+    let family = c
+        .name
+        .split_once('_')
+        .map(|(prefix, _)| format!("{prefix}_*"));
+    let field = family.and_then(|f| {
+        cx.s.members
+            .iter()
+            .find(|m| m.doc.as_deref().is_some_and(|d| d.contains(&f)))
+    });
+    let of_field = match field {
+        Some(m) => format!(", for its field `{}`", m.name),
+        None => String::new(),
+    };
+    format!(
+        "`const {} {} = {}` of `{}`{of_field}; see `{}`.",
+        c.ty.lcm_name(),
+        c.name,
+        c.raw,
+        cx.type_name,
+        source_ref(&cx.s.file)
+    )
 }
 
 #[derive(Default)]
@@ -290,39 +401,45 @@ impl Ctx<'_> {
 }
 
 fn emit_struct(out: &mut String, db: &TypeDb, s: &StructDef, path: &[String], ind: &str) {
-    let name = type_ident(&s.name);
-    let full = s.full_name();
     let cx = Ctx {
-        type_name: full.clone(),
+        type_name: s.full_name(),
         s,
         db,
     };
-    if let Some(d) = &s.doc {
-        doc_lines(out, ind, d);
-        let _ = writeln!(out, "{ind}///");
-    }
-    let _ = writeln!(
-        out,
-        "{ind}/// LCM type `{full}`, from `{}`; fingerprint `{:#018x}`.",
-        file_name(&s.file),
-        s.fingerprint
-    );
     // inside a package module the `pub mod` carries the allow
     let allow = if path.is_empty() {
         format!("{ind}{ALLOW}\n")
     } else {
         String::new()
     };
+    emit_struct_decl(out, &cx, path, ind, &allow);
+    emit_inherent_consts(out, &cx, ind, &allow);
+    emit_message_impl(out, &cx, ind, &allow);
+}
+
+/// The struct's docs, derives and fields.
+fn emit_struct_decl(out: &mut String, cx: &Ctx<'_>, path: &[String], ind: &str, allow: &str) {
+    let s = cx.s;
+    let name = type_ident(&s.name);
+    if let Some(d) = &s.doc {
+        doc_lines(out, ind, d);
+        let _ = writeln!(out, "{ind}///");
+    }
+    let _ = writeln!(
+        out,
+        "{ind}/// LCM type `{}`, from `{}`; fingerprint `{:#018x}`.",
+        cx.type_name,
+        file_name(&s.file),
+        s.fingerprint
+    );
     let _ = writeln!(out, "{ind}#[derive(Clone, Debug, Default, PartialEq)]");
-    out.push_str(&allow);
+    out.push_str(allow);
     if s.members.is_empty() {
         let _ = writeln!(out, "{ind}pub struct {name} {{}}");
     } else {
         let _ = writeln!(out, "{ind}pub struct {name} {{");
         for m in &s.members {
-            if let Some(d) = &m.doc {
-                doc_lines(out, &format!("{ind}    "), d);
-            }
+            doc_lines(out, &format!("{ind}    "), &member_doc(cx, m));
             let _ = writeln!(
                 out,
                 "{ind}    pub {}: {},",
@@ -333,14 +450,18 @@ fn emit_struct(out: &mut String, db: &TypeDb, s: &StructDef, path: &[String], in
         let _ = writeln!(out, "{ind}}}");
     }
     out.push('\n');
+}
 
-    // inherent consts
-    out.push_str(&allow);
-    let _ = writeln!(out, "{ind}impl {name} {{");
+/// `FINGERPRINT` (unless the type declares a const of that name) and the type's consts.
+fn emit_inherent_consts(out: &mut String, cx: &Ctx<'_>, ind: &str, allow: &str) {
+    let s = cx.s;
+    out.push_str(allow);
+    let _ = writeln!(out, "{ind}impl {} {{", type_ident(&s.name));
     if !s.consts.iter().any(|c| c.name == "FINGERPRINT") {
         let _ = writeln!(
             out,
-            "{ind}    /// The packed fingerprint of `{full}` (first 8 bytes on the wire)."
+            "{ind}    /// The packed fingerprint of `{}` (first 8 bytes on the wire).",
+            cx.type_name
         );
         let _ = writeln!(
             out,
@@ -349,9 +470,7 @@ fn emit_struct(out: &mut String, db: &TypeDb, s: &StructDef, path: &[String], in
         );
     }
     for c in &s.consts {
-        if let Some(d) = &c.doc {
-            doc_lines(out, &format!("{ind}    "), d);
-        }
+        doc_lines(out, &format!("{ind}    "), &const_doc(cx, c));
         let _ = writeln!(
             out,
             "{ind}    pub const {}: {} = {};",
@@ -362,29 +481,50 @@ fn emit_struct(out: &mut String, db: &TypeDb, s: &StructDef, path: &[String], in
     }
     let _ = writeln!(out, "{ind}}}");
     out.push('\n');
+}
 
-    // Message impl
+/// `impl Message`: the associated consts, `body_size`, `encode_body` and `decode_body`.
+fn emit_message_impl(out: &mut String, cx: &Ctx<'_>, ind: &str, allow: &str) {
+    let s = cx.s;
     let i2 = format!("{ind}        ");
-    out.push_str(&allow);
-    let _ = writeln!(out, "{ind}impl {RT}::Message for {name} {{");
+    out.push_str(allow);
+    let _ = writeln!(
+        out,
+        "{ind}impl {RT}::Message for {} {{",
+        type_ident(&s.name)
+    );
     let _ = writeln!(
         out,
         "{ind}    const FINGERPRINT: u64 = {:#018x};",
         s.fingerprint
     );
-    let _ = writeln!(out, "{ind}    const TYPE_NAME: &'static str = \"{full}\";");
+    let _ = writeln!(
+        out,
+        "{ind}    const TYPE_NAME: &'static str = \"{}\";",
+        cx.type_name
+    );
     let _ = writeln!(
         out,
         "{ind}    const MIN_BODY_SIZE: usize = {};",
-        db.min_body_size(&full).unwrap_or(0)
+        cx.db.min_body_size(&cx.type_name).unwrap_or(0)
     );
     out.push('\n');
+    emit_body_size(out, cx, ind, &i2);
+    out.push('\n');
+    emit_encode_body(out, cx, ind, &i2);
+    out.push('\n');
+    emit_decode_body(out, cx, ind, &i2);
+    let _ = writeln!(out, "{ind}}}");
+    out.push('\n');
+}
 
-    // body_size
+/// `body_size`: the constant part folded into one number, plus a term per member whose
+/// size varies.
+fn emit_body_size(out: &mut String, cx: &Ctx<'_>, ind: &str, i2: &str) {
     let mut konst = 0usize;
     let mut terms = Vec::new();
-    for m in &s.members {
-        let (e, c) = size_expr(db, m, 0, &format!("self.{}", ident(&m.name)), true);
+    for m in &cx.s.members {
+        let (e, c) = size_expr(cx.db, m, 0, &format!("self.{}", ident(&m.name)), true);
         match c {
             Some(c) => konst += c,
             None => terms.push(e),
@@ -401,56 +541,63 @@ fn emit_struct(out: &mut String, db: &TypeDb, s: &StructDef, path: &[String], in
     }
     let _ = writeln!(out, "{i2}{expr}");
     let _ = writeln!(out, "{ind}    }}");
-    out.push('\n');
+}
 
-    // encode_body
-    let bufname = if s.members.is_empty() { "_buf" } else { "buf" };
+/// A fixed-size scalar member's primitive type (the members that runs group).
+fn fixed_scalar(m: &Member) -> Option<Prim> {
+    match &m.ty {
+        MemberType::Prim(p) if m.dims.is_empty() && p.fixed_size().is_some() => Some(*p),
+        _ => None,
+    }
+}
+
+/// `encode_body`: runs of fixed-size scalars are written as one block (one capacity
+/// check, one copy), every other member on its own.
+fn emit_encode_body(out: &mut String, cx: &Ctx<'_>, ind: &str, i2: &str) {
+    let bufname = if cx.s.members.is_empty() {
+        "_buf"
+    } else {
+        "buf"
+    };
     let _ = writeln!(
         out,
         "{ind}    fn encode_body(&self, {bufname}: &mut Vec<u8>) -> Result<(), {RT}::EncodeError> {{"
     );
-    // runs of fixed-size scalars are written as one block (one capacity check, one copy)
-    let mut enc_run: Vec<(&Member, Prim)> = Vec::new();
-    for m in &s.members {
-        if let MemberType::Prim(p) = &m.ty {
-            if m.dims.is_empty() && p.fixed_size().is_some() {
-                enc_run.push((m, *p));
-                continue;
-            }
+    let mut run: Vec<(&Member, Prim)> = Vec::new();
+    for m in &cx.s.members {
+        if let Some(p) = fixed_scalar(m) {
+            run.push((m, p));
+            continue;
         }
-        flush_encode_run(out, &mut enc_run, &cx, &i2);
+        flush_encode_run(out, &mut run, cx, i2);
         let acc = Acc::place(&format!("self.{}", ident(&m.name)));
-        emit_encode(out, &cx, m, 0, &acc, &i2);
+        emit_encode(out, cx, m, 0, &acc, i2);
     }
-    flush_encode_run(out, &mut enc_run, &cx, &i2);
+    flush_encode_run(out, &mut run, cx, i2);
     let _ = writeln!(out, "{i2}Ok(())");
     let _ = writeln!(out, "{ind}    }}");
-    out.push('\n');
+}
 
-    // decode_body
-    let rname = if s.members.is_empty() { "_r" } else { "r" };
+/// `decode_body`: runs of fixed-size scalars are read from one bounds-checked chunk,
+/// every other member on its own.
+fn emit_decode_body(out: &mut String, cx: &Ctx<'_>, ind: &str, i2: &str) {
+    let rname = if cx.s.members.is_empty() { "_r" } else { "r" };
     let _ = writeln!(
         out,
         "{ind}    fn decode_body(&mut self, {rname}: &mut {RT}::Reader<'_>) -> Result<(), {RT}::DecodeError> {{"
     );
     let mut run: Vec<(&Member, Prim)> = Vec::new();
-    for m in &s.members {
-        let scalar_fixed = match &m.ty {
-            MemberType::Prim(p) if m.dims.is_empty() && p.fixed_size().is_some() => Some(*p),
-            _ => None,
-        };
-        if let Some(p) = scalar_fixed {
+    for m in &cx.s.members {
+        if let Some(p) = fixed_scalar(m) {
             run.push((m, p));
             continue;
         }
-        flush_run(out, &mut run, &i2);
-        emit_decode_member(out, &cx, m, &i2);
+        flush_run(out, &mut run, i2);
+        emit_decode_member(out, cx, m, i2);
     }
-    flush_run(out, &mut run, &i2);
+    flush_run(out, &mut run, i2);
     let _ = writeln!(out, "{i2}Ok(())");
     let _ = writeln!(out, "{ind}    }}");
-    let _ = writeln!(out, "{ind}}}");
-    out.push('\n');
 }
 
 /// Expression forms of the value being encoded: `self.f` (a place) or `v0` (a reference).

@@ -25,14 +25,19 @@ pub enum Error {
     /// A syntax or semantic error at a position in a .lcm file.
     #[error("{file}:{line}:{col}: {msg}")]
     At {
+        /// The .lcm file, as given.
         file: String,
+        /// Line, 1-based.
         line: usize,
+        /// Column in characters, 1-based.
         col: usize,
+        /// What is wrong there.
         msg: String,
     },
     /// A file could not be read or written.
     #[error("{}: {error}", path.display())]
     Io {
+        /// The file or directory.
         path: PathBuf,
         /// Not a `#[source]`: the message already carries it (no doubled text in chains).
         error: std::io::Error,

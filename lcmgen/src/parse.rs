@@ -159,6 +159,28 @@ impl<'a> Parser<'a> {
         }
     }
 
+    /// Consumes the `;` that ends a declaration and gives a comment trailing on its line
+    /// to each name it declared (`docs`): after a blank line below the comment before the
+    /// declaration, if any, so that the two stay separate paragraphs and the trailing one
+    /// (usually the unit) is the last line.
+    fn end_declaration<'d>(
+        &mut self,
+        docs: impl Iterator<Item = &'d mut Option<String>>,
+    ) -> Result<(), Error> {
+        let semi = self.expect(";")?;
+        let trailing = self.trailing_comment(semi.line);
+        if let Some(c) = trailing.filter(|c| !c.trim().is_empty()) {
+            for doc in docs {
+                *doc = Some(match doc.take() {
+                    Some(d) => format!("{d}\n\n{c}"),
+                    None => c.clone(),
+                });
+            }
+        }
+        self.pending.clear();
+        Ok(())
+    }
+
     fn resolve_type(&self, name: &str) -> MemberType {
         if let Some(p) = Prim::from_name(name) {
             MemberType::Prim(p)
@@ -313,17 +335,7 @@ impl<'a> Parser<'a> {
                 break;
             }
         }
-        let semi = self.expect(";")?;
-        if let Some(c) = self.trailing_comment(semi.line) {
-            for k in &mut s.consts[first..] {
-                k.doc = Some(match k.doc.take() {
-                    Some(d) => format!("{d}\n{c}"),
-                    None => c.clone(),
-                });
-            }
-        }
-        self.pending.clear();
-        Ok(())
+        self.end_declaration(s.consts[first..].iter_mut().map(|k| &mut k.doc))
     }
 
     fn const_value(&self, ty: Prim, v: &Token) -> Result<ConstValue, Error> {
@@ -479,17 +491,7 @@ impl<'a> Parser<'a> {
                 break;
             }
         }
-        let semi = self.expect(";")?;
-        if let Some(c) = self.trailing_comment(semi.line) {
-            for m in &mut s.members[first..] {
-                m.doc = Some(match m.doc.take() {
-                    Some(d) => format!("{d}\n{c}"),
-                    None => c.clone(),
-                });
-            }
-        }
-        self.pending.clear();
-        Ok(())
+        self.end_declaration(s.members[first..].iter_mut().map(|m| &mut m.doc))
     }
 }
 

@@ -13,48 +13,89 @@ pub enum EncodeError {
     /// dimension stored in a Vec has the wrong length).
     #[error("{field}: array has {actual} elements but its size `{size_from}` says {declared}")]
     LengthMismatch {
+        /// The array, as `package.type.member`.
         field: &'static str,
+        /// The member (or constant) that gives its size.
         size_from: &'static str,
+        /// The size that member says.
         declared: i64,
+        /// The elements the array holds.
         actual: usize,
     },
     /// A length member is negative.
     #[error("{field}: array size `{size_from}` is negative ({declared})")]
     NegativeLength {
+        /// The array, as `package.type.member`.
         field: &'static str,
+        /// The member that gives its size.
         size_from: &'static str,
+        /// That member's (negative) value.
         declared: i64,
     },
     /// A string longer than a u32 length can describe.
     #[error("{field}: string of {len} bytes is too long for LCM")]
-    StringTooLong { field: &'static str, len: usize },
+    StringTooLong {
+        /// The string member, as `package.type.member`.
+        field: &'static str,
+        /// Its length in bytes.
+        len: usize,
+    },
 }
 
 /// Decoding failed; the input is not a valid encoding of the type.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum DecodeError {
+    /// The first 8 bytes are not the fingerprint of the type being decoded.
     #[error(
         "fingerprint mismatch for {type_name}: expected {expected:#018x}, found {found:#018x}"
     )]
     Fingerprint {
+        /// The type being decoded, `package.name`.
         type_name: &'static str,
+        /// Its fingerprint.
         expected: u64,
+        /// The fingerprint the input starts with.
         found: u64,
     },
+    /// The input ends inside the message.
     #[error("truncated input: needed {needed} more bytes, {remaining} left")]
-    Truncated { needed: usize, remaining: usize },
-    #[error("{field}: negative array length {value}")]
-    NegativeLength { field: &'static str, value: i64 },
-    #[error("{field}: array of {count} elements cannot fit in the {remaining} bytes left")]
-    LengthTooLarge {
-        field: &'static str,
-        count: u128,
+    Truncated {
+        /// Bytes the next read needed.
+        needed: usize,
+        /// Bytes that were left.
         remaining: usize,
     },
+    /// A length member read from the input is negative.
+    #[error("{field}: negative array length {value}")]
+    NegativeLength {
+        /// The array, as `package.type.member`.
+        field: &'static str,
+        /// The length read.
+        value: i64,
+    },
+    /// An array's element count cannot fit in what is left of the input (checked before
+    /// anything is allocated).
+    #[error("{field}: array of {count} elements cannot fit in the {remaining} bytes left")]
+    LengthTooLarge {
+        /// The array, as `package.type.member`.
+        field: &'static str,
+        /// Its element count (all dimensions multiplied).
+        count: u128,
+        /// Bytes that were left.
+        remaining: usize,
+    },
+    /// A string's last byte (by its length) is not NUL.
     #[error("string is not NUL-terminated (length {len})")]
-    StringNotTerminated { len: usize },
+    StringNotTerminated {
+        /// The string's length on the wire, counting the NUL.
+        len: usize,
+    },
+    /// A recursive type nests deeper than [`MAX_DEPTH`].
     #[error("recursive type nested deeper than {max} levels")]
-    TooDeep { max: usize },
+    TooDeep {
+        /// The limit, [`MAX_DEPTH`].
+        max: usize,
+    },
 }
 
 impl DecodeError {
@@ -138,6 +179,7 @@ pub struct Reader<'a> {
 pub const MAX_DEPTH: usize = 256;
 
 impl<'a> Reader<'a> {
+    /// A reader over all of `buf`, at nesting depth 0.
     pub fn new(buf: &'a [u8]) -> Self {
         Reader { buf, depth: 0 }
     }
@@ -297,42 +339,42 @@ fn arr<const N: usize>(b: &[u8], off: usize) -> [u8; N] {
     a
 }
 
-/// Big-endian reads at a fixed offset of a chunk already taken from a [`Reader`]. The
-/// generated code only calls these with offsets inside the chunk; they panic if
-/// `off + size > b.len()`.
+/// Reads the `int8_t` at offset `off` of a chunk already taken from a [`Reader`]. The
+/// generated code only calls this and the other `get_*` with offsets inside the chunk;
+/// they panic if `off + size > b.len()`.
 #[inline(always)]
 pub fn get_i8(b: &[u8], off: usize) -> i8 {
     b[off] as i8
 }
+/// Reads the `byte` at offset `off` of a chunk (see [`get_i8`]).
 #[inline(always)]
 pub fn get_u8(b: &[u8], off: usize) -> u8 {
     b[off]
 }
-/// Any non-zero byte is `true` (as lcm-gen's Python and C code).
+/// Reads the `boolean` at offset `off` of a chunk (see [`get_i8`]): any non-zero byte is
+/// `true` (as lcm-gen's Python and C code).
 #[inline(always)]
 pub fn get_bool(b: &[u8], off: usize) -> bool {
     b[off] != 0
 }
-#[inline(always)]
-pub fn get_i16(b: &[u8], off: usize) -> i16 {
-    i16::from_be_bytes(arr(b, off))
+
+macro_rules! get_be {
+    ($($name:ident: $t:ident = $lcm:literal),* $(,)?) => {$(
+        #[doc = concat!("Reads the big-endian `", $lcm, "` at offset `off` of a chunk (see [`get_i8`]).")]
+        #[inline(always)]
+        pub fn $name(b: &[u8], off: usize) -> $t {
+            $t::from_be_bytes(arr(b, off))
+        }
+    )*};
 }
-#[inline(always)]
-pub fn get_i32(b: &[u8], off: usize) -> i32 {
-    i32::from_be_bytes(arr(b, off))
-}
-#[inline(always)]
-pub fn get_i64(b: &[u8], off: usize) -> i64 {
-    i64::from_be_bytes(arr(b, off))
-}
-#[inline(always)]
-pub fn get_f32(b: &[u8], off: usize) -> f32 {
-    f32::from_be_bytes(arr(b, off))
-}
-#[inline(always)]
-pub fn get_f64(b: &[u8], off: usize) -> f64 {
-    f64::from_be_bytes(arr(b, off))
-}
+
+get_be!(
+    get_i16: i16 = "int16_t",
+    get_i32: i32 = "int32_t",
+    get_i64: i64 = "int64_t",
+    get_f32: f32 = "float",
+    get_f64: f64 = "double",
+);
 
 macro_rules! put_slice {
     ($($name:ident: $t:ty = $n:literal),* $(,)?) => {$(

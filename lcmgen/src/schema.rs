@@ -11,14 +11,24 @@ use crate::Error;
 /// An LCM primitive type.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Prim {
+    /// `int8_t`: signed 8-bit integer (Rust `i8`).
     Int8,
+    /// `int16_t`: signed 16-bit integer, big-endian on the wire (Rust `i16`).
     Int16,
+    /// `int32_t`: signed 32-bit integer, big-endian on the wire (Rust `i32`).
     Int32,
+    /// `int64_t`: signed 64-bit integer, big-endian on the wire (Rust `i64`).
     Int64,
+    /// `byte`: unsigned 8-bit value (Rust `u8`).
     Byte,
+    /// `float`: IEEE 754 single precision, big-endian on the wire (Rust `f32`).
     Float,
+    /// `double`: IEEE 754 double precision, big-endian on the wire (Rust `f64`).
     Double,
+    /// `string`: a 4-byte length (counting the NUL), the UTF-8 bytes and a NUL (Rust
+    /// `String`).
     String,
+    /// `boolean`: one byte, 0 or 1 (Rust `bool`).
     Boolean,
 }
 
@@ -71,7 +81,9 @@ impl Prim {
 /// The type of a member: a primitive or another struct, by full name (`pkg.name`).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum MemberType {
+    /// A primitive type.
     Prim(Prim),
+    /// Another struct, by full name (`pkg.name`, or `name` without a package).
     Struct(String),
 }
 
@@ -79,26 +91,44 @@ pub enum MemberType {
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Dim {
     /// Fixed size; `raw` is the literal as written (it enters the fingerprint).
-    Const { size: usize, raw: String },
+    Const {
+        /// The number of elements.
+        size: usize,
+        /// The literal as written (`0x10`, `16`).
+        raw: String,
+    },
     /// Sized by an earlier integer member (`member`, at index `index` in `members`).
-    Var { member: String, index: usize },
+    Var {
+        /// Name of the sizing member.
+        member: String,
+        /// Index of the sizing member in [`StructDef::members`].
+        index: usize,
+    },
 }
 
 /// Source position, 1-based.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct Loc {
+    /// Line, 1-based.
     pub line: usize,
+    /// Column in characters, 1-based.
     pub col: usize,
 }
 
 /// A data member of a struct.
 #[derive(Clone, Debug)]
 pub struct Member {
+    /// The member's name as written.
     pub name: String,
+    /// Its element type.
     pub ty: MemberType,
+    /// Array dimensions, outermost first; empty for a scalar.
     pub dims: Vec<Dim>,
-    /// Comment(s) attached in the .lcm file (preceding lines or trailing on the same line).
+    /// Comment(s) attached in the .lcm file: the lines before the declaration and, after a
+    /// blank line when there are both, the comment trailing on its line (the last line,
+    /// which usually gives the unit).
     pub doc: Option<String>,
+    /// Location of the member's name.
     pub loc: Loc,
     /// Location of the type token (for "unknown type" errors).
     pub type_loc: Loc,
@@ -107,19 +137,26 @@ pub struct Member {
 /// Value of a `const` declaration.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ConstValue {
+    /// The value of an integer const (`int8_t` … `int64_t`).
     Int(i64),
+    /// The value of a `float` or `double` const.
     Float(f64),
 }
 
 /// A `const` declaration.
 #[derive(Clone, Debug)]
 pub struct Const {
+    /// The const's name as written.
     pub name: String,
+    /// Its type: an integer type, `float` or `double`.
     pub ty: Prim,
     /// The literal as written.
     pub raw: String,
+    /// The parsed value, checked against the range of `ty`.
     pub value: ConstValue,
+    /// Comment(s) attached in the .lcm file, as for [`Member::doc`].
     pub doc: Option<String>,
+    /// Location of the const's name.
     pub loc: Loc,
 }
 
@@ -132,9 +169,14 @@ pub struct StructDef {
     pub name: String,
     /// The .lcm file it came from (as given).
     pub file: String,
+    /// Comment(s) before the `struct` keyword (for a file's first struct, the comment
+    /// before `package` when it has none of its own).
     pub doc: Option<String>,
+    /// Data members, in declaration (and wire) order.
     pub members: Vec<Member>,
+    /// `const` declarations, in declaration order.
     pub consts: Vec<Const>,
+    /// Location of the `struct` keyword.
     pub loc: Loc,
     /// lcm-gen's base hash (lcmgen.c `lcm_struct_hash`), as u64.
     pub base_hash: u64,

@@ -4,6 +4,8 @@
 
 #![forbid(unsafe_code)]
 
+/// The generated types, one module per LCM package (`lcmtypes::spine::joint_state_t`);
+/// their docs come from the comments of the `.lcm` files.
 #[allow(non_camel_case_types, non_snake_case, clippy::all)]
 pub mod lcmtypes {
     include!(concat!(env!("OUT_DIR"), "/lcmtypes/mod.rs"));
@@ -128,30 +130,39 @@ impl LawInputs {
 /// robot name in upper case unless overridden.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Channels {
+    /// What every channel name starts with (`ARM3` in `ARM3/JOINT_STATE`).
     pub prefix: String,
 }
 
 impl Channels {
+    /// The channels of robot `robot`: its name in upper case as the prefix.
     pub fn for_robot(robot: &str) -> Channels {
         Channels {
             prefix: robot.to_ascii_uppercase(),
         }
     }
+    /// Driver -> controller: `joint_state_t`, once per driver period.
     pub fn joint_state(&self) -> String {
         format!("{}/JOINT_STATE", self.prefix)
     }
+    /// Driver -> anyone: raw `encoder_t` readings.
     pub fn encoder(&self) -> String {
         format!("{}/ENCODER", self.prefix)
     }
+    /// Controller -> driver: `motor_command_t`.
     pub fn motor_command(&self) -> String {
         format!("{}/MOTOR_COMMAND", self.prefix)
     }
+    /// Brain -> controller: `setpoint_t`.
     pub fn setpoint(&self) -> String {
         format!("{}/SETPOINT", self.prefix)
     }
+    /// Anyone -> all drivers: `estop_t`.
     pub fn estop(&self) -> String {
         format!("{}/ESTOP", self.prefix)
     }
+    /// Every process -> anyone: the `status_t` heartbeat of the process of role `role`
+    /// (`driver`, `controller`, ...).
     pub fn status(&self, role: &str) -> String {
         format!("{}/STATUS/{}", self.prefix, role)
     }

@@ -108,3 +108,64 @@ fn names_that_would_shadow_std_or_the_runtime_get_an_underscore() {
         assert!(src.contains(needle), "missing `{needle}`");
     }
 }
+
+#[test]
+fn every_field_and_const_gets_a_doc() {
+    let src = "package p;\n\
+               struct t_t {\n\
+               int64_t utime;        // microseconds\n\
+               // how many\n\
+               int32_t n;\n\
+               int32_t k;\n\
+               double  x[n][2];\n\
+               string  s[k];\n\
+               int8_t  mode;         // one of MODE_*\n\
+               int8_t  raw[k];\n\
+               int8_t  blank;        //\n\
+               const int8_t MODE_A = 1;\n\
+               const int8_t MODE_B = 2; // the second\n\
+               const int32_t OTHER = 0x10;\n\
+               }";
+    let db = TypeDb::from_sources(&[("types/t.lcm", src)]).unwrap_or_else(|e| panic!("{e}"));
+    let out = generate_rust_source(&db);
+    for needle in [
+        // the .lcm file's comments, trailing or before the declaration
+        "/// microseconds\n        pub utime: i64,",
+        "/// how many\n        pub n: i32,",
+        "/// the second\n        pub const MODE_B: i8 = 2;",
+        // else the declaration, what it sizes, the file
+        "/// `int32_t k` field of `p.t_t`: the length of `s` and `raw`; see `types/t.lcm`.\n        pub k: i32,",
+        "/// `double x[n][2]` field of `p.t_t`; see `types/t.lcm`.",
+        "/// `int8_t blank` field of `p.t_t`; see `types/t.lcm`.",
+        "/// `const int8_t MODE_A = 1` of `p.t_t`, for its field `mode`; see `types/t.lcm`.",
+        "/// `const int32_t OTHER = 0x10` of `p.t_t`; see `types/t.lcm`.",
+    ] {
+        assert!(out.contains(needle), "missing `{needle}` in\n{out}");
+    }
+    // every `pub` item has a doc comment above it (past its attributes)
+    let lines: Vec<&str> = out.lines().map(str::trim_start).collect();
+    for (i, l) in lines.iter().enumerate() {
+        if l.starts_with("pub ") {
+            let above = lines[..i].iter().rev().find(|a| !a.starts_with("#["));
+            assert!(
+                above.is_some_and(|a| a.starts_with("///")),
+                "undocumented: {l}"
+            );
+        }
+    }
+}
+
+#[test]
+fn comment_text_renders_literally_outside_code_spans() {
+    let src = "package p;\nstruct t_t {\n\
+               double tau;  // N*m, see x[n] on <ROBOT>/STATE and `a[i] <b>`\n\
+               double odd;  // a ` b [c]\n\
+               }";
+    let db = TypeDb::from_sources(&[("t.lcm", src)]).unwrap_or_else(|e| panic!("{e}"));
+    let out = generate_rust_source(&db);
+    assert!(
+        out.contains(r"/// N\*m, see x\[n] on \<ROBOT>/STATE and `a[i] <b>`"),
+        "{out}"
+    );
+    assert!(out.contains(r"/// a ` b \[c]"), "{out}");
+}

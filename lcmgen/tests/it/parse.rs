@@ -136,7 +136,7 @@ fn doc_comments_are_kept() {
                 // before a\n int32_t a; // after a\n int32_t b;\n /// before K\n const int8_t K = 1;\n}");
     let s = d.get("p.t_t").expect("t");
     assert_eq!(s.doc.as_deref(), Some("The type.\nSecond line."));
-    assert_eq!(s.members[0].doc.as_deref(), Some("before a\nafter a"));
+    assert_eq!(s.members[0].doc.as_deref(), Some("before a\n\nafter a"));
     assert_eq!(s.members[1].doc, None);
     assert_eq!(s.consts[0].doc.as_deref(), Some("before K"));
     // header comment used when the struct has none
