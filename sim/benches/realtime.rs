@@ -6,7 +6,7 @@
 use nalgebra::{Vector2, Vector3};
 use spine_bench_harness::{best_of, Stopwatch, WallCpu};
 use spine_sim::arm2::Arm2;
-use spine_sim::arm3::Arm3;
+use spine_sim::arm3::{Arm3, Q_U};
 use spine_sim::balancer::Balancer;
 use spine_sim::plants::{Arm2Plant, Arm3Plant, BalancerPlant};
 use spine_sim::{ActuatorCommand, SimPlant};
@@ -25,7 +25,7 @@ fn report(name: &str, sim_s: f64, wall_s: f64, cpu_s: f64) {
 
 fn arm3_direct(sim_s: f64) -> WallCpu {
     let mut p = Arm3Plant::new(Arm3::paper());
-    let q0 = Vector3::new(-0.88, 1.34, 0.33);
+    let q0 = Vector3::from(Q_U);
     p.set_state(&q0, &Vector3::zeros()).expect("finite");
     let g0 = p.model.gravity_trig(&spine_sim::arm3::Arm3Trig::new(&q0));
     let kp = Vector3::new(230.0, 150.0, 40.0);
@@ -44,7 +44,7 @@ fn arm3_direct(sim_s: f64) -> WallCpu {
 
 fn arm3_accel_loop(sim_s: f64) -> WallCpu {
     let mut p = Arm3Plant::new(Arm3::paper());
-    let q0 = Vector3::new(-0.88, 1.34, 0.33);
+    let q0 = Vector3::from(Q_U);
     p.set_state(&q0, &Vector3::zeros()).expect("finite");
     let g0 = p.model.gravity_trig(&spine_sim::arm3::Arm3Trig::new(&q0));
     let k4 = Vector3::new(25.0, 20.0, 10.0);
@@ -112,66 +112,44 @@ fn dyn_plant(mut p: Box<dyn SimPlant>, cmd: ActuatorCommand, sim_s: f64) -> Wall
     t0.stop()
 }
 
-fn show(name: &str, sim_s: f64, t: WallCpu) {
-    report(name, sim_s, t.wall_s, t.cpu_s);
-}
+/// One workload: its name and the run of `sim_s` simulated seconds that is timed.
+type Case = (&'static str, fn(f64) -> WallCpu);
+
+const CASES: [Case; 7] = [
+    ("arm3 torque (direct)", arm3_direct),
+    ("arm3 accel loop (direct)", arm3_accel_loop),
+    ("arm2 torque+Karnopp (direct)", arm2_direct),
+    ("balancer wheel accel (direct)", balancer_direct),
+    ("arm3 via dyn SimPlant", |sim_s| {
+        dyn_plant(
+            Box::new(Arm3Plant::new(Arm3::paper())),
+            ActuatorCommand::Torque(vec![100.0, 40.0, 5.0]),
+            sim_s,
+        )
+    }),
+    ("arm2 via dyn SimPlant", |sim_s| {
+        dyn_plant(
+            Box::new(Arm2Plant::new(Arm2::paper())),
+            ActuatorCommand::Torque(vec![5.0, 1.0]),
+            sim_s,
+        )
+    }),
+    ("balancer via dyn SimPlant", |sim_s| {
+        dyn_plant(
+            Box::new(BalancerPlant::new(Balancer::paper())),
+            ActuatorCommand::Acceleration(vec![0.1, 0.1]),
+            sim_s,
+        )
+    }),
+];
 
 fn main() {
     let sim_s = 40.0;
     let reps = 7;
     arm3_direct(5.0); // warm-up
     println!("1 kHz control, 4 RK4 substeps per period; best of {reps} runs of {sim_s} sim s");
-    show(
-        "arm3 torque (direct)",
-        sim_s,
-        best_of(reps, || arm3_direct(sim_s)),
-    );
-    show(
-        "arm3 accel loop (direct)",
-        sim_s,
-        best_of(reps, || arm3_accel_loop(sim_s)),
-    );
-    show(
-        "arm2 torque+Karnopp (direct)",
-        sim_s,
-        best_of(reps, || arm2_direct(sim_s)),
-    );
-    show(
-        "balancer wheel accel (direct)",
-        sim_s,
-        best_of(reps, || balancer_direct(sim_s)),
-    );
-    show(
-        "arm3 via dyn SimPlant",
-        sim_s,
-        best_of(reps, || {
-            dyn_plant(
-                Box::new(Arm3Plant::new(Arm3::paper())),
-                ActuatorCommand::Torque(vec![100.0, 40.0, 5.0]),
-                sim_s,
-            )
-        }),
-    );
-    show(
-        "arm2 via dyn SimPlant",
-        sim_s,
-        best_of(reps, || {
-            dyn_plant(
-                Box::new(Arm2Plant::new(Arm2::paper())),
-                ActuatorCommand::Torque(vec![5.0, 1.0]),
-                sim_s,
-            )
-        }),
-    );
-    show(
-        "balancer via dyn SimPlant",
-        sim_s,
-        best_of(reps, || {
-            dyn_plant(
-                Box::new(BalancerPlant::new(Balancer::paper())),
-                ActuatorCommand::Acceleration(vec![0.1, 0.1]),
-                sim_s,
-            )
-        }),
-    );
+    for (name, run) in CASES {
+        let t = best_of(reps, || run(sim_s));
+        report(name, sim_s, t.wall_s, t.cpu_s);
+    }
 }

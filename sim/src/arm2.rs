@@ -118,10 +118,14 @@ impl Default for StickModel {
 /// The 2-link arm model.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Arm2 {
+    /// The identified parameters θ1..θ9 (inertia, gravity, viscous and Coulomb friction);
+    /// the model reads them at every call, so changes take effect at once.
     pub params: Arm2Params,
 }
 
 impl Arm2 {
+    /// The model of an arm with `params`; not validated here (see
+    /// [`Arm2Params::validate`]).
     pub fn new(params: Arm2Params) -> Self {
         Self { params }
     }

@@ -119,14 +119,21 @@ impl Arm3Params {
 /// Errors of the arm kinematics.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum KinematicsError {
+    /// The wrist (the tip less link 3 along the hand angle) is farther from the base, or
+    /// nearer, than links 1 and 2 can place it.
     #[error("target is out of reach: wrist distance {distance_m} m, reach [{min_m}, {max_m}] m")]
     Unreachable {
+        /// The wrist's distance from joint 1, m.
         distance_m: f64,
+        /// The nearest links 1 and 2 reach, `|h1 − h2|`, m.
         min_m: f64,
+        /// The farthest they reach, `h1 + h2`, m.
         max_m: f64,
     },
+    /// A target, hand angle or branch hint is NaN or infinite.
     #[error("kinematics input is not finite")]
     NonFinite,
+    /// The task Jacobian is not invertible at this configuration.
     #[error("configuration is singular")]
     Singular,
 }
@@ -134,19 +141,26 @@ pub enum KinematicsError {
 /// Sines and cosines of one configuration, computed once (3 `sin_cos` calls).
 #[derive(Clone, Copy, Debug)]
 pub struct Arm3Trig {
-    /// cos φ1, cos φ2, cos φ3 and sin φ1, sin φ2, sin φ3 (absolute link angles).
+    /// cos φ1, cos φ2, cos φ3 (absolute link angles).
     pub cphi: [f64; 3],
+    /// sin φ1, sin φ2, sin φ3.
     pub sphi: [f64; 3],
-    /// cos/sin of q2, q3 and q2 + q3.
+    /// cos q2.
     pub c2: f64,
+    /// sin q2.
     pub s2: f64,
+    /// cos q3.
     pub c3: f64,
+    /// sin q3.
     pub s3: f64,
+    /// cos(q2 + q3).
     pub c23: f64,
+    /// sin(q2 + q3).
     pub s23: f64,
 }
 
 impl Arm3Trig {
+    /// The trig of configuration `q` (rad).
     #[inline]
     pub fn new(q: &Vector3<f64>) -> Self {
         let (s1, c1) = q[0].sin_cos();
@@ -190,6 +204,9 @@ impl Arm3Trig {
 /// The 3-link arm model with its constants precomputed.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Arm3 {
+    /// The parameters the model was built from. The dynamics use constants precomputed from
+    /// the masses, lengths, inertias and gravity: to change those, build a new model with
+    /// [`Arm3::new`].
     pub params: Arm3Params,
     a11: f64,
     a22: f64,
@@ -445,11 +462,7 @@ impl Arm3 {
         tip_vel: Vector2<f64>,
         hand_rate: f64,
     ) -> Result<Vector3<f64>, KinematicsError> {
-        let jinv = self
-            .task_jacobian(q)
-            .try_inverse()
-            .ok_or(KinematicsError::Singular)?;
-        Ok(jinv * Vector3::new(tip_vel.x, tip_vel.y, hand_rate))
+        Ok(self.task_jacobian_inverse(q)? * Vector3::new(tip_vel.x, tip_vel.y, hand_rate))
     }
 
     /// Joint accelerations for a tip acceleration (m/s²) and hand angular acceleration (rad/s²).
@@ -460,12 +473,15 @@ impl Arm3 {
         tip_acc: Vector2<f64>,
         hand_acc: f64,
     ) -> Result<Vector3<f64>, KinematicsError> {
-        let jinv = self
-            .task_jacobian(q)
-            .try_inverse()
-            .ok_or(KinematicsError::Singular)?;
         let a = tip_acc - self.jacobian_dot_qd(q, qd);
-        Ok(jinv * Vector3::new(a.x, a.y, hand_acc))
+        Ok(self.task_jacobian_inverse(q)? * Vector3::new(a.x, a.y, hand_acc))
+    }
+
+    /// The inverse of [`Arm3::task_jacobian`]; `Singular` where it has none.
+    fn task_jacobian_inverse(&self, q: &Vector3<f64>) -> Result<Matrix3<f64>, KinematicsError> {
+        self.task_jacobian(q)
+            .try_inverse()
+            .ok_or(KinematicsError::Singular)
     }
 }
 

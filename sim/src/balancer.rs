@@ -152,20 +152,29 @@ impl BalancerParams {
     }
 }
 
-/// The paper's linear-model coefficients (eq. 17–21).
+/// The paper's linear-model coefficients (eq. 17–21): `θ̈1 = K12 θ1 + K13 θ2 + K17 u` and
+/// `θ̈2 = K22 θ1 + K23 θ2 + K27 u`, with u = ẍ.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PaperCoefficients {
+    /// K12: θ̈1 per θ1, 1/s².
     pub k12: f64,
+    /// K13: θ̈1 per θ2, 1/s².
     pub k13: f64,
+    /// K17: θ̈1 per axle acceleration u, rad/m.
     pub k17: f64,
+    /// K22: θ̈2 per θ1, 1/s².
     pub k22: f64,
+    /// K23: θ̈2 per θ2, 1/s².
     pub k23: f64,
+    /// K27: θ̈2 per axle acceleration u, rad/m.
     pub k27: f64,
 }
 
 /// The balancer model with constants precomputed.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Balancer {
+    /// The parameters the model was built from. The dynamics use constants precomputed from
+    /// the masses and lengths: to change those, build a new model with [`Balancer::new`].
     pub params: BalancerParams,
     a1: f64,
     a2: f64,
@@ -176,6 +185,8 @@ pub struct Balancer {
 }
 
 impl Balancer {
+    /// Builds the model; parameters are not validated here (see
+    /// [`BalancerParams::validate`]).
     pub fn new(params: BalancerParams) -> Self {
         let (m1, m2, m3) = (params.m1_kg, params.m2_kg, params.m3_kg);
         let (l1, l2) = (params.l1_m, params.l2_m);

@@ -16,22 +16,32 @@ use std::path::{Path, PathBuf};
 /// Errors while loading a robot configuration.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
+    /// The file's `robot` key names no plant this crate has.
     #[error("unknown robot {0:?} (expected arm3, arm2 or balancer)")]
     UnknownRobot(String),
+    /// The file could not be read.
     #[error("cannot read {path}: {source}")]
     Io {
+        /// The file that could not be read.
         path: PathBuf,
+        /// Why it could not be read.
         source: std::io::Error,
     },
+    /// The text is not TOML of the expected shape (unknown keys included).
     #[error("cannot parse plant config: {0}")]
     Parse(#[from] toml::de::Error),
+    /// A value out of range or inconsistent with the robot (in words).
     #[error("invalid plant config: {0}")]
     Invalid(String),
+    /// Plant, encoder or sensor parameters that fail their validation.
     #[error("invalid plant config: {0}")]
     Params(#[from] crate::params::ParamError),
+    /// A `[[motor]]` table that fails its validation.
     #[error("invalid plant config: motor {index}: {source}")]
     Motor {
+        /// The table's index, 0-based, in actuator order.
         index: usize,
+        /// What is wrong with it.
         source: crate::params::ParamError,
     },
 }
@@ -78,21 +88,43 @@ fn yes() -> bool {
 pub struct RobotConfig<P> {
     /// "arm3", "arm2" or "balancer".
     pub robot: String,
+    /// The `[plant]` table: the model's physical parameters.
     pub plant: P,
+    /// The `[sim]` table: how the plant is simulated (defaults when absent).
     #[serde(default)]
     pub sim: SimOptions,
     /// One motor per actuator, in actuator order.
     #[serde(default)]
     pub motor: Vec<DcMotorParams>,
+    /// The `[encoder]` table: the joints' quadrature encoders.
     pub encoder: EncoderParams,
     /// Tilt sensor (balancer only).
     #[serde(default)]
     pub imu: Option<TiltSensorParams>,
 }
 
+/// `config/robots/arm3/plant.toml`.
 pub type Arm3Config = RobotConfig<Arm3Params>;
+/// `config/robots/arm2/plant.toml`.
 pub type Arm2Config = RobotConfig<Arm2Params>;
+/// `config/robots/balancer/plant.toml`.
 pub type BalancerConfig = RobotConfig<BalancerParams>;
+
+impl<P: serde::de::DeserializeOwned> RobotConfig<P> {
+    /// Parses the text of a `plant.toml` for robot `robot` with `actuators` motors and
+    /// checks it: the parts all robots have, then the plant's parameters (`validate`).
+    fn parse(
+        s: &str,
+        robot: &str,
+        actuators: usize,
+        validate: impl FnOnce(&P) -> Result<(), crate::params::ParamError>,
+    ) -> Result<Self, ConfigError> {
+        let c: Self = toml::from_str(s)?;
+        c.check_common(robot, actuators)?;
+        validate(&c.plant)?;
+        Ok(c)
+    }
+}
 
 impl<P> RobotConfig<P> {
     fn check_common(&self, robot: &str, actuators: usize) -> Result<(), ConfigError> {
@@ -141,13 +173,12 @@ impl<P> RobotConfig<P> {
 }
 
 impl Arm3Config {
+    /// Parses and validates the text of the arm3's `plant.toml`.
     pub fn from_toml_str(s: &str) -> Result<Self, ConfigError> {
-        let c: Self = toml::from_str(s)?;
-        c.check_common("arm3", 3)?;
-        c.plant.validate()?;
-        Ok(c)
+        Self::parse(s, "arm3", 3, Arm3Params::validate)
     }
 
+    /// The plant this file describes (torque limits from the motors if `sim` asks).
     pub fn build(&self) -> Arm3Plant {
         let lim = self
             .sim
@@ -160,13 +191,13 @@ impl Arm3Config {
 }
 
 impl Arm2Config {
+    /// Parses and validates the text of the arm2's `plant.toml`.
     pub fn from_toml_str(s: &str) -> Result<Self, ConfigError> {
-        let c: Self = toml::from_str(s)?;
-        c.check_common("arm2", 2)?;
-        c.plant.validate()?;
-        Ok(c)
+        Self::parse(s, "arm2", 2, Arm2Params::validate)
     }
 
+    /// The plant this file describes (torque limits from the motors and the Coulomb
+    /// friction stick model if `sim` asks).
     pub fn build(&self) -> Arm2Plant {
         let lim = self
             .sim
@@ -180,13 +211,12 @@ impl Arm2Config {
 }
 
 impl BalancerConfig {
+    /// Parses and validates the text of the balancer's `plant.toml` (two wheel motors).
     pub fn from_toml_str(s: &str) -> Result<Self, ConfigError> {
-        let c: Self = toml::from_str(s)?;
-        c.check_common("balancer", 2)?;
-        c.plant.validate()?;
-        Ok(c)
+        Self::parse(s, "balancer", 2, BalancerParams::validate)
     }
 
+    /// The plant this file describes.
     pub fn build(&self) -> BalancerPlant {
         BalancerPlant::new(Balancer::new(self.plant.clone())).with_substeps(self.sim.substeps)
     }

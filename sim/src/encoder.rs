@@ -9,7 +9,9 @@ use serde::{Deserialize, Serialize};
 /// Width of the hardware counter.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CounterBits {
+    /// A 16-bit counter (wraps every 65 536 counts).
     B16,
+    /// A 32-bit counter.
     B32,
 }
 
@@ -105,8 +107,10 @@ impl EncoderParams {
 /// Errors of the encoder model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EncoderError {
+    /// The parameters fail their validation (or the counter width is not 16 or 32).
     #[error("invalid encoder parameters: {0}")]
     Params(#[source] crate::params::ParamError),
+    /// The joint angle to read is NaN or infinite.
     #[error("encoder input angle is not finite")]
     NonFinite,
 }
@@ -125,6 +129,7 @@ pub struct QuadEncoder {
 }
 
 impl QuadEncoder {
+    /// An encoder with `params` and no counts missed yet; `Params` when they are invalid.
     pub fn new(params: EncoderParams) -> Result<Self, EncoderError> {
         params.validate().map_err(EncoderError::Params)?;
         let bits = CounterBits::from_bits(params.counter_bits).ok_or_else(|| {
@@ -143,6 +148,7 @@ impl QuadEncoder {
         })
     }
 
+    /// The parameters it was built with.
     pub fn params(&self) -> &EncoderParams {
         &self.params
     }
@@ -200,6 +206,7 @@ pub struct Unwrapper {
 }
 
 impl Unwrapper {
+    /// An unwrapper for a counter of width `bits` that has seen no reading yet.
     pub fn new(bits: CounterBits) -> Self {
         Self {
             bits,

@@ -29,6 +29,7 @@ pub struct TiltSensorParams {
 }
 
 impl TiltSensorParams {
+    /// Checks that every value is finite and the noise levels are not negative.
     pub fn validate(&self) -> Result<(), crate::params::ParamError> {
         let v = [
             self.angle_noise_rad,
@@ -59,19 +60,24 @@ impl TiltSensorParams {
 /// One tilt-sensor reading.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TiltReading {
+    /// Measured tilt, rad.
     pub angle_rad: f64,
+    /// Measured tilt rate, rad/s.
     pub rate_radps: f64,
 }
 
 /// A tilt sensor with its noise state.
 #[derive(Clone, Debug)]
 pub struct TiltSensor {
+    /// Noise levels, biases and seed; the rate bias evolves in the sensor (see
+    /// [`TiltSensor::rate_bias_radps`]), not here.
     pub params: TiltSensorParams,
     rate_bias_radps: f64,
     noise: Gaussian,
 }
 
 impl TiltSensor {
+    /// A sensor with `params`, its rate bias at the initial value and its noise seeded.
     pub fn new(params: TiltSensorParams) -> Self {
         Self {
             rate_bias_radps: params.rate_bias_radps,

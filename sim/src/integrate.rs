@@ -7,12 +7,24 @@ use nalgebra::SVector;
 /// Errors of the adaptive integrator.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum IntegrateError {
+    /// The initial state, or a state or derivative on the way, is NaN or infinite.
     #[error("state or derivative became non-finite at t = {t_s} s")]
-    NonFinite { t_s: f64 },
+    NonFinite {
+        /// Time at which it happened, s.
+        t_s: f64,
+    },
+    /// The error control shrank the step below `1e-14 · (1 + |t|)`.
     #[error("step size underflow at t = {t_s} s (h = {h_s} s)")]
-    StepUnderflow { t_s: f64, h_s: f64 },
+    StepUnderflow {
+        /// Time at which it happened, s.
+        t_s: f64,
+        /// The step size then, s.
+        h_s: f64,
+    },
+    /// More attempted steps than [`DopriOptions::max_steps`] (which it carries).
     #[error("exceeded {0} steps")]
     TooManySteps(usize),
+    /// The times or tolerances are out of range (what is wrong, in words).
     #[error("invalid integrator arguments: {0}")]
     InvalidArgument(&'static str),
 }
@@ -90,9 +102,13 @@ impl Default for DopriOptions {
 /// Result of [`dopri5`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct DopriResult<const N: usize> {
+    /// The state at the end time.
     pub x: SVector<f64, N>,
+    /// Steps accepted by the error control.
     pub accepted: usize,
+    /// Steps rejected (and retried smaller).
     pub rejected: usize,
+    /// Evaluations of the right-hand side `f`.
     pub evaluations: usize,
 }
 

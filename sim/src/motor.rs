@@ -86,12 +86,14 @@ pub struct VelocityGains {
 /// A DC motor with its electrical state and the amplifier loop states.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DcMotor {
+    /// Electrical, gearbox and amplifier-limit parameters.
     pub params: DcMotorParams,
     current_a: f64,
     vel_integral_rad: f64,
 }
 
 impl DcMotor {
+    /// A motor at rest: no current, the velocity loop's integral at 0.
     pub fn new(params: DcMotorParams) -> Self {
         Self {
             params,

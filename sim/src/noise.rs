@@ -11,6 +11,7 @@ pub struct Gaussian {
 }
 
 impl Gaussian {
+    /// A generator seeded with `seed`: the same seed gives the same sequence.
     pub fn new(seed: u64) -> Self {
         Self {
             rng: ChaCha8Rng::seed_from_u64(seed),

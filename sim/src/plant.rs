@@ -12,8 +12,11 @@ pub enum ActuatorCommand {
     /// The acceleration inner loop of MODELS.md A, realised in the servo amplifier:
     /// it solves `(M + K4) q̈ = u0 + K4 q̈* − C q̇ − g` exactly.
     AccelLoop {
+        /// The outer law's torque `u0`, N·m, one per joint.
         u0_nm: Vec<f64>,
+        /// Acceleration feedback gains `K4` (the diagonal), kg·m², one per joint.
         k4: Vec<f64>,
+        /// Desired accelerations `q̈*`, rad/s², one per joint.
         qdd_ref: Vec<f64>,
     },
     /// Commanded accelerations, one per actuator: rad/s² for joints, m/s² for the
@@ -77,10 +80,16 @@ impl ActuatorCommand {
 /// The true state of a plant's joints, in SI units (rad, rad/s, rad/s², N·m; m for `x`).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct JointSample {
+    /// Joint names, in the plant's order ([`SimPlant::joint_names`]).
     pub names: Vec<String>,
+    /// Positions, rad (m for the balancer's `x`).
     pub position: Vec<f64>,
+    /// Velocities, rad/s (m/s).
     pub velocity: Vec<f64>,
+    /// Accelerations, rad/s² (m/s²).
     pub acceleration: Vec<f64>,
+    /// Applied efforts: joint torques, N·m (the balancer: its axle force, N, first, then
+    /// 0 for the unactuated joints).
     pub effort: Vec<f64>,
 }
 
@@ -130,16 +139,32 @@ fn copy_into(dst: &mut Vec<f64>, src: &[f64]) {
 /// Errors a plant reports instead of producing a bad state.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum PlantError {
+    /// A command or state vector of the wrong length.
     #[error("command has {got} values, plant expects {expected}")]
-    Dimension { expected: usize, got: usize },
+    Dimension {
+        /// The length the plant needs.
+        expected: usize,
+        /// The length given.
+        got: usize,
+    },
+    /// A command (or state) value is NaN or infinite.
     #[error("command value is not finite")]
     NonFinite,
+    /// The plant has no actuators for this kind of command ([`ActuatorCommand::kind`]).
     #[error("command mode {0} is not supported by this plant")]
     Unsupported(&'static str),
+    /// Integration produced a non-finite state (the step is not taken).
     #[error("state diverged (non-finite) at t = {t_s} s")]
-    Diverged { t_s: f64 },
+    Diverged {
+        /// Simulated time of the step that diverged, s.
+        t_s: f64,
+    },
+    /// A time step that is negative, NaN or infinite.
     #[error("time step {dt_s} s is not finite and >= 0")]
-    BadTimeStep { dt_s: f64 },
+    BadTimeStep {
+        /// The step given, s.
+        dt_s: f64,
+    },
 }
 
 /// A simulated plant with its actuators, stepped one control period at a time.

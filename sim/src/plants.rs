@@ -212,6 +212,7 @@ enum Arm3Input {
 /// The 3-DOF arm plant. State [q; q̇].
 #[derive(Clone, Debug)]
 pub struct Arm3Plant {
+    /// The arm's dynamics model.
     pub model: Arm3,
     /// Effort: joint torques, N·m.
     state: JointState<3, 6, Vector3<f64>>,
@@ -240,9 +241,11 @@ impl Arm3Plant {
         self
     }
 
+    /// Joint positions q now, rad.
     pub fn q(&self) -> Vector3<f64> {
         self.state.position()
     }
+    /// Joint velocities q̇ now, rad/s.
     pub fn qd(&self) -> Vector3<f64> {
         self.state.velocity()
     }
@@ -384,6 +387,7 @@ impl SimPlant for Arm3Plant {
 /// The 2-DOF arm plant with Karnopp Coulomb friction (optional). State [q; q̇].
 #[derive(Clone, Debug)]
 pub struct Arm2Plant {
+    /// The arm's dynamics model.
     pub model: Arm2,
     /// Stick model; `None` disables Coulomb friction entirely.
     pub stick: Option<StickModel>,
@@ -403,6 +407,7 @@ impl Arm2Plant {
         }
     }
 
+    /// Sets the number of RK4 substeps per `step` (at least 1).
     pub fn with_substeps(mut self, n: usize) -> Self {
         self.state.set_substeps(n);
         self
@@ -420,19 +425,24 @@ impl Arm2Plant {
         self
     }
 
+    /// Joint positions q now, rad.
     pub fn q(&self) -> Vector2<f64> {
         self.state.position()
     }
+    /// Joint velocities q̇ now, rad/s.
     pub fn qd(&self) -> Vector2<f64> {
         self.state.velocity()
     }
+    /// Acceleration at the end of the last step with the held command, rad/s².
     pub fn qdd(&self) -> Vector2<f64> {
         self.state.acc
     }
+    /// Joint torque applied at the end of the last step (friction not included), N·m.
     pub fn torque(&self) -> Vector2<f64> {
         self.state.effort
     }
 
+    /// Sets the state directly (validated).
     pub fn set_state(&mut self, q: &Vector2<f64>, qd: &Vector2<f64>) -> Result<(), PlantError> {
         self.state.set_state(q, qd)
     }
@@ -465,6 +475,7 @@ impl Arm2Plant {
         })
     }
 
+    /// Total mechanical energy now, J.
     pub fn energy(&self) -> f64 {
         self.model.energy(&self.q(), &self.qd())
     }
@@ -515,6 +526,7 @@ pub enum WheelInput {
 /// The balancer plant. State [x, θ1, θ2, ψ, ẋ, θ̇1, θ̇2, ψ̇].
 #[derive(Clone, Debug)]
 pub struct BalancerPlant {
+    /// The robot's dynamics model.
     pub model: Balancer,
     /// Effort: the generalised axle force, N.
     state: JointState<4, 8, f64>,
@@ -529,6 +541,7 @@ impl BalancerPlant {
         }
     }
 
+    /// Sets the number of RK4 substeps per `step` (at least 1).
     pub fn with_substeps(mut self, n: usize) -> Self {
         self.state.set_substeps(n);
         self

@@ -16,6 +16,7 @@ pub struct SinCosNear {
 pub const NEAR_LIMIT_RAD: f64 = 0.1;
 
 impl SinCosNear {
+    /// The base angle `a0` (rad), with its sine and cosine from libm.
     #[inline]
     pub fn new(a0: f64) -> Self {
         let (s0, c0) = a0.sin_cos();
