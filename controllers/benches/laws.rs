@@ -21,23 +21,12 @@ fn bench<const N: usize>(name: &str, law: &mut dyn Law<N>) -> f64 {
     let mut acc = 0.0;
     let v = batches(ITERS / 10, ITERS, 1, |k| {
         let x = State::new(base * (1.0 + 1e-9 * k as f64), base);
-        acc += format_sum(&law.step(black_box(&x), black_box(&r), 1e-3));
+        acc += law.step(black_box(&x), black_box(&r), 1e-3).sum();
     });
     let ns = v[0];
     black_box(acc);
     println!("{name:<28} {ns:8.1} ns/step");
     ns
-}
-
-fn format_sum<const N: usize>(c: &spine_controllers::Command<N>) -> f64 {
-    match c {
-        spine_controllers::Command::Torque(t) => t.sum(),
-        spine_controllers::Command::AccelLoop { u0_nm, .. } => u0_nm.sum(),
-        spine_controllers::Command::WheelAccel {
-            left_mps2,
-            right_mps2,
-        } => left_mps2 + right_mps2,
-    }
 }
 
 fn main() {

@@ -12,8 +12,11 @@ use spine_sim::Manipulator;
 /// Parameters of the saturation s(x) of eq. 7: power α ∈ (0, 1), break-points 0 < δ < β.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Saturation {
+    /// The power α of the middle segment, in (0, 1).
     pub alpha: f64,
+    /// Where s stops growing (β^α beyond), > δ.
     pub beta: f64,
+    /// Half-width of the linear segment around 0, > 0.
     pub delta: f64,
 }
 
@@ -91,6 +94,7 @@ pub enum Shape {
 }
 
 impl Shape {
+    /// φ(x).
     pub fn apply(&self, x: f64) -> f64 {
         match self {
             Shape::Linear => x,
@@ -103,9 +107,13 @@ impl Shape {
 /// PD+ / NPD+ / NPD+Tanh.
 #[derive(Clone, Debug)]
 pub struct PdPlus<M, const N: usize> {
+    /// The arm model of the feedforward M q̈d + C q̇d + D q̇d + g.
     pub model: M,
+    /// Position gain Kp, N·m/rad.
     pub kp: SMatrix<f64, N, N>,
+    /// Velocity gain Kd, N·m·s/rad.
     pub kd: SMatrix<f64, N, N>,
+    /// The error shaping φ: which of the three laws this is.
     pub shape: Shape,
 }
 

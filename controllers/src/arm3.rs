@@ -24,7 +24,9 @@ type Vect<const N: usize> = SVector<f64, N>;
 /// Plain PD, no model: u = −K2 e − K3 q̇ (run U3: "loses control").
 #[derive(Clone, Debug)]
 pub struct PdPlain<const N: usize> {
+    /// Position gain K2 on e, N·m/rad.
     pub k2: Mat<N>,
+    /// Velocity gain K3 on q̇, N·m·s/rad.
     pub k3: Mat<N>,
 }
 
@@ -40,8 +42,11 @@ impl<const N: usize> Law<N> for PdPlain<N> {
 /// PD + desired gravity (Takegaki–Arimoto): u = g(q*) − K2 e − K3 q̇ (runs U1, U2).
 #[derive(Clone, Debug)]
 pub struct PdGravity<M, const N: usize> {
+    /// The arm model that gives g(q*).
     pub model: M,
+    /// Position gain K2 on e, N·m/rad.
     pub k2: Mat<N>,
+    /// Velocity gain K3 on q̇, N·m·s/rad.
     pub k3: Mat<N>,
 }
 
@@ -57,8 +62,11 @@ impl<M: Manipulator<N> + Send, const N: usize> Law<N> for PdGravity<M, N> {
 /// Partial computed torque, eq. 28: u = g(q*) − K2 e − K3 ė (runs U4, U5, A1).
 #[derive(Clone, Debug)]
 pub struct Pct<M, const N: usize> {
+    /// The arm model that gives g(q*).
     pub model: M,
+    /// Position gain K2 on e, N·m/rad.
     pub k2: Mat<N>,
+    /// Velocity gain K3 on ė, N·m·s/rad.
     pub k3: Mat<N>,
 }
 
@@ -77,11 +85,15 @@ impl<M: Manipulator<N> + Send, const N: usize> Law<N> for Pct<M, N> {
 /// (M + K4) q̈ = u0 + K4 q̈* − C q̇ − g (runs A2, A3, A4).
 #[derive(Clone, Debug)]
 pub struct PctAcc<M, const N: usize> {
+    /// The arm model that gives g(q*).
     pub model: M,
+    /// Position gain K2 on e, N·m/rad.
     pub k2: Mat<N>,
+    /// Velocity gain K3 on ė, N·m·s/rad.
     pub k3: Mat<N>,
     /// Diagonal of K4, kg·m².
     pub k4: Vect<N>,
+    /// Whether u0 includes g(q*) (false: run A3).
     pub gravity: bool,
 }
 
@@ -111,9 +123,13 @@ impl<M: Manipulator<N> + Send, const N: usize> Law<N> for PctAcc<M, N> {
 /// effective inertia (M33 ≈ 0.28 ≪ K4₃₃ = 10); kept only for the test that shows it.
 #[derive(Clone, Debug)]
 pub struct PctAccNaive<M, const N: usize> {
+    /// The arm model that gives g(q*).
     pub model: M,
+    /// Position gain K2 on e, N·m/rad.
     pub k2: Mat<N>,
+    /// Velocity gain K3 on ė, N·m·s/rad.
     pub k3: Mat<N>,
+    /// Acceleration gain K4 on q̈_meas − q̈*, kg·m².
     pub k4: Mat<N>,
 }
 
@@ -134,8 +150,11 @@ impl<M: Manipulator<N> + Send, const N: usize> Law<N> for PctAccNaive<M, N> {
 /// Full PCT (eq. 27 without the K4 term): PCT plus (∂T/∂y)*ᵀ = C(q*, q̇*)ᵀ q̇* (see module doc).
 #[derive(Clone, Debug)]
 pub struct PctFull<M, const N: usize> {
+    /// The arm model that gives g(q*) and C(q*, q̇*).
     pub model: M,
+    /// Position gain K2 on e, N·m/rad.
     pub k2: Mat<N>,
+    /// Velocity gain K3 on ė, N·m·s/rad.
     pub k3: Mat<N>,
 }
 
@@ -154,8 +173,11 @@ impl<M: Manipulator<N> + Send, const N: usize> Law<N> for PctFull<M, N> {
 /// Computed torque: u = M(q)(q̈* − Kp e − Kd ė) + C(q, q̇) q̇ + D q̇ + g(q).
 #[derive(Clone, Debug)]
 pub struct ComputedTorque<M, const N: usize> {
+    /// The arm model that gives M, C, D and g at the measured state.
     pub model: M,
+    /// Position gain Kp on e, 1/s².
     pub kp: Mat<N>,
+    /// Velocity gain Kd on ė, 1/s.
     pub kd: Mat<N>,
 }
 

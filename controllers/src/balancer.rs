@@ -25,7 +25,7 @@ pub struct BalancerLqr {
     pub track_width_m: f64,
     /// Per-wheel acceleration limit, m/s².
     pub max_accel_mps2: f64,
-    /// Add ẍ* (setpoint qdd[0]) to u_lin.
+    /// Add ẍ* (the setpoint's `qdd[0]`) to u_lin.
     pub feedforward: bool,
 }
 

@@ -10,8 +10,11 @@ use spine_sim::{ActuatorCommand, JointSample};
 /// the balancer's x). Empty `qd`/`qdd` mean zero.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Setpoint {
+    /// Desired positions q*, one per joint.
     pub q: Vec<f64>,
+    /// Desired velocities q̇* (empty: zero).
     pub qd: Vec<f64>,
+    /// Desired accelerations q̈* (empty: zero).
     pub qdd: Vec<f64>,
 }
 
@@ -26,19 +29,40 @@ impl Setpoint {
     }
 }
 
+impl<const N: usize> From<&Reference<N>> for Setpoint {
+    /// The fixed-size reference as it travels on the bus.
+    fn from(r: &Reference<N>) -> Self {
+        Self {
+            q: r.q.as_slice().to_vec(),
+            qd: r.qd.as_slice().to_vec(),
+            qdd: r.qdd.as_slice().to_vec(),
+        }
+    }
+}
+
 /// Why a dynamic law step was refused (the law itself never panics).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum LawError {
+    /// A state or setpoint vector of the wrong length.
     #[error("{field} has {got} values, law expects {expected}")]
     Dimension {
+        /// Which vector (`state.position`, `setpoint.qd`, ...).
         field: &'static str,
+        /// The law's joint count.
         expected: usize,
+        /// The length given.
         got: usize,
     },
+    /// A state or setpoint vector with a NaN or infinite value.
     #[error("{field} contains a NaN or infinite value")]
-    NonFinite { field: &'static str },
+    NonFinite {
+        /// Which vector (`state.position`, `setpoint.qd`, ...).
+        field: &'static str,
+    },
+    /// A control period (s, carried) that is not positive and finite.
     #[error("control period dt = {0} s must be positive and finite")]
     BadPeriod(f64),
+    /// The law's command has a NaN or infinite value (it is not sent).
     #[error("law produced a non-finite command")]
     NonFiniteCommand,
 }
@@ -63,10 +87,12 @@ pub trait DynLaw: Send {
 /// Wraps a fixed-size [`Law`] as a [`DynLaw`].
 #[derive(Clone, Debug)]
 pub struct DynAdapter<L, const N: usize> {
+    /// The fixed-size law that answers each checked step.
     pub law: L,
 }
 
 impl<L, const N: usize> DynAdapter<L, N> {
+    /// Wraps `law`; states and setpoints must then have `N` joints.
     pub fn new(law: L) -> Self {
         Self { law }
     }

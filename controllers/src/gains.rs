@@ -27,37 +27,76 @@ use spine_sim::balancer::{Balancer, BalancerParams};
 /// Why a gain file or table was rejected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
+    /// The file is not TOML.
     #[error("gain file is not valid TOML: {0}")]
     Toml(#[from] toml::de::Error),
+    /// The law (table) asked for is not in the file.
     #[error("no table [{name}] in the gain file; its laws are: {}", .tables.join(", "))]
-    MissingTable { name: String, tables: Vec<String> },
+    MissingTable {
+        /// The table asked for.
+        name: String,
+        /// The tables the file has, sorted.
+        tables: Vec<String>,
+    },
+    /// A key the law needs is not in its table.
     #[error("{key}: missing")]
-    Missing { key: String },
+    Missing {
+        /// The key, as `table.key`.
+        key: String,
+    },
+    /// A value of the wrong type, length, sign or definiteness.
     #[error("{key}: {msg}")]
-    Invalid { key: String, msg: String },
+    Invalid {
+        /// The key, as `table.key`.
+        key: String,
+        /// What is wrong with its value.
+        msg: String,
+    },
+    /// A key the table (or file) does not take: a misspelling, usually.
     #[error("{key}{}: unknown key{}; {what} takes: {}",
         at_line(*.line), .hint.as_ref().map_or(String::new(), |h| format!(" (did you mean {h}?)")),
         .valid.join(", "))]
     UnknownKey {
+        /// The key, as `table.key` (just `key` at the root).
         key: String,
+        /// Its line in the file, 1-based, when it could be found.
         line: Option<usize>,
         /// What has the key, e.g. "a balancer lqr table".
         what: String,
+        /// The keys that it takes.
         valid: Vec<String>,
+        /// The valid key probably meant, when one is close enough.
         hint: Option<String>,
     },
+    /// A key at the root of a gain file, where only tables belong.
     #[error("key {key}{} is outside any [table]: each law of a gain file is a [table]", at_line(*.line))]
-    OutsideTable { key: String, line: Option<usize> },
+    OutsideTable {
+        /// The key found at the root.
+        key: String,
+        /// Its line in the file, 1-based, when it could be found.
+        line: Option<usize>,
+    },
+    /// A robot name other than arm3, arm2 or balancer.
     #[error("unknown robot {0:?} (expected arm3, arm2 or balancer)")]
     UnknownRobot(String),
+    /// A law kind the robot has no law for.
     #[error("unknown law kind {kind:?} for {robot}; the kinds are: {}", .kinds.join(", "))]
     UnknownLaw {
+        /// The robot the law was asked for.
         robot: String,
+        /// The kind asked for (the `law` key or the table's name).
         kind: String,
+        /// The kinds the robot has.
         kinds: Vec<String>,
     },
+    /// The LQR design from a table's `q`, `r` and `model` failed.
     #[error("LQR design for [{table}] failed: {err}")]
-    Design { table: String, err: lqr::LqrError },
+    Design {
+        /// The gain table whose `q`, `r` and `model` were designed on.
+        table: String,
+        /// Why the design failed.
+        err: lqr::LqrError,
+    },
 }
 
 fn at_line(line: Option<usize>) -> String {
@@ -88,6 +127,7 @@ fn unknown_law(robot: &str, kind: String, kinds: &[&str]) -> ConfigError {
 /// One parsed gain table with typed, validated accessors.
 #[derive(Clone, Debug)]
 pub struct GainTable {
+    /// The table's name, `[name]` in the file.
     pub name: String,
     table: toml::Table,
     /// The line of each of its keys in the file (1-based).
@@ -244,6 +284,7 @@ impl GainTable {
         }
     }
 
+    /// Whether the table has key `k`.
     pub fn has(&self, k: &str) -> bool {
         self.table.contains_key(k)
     }
@@ -282,6 +323,7 @@ impl GainTable {
         }
     }
 
+    /// `k` as a boolean, `default` when absent; `Invalid` when it is not `true`/`false`.
     pub fn bool_or(&self, k: &str, default: bool) -> Result<bool, ConfigError> {
         match self.table.get(k) {
             None => Ok(default),
@@ -290,6 +332,7 @@ impl GainTable {
         }
     }
 
+    /// `k` as a string, `default` when absent; `Invalid` when it is not a string.
     pub fn string_or(&self, k: &str, default: &str) -> Result<String, ConfigError> {
         match self.table.get(k) {
             None => Ok(default.to_string()),
@@ -378,13 +421,7 @@ impl GainTable {
         if (&m - m.transpose()).norm() > 1e-12 * m.norm().max(1.0) {
             return Err(self.invalid(k, "gain matrix must be symmetric"));
         }
-        let min_eig = m
-            .clone()
-            .symmetric_eigen()
-            .eigenvalues
-            .iter()
-            .cloned()
-            .fold(f64::INFINITY, f64::min);
+        let min_eig = lqr::min_eigenvalue(&m);
         if definite && (m.clone().cholesky().is_none() || min_eig <= 0.0) {
             return Err(self.invalid(
                 k,

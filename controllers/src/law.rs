@@ -9,7 +9,9 @@ use spine_sim::ActuatorCommand;
 /// Measured joint state, SI units (rad, rad/s, rad/s²; m, m/s for the balancer's x).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct State<const N: usize> {
+    /// Measured positions q.
     pub q: SVector<f64, N>,
+    /// Measured velocities q̇.
     pub qd: SVector<f64, N>,
     /// Measured acceleration; in a sampled loop this is necessarily the previous period's.
     /// Only the naive acceleration-feedback law reads it.
@@ -17,6 +19,7 @@ pub struct State<const N: usize> {
 }
 
 impl<const N: usize> State<N> {
+    /// The state `q`, `q̇` with no measured acceleration (zeros).
     pub fn new(q: SVector<f64, N>, qd: SVector<f64, N>) -> Self {
         Self {
             q,
@@ -29,12 +32,16 @@ impl<const N: usize> State<N> {
 /// Desired joint trajectory point q*, q̇*, q̈*.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Reference<const N: usize> {
+    /// Desired positions q*.
     pub q: SVector<f64, N>,
+    /// Desired velocities q̇*.
     pub qd: SVector<f64, N>,
+    /// Desired accelerations q̈* (the feedforward).
     pub qdd: SVector<f64, N>,
 }
 
 impl<const N: usize> Reference<N> {
+    /// The point q*, q̇*, q̈*.
     pub fn new(q: SVector<f64, N>, qd: SVector<f64, N>, qdd: SVector<f64, N>) -> Self {
         Self { q, qd, qdd }
     }
@@ -56,13 +63,20 @@ pub enum Command<const N: usize> {
     /// The actuator's inner acceleration loop (MODELS.md A): the servo solves
     /// `(M + K4) q̈ = u0 + K4 q̈* − C q̇ − g`.
     AccelLoop {
+        /// The outer law's torque u0, N·m.
         u0_nm: SVector<f64, N>,
         /// Diagonal of K4, kg·m².
         k4: SVector<f64, N>,
+        /// The desired acceleration q̈* the loop tracks, rad/s².
         qdd_ref: SVector<f64, N>,
     },
     /// Wheel (axle-point) accelerations for the balancer, m/s².
-    WheelAccel { left_mps2: f64, right_mps2: f64 },
+    WheelAccel {
+        /// Left wheel, m/s².
+        left_mps2: f64,
+        /// Right wheel, m/s².
+        right_mps2: f64,
+    },
 }
 
 impl<const N: usize> Command<N> {
@@ -79,6 +93,20 @@ impl<const N: usize> Command<N> {
                 left_mps2,
                 right_mps2,
             } => ActuatorCommand::Acceleration(vec![*left_mps2, *right_mps2]),
+        }
+    }
+
+    /// The sum of what the law computed: the torques, u0 (K4 and q̈* are its gains and
+    /// reference), or the two wheel accelerations. One number that depends on every output,
+    /// for a benchmark to consume so that no step is optimised away.
+    pub fn sum(&self) -> f64 {
+        match self {
+            Command::Torque(t) => t.sum(),
+            Command::AccelLoop { u0_nm, .. } => u0_nm.sum(),
+            Command::WheelAccel {
+                left_mps2,
+                right_mps2,
+            } => left_mps2 + right_mps2,
         }
     }
 
@@ -99,4 +127,26 @@ pub trait Law<const N: usize>: Send {
     fn step(&mut self, x: &State<N>, r: &Reference<N>, dt_s: f64) -> Command<N>;
     /// Forget any internal state (filters, integrators).
     fn reset(&mut self) {}
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+
+    #[test]
+    fn sum_adds_what_the_law_computed() {
+        assert_eq!(Command::Torque(Vector2::new(1.5, -0.5)).sum(), 1.0);
+        let accel = Command::AccelLoop {
+            u0_nm: Vector2::new(2.0, 3.0),
+            k4: Vector2::new(100.0, 100.0),
+            qdd_ref: Vector2::new(7.0, 7.0),
+        };
+        assert_eq!(accel.sum(), 5.0);
+        let wheels = Command::<4>::WheelAccel {
+            left_mps2: 0.25,
+            right_mps2: 0.5,
+        };
+        assert_eq!(wheels.sum(), 0.75);
+    }
 }

@@ -16,26 +16,47 @@ use nalgebra::{Complex, DMatrix};
 /// Why a Riccati problem was rejected or could not be solved.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum LqrError {
+    /// A matrix whose shape does not fit the others (A n×n, B n×m, Q n×n, R m×m).
     #[error(
         "dimension mismatch: {what} is {got_rows}×{got_cols}, expected {want_rows}×{want_cols}"
     )]
     Dimension {
+        /// Which matrix: "A", "B", "Q" or "R".
         what: &'static str,
+        /// The rows it has.
         got_rows: usize,
+        /// The columns it has.
         got_cols: usize,
+        /// The rows it needs.
         want_rows: usize,
+        /// The columns it needs.
         want_cols: usize,
     },
+    /// A matrix (named: "A", "B", "Q" or "R") with a NaN or infinite entry.
     #[error("{0} contains a NaN or infinite entry")]
     NonFinite(&'static str),
+    /// Q is not symmetric, or has a negative eigenvalue (both relative to its norm).
     #[error("Q must be symmetric positive semidefinite (min eigenvalue {min_eig:.3e}, asymmetry {asym:.3e})")]
-    QNotPsd { min_eig: f64, asym: f64 },
+    QNotPsd {
+        /// Q's smallest eigenvalue.
+        min_eig: f64,
+        /// ‖Q − Qᵀ‖_F.
+        asym: f64,
+    },
+    /// R is not symmetric or has no Cholesky factor.
     #[error("R must be symmetric positive definite")]
     RNotPd,
+    /// A mode of A that must be moved (not stable) cannot be: the PBH test fails there.
     #[error(
         "(A, B) is not stabilisable: mode λ = {re:.6} {im:+.6}i is uncontrollable and not stable"
     )]
-    NotStabilisable { re: f64, im: f64 },
+    NotStabilisable {
+        /// Re λ.
+        re: f64,
+        /// Im λ.
+        im: f64,
+    },
+    /// The solver found no stabilising solution (why, in words).
     #[error("no stabilising solution: {0}")]
     NoSolution(String),
 }
@@ -59,44 +80,13 @@ fn check_dims(
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
 ) -> Result<(), LqrError> {
+    // A and B must not be empty: a 0×0 A is asked to be 1×1, a B of no columns n×1
     let n = a.nrows();
-    if n == 0 || a.ncols() != n {
-        return Err(LqrError::Dimension {
-            what: "A",
-            got_rows: a.nrows(),
-            got_cols: a.ncols(),
-            want_rows: n.max(1),
-            want_cols: n.max(1),
-        });
-    }
+    expect_shape("A", a, n.max(1), n.max(1))?;
     let m = b.ncols();
-    if b.nrows() != n || m == 0 {
-        return Err(LqrError::Dimension {
-            what: "B",
-            got_rows: b.nrows(),
-            got_cols: b.ncols(),
-            want_rows: n,
-            want_cols: m.max(1),
-        });
-    }
-    if q.nrows() != n || q.ncols() != n {
-        return Err(LqrError::Dimension {
-            what: "Q",
-            got_rows: q.nrows(),
-            got_cols: q.ncols(),
-            want_rows: n,
-            want_cols: n,
-        });
-    }
-    if r.nrows() != m || r.ncols() != m {
-        return Err(LqrError::Dimension {
-            what: "R",
-            got_rows: r.nrows(),
-            got_cols: r.ncols(),
-            want_rows: m,
-            want_cols: m,
-        });
-    }
+    expect_shape("B", b, n, m.max(1))?;
+    expect_shape("Q", q, n, n)?;
+    expect_shape("R", r, m, m)?;
     for (name, mat) in [("A", a), ("B", b), ("Q", q), ("R", r)] {
         if mat.iter().any(|v| !v.is_finite()) {
             return Err(LqrError::NonFinite(name));
@@ -104,13 +94,7 @@ fn check_dims(
     }
     let asym = (q - q.transpose()).norm();
     let qn = q.norm().max(1.0);
-    let min_eig = q
-        .clone()
-        .symmetric_eigen()
-        .eigenvalues
-        .iter()
-        .cloned()
-        .fold(f64::INFINITY, f64::min);
+    let min_eig = min_eigenvalue(q);
     if asym > 1e-9 * qn || min_eig < -1e-10 * qn {
         return Err(LqrError::QNotPsd { min_eig, asym });
     }
@@ -118,6 +102,67 @@ fn check_dims(
         return Err(LqrError::RNotPd);
     }
     Ok(())
+}
+
+/// `Dimension` unless matrix `what` (`mat`) is `rows`×`cols`.
+fn expect_shape(
+    what: &'static str,
+    mat: &DMatrix<f64>,
+    rows: usize,
+    cols: usize,
+) -> Result<(), LqrError> {
+    if mat.nrows() == rows && mat.ncols() == cols {
+        Ok(())
+    } else {
+        Err(LqrError::Dimension {
+            what,
+            got_rows: mat.nrows(),
+            got_cols: mat.ncols(),
+            want_rows: rows,
+            want_cols: cols,
+        })
+    }
+}
+
+/// The smallest eigenvalue of a symmetric matrix (+∞ for an empty one).
+pub(crate) fn min_eigenvalue(m: &DMatrix<f64>) -> f64 {
+    m.clone()
+        .symmetric_eigen()
+        .eigenvalues
+        .iter()
+        .cloned()
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The checks both Riccati solvers start with (shapes, finiteness, Q ⪰ 0, R ≻ 0, and
+/// that every eigenvalue λ of A with `unstable(λ)` is controllable), then G = B R⁻¹ Bᵀ.
+fn checked_input_weight(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    unstable: impl Fn(Complex<f64>) -> bool,
+) -> Result<DMatrix<f64>, LqrError> {
+    check_dims(a, b, q, r)?;
+    pbh_stabilisable(a, b, unstable)?;
+    let rinv = r.clone().try_inverse().ok_or(LqrError::RNotPd)?;
+    Ok(b * &rinv * b.transpose())
+}
+
+/// The error of a Riccati solution whose A − BK is not stable.
+fn not_stabilising() -> LqrError {
+    LqrError::NoSolution(
+        "the Riccati solution does not stabilise A − BK; (Q, A) may not be detectable".into(),
+    )
+}
+
+/// `‖res‖_F / den`, or `‖res‖_F` when every term is zero (`den` = 0).
+fn relative_residual(res: &DMatrix<f64>, den: f64) -> f64 {
+    if den == 0.0 {
+        res.norm()
+    } else {
+        res.norm() / den
+    }
 }
 
 /// Numerical rank by SVD with tolerance `rel_tol · σ_max`.
@@ -222,12 +267,7 @@ pub fn care_residual(
     let t2 = x * a;
     let t3 = x * &g * x;
     let res = &t1 + &t2 - &t3 + q;
-    let den = t1.norm() + t2.norm() + t3.norm() + q.norm();
-    if den == 0.0 {
-        res.norm()
-    } else {
-        res.norm() / den
-    }
+    relative_residual(&res, t1.norm() + t2.norm() + t3.norm() + q.norm())
 }
 
 /// Relative DARE residual.
@@ -246,12 +286,7 @@ pub fn dare_residual(
     let bxa = b.transpose() * x * a;
     let t3 = bxa.transpose() * sinv * &bxa;
     let res = &t1 - x - &t3 + q;
-    let den = t1.norm() + x.norm() + t3.norm() + q.norm();
-    if den == 0.0 {
-        res.norm()
-    } else {
-        res.norm() / den
-    }
+    relative_residual(&res, t1.norm() + x.norm() + t3.norm() + q.norm())
 }
 
 /// Solve the continuous Lyapunov equation `AᵀX + XA + Q = 0` (Kronecker form; fine up to a
@@ -390,12 +425,9 @@ pub fn care(
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
 ) -> Result<LqrSolution, LqrError> {
-    check_dims(a, b, q, r)?;
-    let n = a.nrows();
     let scale_a = a.norm().max(1e-300);
-    pbh_stabilisable(a, b, |l| l.re >= -1e-9 * scale_a)?;
-    let rinv = r.clone().try_inverse().ok_or(LqrError::RNotPd)?;
-    let g = b * &rinv * b.transpose();
+    let g = checked_input_weight(a, b, q, r, |l| l.re >= -1e-9 * scale_a)?;
+    let n = a.nrows();
     let mut h = DMatrix::zeros(2 * n, 2 * n);
     h.view_mut((0, 0), (n, n)).copy_from(a);
     h.view_mut((0, n), (n, n)).copy_from(&(-&g));
@@ -438,9 +470,7 @@ pub fn care(
     let k = gain_continuous(b, r, &x).ok_or(LqrError::RNotPd)?;
     let eigs = eigenvalues(&(a - b * &k));
     if x.iter().any(|v| !v.is_finite()) || eigs.iter().any(|l| l.re.is_nan() || l.re >= 0.0) {
-        return Err(LqrError::NoSolution(
-            "the Riccati solution does not stabilise A − BK; (Q, A) may not be detectable".into(),
-        ));
+        return Err(not_stabilising());
     }
     Ok(LqrSolution {
         x,
@@ -457,13 +487,10 @@ pub fn dare(
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
 ) -> Result<LqrSolution, LqrError> {
-    check_dims(a, b, q, r)?;
+    let mut gk = checked_input_weight(a, b, q, r, |l| l.norm() >= 1.0 - 1e-9)?;
     let n = a.nrows();
-    pbh_stabilisable(a, b, |l| l.norm() >= 1.0 - 1e-9)?;
-    let rinv = r.clone().try_inverse().ok_or(LqrError::RNotPd)?;
     let eye = DMatrix::<f64>::identity(n, n);
     let mut ak = a.clone();
-    let mut gk = b * &rinv * b.transpose();
     let mut hk = q.clone();
     let mut converged = false;
     for _ in 0..200 {
@@ -502,9 +529,7 @@ pub fn dare(
         .solve(&(b.transpose() * &x * a));
     let eigs = eigenvalues(&(a - b * &k));
     if eigs.iter().any(|l| l.norm().is_nan() || l.norm() >= 1.0) {
-        return Err(LqrError::NoSolution(
-            "the Riccati solution does not stabilise A − BK; (Q, A) may not be detectable".into(),
-        ));
+        return Err(not_stabilising());
     }
     let residual = dare_residual(a, b, q, r, &x);
     Ok(LqrSolution {

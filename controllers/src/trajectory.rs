@@ -32,10 +32,15 @@ impl LineCase {
 /// The arm3 straight-line task.
 #[derive(Clone, Debug)]
 pub struct Arm3Line {
+    /// The arm whose inverse kinematics turn the tip path into joint setpoints.
     pub arm: Arm3,
+    /// The timing along the path.
     pub case: LineCase,
+    /// Where the tip starts, m.
     pub start_m: Vector2<f64>,
+    /// Where the tip ends, m.
     pub end_m: Vector2<f64>,
+    /// The hand's absolute angle q1 + q2 + q3, held all along, rad.
     pub hand_angle_rad: f64,
     hint: Vector3<f64>,
 }
@@ -121,8 +126,11 @@ pub fn arm2_reference(t_s: f64) -> Reference<2> {
 /// A rest-to-rest trapezoidal (or triangular) motion profile over a signed distance.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Trapezoid {
+    /// Signed distance to travel (m, or rad for a turn).
     pub distance: f64,
+    /// Cruise speed limit, > 0 (m/s, or rad/s).
     pub v_max: f64,
+    /// Acceleration (and deceleration) limit, > 0 (m/s², or rad/s²).
     pub a_max: f64,
 }
 
@@ -175,17 +183,28 @@ impl Trapezoid {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum BalancerProfile {
     /// Stand still at (x, ψ).
-    Stand { x_m: f64, psi_rad: f64 },
+    Stand {
+        /// Axle position, m.
+        x_m: f64,
+        /// Heading, rad.
+        psi_rad: f64,
+    },
     /// Drive forward by a distance from x0 along a trapezoid.
     Drive {
+        /// Axle position at the start, m.
         x0_m: f64,
+        /// Heading, held, rad.
         psi_rad: f64,
+        /// The motion along x (distance in m).
         profile: Trapezoid,
     },
     /// Turn in place by an angle from ψ0 along a trapezoid.
     Turn {
+        /// Axle position, held, m.
         x_m: f64,
+        /// Heading at the start, rad.
         psi0_rad: f64,
+        /// The motion in ψ (distance in rad).
         profile: Trapezoid,
     },
 }
