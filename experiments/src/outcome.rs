@@ -28,14 +28,18 @@ pub const DIVERGED_BOUND_RAD: f64 = std::f64::consts::PI;
 /// The class of a run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Class {
+    /// Stopped, non-finite, or beyond [`DIVERGED_BOUND_RAD`] at the end.
     Diverged,
+    /// Finite and within the bound, but not settled below the tolerance (or still growing).
     Bounded,
+    /// Below [`CONVERGED_TOL_RAD`] at the end and not growing (or below the noise floor).
     Converged,
 }
 
 /// A run's class with the figures it was decided on.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Outcome {
+    /// What the run did.
     pub class: Class,
     /// max e over the final window, rad (∞ if non-finite or stopped).
     pub final_max_rad: f64,

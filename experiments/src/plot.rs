@@ -26,7 +26,9 @@ pub fn font_available() -> bool {
 /// One curve.
 #[derive(Clone, Debug)]
 pub struct Series {
+    /// Its name in the legend.
     pub label: String,
+    /// (x, y) in the panel's units, in drawing order.
     pub points: Vec<(f64, f64)>,
     /// A reference (desired path, computed-torque baseline): drawn dashed, black then grey,
     /// on top, so that a run lying on it still shows.
@@ -34,6 +36,7 @@ pub struct Series {
 }
 
 impl Series {
+    /// A curve named `label` through `points`, drawn in colour.
     pub fn new(label: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
         Self {
             label: label.into(),
@@ -51,13 +54,18 @@ impl Series {
 /// One chart of a figure.
 #[derive(Clone, Debug)]
 pub struct Panel {
+    /// Caption above the chart.
     pub title: String,
+    /// Caption of the x axis (with its unit).
     pub x_label: String,
+    /// Caption of the y axis (with its unit).
     pub y_label: String,
+    /// The curves, in legend order.
     pub series: Vec<Series>,
 }
 
 impl Panel {
+    /// A chart of `series` with these captions.
     pub fn new(title: &str, x_label: &str, y_label: &str, series: Vec<Series>) -> Self {
         Self {
             title: title.into(),

@@ -9,10 +9,15 @@ use spine_sim::{ActuatorCommand, PlantError, SimPlant};
 /// Everything recorded at each control sample (before the command is applied).
 #[derive(Clone, Debug, Default)]
 pub struct Trace {
+    /// Sample times, s.
     pub t: Vec<f64>,
+    /// Joint positions at each sample (rad; m for the balancer's x).
     pub q: Vec<Vec<f64>>,
+    /// Joint velocities at each sample (rad/s; m/s).
     pub qd: Vec<Vec<f64>>,
+    /// The setpoint's positions q* at each sample.
     pub q_ref: Vec<Vec<f64>>,
+    /// The setpoint's velocities q̇* at each sample (empty where the setpoint has none).
     pub qd_ref: Vec<Vec<f64>>,
     /// The command's values (torques N·m, or u0 for the acceleration loop, or wheel accels).
     pub cmd: Vec<Vec<f64>>,
@@ -97,6 +102,20 @@ impl Trace {
             .iter()
             .map(|e| e.get(j).map(|v| v.abs()).unwrap_or(0.0))
             .fold(0.0, f64::max)
+    }
+
+    /// One row per sample for a CSV: t, then q, q* and the effort (as many values as each
+    /// has; no effort where the run stopped before one was recorded).
+    pub fn tracking_rows(&self) -> Vec<Vec<f64>> {
+        (0..self.t.len())
+            .map(|i| {
+                let mut r = vec![self.t[i]];
+                r.extend(&self.q[i]);
+                r.extend(&self.q_ref[i]);
+                r.extend(self.effort.get(i).cloned().unwrap_or_default());
+                r
+            })
+            .collect()
     }
 
     /// (t, value) pairs for plotting.

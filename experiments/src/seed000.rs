@@ -26,11 +26,17 @@ pub const DT_S: f64 = 1e-3;
 /// One run of the table in MODELS.md A.
 #[derive(Clone, Debug)]
 pub struct Run {
+    /// The run's name in the paper ("U4", "A2"; "U-CT" and the like for the references).
     pub name: &'static str,
+    /// The law's table in the arm3 gain file.
     pub table: &'static str,
+    /// Which timing of the line task it tracks.
     pub case: LineCase,
+    /// Initial joint positions, rad.
     pub q0: [f64; 3],
+    /// Initial joint velocities, rad/s.
     pub qd0: [f64; 3],
+    /// What the paper says of the run (quoted, not checked).
     pub verdict: &'static str,
 }
 
@@ -83,11 +89,7 @@ pub fn simulate(run: &Run) -> Result<Trace> {
     let mut line = Arm3Line::paper(run.case);
     let sp = move |t: f64| -> Result<Setpoint> {
         let r = line.at(t).map_err(|e| anyhow!("IK at t={t}: {e}"))?;
-        Ok(Setpoint {
-            q: r.q.as_slice().to_vec(),
-            qd: r.qd.as_slice().to_vec(),
-            qdd: r.qdd.as_slice().to_vec(),
-        })
+        Ok(Setpoint::from(&r))
     };
     run_loop(
         &mut plant,
@@ -125,58 +127,10 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
     for run in &all {
         progress(&format!("seed000: {}", run.name));
         let tr = simulate(run)?;
-        let tf = run.case.duration_s();
-        let mut row = vec![run.name.to_string(), run.table.to_string()];
-        for j in 0..3 {
-            let m = tr.max_abs_err(j, 0.0, tf);
-            s.metrics
-                .push((format!("{}.max_err_q{}_rad", run.name, j + 1), m));
-            row.push(f(m, 4));
-        }
-        for j in 0..3 {
-            let m = tr.final_abs_err(j);
-            s.metrics
-                .push((format!("{}.final_err_q{}_rad", run.name, j + 1), m));
-            row.push(f(m, 4));
-        }
-        let peak = (0..3).map(|j| tr.peak_effort(j)).fold(0.0, f64::max);
-        s.metrics
-            .push((format!("{}.peak_torque_nm", run.name), peak));
-        row.push(f(peak, 1));
-        row.push(outcome(&tr).to_string());
-        row.push(run.verdict.to_string());
-        rows.push(row);
-        let csv = dir.join(format!("{}.csv", run.name));
-        let data: Vec<Vec<f64>> = (0..tr.t.len())
-            .map(|i| {
-                let mut r = vec![tr.t[i]];
-                r.extend(&tr.q[i]);
-                r.extend(&tr.q_ref[i]);
-                r.extend(tr.effort.get(i).cloned().unwrap_or_default());
-                r
-            })
-            .collect();
-        write_csv(
-            &csv,
-            &[
-                "t_s",
-                "q1_rad",
-                "q2_rad",
-                "q3_rad",
-                "q1_ref_rad",
-                "q2_ref_rad",
-                "q3_ref_rad",
-                "tau1_nm",
-                "tau2_nm",
-                "tau3_nm",
-            ],
-            &data,
-        )?;
-        s.files.push(csv);
+        rows.push(record_run(&dir, run, &tr, &mut s)?);
         traces.push((run.clone(), tr));
     }
     // Figures: errors per joint for each case, and tip paths.
-    let arm = Arm3::paper();
     for (case, tag, names) in [
         (
             LineCase::Uniform,
@@ -189,58 +143,121 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
             vec!["A1", "A2", "A3", "A4", "A-CT"],
         ),
     ] {
-        let mut panels = Vec::new();
-        for j in 0..3 {
-            let series = traces
-                .iter()
-                .filter(|(r, _)| r.case == case && names.contains(&r.name))
-                .map(|(r, tr)| {
-                    let e = tr.err(j);
-                    let curve = Series::new(r.name, tr.series(|i| e[i]));
-                    if r.table == "ct" {
-                        curve.reference()
-                    } else {
-                        curve
-                    }
-                })
-                .collect();
-            panels.push(Panel::new(
-                &format!("e{} = q{} − q{}*", j + 1, j + 1, j + 1),
-                "t [s]",
-                "rad",
-                series,
-            ));
-        }
-        let mut tip = traces
+        let shown: Vec<&(Run, Trace)> = traces
             .iter()
             .filter(|(r, _)| r.case == case && names.contains(&r.name))
-            .map(|(r, tr)| {
-                let pts =
-                    tr.q.iter()
-                        .map(|q| {
-                            let p = arm.fk(&nalgebra::Vector3::new(q[0], q[1], q[2]));
-                            (p.x, p.y)
-                        })
-                        .collect();
-                let curve = Series::new(r.name, pts);
-                if r.table == "ct" {
-                    curve.reference()
-                } else {
-                    curve
-                }
-            })
-            .collect::<Vec<_>>();
-        tip.push(Series::new("desired", vec![(0.8, 0.0), (0.0, 0.8)]).reference());
-        panels.push(Panel::new("tip path", "x [m]", "y [m]", tip));
+            .collect();
         let png = dir.join(format!("errors_{tag}.png"));
         write_figure(
             &png,
             &format!("Seed 000, case {tag}: tracking errors"),
-            &panels,
+            &case_panels(&shown),
             2,
         )?;
         s.files.push(png);
     }
+    s.markdown = summary_markdown(&rows);
+    let md = dir.join("summary.md");
+    crate::output::write_text(&md, &s.markdown)?;
+    s.files.push(md);
+    Ok(s)
+}
+
+/// Records one run: its metrics into `s`, its trace as `<dir>/<run>.csv`; returns its row
+/// of the summary table.
+fn record_run(dir: &Path, run: &Run, tr: &Trace, s: &mut Summary) -> Result<Vec<String>> {
+    let tf = run.case.duration_s();
+    let mut row = vec![run.name.to_string(), run.table.to_string()];
+    for j in 0..3 {
+        let m = tr.max_abs_err(j, 0.0, tf);
+        s.metrics
+            .push((format!("{}.max_err_q{}_rad", run.name, j + 1), m));
+        row.push(f(m, 4));
+    }
+    for j in 0..3 {
+        let m = tr.final_abs_err(j);
+        s.metrics
+            .push((format!("{}.final_err_q{}_rad", run.name, j + 1), m));
+        row.push(f(m, 4));
+    }
+    let peak = (0..3).map(|j| tr.peak_effort(j)).fold(0.0, f64::max);
+    s.metrics
+        .push((format!("{}.peak_torque_nm", run.name), peak));
+    row.push(f(peak, 1));
+    row.push(outcome(tr).to_string());
+    row.push(run.verdict.to_string());
+    let csv = dir.join(format!("{}.csv", run.name));
+    write_csv(
+        &csv,
+        &[
+            "t_s",
+            "q1_rad",
+            "q2_rad",
+            "q3_rad",
+            "q1_ref_rad",
+            "q2_ref_rad",
+            "q3_ref_rad",
+            "tau1_nm",
+            "tau2_nm",
+            "tau3_nm",
+        ],
+        &tr.tracking_rows(),
+    )?;
+    s.files.push(csv);
+    Ok(row)
+}
+
+/// A run's curve, drawn as a reference when the run is computed torque's.
+fn curve_of(run: &Run, points: Vec<(f64, f64)>) -> Series {
+    let curve = Series::new(run.name, points);
+    if run.table == "ct" {
+        curve.reference()
+    } else {
+        curve
+    }
+}
+
+/// The panels of one case's figure: the error of each joint, then the tip paths with the
+/// desired line.
+fn case_panels(shown: &[&(Run, Trace)]) -> Vec<Panel> {
+    let mut panels: Vec<Panel> = (0..3)
+        .map(|j| {
+            let series = shown
+                .iter()
+                .map(|(r, tr)| {
+                    let e = tr.err(j);
+                    curve_of(r, tr.series(|i| e[i]))
+                })
+                .collect();
+            Panel::new(
+                &format!("e{} = q{} − q{}*", j + 1, j + 1, j + 1),
+                "t [s]",
+                "rad",
+                series,
+            )
+        })
+        .collect();
+    let arm = Arm3::paper();
+    let mut tip: Vec<Series> = shown
+        .iter()
+        .map(|(r, tr)| {
+            let pts =
+                tr.q.iter()
+                    .map(|q| {
+                        let p = arm.fk(&nalgebra::Vector3::new(q[0], q[1], q[2]));
+                        (p.x, p.y)
+                    })
+                    .collect();
+            curve_of(r, pts)
+        })
+        .collect();
+    tip.push(Series::new("desired", vec![(0.8, 0.0), (0.0, 0.8)]).reference());
+    panels.push(Panel::new("tip path", "x [m]", "y [m]", tip));
+    panels
+}
+
+/// The summary: how the runs were made and judged, then the table of `rows`.
+fn summary_markdown(rows: &[Vec<String>]) -> String {
     let table = md_table(
         &[
             "run",
@@ -255,9 +272,9 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
             "outcome (computed)",
             "paper's verdict",
         ],
-        &rows,
+        rows,
     );
-    s.markdown = format!(
+    format!(
         "## Seed 000: partial computed torque on the 3-DOF arm\n\n\
          RK4 at 0.25 ms, command held over each 1 ms period. Errors in rad; case U over 4 s, \
          case A over 1 s. Eq. 29's K4 term runs in the actuator's acceleration loop \
@@ -267,9 +284,5 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
          is below 0.01 rad and not above the max over the 10 % before (or below 1e-4 rad); \
          bounded otherwise. \
          The paper's verdict is quoted beside it, not checked.\n\n{table}"
-    );
-    let md = dir.join("summary.md");
-    crate::output::write_text(&md, &s.markdown)?;
-    s.files.push(md);
-    Ok(s)
+    )
 }

@@ -28,11 +28,13 @@ use std::path::Path;
 
 /// The shipped balancer gains.
 pub const GAINS: &str = include_str!("../../config/robots/balancer/gains.toml");
-/// Control period, s; RK4 substeps per period.
+/// Control period, s.
 pub const DT_S: f64 = 1e-3;
+/// RK4 substeps per control period.
 pub const SUBSTEPS: usize = 4;
-/// The paper's Q diagonal and R.
+/// The paper's Q diagonal (weights of x, θ1, θ2, ẋ, θ̇1, θ̇2).
 pub const PAPER_Q: [f64; 6] = [1.0, 100.0, 100.0, 100.0, 1.0, 1.0];
+/// The paper's R (weight of u = ẍ).
 pub const PAPER_R: f64 = 1.0;
 /// The paper's claimed recoverable tilt, degrees.
 pub const PAPER_TILT_DEG: f64 = 28.66;
@@ -42,7 +44,20 @@ pub const TILT0_RAD: f64 = 0.1;
 /// Row-vector gain.
 pub type Gain = SMatrix<f64, 1, 6>;
 
-fn to_dyn(a: &SMatrix<f64, 6, 6>, b: &SVector<f64, 6>) -> (DMatrix<f64>, DMatrix<f64>) {
+/// The paper's linear model (`paper = true`) or the derived model's linearisation, A and B
+/// of ż = A z + B u.
+fn linear_model(paper: bool) -> (SMatrix<f64, 6, 6>, SVector<f64, 6>) {
+    let bal = Balancer::paper();
+    if paper {
+        bal.paper_linear_model()
+    } else {
+        bal.derived_linearisation()
+    }
+}
+
+/// [`linear_model`] as dynamic matrices, for the LQR functions.
+fn linear_model_dyn(paper: bool) -> (DMatrix<f64>, DMatrix<f64>) {
+    let (a, b) = linear_model(paper);
     (
         DMatrix::from_fn(6, 6, |i, j| a[(i, j)]),
         DMatrix::from_fn(6, 1, |i, _| b[i]),
@@ -51,13 +66,7 @@ fn to_dyn(a: &SMatrix<f64, 6, 6>, b: &SVector<f64, 6>) -> (DMatrix<f64>, DMatrix
 
 /// CARE design on the paper's (`paper = true`) or the derived linear model.
 pub fn design(paper: bool, q_diag: &[f64; 6], r: f64) -> Result<(Gain, lqr::LqrSolution)> {
-    let bal = Balancer::paper();
-    let (a, b) = if paper {
-        bal.paper_linear_model()
-    } else {
-        bal.derived_linearisation()
-    };
-    let (a, b) = to_dyn(&a, &b);
+    let (a, b) = linear_model_dyn(paper);
     let q = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(q_diag));
     let sol = lqr::care(&a, &b, &q, &DMatrix::from_element(1, 1, r))?;
     let k = Gain::from_fn(|_, j| sol.k[(0, j)]);
@@ -72,13 +81,7 @@ pub fn paper_k() -> Result<Gain> {
 
 /// Closed-loop eigenvalues of A − B K on the paper's or the derived model.
 pub fn closed_loop_eigs(paper: bool, k: &Gain) -> Vec<nalgebra::Complex<f64>> {
-    let bal = Balancer::paper();
-    let (a, b) = if paper {
-        bal.paper_linear_model()
-    } else {
-        bal.derived_linearisation()
-    };
-    let (a, b) = to_dyn(&a, &b);
+    let (a, b) = linear_model_dyn(paper);
     let kd = DMatrix::from_fn(1, 6, |_, j| k[(0, j)]);
     lqr::eigenvalues(&(a - b * kd))
 }
@@ -86,13 +89,18 @@ pub fn closed_loop_eigs(paper: bool, k: &Gain) -> Vec<nalgebra::Complex<f64>> {
 /// A balance-only response: time, z = [x, θ1, θ2, ẋ, θ̇1, θ̇2], u.
 #[derive(Clone, Debug, Default)]
 pub struct Response {
+    /// Sample times, s.
     pub t: Vec<f64>,
+    /// The state z at each sample.
     pub z: Vec<[f64; 6]>,
+    /// The input u = ẍ computed at each sample, m/s².
     pub u: Vec<f64>,
+    /// Whether the run stopped early: fallen (a tilt past π/2), non-finite or unbounded.
     pub diverged: bool,
 }
 
 impl Response {
+    /// max |z_i| over the samples at t ≥ `t0`.
     pub fn max_abs(&self, i: usize, t0: f64) -> f64 {
         self.t
             .iter()
@@ -101,6 +109,7 @@ impl Response {
             .map(|(_, z)| z[i].abs())
             .fold(0.0, f64::max)
     }
+    /// max |u| over the run, m/s².
     pub fn peak_u(&self) -> f64 {
         self.u.iter().map(|u| u.abs()).fold(0.0, f64::max)
     }
@@ -121,12 +130,7 @@ impl Response {
 
 /// u = −K z on the paper's linear model, RK4 with ZOH.
 pub fn linear_response(paper: bool, k: &Gain, z0: [f64; 6], t_end_s: f64) -> Response {
-    let bal = Balancer::paper();
-    let (a, b) = if paper {
-        bal.paper_linear_model()
-    } else {
-        bal.derived_linearisation()
-    };
+    let (a, b) = linear_model(paper);
     let mut z = SVector::<f64, 6>::from_column_slice(&z0);
     let mut out = Response::default();
     let steps = (t_end_s / DT_S).round() as usize;
@@ -218,12 +222,15 @@ pub fn tuned_designs() -> Vec<(&'static str, [f64; 6], f64)> {
     ]
 }
 
-/// The tuned weights (also in `config/robots/balancer/gains.toml` as [lqr_tuned]): less weight
+/// The tuned weights (also in `config/robots/balancer/gains.toml` as `[lqr_tuned]`): less weight
 /// on ẋ, more on the tilt rates, so the robot leans back early instead of racing the axle.
 pub const TUNED_Q: [f64; 6] = [1.0, 100.0, 100.0, 1.0, 10.0, 10.0];
+/// R of the tuned design.
 pub const TUNED_R: f64 = 1.0;
-/// A gentler design ([lqr_gentle]): nearly as large a basin with half the peak acceleration.
+/// A gentler design (`[lqr_gentle]`): nearly as large a basin with half the peak
+/// acceleration.
 pub const GENTLE_Q: [f64; 6] = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0];
+/// R of the gentle design.
 pub const GENTLE_R: f64 = 100.0;
 
 fn zcsv(path: &Path, r: &Response) -> Result<()> {
@@ -285,37 +292,79 @@ pub fn profile_run(profile: BalancerProfile, t_end_s: f64) -> Result<Trace> {
     let mut law = DynAdapter::<_, 4>::new(balancer_law(&t)?);
     let mut plant = BalancerPlant::new(Balancer::paper()).with_substeps(SUBSTEPS);
     plant.reset(&[0.0; 4], &[0.0; 4])?;
-    let sp = move |t: f64| -> Result<Setpoint> {
-        let r = profile.at(t);
-        Ok(Setpoint {
-            q: r.q.as_slice().to_vec(),
-            qd: r.qd.as_slice().to_vec(),
-            qdd: r.qdd.as_slice().to_vec(),
-        })
-    };
+    let sp = move |t: f64| -> Result<Setpoint> { Ok(Setpoint::from(&profile.at(t))) };
     run_loop(&mut plant, &mut law, sp, t_end_s, DT_S, 1e3)
 }
+
+/// Driving 1 m forward from the origin (0.5 m/s, 0.5 m/s²).
+pub const DRIVE_1M: BalancerProfile = BalancerProfile::Drive {
+    x0_m: 0.0,
+    psi_rad: 0.0,
+    profile: Trapezoid {
+        distance: 1.0,
+        v_max: 0.5,
+        a_max: 0.5,
+    },
+};
+
+/// Turning 90° in place at the origin (1 rad/s, 2 rad/s²).
+pub const TURN_90DEG: BalancerProfile = BalancerProfile::Turn {
+    x_m: 0.0,
+    psi0_rad: 0.0,
+    profile: Trapezoid {
+        distance: std::f64::consts::FRAC_PI_2,
+        v_max: 1.0,
+        a_max: 2.0,
+    },
+};
 
 /// Runs everything and writes CSV, figures and the summary into `<out>/seed001`.
 pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
     let dir = subdir(out, "seed001")?;
     let mut s = Summary {
         name: "seed001".into(),
+        markdown: String::from("## Seed 001: LQR balance of the two-wheel humanoid\n\n"),
         ..Default::default()
     };
-    let mut md = String::from("## Seed 001: LQR balance of the two-wheel humanoid\n\n");
+    let gains = report_designs(&mut s)?;
+    progress("seed001: zero-input responses");
+    report_zero_input(&dir, &gains, &mut s)?;
+    report_recoverable_tilt(&mut s, progress)?;
+    progress("seed001: drive and turn profiles");
+    report_profiles(&dir, &mut s)?;
+    let mdp = dir.join("summary.md");
+    crate::output::write_text(&mdp, &s.markdown)?;
+    s.files.push(mdp);
+    Ok(s)
+}
 
-    // LQR designs.
+/// The gains the zero-input responses compare.
+struct Gains {
+    /// The paper's published K.
+    published: Gain,
+    /// CARE on the derived model with the paper's Q and R.
+    derived: Gain,
+}
+
+/// The largest real part of a set of eigenvalues.
+fn max_re(e: &[nalgebra::Complex<f64>]) -> f64 {
+    e.iter().map(|l| l.re).fold(f64::MIN, f64::max)
+}
+
+/// A gain's entries, four decimals each.
+fn fmt_k(k: &Gain) -> String {
+    k.iter()
+        .map(|v| format!("{v:.4}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The LQR designs: the published K and CARE on both models with the paper's weights, each
+/// with its closed-loop stability on both models.
+fn report_designs(s: &mut Summary) -> Result<Gains> {
     let (k_paper_design, sol_paper) = design(true, &PAPER_Q, PAPER_R)?;
     let k_pub = paper_k()?;
     let (k_derived, sol_derived) = design(false, &PAPER_Q, PAPER_R)?;
-    let fmt_k = |k: &Gain| {
-        k.iter()
-            .map(|v| format!("{v:.4}"))
-            .collect::<Vec<_>>()
-            .join(" ")
-    };
-    let max_re = |e: &[nalgebra::Complex<f64>]| e.iter().map(|l| l.re).fold(f64::MIN, f64::max);
     let eig_pub_derived = closed_loop_eigs(false, &k_pub);
     s.metrics
         .push(("paper_K_on_derived.max_re".into(), max_re(&eig_pub_derived)));
@@ -323,7 +372,7 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
         .push(("paper_design.residual".into(), sol_paper.residual));
     s.metrics
         .push(("derived_design.residual".into(), sol_derived.residual));
-    md.push_str(&md_table(
+    s.markdown.push_str(&md_table(
         &[
             "gain",
             "K",
@@ -351,13 +400,30 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
             ],
         ],
     ));
+    Ok(Gains {
+        published: k_pub,
+        derived: k_derived,
+    })
+}
 
-    // Fig. 4: zero-input responses from 0.1 rad.
-    progress("seed001: zero-input responses");
+/// The peak |ẋ| of a response and when it happens.
+fn peak_speed(r: &Response) -> (f64, f64) {
+    let (mut vm, mut tm) = (0.0, 0.0);
+    for (t, z) in r.t.iter().zip(&r.z) {
+        if z[3].abs() > vm {
+            vm = z[3].abs();
+            tm = *t;
+        }
+    }
+    (vm, tm)
+}
+
+/// Fig. 4: the zero-input responses from 0.1 rad, as CSV, a figure and a table.
+fn report_zero_input(dir: &Path, gains: &Gains, s: &mut Summary) -> Result<()> {
     let z0 = [0.0, TILT0_RAD, TILT0_RAD, 0.0, 0.0, 0.0];
-    let lin = linear_response(true, &k_pub, z0, 10.0);
-    let nl = nonlinear_response(&k_derived, z0, 10.0);
-    let nl_pub = nonlinear_response(&k_pub, z0, 10.0);
+    let lin = linear_response(true, &gains.published, z0, 10.0);
+    let nl = nonlinear_response(&gains.derived, z0, 10.0);
+    let nl_pub = nonlinear_response(&gains.published, z0, 10.0);
     for (name, r) in [
         ("paper_K_paper_linear", &lin),
         ("derived_K_nonlinear", &nl),
@@ -377,24 +443,15 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
         ],
     )?;
     s.files.push(png);
-    let peak_v = |r: &Response| {
-        let (mut vm, mut tm) = (0.0, 0.0);
-        for (t, z) in r.t.iter().zip(&r.z) {
-            if z[3].abs() > vm {
-                vm = z[3].abs();
-                tm = *t;
-            }
-        }
-        (vm, tm)
-    };
-    let mut rows = Vec::new();
-    for (name, r) in [
+    let rows: Vec<Vec<String>> = [
         ("paper K, paper linear model", &lin),
         ("derived K, nonlinear plant", &nl),
         ("paper K, nonlinear plant", &nl_pub),
-    ] {
-        let (vm, tm) = peak_v(r);
-        rows.push(vec![
+    ]
+    .into_iter()
+    .map(|(name, r)| {
+        let (vm, tm) = peak_speed(r);
+        vec![
             name.into(),
             if r.diverged {
                 format!("falls at {:.3} s", r.t.last().cloned().unwrap_or(0.0))
@@ -405,8 +462,9 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
             f(tm, 3),
             f(r.max_abs(0, 0.0), 3),
             f(r.peak_u(), 1),
-        ]);
-    }
+        ]
+    })
+    .collect();
     s.metrics.push((
         "derived_K_nonlinear.upright_after_s".into(),
         nl.upright_after(0.01),
@@ -419,8 +477,9 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
         "paper_K_nonlinear.diverged".into(),
         if nl_pub.diverged { 1.0 } else { 0.0 },
     ));
-    md.push_str("\n### Zero-input response from θ1 = θ2 = 0.1 rad (5.7°), fig. 4\n\n");
-    md.push_str(&md_table(
+    s.markdown
+        .push_str("\n### Zero-input response from θ1 = θ2 = 0.1 rad (5.7°), fig. 4\n\n");
+    s.markdown.push_str(&md_table(
         &[
             "case",
             "|θ| < 0.01 after [s]",
@@ -431,19 +490,21 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
         ],
         &rows,
     ));
+    Ok(())
+}
 
-    // Recoverable tilt.
-    md.push_str(&format!(
+/// The largest recoverable initial tilt of each of [`tuned_designs`], by bisection.
+fn report_recoverable_tilt(s: &mut Summary, progress: &mut dyn FnMut(&str)) -> Result<()> {
+    s.markdown.push_str(&format!(
         "\n### Largest recoverable initial tilt (θ1 = θ2, at rest; nonlinear plant; upright \
          within 10 s), paper claims {PAPER_TILT_DEG}°\n\n"
     ));
-    let mut rows = Vec::new();
-    rows.push(vec![
+    let mut rows = vec![vec![
         "published paper K".into(),
         "–".into(),
         "0 (unstable on the derived model)".into(),
         "–".into(),
-    ]);
+    ]];
     for (label, q, r) in tuned_designs() {
         progress(&format!("seed001: bisection for {label}"));
         let (k, _) = design(false, &q, r)?;
@@ -458,33 +519,18 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
             f(peak, 1),
         ]);
     }
-    md.push_str(&md_table(
+    s.markdown.push_str(&md_table(
         &["gain", "weights", "max tilt", "peak |u| needed [m/s²]"],
         &rows,
     ));
+    Ok(())
+}
 
-    // Drive and turn.
-    progress("seed001: drive and turn profiles");
-    let drive = BalancerProfile::Drive {
-        x0_m: 0.0,
-        psi_rad: 0.0,
-        profile: Trapezoid {
-            distance: 1.0,
-            v_max: 0.5,
-            a_max: 0.5,
-        },
-    };
-    let turn = BalancerProfile::Turn {
-        x_m: 0.0,
-        psi0_rad: 0.0,
-        profile: Trapezoid {
-            distance: std::f64::consts::FRAC_PI_2,
-            v_max: 1.0,
-            a_max: 2.0,
-        },
-    };
+/// [`DRIVE_1M`] and [`TURN_90DEG`] with the full law on the nonlinear plant: how close each
+/// ends to its target, a figure each and a table.
+fn report_profiles(dir: &Path, s: &mut Summary) -> Result<()> {
     let mut rows = Vec::new();
-    for (name, p) in [("drive 1 m", drive), ("turn 90°", turn)] {
+    for (name, p) in [("drive 1 m", DRIVE_1M), ("turn 90°", TURN_90DEG)] {
         let tr = profile_run(p, p.duration_s() + 20.0)?;
         let last = tr.q.last().cloned().ok_or_else(|| anyhow!("empty trace"))?;
         let target = p.at(1e9).q;
@@ -507,54 +553,18 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
             },
         ]);
         let png = dir.join(format!("profile_{}.png", crate::output::file_slug(name)));
-        let panels = vec![
-            Panel::new(
-                "x vs x*",
-                "t [s]",
-                "m",
-                vec![
-                    Series::new("x", tr.series(|i| tr.q[i][0])),
-                    Series::new("x*", tr.series(|i| tr.q_ref[i][0])).reference(),
-                ],
-            ),
-            Panel::new(
-                "tilts",
-                "t [s]",
-                "rad",
-                vec![
-                    Series::new("θ1", tr.series(|i| tr.q[i][1])),
-                    Series::new("θ2", tr.series(|i| tr.q[i][2])),
-                ],
-            ),
-            Panel::new(
-                "heading",
-                "t [s]",
-                "rad",
-                vec![
-                    Series::new("ψ", tr.series(|i| tr.q[i][3])),
-                    Series::new("ψ*", tr.series(|i| tr.q_ref[i][3])).reference(),
-                ],
-            ),
-            Panel::new(
-                "wheel accelerations",
-                "t [s]",
-                "m/s²",
-                vec![
-                    Series::new("a_L", tr.series(|i| tr.cmd[i][0])),
-                    Series::new("a_R", tr.series(|i| tr.cmd[i][1])),
-                ],
-            ),
-        ];
         write_figure(
             &png,
             &format!("Seed 001: {name} (derived-model LQR)"),
-            &panels,
+            &profile_panels(&tr),
             2,
         )?;
         s.files.push(png);
     }
-    md.push_str("\n### Setpoint profiles on the nonlinear plant (derived-model K, heading PD)\n\n");
-    md.push_str(&md_table(
+    s.markdown.push_str(
+        "\n### Setpoint profiles on the nonlinear plant (derived-model K, heading PD)\n\n",
+    );
+    s.markdown.push_str(&md_table(
         &[
             "profile",
             "final x − x* [m]",
@@ -564,9 +574,55 @@ pub fn run(out: &Path, progress: &mut dyn FnMut(&str)) -> Result<Summary> {
         ],
         &rows,
     ));
-    s.markdown = md;
-    let mdp = dir.join("summary.md");
-    crate::output::write_text(&mdp, &s.markdown)?;
-    s.files.push(mdp);
-    Ok(s)
+    Ok(())
+}
+
+/// Joint `j` of a run (named `name`) against its setpoint (`name*`, dashed).
+fn against_setpoint(title: &str, unit: &str, tr: &Trace, j: usize, name: &str) -> Panel {
+    Panel::new(
+        title,
+        "t [s]",
+        unit,
+        vec![
+            Series::new(name, tr.series(|i| tr.q[i][j])),
+            Series::new(format!("{name}*"), tr.series(|i| tr.q_ref[i][j])).reference(),
+        ],
+    )
+}
+
+/// Two curves over time: entries `j` of `rows` (one row per sample of `tr`), each with
+/// its name.
+fn two_curves(
+    title: &str,
+    unit: &str,
+    tr: &Trace,
+    rows: &[Vec<f64>],
+    curves: [(&str, usize); 2],
+) -> Panel {
+    Panel::new(
+        title,
+        "t [s]",
+        unit,
+        curves
+            .iter()
+            .map(|(name, j)| Series::new(*name, tr.series(|i| rows[i][*j])))
+            .collect(),
+    )
+}
+
+/// The panels of a profile run: x against x*, the tilts, ψ against ψ* and the wheel
+/// accelerations.
+fn profile_panels(tr: &Trace) -> Vec<Panel> {
+    vec![
+        against_setpoint("x vs x*", "m", tr, 0, "x"),
+        two_curves("tilts", "rad", tr, &tr.q, [("θ1", 1), ("θ2", 2)]),
+        against_setpoint("heading", "rad", tr, 3, "ψ"),
+        two_curves(
+            "wheel accelerations",
+            "m/s²",
+            tr,
+            &tr.cmd,
+            [("a_L", 0), ("a_R", 1)],
+        ),
+    ]
 }

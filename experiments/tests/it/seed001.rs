@@ -59,16 +59,7 @@ fn tuned_gain_recovers_from_the_papers_tilt() {
 #[test]
 fn drive_and_turn_profiles_reach_their_targets() {
     use spine_controllers::trajectory::{BalancerProfile, Trapezoid};
-    let drive = BalancerProfile::Drive {
-        x0_m: 0.0,
-        psi_rad: 0.0,
-        profile: Trapezoid {
-            distance: 1.0,
-            v_max: 0.5,
-            a_max: 0.5,
-        },
-    };
-    let tr = profile_run(drive, drive.duration_s() + 20.0).expect("run");
+    let tr = profile_run(DRIVE_1M, DRIVE_1M.duration_s() + 20.0).expect("run");
     assert!(tr.diverged_at_s.is_none());
     let last = tr.q.last().unwrap();
     assert!((last[0] - 1.0).abs() < 0.02, "x = {}", last[0]);
