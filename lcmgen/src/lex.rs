@@ -26,6 +26,17 @@ fn is_word_char(c: char) -> bool {
     c.is_alphanumeric() || matches!(c, '_' | '.' | '-')
 }
 
+/// A word token of `chars`, starting at `line`, `col`.
+fn word(chars: &[char], line: usize, col: usize) -> Token {
+    Token {
+        kind: Kind::Word,
+        text: chars.iter().collect(),
+        line,
+        col,
+        end_line: line,
+    }
+}
+
 /// Splits `src` into tokens. Fails (with line, col) only on an unterminated block comment.
 pub(crate) fn tokenize(src: &str) -> Result<Vec<Token>, (usize, usize, String)> {
     let chars: Vec<char> = src.chars().collect();
@@ -123,16 +134,9 @@ pub(crate) fn tokenize(src: &str) -> Result<Vec<Token>, (usize, usize, String)> 
                     break;
                 }
             }
-            let text: String = chars[i..j].iter().collect();
+            toks.push(word(&chars[i..j], tl, tc));
             col += j - i;
             i = j;
-            toks.push(Token {
-                kind: Kind::Word,
-                text,
-                line: tl,
-                col: tc,
-                end_line: tl,
-            });
             continue;
         }
         // a literal '+' sign before a number (`+5`) is glued to the number
@@ -141,16 +145,9 @@ pub(crate) fn tokenize(src: &str) -> Result<Vec<Token>, (usize, usize, String)> 
             while j < chars.len() && (is_word_char(chars[j])) {
                 j += 1;
             }
-            let text: String = chars[i..j].iter().collect();
+            toks.push(word(&chars[i..j], tl, tc));
             col += j - i;
             i = j;
-            toks.push(Token {
-                kind: Kind::Word,
-                text,
-                line: tl,
-                col: tc,
-                end_line: tl,
-            });
             continue;
         }
         toks.push(Token {

@@ -23,11 +23,17 @@ fn report(name: &str, sim_s: f64, wall_s: f64, cpu_s: f64) {
     );
 }
 
-fn arm3_direct(sim_s: f64) -> WallCpu {
+/// The paper's arm at rest at `Q_U`, with that point and its gravity torque g(Q_U), N·m.
+fn arm3_at_rest() -> (Arm3Plant, Vector3<f64>, Vector3<f64>) {
     let mut p = Arm3Plant::new(Arm3::paper());
     let q0 = Vector3::from(Q_U);
     p.set_state(&q0, &Vector3::zeros()).expect("finite");
     let g0 = p.model.gravity_trig(&spine_sim::arm3::Arm3Trig::new(&q0));
+    (p, q0, g0)
+}
+
+fn arm3_direct(sim_s: f64) -> WallCpu {
+    let (mut p, q0, g0) = arm3_at_rest();
     let kp = Vector3::new(230.0, 150.0, 40.0);
     let kd = Vector3::new(10.0, 10.0, 10.0);
     let n = (sim_s / DT_S) as usize;
@@ -43,10 +49,7 @@ fn arm3_direct(sim_s: f64) -> WallCpu {
 }
 
 fn arm3_accel_loop(sim_s: f64) -> WallCpu {
-    let mut p = Arm3Plant::new(Arm3::paper());
-    let q0 = Vector3::from(Q_U);
-    p.set_state(&q0, &Vector3::zeros()).expect("finite");
-    let g0 = p.model.gravity_trig(&spine_sim::arm3::Arm3Trig::new(&q0));
+    let (mut p, q0, g0) = arm3_at_rest();
     let k4 = Vector3::new(25.0, 20.0, 10.0);
     let n = (sim_s / DT_S) as usize;
     let t0 = Stopwatch::start();
