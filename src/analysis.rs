@@ -14,28 +14,36 @@ use anyhow::Context;
 use crate::auth::payload_of;
 use crate::eventlog::LogReader;
 use crate::msg::{joint_state_t, motor_command_t, status_t, Channels, Message};
-use crate::node::brain::Scenario;
+use spine_controllers::scenario::Scenario;
 
 /// One joint-state sample on the run's time axis.
 #[derive(Clone, Debug)]
 pub struct StateRow {
     /// Trajectory time, s (negative before the first command).
     pub t_s: f64,
+    /// The state's `seq` (the driver's tick count).
     pub seq: i64,
+    /// Measured joint positions, rad (m for the balancer's axle position `x`).
     pub q: Vec<f64>,
+    /// Measured joint velocities, rad/s (m/s for `x`).
     pub qd: Vec<f64>,
+    /// Applied efforts: joint torques N·m, the balancer's axle force N ([`crate::plot::effort_unit`]).
     pub effort: Vec<f64>,
+    /// Some joint reported `STATUS_SAFE_MODE`: the driver was not applying commands.
     pub safe_mode: bool,
     /// The command applied over the period this state closes (seq, source id; 0, 0 for
     /// none).
     pub applied_seq: i64,
+    /// Source id of the controller whose command was applied (0 for none).
     pub applied_source_id: i64,
 }
 
 /// A decoded run.
 #[derive(Clone, Debug, Default)]
 pub struct Run {
+    /// Joint names, from the first joint state.
     pub names: Vec<String>,
+    /// The robot's joint states in log order (only those of a reporting driver, when any reports).
     pub states: Vec<StateRow>,
     /// (log time µs, command) in log order.
     pub commands: Vec<(i64, motor_command_t)>,
@@ -51,7 +59,9 @@ pub struct Run {
     /// Joint states from a source id that no driver status reports (another process
     /// publishing on the state channel): left out of `states`.
     pub foreign_states: u64,
+    /// Damage the log reader found (a cut-off last event, garbage between events).
     pub damage: Vec<String>,
+    /// Log time from the first event to the last, s.
     pub log_duration_s: f64,
 }
 
@@ -305,70 +315,10 @@ pub fn write_states_csv(run: &Run, path: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The unit of `joint_state_t.effort` for a robot with these joints: the balancer (joint
-/// "x", the axle) reports its axle force in N, the arms joint torques in N·m.
-pub fn effort_unit(names: &[String]) -> &'static str {
-    if names.iter().any(|n| n == "x") {
-        "axle force (N)"
-    } else {
-        "torque (N·m)"
-    }
-}
-
-/// One panel per joint position, plus a panel of efforts.
-pub fn write_states_figure(run: &Run, path: &Path, title: &str) -> anyhow::Result<()> {
-    use spine_experiments::plot::{thin, write_figure, Panel, Series};
-    let mut panels = Vec::new();
-    for (j, n) in run.names.iter().enumerate() {
-        let pts: Vec<(f64, f64)> = run
-            .active()
-            .filter_map(|s| s.q.get(j).map(|q| (s.t_s, *q)))
-            .collect();
-        let unit = if n == "x" { "m" } else { "rad" };
-        panels.push(Panel::new(
-            n,
-            "t (s)",
-            unit,
-            vec![Series::new(n.clone(), thin(&pts, 2000))],
-        ));
-    }
-    // Only the actuated joints: the balancer's tilts and heading carry effort 0 always.
-    let effort: Vec<Series> = run
-        .names
-        .iter()
-        .enumerate()
-        .filter_map(|(j, n)| {
-            let pts: Vec<(f64, f64)> = run
-                .active()
-                .filter_map(|s| s.effort.get(j).map(|e| (s.t_s, *e)))
-                .collect();
-            pts.iter()
-                .any(|(_, e)| *e != 0.0)
-                .then(|| Series::new(n.clone(), thin(&pts, 2000)))
-        })
-        .collect();
-    panels.push(Panel::new(
-        "effort",
-        "t (s)",
-        effort_unit(&run.names),
-        effort,
-    ));
-    write_figure(path, title, &panels, 2)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn effort_units_follow_the_robot() {
-        let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
-        assert_eq!(
-            effort_unit(&names(&["x", "theta1", "theta2", "psi"])),
-            "axle force (N)"
-        );
-        assert_eq!(effort_unit(&names(&["q1", "q2", "q3"])), "torque (N·m)");
-    }
     use crate::auth::signed_t;
     use crate::eventlog::LogWriter;
 

@@ -105,7 +105,9 @@ impl fmt::Display for Origin {
 /// A configuration file's text and where it came from (error messages name the origin).
 #[derive(Clone, Debug)]
 pub struct Source {
+    /// The file's contents.
     pub text: String,
+    /// Where it was read from: a file, or the built-in copy.
     pub origin: Origin,
 }
 
@@ -130,6 +132,7 @@ impl Source {
 /// One folder of the search path and why it is on it.
 #[derive(Clone, Debug)]
 pub struct SearchDir {
+    /// The folder.
     pub dir: PathBuf,
     /// "$SPINE_CONFIG" or "working directory".
     pub why: &'static str,

@@ -31,6 +31,8 @@ pub fn type_db(extra: &[PathBuf]) -> anyhow::Result<TypeDb> {
     TypeDb::from_sources(&refs).map_err(anyhow::Error::from)
 }
 
+/// The 8-byte big-endian type fingerprint an LCM message starts with; `None` when
+/// `data` is shorter.
 pub fn fingerprint(data: &[u8]) -> Option<u64> {
     let b: [u8; 8] = data.get(..8)?.try_into().ok()?;
     Some(u64::from_be_bytes(b))
@@ -64,11 +66,15 @@ pub fn decode(db: &TypeDb, data: &[u8]) -> Result<(String, Value), String> {
 /// What a `spine.signed_t` envelope says about itself. Nothing of it is verified.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Envelope {
+    /// The source id the sender claims.
     pub source_id: i64,
+    /// The sender's sequence number for this channel.
     pub seq: i64,
     /// The sender's stamp, µs since the UNIX epoch.
     pub utime: i64,
+    /// Which key made the MAC, as the key file names it.
     pub key_id: String,
+    /// The type fingerprint the envelope announces for its payload.
     pub payload_fingerprint: u64,
 }
 
@@ -100,6 +106,7 @@ impl Envelope {
 /// A message as the tools show it: the envelope (when signed) and the message inside.
 #[derive(Debug)]
 pub struct Unwrapped<'a> {
+    /// The `signed_t` envelope around the message, when there is one.
     pub envelope: Option<Envelope>,
     /// The bytes `decoded` came from: the payload of an envelope, else the message.
     pub bytes: std::borrow::Cow<'a, [u8]>,

@@ -1,10 +1,11 @@
 //! spine: an LCM-based, distributed hardware-abstraction stack for robots.
 //!
 //! The root crate wires the pure libraries (`spine-sim`, `spine-controllers`,
-//! `spine-drivers`) to LCM: one module per process role ([`node`]), message inspection
-//! ([`inspect`]), run analysis ([`analysis`]), the validated parsers of command-line
-//! numbers ([`cli_values`]), progress lines of long commands ([`progress`]), and where
-//! configuration files come from ([`config`]). It re-exports the crates it builds on
+//! `spine-drivers`) to LCM: one module per process role ([`node`]), each run from plain
+//! option structs (the binary's command line builds them), message inspection
+//! ([`inspect`]), run analysis ([`analysis`]), figures of runs and logs ([`plot`]), the
+//! validated ranges of command-line numbers ([`cli_values`]), progress lines of long
+//! commands ([`progress`]), and where configuration files come from ([`config`]). It re-exports the crates it builds on
 //! under short names: the generated message types ([`msg`], `spine-msg`), event logs
 //! ([`eventlog`], `spine-eventlog`), signed channels ([`auth`], `spine-auth`) and the
 //! safe liblcm wrapper ([`lcm`], `spine-lcm`, the workspace's one unsafe layer).
@@ -21,6 +22,7 @@ pub mod cli_values;
 pub mod config;
 pub mod inspect;
 pub mod node;
+pub mod plot;
 pub mod progress;
 pub mod selection;
 pub mod stdout;

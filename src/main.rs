@@ -47,17 +47,17 @@ enum Command {
             spine driver serial --robot balancer --port /dev/ttyACM0\n  \
             spine driver linux --robot arm2 --config config/hardware/arm2-linux.toml"
     )]
-    Driver(spine::node::driver::DriverKind),
+    Driver(cmd::roles::driver::DriverKind),
     /// Emulate a motor-controller board (sim models) on a pseudo-terminal.
-    BoardEmulator(spine::node::board_emulator::BoardEmulatorArgs),
+    BoardEmulator(cmd::roles::board_emulator::BoardEmulatorArgs),
     /// Run a controller process: one control law, event-driven on joint states.
-    Controller(spine::node::controller::ControllerArgs),
+    Controller(cmd::roles::controller::ControllerArgs),
     /// Run the planner: stream setpoints for a scenario.
-    Brain(spine::node::brain::BrainArgs),
+    Brain(cmd::roles::brain::BrainArgs),
     /// Run a host's deputy: starts and stops its processes on orders over LCM.
-    Deputy(spine::node::deputy::DeputyArgs),
+    Deputy(cmd::roles::deputy::DeputyArgs),
     /// Start, supervise and stop a whole stack from a launch file; summarise the run.
-    Launch(spine::node::launch::LaunchArgs),
+    Launch(cmd::roles::launch::LaunchArgs),
     /// LCM type tools: lcm-gen-compatible fingerprints and Rust code generation.
     LcmGen(cmd::lcm_gen::LcmGenArgs),
     /// Design an LQR gain (CARE/DARE) and print K, eigenvalues and the residual.
@@ -65,7 +65,7 @@ enum Command {
     /// Run a paper's experiment in-process (no LCM): CSV, PNG and a summary table.
     Experiment(cmd::experiment::ExperimentArgs),
     /// Record the bus to an lcm-logger-format file.
-    Logger(spine::node::logger::LoggerArgs),
+    Logger(cmd::roles::logger::LoggerArgs),
     /// Benchmarks against C and raw baselines in the same run, one JSON object per line.
     Bench(cmd::bench::BenchArgs),
     /// Live view of the bus: rates, jitter, sizes and the latest message decoded.
@@ -84,7 +84,7 @@ enum Command {
     )]
     Log(cmd::log::LogCmd),
     /// Play a log onto the bus, or (--offline) re-run a law on it and diff the commands.
-    Replay(spine::node::replay::ReplayArgs),
+    Replay(cmd::roles::replay::ReplayArgs),
     /// Key files for authenticated command channels: generate, fingerprint, rotate.
     #[command(
         subcommand,
@@ -108,13 +108,13 @@ enum Command {
 #[derive(Subcommand, Debug)]
 enum DemoCmd {
     /// Publish joint_state_t at a fixed rate and receive it in the same process.
-    Pubsub(spine::node::demo::PubSubArgs),
+    Pubsub(cmd::roles::demo::PubSubArgs),
 }
 
 /// The command line: clap's derived tree, with negative numbers taken as option values
 /// everywhere (`--duration-s -5` meets the option's range check).
 fn cli_command() -> clap::Command {
-    spine::cli_values::negative_numbers_as_values(Cli::command())
+    cmd::negative_numbers::as_values(Cli::command())
 }
 
 /// Prints a command-line error and exits 1, the code every spine command uses for an
@@ -145,23 +145,23 @@ fn main() -> ExitCode {
         }
     }
     let r = match &cli.command {
-        Command::Demo(DemoCmd::Pubsub(a)) => spine::node::demo::pubsub(a).map(|()| 0),
-        Command::Driver(k) => spine::node::driver::run(k).map(|()| 0),
-        Command::BoardEmulator(a) => spine::node::board_emulator::run(a).map(|()| 0),
-        Command::Controller(a) => spine::node::controller::run(a).map(|()| 0),
-        Command::Brain(a) => spine::node::brain::run(a).map(|()| 0),
-        Command::Deputy(a) => spine::node::deputy::run(a).map(|()| 0),
-        Command::Launch(a) => spine::node::launch::run(a).map(|()| 0),
+        Command::Demo(DemoCmd::Pubsub(a)) => spine::node::demo::pubsub(&a.into()).map(|()| 0),
+        Command::Driver(k) => spine::node::driver::run(&k.into()).map(|()| 0),
+        Command::BoardEmulator(a) => spine::node::board_emulator::run(&a.into()).map(|()| 0),
+        Command::Controller(a) => spine::node::controller::run(&a.into()).map(|()| 0),
+        Command::Brain(a) => spine::node::brain::run(&a.into()).map(|()| 0),
+        Command::Deputy(a) => spine::node::deputy::run(&a.into()).map(|()| 0),
+        Command::Launch(a) => spine::node::launch::run(&a.into()).map(|()| 0),
         Command::LcmGen(a) => cmd::lcm_gen::run(a).map(|()| 0),
         Command::Lqr(a) => cmd::lqr::run(a).map(|()| 0),
         Command::Experiment(a) => cmd::experiment::run(a).map(|()| 0),
-        Command::Logger(a) => spine::node::logger::run(a).map(|()| 0),
+        Command::Logger(a) => spine::node::logger::run(&a.into()).map(|()| 0),
         Command::Bench(a) => cmd::bench::run(a).map(|()| 0),
         Command::Chaos(a) => cmd::chaos::run(a).map(|()| 0),
         Command::Spy(a) => cmd::spy::run(a).map(|()| 0),
         // a tool's nonzero result code (e.g. damaged log, diverged replay) is the exit code
         Command::Log(c) => cmd::log::run(c),
-        Command::Replay(a) => spine::node::replay::run(a),
+        Command::Replay(a) => spine::node::replay::run(&a.into()),
         Command::Keys(c) => cmd::keys::run(c).map(|()| 0),
         Command::Estop(a) => cmd::estop::run(a).map(|()| 0),
         Command::Config(c) => cmd::config::run(c).map(|()| 0),

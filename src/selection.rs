@@ -1,11 +1,19 @@
 //! Which events of a log a tool uses, and under which names: a whole-name channel regex
 //! (optionally inverted), a time window after the log's first event, and channel
-//! remapping. Shared by `spine replay` and `spine log filter|dump|plot`.
+//! remapping; and opening the log ([`open_log`]). Shared by `spine replay` and
+//! `spine log info|dump|filter|plot`.
 
 use std::collections::{BTreeSet, HashMap};
 use std::path::Path;
 
 use anyhow::Context;
+
+use crate::eventlog::LogReader;
+
+/// Opens a log for reading, buffered; the error names the file.
+pub fn open_log(path: &Path) -> anyhow::Result<LogReader<std::io::BufReader<std::fs::File>>> {
+    LogReader::open(path).with_context(|| format!("opening log {}", path.display()))
+}
 
 /// Which events of a log are played, and under which names.
 #[derive(Clone, Debug)]

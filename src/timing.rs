@@ -16,6 +16,7 @@ pub struct Ticker {
 }
 
 impl Ticker {
+    /// A schedule of `period` whose first deadline is one period from now.
     pub fn new(period: Duration) -> Ticker {
         Ticker {
             period,
@@ -39,6 +40,7 @@ impl Ticker {
         self.next += self.period;
         t
     }
+    /// The period between deadlines.
     pub fn period(&self) -> Duration {
         self.period
     }
@@ -62,10 +64,15 @@ pub struct LoopStats {
 /// One report of [`LoopStats`].
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct LoopReport {
+    /// Mean time between cycle starts, µs (0 with fewer than two).
     pub period_us_mean: f64,
+    /// Largest |period − nominal period|, µs (0 for event-driven loops).
     pub jitter_us_max: f64,
+    /// Mean compute time of a cycle, µs.
     pub compute_us_mean: f64,
+    /// Longest compute time of a cycle, µs.
     pub compute_us_max: f64,
+    /// Cycles whose compute time exceeded the nominal period, since the start (cumulative).
     pub missed_deadlines: u64,
 }
 

@@ -17,6 +17,7 @@ pub mod dynlaw;
 pub mod gains;
 pub mod law;
 pub mod lqr;
+pub mod scenario;
 pub mod trajectory;
 
 pub use dynlaw::{DynAdapter, DynLaw, LawError, Setpoint};

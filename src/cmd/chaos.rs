@@ -12,9 +12,11 @@ use anyhow::Context;
 use spine::auth::signed_t;
 use spine::cli_values::{self, Real, Whole};
 use spine::msg::{joint_state_t, motor_command_t, setpoint_t, Message};
-use spine::node::secure::{self, AuthArgs};
-use spine::node::{shutdown_flag, stopping, CommonArgs};
+use spine::node::secure::{self, AuthOptions};
+use spine::node::{shutdown_flag, stopping, CommonOptions};
 use spine::timing::{now_utime, Ticker};
+
+use super::roles::{AuthArgs, CommonArgs};
 
 #[derive(clap::Args, Debug, Clone)]
 #[command(after_help = "Examples (inside a test namespace):\n  \
@@ -23,13 +25,13 @@ use spine::timing::{now_utime, Ticker};
     spine chaos command --robot arm3 --values 0,0,0 --duplicate --reorder --clock-jump-s -5\n  \
     spine chaos command --robot arm3 --values 1,1,1 --keys brain.key --sign-as brain --source-id 1001\n  \
     spine chaos replay --robot balancer --channel MOTOR_COMMAND --delay-ms 5")]
-pub struct ChaosArgs {
+pub(crate) struct ChaosArgs {
     #[command(subcommand)]
-    pub mode: ChaosMode,
+    pub(crate) mode: ChaosMode,
 }
 
 #[derive(clap::Subcommand, Debug, Clone)]
-pub enum ChaosMode {
+pub(crate) enum ChaosMode {
     /// Malformed messages on every channel of the robot.
     Garbage(GarbageArgs),
     /// A faulty controller answering every joint state with fixed values.
@@ -50,10 +52,10 @@ pub enum ChaosMode {
     spine chaos state --robot arm3 --offset-rad 0.2 --duration-s 3\n  \
     spine chaos state --robot arm3 --keep-source --offset-rad -0.1\n  \
     spine chaos state --robot arm3 --keys driver.key --sign-as driver --source-id 4001")]
-pub struct StateArgs {
+pub(crate) struct StateArgs {
     /// Which robot: names the channels (<ROBOT>/JOINT_STATE, …) unless --prefix is given.
     #[arg(long)]
-    pub robot: String,
+    pub(crate) robot: String,
     /// Added to every joint position, rad (or m); finite, at most 10⁶ in magnitude.
     #[arg(
         long,
@@ -62,34 +64,34 @@ pub struct StateArgs {
         value_name = "RAD",
         value_parser = cli_values::JOINT_VALUE.parser()
     )]
-    pub offset_rad: f64,
+    pub(crate) offset_rad: f64,
     /// Keep the real driver's source id in the fake states (default: this process's).
     #[arg(long)]
-    pub keep_source: bool,
+    pub(crate) keep_source: bool,
     /// With --keys: sign with a key of this role.
     #[arg(long, default_value = "driver", value_name = "ROLE")]
-    pub sign_as: String,
+    pub(crate) sign_as: String,
     #[command(flatten)]
-    pub auth: AuthArgs,
+    pub(crate) auth: AuthArgs,
     #[command(flatten)]
-    pub common: CommonArgs,
+    pub(crate) common: CommonArgs,
 }
 
 #[derive(clap::Args, Debug, Clone)]
 #[command(after_help = "Examples (inside a test namespace):\n  \
     spine chaos replay --robot balancer --channel MOTOR_COMMAND --delay-ms 5\n  \
     spine chaos replay --robot arm3 --channel MOTOR_COMMAND,SETPOINT --delay-ms 50 --duration-s 3")]
-pub struct ReplayArgs {
+pub(crate) struct ReplayArgs {
     /// Which robot: names the channels (<ROBOT>/JOINT_STATE, …) unless --prefix is given.
     #[arg(long)]
-    pub robot: String,
+    pub(crate) robot: String,
     /// Channel suffixes to capture and re-publish (repeatable or comma-separated).
     #[arg(
         long = "channel",
         value_delimiter = ',',
         default_value = "MOTOR_COMMAND"
     )]
-    pub channels: Vec<String>,
+    pub(crate) channels: Vec<String>,
     /// Delay before re-publishing each message, ms (0 to 60000).
     #[arg(
         long,
@@ -97,19 +99,19 @@ pub struct ReplayArgs {
         value_name = "MS",
         value_parser = Whole::<u64>::new(0, 60_000, "ms").parser()
     )]
-    pub delay_ms: u64,
+    pub(crate) delay_ms: u64,
     #[command(flatten)]
-    pub common: CommonArgs,
+    pub(crate) common: CommonArgs,
 }
 
 #[derive(clap::Args, Debug, Clone)]
 #[command(after_help = "Examples (inside a test namespace):\n  \
     spine chaos garbage --robot balancer --rate-hz 10000 --duration-s 10\n  \
     spine chaos garbage --robot arm3 --rate-hz 100 --seed 7 --duration-s 2")]
-pub struct GarbageArgs {
+pub(crate) struct GarbageArgs {
     /// Which robot: names the channels (<ROBOT>/JOINT_STATE, …) unless --prefix is given.
     #[arg(long)]
-    pub robot: String,
+    pub(crate) robot: String,
     /// Messages per second, over all channels (> 0 and ≤ 100000).
     #[arg(
         long,
@@ -117,7 +119,7 @@ pub struct GarbageArgs {
         value_name = "HZ",
         value_parser = Real::above(0.0, 100_000.0, "Hz").parser()
     )]
-    pub rate_hz: f64,
+    pub(crate) rate_hz: f64,
     /// Seed of the pseudo-random generator.
     #[arg(
         long,
@@ -125,9 +127,9 @@ pub struct GarbageArgs {
         value_name = "N",
         value_parser = Whole::<u64>::new(0, u64::MAX, "").parser()
     )]
-    pub seed: u64,
+    pub(crate) seed: u64,
     #[command(flatten)]
-    pub common: CommonArgs,
+    pub(crate) common: CommonArgs,
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -136,10 +138,10 @@ pub struct GarbageArgs {
     spine chaos command --robot arm3 --values 0,0,0 --duplicate --reorder --clock-jump-s -5\n  \
     spine chaos command --robot arm3 --values 1,1,1 --keys brain.key --sign-as brain --source-id 1001\n\n\
     --values are sent as given: NaN, inf and out-of-range values are the point.")]
-pub struct CommandArgs {
+pub(crate) struct CommandArgs {
     /// Which robot: names the channels (<ROBOT>/JOINT_STATE, …) unless --prefix is given.
     #[arg(long)]
-    pub robot: String,
+    pub(crate) robot: String,
     /// Command values (e.g. nan,inf,1e9); one per actuator.
     #[arg(
         long,
@@ -148,7 +150,7 @@ pub struct CommandArgs {
         required = true,
         value_parser = cli_values::any_f64
     )]
-    pub values: Vec<f64>,
+    pub(crate) values: Vec<f64>,
     /// motor_command_t mode number (1 = torque, 5 = acceleration; any int8, for faults).
     #[arg(
         long,
@@ -156,13 +158,13 @@ pub struct CommandArgs {
         value_name = "MODE",
         value_parser = Whole::<i8>::new(i8::MIN, i8::MAX, "").parser()
     )]
-    pub mode: i8,
+    pub(crate) mode: i8,
     /// Send every command twice.
     #[arg(long)]
-    pub duplicate: bool,
+    pub(crate) duplicate: bool,
     /// Swap each pair of consecutive commands (the later seq goes first).
     #[arg(long)]
-    pub reorder: bool,
+    pub(crate) reorder: bool,
     /// Offset the commands' utime by this much, s (a clock jump; negative = backwards;
     /// at most 10⁹ s either way).
     #[arg(
@@ -172,15 +174,15 @@ pub struct CommandArgs {
         value_name = "SECONDS",
         value_parser = Real::closed(-cli_values::MAX_SECONDS, cli_values::MAX_SECONDS, "s").parser()
     )]
-    pub clock_jump_s: f64,
+    pub(crate) clock_jump_s: f64,
     /// With --keys: sign with a key of this role (e.g. another role's key, or a key file
     /// holding the victim's key id with a wrong secret).
     #[arg(long, default_value = "controller", value_name = "ROLE")]
-    pub sign_as: String,
+    pub(crate) sign_as: String,
     #[command(flatten)]
-    pub auth: AuthArgs,
+    pub(crate) auth: AuthArgs,
     #[command(flatten)]
-    pub common: CommonArgs,
+    pub(crate) common: CommonArgs,
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -189,10 +191,10 @@ pub struct CommandArgs {
     spine chaos setpoint --robot arm2 --values 100,-100 --rate-hz 500\n  \
     spine chaos setpoint --robot arm3 --values 0,0,0 --keys operator.key --sign-as operator\n\n\
     --values are sent as given: NaN, inf and out-of-range values are the point.")]
-pub struct SetpointArgs {
+pub(crate) struct SetpointArgs {
     /// Which robot: names the channels (<ROBOT>/JOINT_STATE, …) unless --prefix is given.
     #[arg(long)]
-    pub robot: String,
+    pub(crate) robot: String,
     /// Setpoint positions (e.g. nan,0,0).
     #[arg(
         long,
@@ -201,7 +203,7 @@ pub struct SetpointArgs {
         required = true,
         value_parser = cli_values::any_f64
     )]
-    pub values: Vec<f64>,
+    pub(crate) values: Vec<f64>,
     /// Setpoints per second (1 to 10000).
     #[arg(
         long,
@@ -209,14 +211,14 @@ pub struct SetpointArgs {
         value_name = "HZ",
         value_parser = Real::closed(1.0, 10_000.0, "Hz").parser()
     )]
-    pub rate_hz: f64,
+    pub(crate) rate_hz: f64,
     /// With --keys: sign with a key of this role.
     #[arg(long, default_value = "brain", value_name = "ROLE")]
-    pub sign_as: String,
+    pub(crate) sign_as: String,
     #[command(flatten)]
-    pub auth: AuthArgs,
+    pub(crate) auth: AuthArgs,
     #[command(flatten)]
-    pub common: CommonArgs,
+    pub(crate) common: CommonArgs,
 }
 
 /// xorshift64*: deterministic, dependency-free randomness for garbage.
@@ -336,10 +338,11 @@ fn garbage(rng: &mut Rng, k: u64, samples: &[(Vec<u8>, usize)]) -> Vec<u8> {
 }
 
 fn run_garbage(a: &GarbageArgs) -> anyhow::Result<()> {
+    let common = CommonOptions::from(&a.common);
     if !(a.rate_hz.is_finite() && a.rate_hz > 0.0 && a.rate_hz <= 100_000.0) {
         anyhow::bail!("--rate-hz must be in (0, 100000]");
     }
-    let ch = a.common.channels(&a.robot);
+    let ch = common.channels(&a.robot);
     let channels = [
         ch.joint_state(),
         ch.motor_command(),
@@ -348,11 +351,11 @@ fn run_garbage(a: &GarbageArgs) -> anyhow::Result<()> {
         ch.encoder(),
         ch.status("driver"),
     ];
-    let lcm = a.common.open_lcm()?;
+    let lcm = common.open_lcm()?;
     let samples = valid_samples();
     let mut rng = Rng(a.seed.max(1));
     let started = Instant::now();
-    let deadline = Duration::from_secs_f64(a.common.duration_s.unwrap_or(10.0));
+    let deadline = Duration::from_secs_f64(common.duration_s.unwrap_or(10.0));
     // publish in bursts every 1 ms to reach high rates without a 100 µs timer
     let per_ms = (a.rate_hz / 1000.0).max(0.0);
     let mut owed = 0.0;
@@ -433,13 +436,15 @@ fn run_command(a: &CommandArgs) -> anyhow::Result<()> {
 }
 
 fn run_setpoint(a: &SetpointArgs) -> anyhow::Result<()> {
-    let ch = a.common.channels(&a.robot);
-    let lcm = a.common.open_lcm()?;
+    let common = CommonOptions::from(&a.common);
+    let auth = AuthOptions::from(&a.auth);
+    let ch = common.channels(&a.robot);
+    let lcm = common.open_lcm()?;
     let publisher = lcm.publisher();
-    let mut signer = a.auth.signer(&a.sign_as, a.common.source_id())?;
+    let mut signer = auth.signer(&a.sign_as, common.source_id())?;
     let n = a.values.len();
     let mut m = setpoint_t {
-        source_id: a.common.source_id(),
+        source_id: common.source_id(),
         num_joints: n as i32,
         names: (0..n).map(|i| format!("j{i}")).collect(),
         q: a.values.clone(),
@@ -448,7 +453,7 @@ fn run_setpoint(a: &SetpointArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     let started = Instant::now();
-    let deadline = Duration::from_secs_f64(a.common.duration_s.unwrap_or(5.0));
+    let deadline = Duration::from_secs_f64(common.duration_s.unwrap_or(5.0));
     let mut t = Ticker::new(Duration::from_secs_f64(
         1.0 / a.rate_hz.clamp(1.0, 10_000.0),
     ));
@@ -464,7 +469,7 @@ fn run_setpoint(a: &SetpointArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn run(a: &ChaosArgs) -> anyhow::Result<()> {
+pub(crate) fn run(a: &ChaosArgs) -> anyhow::Result<()> {
     match &a.mode {
         ChaosMode::Garbage(g) => run_garbage(g),
         ChaosMode::Command(c) => run_command(c),
@@ -497,6 +502,7 @@ impl Stray {
         sign_as: &str,
         default_s: f64,
     ) -> anyhow::Result<Stray> {
+        let (common, auth) = (CommonOptions::from(common), AuthOptions::from(auth));
         let ch = common.channels(robot);
         let source_id = common.source_id();
         let mut lcm = common.open_lcm()?;
@@ -567,7 +573,8 @@ fn run_state(a: &StateArgs) -> anyhow::Result<()> {
 }
 
 fn run_replay(a: &ReplayArgs) -> anyhow::Result<()> {
-    let ch = a.common.channels(&a.robot);
+    let common = CommonOptions::from(&a.common);
+    let ch = common.channels(&a.robot);
     let names: Vec<String> = a
         .channels
         .iter()
@@ -578,11 +585,11 @@ fn run_replay(a: &ReplayArgs) -> anyhow::Result<()> {
         .map(|c| regex::escape(c))
         .collect::<Vec<_>>()
         .join("|");
-    let mut lcm = a.common.open_lcm()?;
+    let mut lcm = common.open_lcm()?;
     let (_sub, rx) = lcm.subscribe_raw_channel(&pattern, 4096)?;
     let delay = Duration::from_millis(a.delay_ms);
     let started = Instant::now();
-    let deadline = Duration::from_secs_f64(a.common.duration_s.unwrap_or(5.0));
+    let deadline = Duration::from_secs_f64(common.duration_s.unwrap_or(5.0));
     let stop = shutdown_flag()?;
     let mut held: std::collections::VecDeque<(Instant, String, Vec<u8>)> = Default::default();
     // LCM loops our own copies back to us: remember what we sent so as not to replay it

@@ -11,16 +11,18 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use rand::{Rng, SeedableRng};
 use spine::cli_values::{Real, Whole, EVERY_N};
-use spine::node::{shutdown_flag, stopping, CommonArgs};
+use spine::node::{shutdown_flag, stopping, CommonOptions};
 use spine_wire::gen::Grammar;
 use spine_wire::udpm::{fragment_datagram, short_datagram};
+
+use super::roles::CommonArgs;
 
 /// Bursts per second that `--rate-hz` allows.
 const RATE_HZ: Real = Real::above(0.0, 1e6, "Hz");
 
 /// What to send.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Attack {
+pub(crate) enum Attack {
     /// The hostile grammar (spine_wire::gen), aimed at the robot's channels.
     Grammar,
     /// liblcm 1.3.1's missing-NUL bug: a datagram with a huge array length, then one
@@ -36,20 +38,20 @@ pub enum Attack {
     spine chaos datagrams --robot balancer --duration-s 60 --seed 7\n  \
     spine chaos datagrams --robot balancer --attack unterminated-channel --count 20\n  \
     spine chaos datagrams --robot arm3 --attack fragment-offset --count 50 --channel ARM3/MOTOR_COMMAND")]
-pub struct DatagramsArgs {
+pub(crate) struct DatagramsArgs {
     /// Robot whose channels to aim at (<PREFIX>/JOINT_STATE, /MOTOR_COMMAND, …).
     #[arg(long)]
-    pub robot: String,
+    pub(crate) robot: String,
     /// What to send.
     #[arg(long, value_enum, default_value = "grammar")]
-    pub attack: Attack,
+    pub(crate) attack: Attack,
     /// Channel for the two reproductions (default <PREFIX>/MOTOR_COMMAND).
     #[arg(long, value_name = "NAME")]
-    pub channel: Option<String>,
+    pub(crate) channel: Option<String>,
     /// Bursts to send (a burst is one to a few dozen datagrams); default: until
     /// --duration-s or SIGINT.
     #[arg(long, value_name = "N", value_parser = EVERY_N.parser())]
-    pub count: Option<u64>,
+    pub(crate) count: Option<u64>,
     /// Bursts per second.
     #[arg(
         long,
@@ -57,7 +59,7 @@ pub struct DatagramsArgs {
         value_name = "HZ",
         value_parser = RATE_HZ.parser()
     )]
-    pub rate_hz: f64,
+    pub(crate) rate_hz: f64,
     /// Seed of the grammar's generator.
     #[arg(
         long,
@@ -65,14 +67,15 @@ pub struct DatagramsArgs {
         value_name = "N",
         value_parser = Whole::<u64>::new(0, u64::MAX, "").parser()
     )]
-    pub seed: u64,
+    pub(crate) seed: u64,
     #[command(flatten)]
-    pub common: CommonArgs,
+    pub(crate) common: CommonArgs,
 }
 
 /// The robot's channels, the deputies' and a few others, as targets.
 fn targets(a: &DatagramsArgs) -> Vec<String> {
-    let ch = a.common.channels(&a.robot);
+    let common = CommonOptions::from(&a.common);
+    let ch = common.channels(&a.robot);
     let mut v = vec![
         ch.joint_state(),
         ch.motor_command(),
@@ -89,10 +92,11 @@ fn targets(a: &DatagramsArgs) -> Vec<String> {
 }
 
 fn burst(a: &DatagramsArgs, grammar: &Grammar, rng: &mut impl Rng, k: u64) -> Vec<Vec<u8>> {
-    let channel = a
-        .channel
-        .clone()
-        .unwrap_or_else(|| a.common.channels(&a.robot).motor_command());
+    let channel = a.channel.clone().unwrap_or_else(|| {
+        CommonOptions::from(&a.common)
+            .channels(&a.robot)
+            .motor_command()
+    });
     let seq = u32::try_from(k % u64::from(u32::MAX)).unwrap_or(0);
     match a.attack {
         Attack::Grammar => grammar.burst(rng),
@@ -118,7 +122,7 @@ fn burst(a: &DatagramsArgs, grammar: &Grammar, rng: &mut impl Rng, k: u64) -> Ve
     }
 }
 
-pub fn run(a: &DatagramsArgs) -> anyhow::Result<()> {
+pub(crate) fn run(a: &DatagramsArgs) -> anyhow::Result<()> {
     // also for arguments built in code rather than parsed
     RATE_HZ
         .check(a.rate_hz)

@@ -10,7 +10,7 @@ use anyhow::Context;
 use spine::config::{self, Origin};
 
 /// The search order, as `spine config --help` and `spine config list` state it.
-pub const SEARCH_ORDER: &str =
+pub(crate) const SEARCH_ORDER: &str =
     "A configuration file such as robots/balancer/gains.toml is looked up in:\n  \
     1. the folder given with spine --config DIR (before the subcommand),\n  \
     2. the folder in $SPINE_CONFIG (spine launch passes --config on this way),\n  \
@@ -20,7 +20,7 @@ pub const SEARCH_ORDER: &str =
     read as given. spine config init DIR writes editable copies; point --config at DIR.";
 
 /// The help after `spine config --help`'s options: examples, then the search order.
-pub fn help() -> String {
+pub(crate) fn help() -> String {
     format!(
         "Examples:\n  \
          spine config list                          every file and where it comes from\n  \
@@ -31,7 +31,7 @@ pub fn help() -> String {
 }
 
 #[derive(clap::Subcommand, Debug, Clone)]
-pub enum ConfigCmd {
+pub(crate) enum ConfigCmd {
     /// Every known configuration file and where it comes from now.
     #[command(after_help = "Examples:\n  \
         spine config list\n  \
@@ -54,21 +54,21 @@ pub enum ConfigCmd {
 }
 
 #[derive(clap::Args, Debug, Clone)]
-pub struct ShowArgs {
+pub(crate) struct ShowArgs {
     /// The file's name relative to the configuration folder (see spine config list).
-    pub name: String,
+    pub(crate) name: String,
 }
 
 #[derive(clap::Args, Debug, Clone)]
-pub struct InitArgs {
+pub(crate) struct InitArgs {
     /// Folder to write the copies into (created when missing).
-    pub dir: PathBuf,
+    pub(crate) dir: PathBuf,
     /// Overwrite files that exist already.
     #[arg(long)]
-    pub force: bool,
+    pub(crate) force: bool,
 }
 
-pub fn run(cmd: &ConfigCmd) -> anyhow::Result<()> {
+pub(crate) fn run(cmd: &ConfigCmd) -> anyhow::Result<()> {
     match cmd {
         ConfigCmd::List => list(),
         ConfigCmd::Show(a) => show(&a.name),

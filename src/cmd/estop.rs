@@ -7,25 +7,27 @@
 use std::time::Duration;
 
 use spine::msg::estop_t;
-use spine::node::secure::{self, AuthArgs};
-use spine::node::CommonArgs;
+use spine::node::secure::{self, AuthOptions};
+use spine::node::CommonOptions;
 use spine::timing::now_utime;
+
+use super::roles::{AuthArgs, CommonArgs};
 
 #[derive(clap::Args, Debug, Clone)]
 #[command(after_help = "Examples:\n  \
     spine estop assert --robot balancer --reason \"hand on the robot\"\n  \
     spine estop release --robot balancer --keys /etc/spine/keys/operator.key\n\n\
     Assert needs no key: stopping never depends on having one.")]
-pub struct EstopArgs {
+pub(crate) struct EstopArgs {
     /// assert (stop now) or release.
     #[arg(value_enum)]
-    pub action: Action,
+    pub(crate) action: Action,
     /// Which robot (names the channel <ROBOT>/ESTOP).
     #[arg(long)]
-    pub robot: String,
+    pub(crate) robot: String,
     /// Free text carried in the message and shown by the drivers' logs.
     #[arg(long, default_value = "")]
-    pub reason: String,
+    pub(crate) reason: String,
     /// How many copies to send, 20 ms apart (1 to 100).
     #[arg(
         long,
@@ -33,31 +35,32 @@ pub struct EstopArgs {
         value_name = "N",
         value_parser = spine::cli_values::Whole::<u32>::new(1, 100, "").parser()
     )]
-    pub repeat: u32,
+    pub(crate) repeat: u32,
     /// With --keys: sign with a key of this role.
     #[arg(long, default_value = "operator", value_name = "ROLE")]
-    pub sign_as: String,
+    pub(crate) sign_as: String,
     #[command(flatten)]
-    pub auth: AuthArgs,
+    pub(crate) auth: AuthArgs,
     #[command(flatten)]
-    pub common: CommonArgs,
+    pub(crate) common: CommonArgs,
 }
 
 #[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Action {
+pub(crate) enum Action {
     Assert,
     Release,
 }
 
-pub fn run(a: &EstopArgs) -> anyhow::Result<()> {
+pub(crate) fn run(a: &EstopArgs) -> anyhow::Result<()> {
     if a.repeat == 0 || a.repeat > 100 {
         anyhow::bail!("--repeat must be between 1 and 100");
     }
-    let ch = a.common.channels(&a.robot);
-    let source_id = a.common.source_id();
-    let lcm = a.common.open_lcm()?;
+    let common = CommonOptions::from(&a.common);
+    let ch = common.channels(&a.robot);
+    let source_id = common.source_id();
+    let lcm = common.open_lcm()?;
     let publisher = lcm.publisher();
-    let mut signer = a.auth.signer(&a.sign_as, source_id)?;
+    let mut signer = AuthOptions::from(&a.auth).signer(&a.sign_as, source_id)?;
     if a.action == Action::Release && signer.is_none() {
         eprintln!(
             "spine estop: sending an UNSIGNED release; drivers that check keys ignore it \

@@ -14,17 +14,17 @@ use std::path::PathBuf;
     spine experiment all --out out/          every paper's runs (minutes)\n\n\
     Each writes CSV tables, PNG figures and a markdown summary (also printed);\n\
     what the runs show is in experiments/README.md.")]
-pub struct ExperimentArgs {
+pub(crate) struct ExperimentArgs {
     /// Experiment: seed000 (PCT, 3-DOF arm), seed001 (balancer LQR), seed002 (NPD+, 2-DOF
     /// arm), or all.
-    pub name: String,
+    pub(crate) name: String,
     /// Output folder (a subfolder per experiment is created).
     #[arg(long, default_value = "results")]
-    pub out: PathBuf,
+    pub(crate) out: PathBuf,
 }
 
 /// Entry point of `spine experiment`.
-pub fn run(args: &ExperimentArgs) -> Result<()> {
+pub(crate) fn run(args: &ExperimentArgs) -> Result<()> {
     // progress on stderr: a numbered line per experiment, then one per run inside it
     let total = if args.name == "all" {
         spine_experiments::NAMES.len()

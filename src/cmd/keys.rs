@@ -11,7 +11,7 @@ use spine::timing::now_utime;
 
 /// Key file tools.
 #[derive(Subcommand, Debug)]
-pub enum KeysCmd {
+pub(crate) enum KeysCmd {
     /// Write a new random key for a role (32 bytes from the OS, file mode 0600).
     #[command(after_help = "Examples:\n  \
         spine keys generate --role controller --out /etc/spine/keys/controller.key\n  \
@@ -35,47 +35,47 @@ pub enum KeysCmd {
 }
 
 #[derive(Args, Debug)]
-pub struct GenerateArgs {
+pub(crate) struct GenerateArgs {
     /// The role the key authenticates, e.g. controller, brain, operator, sheriff.
     #[arg(long)]
-    pub role: String,
+    pub(crate) role: String,
     /// Output key file (refused if it exists, unless --force).
     #[arg(long, value_name = "FILE")]
-    pub out: PathBuf,
+    pub(crate) out: PathBuf,
     /// Replace an existing file.
     #[arg(long)]
-    pub force: bool,
+    pub(crate) force: bool,
 }
 
 #[derive(Args, Debug)]
-pub struct FingerprintArgs {
+pub(crate) struct FingerprintArgs {
     /// Key file(s).
     #[arg(required = true, value_name = "FILE")]
-    pub files: Vec<PathBuf>,
+    pub(crate) files: Vec<PathBuf>,
 }
 
 #[derive(Args, Debug)]
-pub struct RotateArgs {
+pub(crate) struct RotateArgs {
     /// The current key file.
     #[arg(long = "in", value_name = "OLD")]
-    pub input: PathBuf,
+    pub(crate) input: PathBuf,
     /// The new key file: the old keys (ending after the overlap) plus one new key per role.
     #[arg(long, value_name = "NEW")]
-    pub out: PathBuf,
+    pub(crate) out: PathBuf,
     /// How long the old keys stay valid after now, s (0 to 3153600000, i.e. 100 years).
     #[arg(
         long,
         value_name = "SECONDS",
         value_parser = spine::cli_values::Whole::<u64>::new(0, 3_153_600_000, "s").parser()
     )]
-    pub overlap_s: u64,
+    pub(crate) overlap_s: u64,
     /// Replace an existing output file.
     #[arg(long)]
-    pub force: bool,
+    pub(crate) force: bool,
 }
 
 /// Runs a `spine keys` subcommand.
-pub fn run(cmd: &KeysCmd) -> Result<()> {
+pub(crate) fn run(cmd: &KeysCmd) -> Result<()> {
     match cmd {
         KeysCmd::Generate(a) => {
             let key = Key::generate(&a.role, Some(now_utime()))?;

@@ -14,24 +14,24 @@ use anyhow::{bail, Context};
     spine lcm-gen --rust -o /tmp/gen lcmtypes/*.lcm      Rust types into /tmp/gen/mod.rs\n\n\
     Use the generated mod.rs with include! inside a module; the types encode and\n\
     decode byte for byte as lcm-gen's (lcmgen/README.md).")]
-pub struct LcmGenArgs {
+pub(crate) struct LcmGenArgs {
     /// Write Rust types for FILES to DIR/mod.rs (use it with `include!` inside a module).
     #[arg(long)]
-    pub rust: bool,
+    pub(crate) rust: bool,
     /// Output directory for --rust.
     #[arg(short = 'o', long = "out", value_name = "DIR")]
-    pub out: Option<PathBuf>,
+    pub(crate) out: Option<PathBuf>,
     /// Print one line per type: `package.type 0x<16 hex digits>`, the packed fingerprint
     /// (the first 8 bytes of every encoded message, as lcm-gen's `_get_packed_fingerprint()`).
     #[arg(long)]
-    pub fingerprints: bool,
+    pub(crate) fingerprints: bool,
     /// The .lcm files.
     #[arg(value_name = "FILES", required = true)]
-    pub files: Vec<PathBuf>,
+    pub(crate) files: Vec<PathBuf>,
 }
 
 /// `package.type 0x<fingerprint>` lines for every type in `files`, in declaration order.
-pub fn fingerprint_lines(files: &[PathBuf]) -> anyhow::Result<String> {
+pub(crate) fn fingerprint_lines(files: &[PathBuf]) -> anyhow::Result<String> {
     let db = spine_lcmgen::TypeDb::from_files(files)?;
     let mut s = String::new();
     for t in db.structs() {
@@ -41,7 +41,7 @@ pub fn fingerprint_lines(files: &[PathBuf]) -> anyhow::Result<String> {
 }
 
 /// Runs `spine lcm-gen`.
-pub fn run(args: &LcmGenArgs) -> anyhow::Result<()> {
+pub(crate) fn run(args: &LcmGenArgs) -> anyhow::Result<()> {
     if !args.rust && !args.fingerprints {
         bail!("nothing to do: give --rust -o DIR or --fingerprints");
     }

@@ -14,7 +14,7 @@ use std::path::PathBuf;
 
 /// Built-in models.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum LqrModel {
+pub(crate) enum LqrModel {
     /// The paper's linear balancer model (seed 001, eq. 17–21).
     BalancerPaper,
     /// The linearisation of the balancer's Lagrangian (the model that matches the robot).
@@ -63,7 +63,7 @@ residual, every number at full precision.
 /// Arguments of `spine lqr`.
 #[derive(Args, Debug)]
 #[command(after_help = EXAMPLES, after_long_help = MATRICES_HELP)]
-pub struct LqrArgs {
+pub(crate) struct LqrArgs {
     /// Built-in model to design on.
     #[arg(
         long,
@@ -71,7 +71,7 @@ pub struct LqrArgs {
         conflicts_with = "matrices",
         required_unless_present = "matrices"
     )]
-    pub model: Option<LqrModel>,
+    pub(crate) model: Option<LqrModel>,
     /// State weight Q as a comma-separated diagonal, each ≥ 0 (built-in models; default
     /// the paper's 1,100,100,100,1,1).
     #[arg(
@@ -81,21 +81,21 @@ pub struct LqrArgs {
         value_name = "Q",
         value_parser = Real::closed(0.0, f64::INFINITY, "").parser()
     )]
-    pub q: Option<Vec<f64>>,
+    pub(crate) q: Option<Vec<f64>>,
     /// Input weight R, > 0 (built-in models; default 1).
     #[arg(long, value_name = "R", value_parser = Real::above(0.0, f64::INFINITY, "").parser())]
-    pub r: Option<f64>,
+    pub(crate) r: Option<f64>,
     /// Sample period in seconds (> 0 and ≤ 1000): discretise by zero-order hold and solve
     /// the DARE.
     #[arg(long, value_name = "SECONDS", value_parser = DT_S.parser())]
-    pub dt: Option<f64>,
+    pub(crate) dt: Option<f64>,
     /// Read A, B, Q, R from a TOML file (see the format below).
     #[arg(long, value_name = "FILE.toml")]
-    pub matrices: Option<PathBuf>,
+    pub(crate) matrices: Option<PathBuf>,
     /// Print one JSON object (K, P, eigenvalues, residual, ranks at full precision)
     /// instead of the text report.
     #[arg(long)]
-    pub json: bool,
+    pub(crate) json: bool,
 }
 
 /// Sample periods `--dt` (and a matrices file's `dt`) may take.
@@ -103,17 +103,17 @@ const DT_S: Real = Real::above(0.0, 1000.0, "s");
 
 /// One LQR problem.
 #[derive(Clone, Debug)]
-pub struct Problem {
-    pub a: DMatrix<f64>,
-    pub b: DMatrix<f64>,
-    pub q: DMatrix<f64>,
-    pub r: DMatrix<f64>,
-    pub c: Option<DMatrix<f64>>,
+pub(crate) struct Problem {
+    pub(crate) a: DMatrix<f64>,
+    pub(crate) b: DMatrix<f64>,
+    pub(crate) q: DMatrix<f64>,
+    pub(crate) r: DMatrix<f64>,
+    pub(crate) c: Option<DMatrix<f64>>,
     /// Sample period for ZOH discretisation (DARE).
-    pub dt_s: Option<f64>,
+    pub(crate) dt_s: Option<f64>,
     /// A, B already discrete (DARE).
-    pub discrete: bool,
-    pub title: String,
+    pub(crate) discrete: bool,
+    pub(crate) title: String,
 }
 
 fn balancer(model: LqrModel) -> (DMatrix<f64>, DMatrix<f64>) {
@@ -170,7 +170,7 @@ fn toml_matrix(v: &toml::Value, key: &str) -> Result<DMatrix<f64>> {
 }
 
 /// Parse the `--matrices` TOML format.
-pub fn parse_matrices(text: &str) -> Result<Problem> {
+pub(crate) fn parse_matrices(text: &str) -> Result<Problem> {
     let root: toml::Table = text.parse().context("matrices file is not valid TOML")?;
     spine_controllers::check_root_keys(
         text,
@@ -213,23 +213,23 @@ fn psd_sqrt(q: &DMatrix<f64>) -> DMatrix<f64> {
 
 /// A solved problem: the solution and what the report says about it.
 #[derive(Clone, Debug)]
-pub struct Design {
-    pub title: String,
+pub(crate) struct Design {
+    pub(crate) title: String,
     /// Solved as a DARE (discrete model) rather than a CARE.
-    pub discrete: bool,
+    pub(crate) discrete: bool,
     /// The ZOH sample period, when the model was discretised.
-    pub dt_s: Option<f64>,
+    pub(crate) dt_s: Option<f64>,
     /// State dimension.
-    pub n: usize,
-    pub controllability_rank: usize,
+    pub(crate) n: usize,
+    pub(crate) controllability_rank: usize,
     /// Observability rank and the output matrix it was taken with ("C" or "Q^1/2"), when
     /// that matrix has n columns.
-    pub observability: Option<(&'static str, usize)>,
-    pub sol: lqr::LqrSolution,
+    pub(crate) observability: Option<(&'static str, usize)>,
+    pub(crate) sol: lqr::LqrSolution,
 }
 
 /// Solve the problem.
-pub fn design(p: &Problem) -> Result<Design> {
+pub(crate) fn design(p: &Problem) -> Result<Design> {
     let (a, b, discrete) = match p.dt_s {
         Some(dt) => {
             if let Err(e) = DT_S.check(dt) {
@@ -269,7 +269,7 @@ pub fn design(p: &Problem) -> Result<Design> {
 }
 
 /// The text report: K to 4 decimals, eigenvalues to 6, the residual to 4 digits.
-pub fn text(d: &Design) -> Result<String> {
+pub(crate) fn text(d: &Design) -> Result<String> {
     let mut out = String::new();
     let (sol, n, discrete) = (&d.sol, d.n, d.discrete);
     writeln!(out, "{}", d.title)?;
@@ -343,7 +343,7 @@ struct JsonComplex {
 }
 
 /// The design as one line of JSON, every number at full (round-trip) precision.
-pub fn json(d: &Design) -> Result<String> {
+pub(crate) fn json(d: &Design) -> Result<String> {
     let j = JsonDesign {
         title: &d.title,
         equation: if d.discrete { "DARE" } else { "CARE" },
@@ -365,7 +365,7 @@ pub fn json(d: &Design) -> Result<String> {
 }
 
 /// Build the problem from the arguments.
-pub fn problem(args: &LqrArgs) -> Result<Problem> {
+pub(crate) fn problem(args: &LqrArgs) -> Result<Problem> {
     if let Some(path) = &args.matrices {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read {}", path.display()))?;
@@ -410,7 +410,7 @@ pub fn problem(args: &LqrArgs) -> Result<Problem> {
 }
 
 /// Entry point of `spine lqr`.
-pub fn run(args: &LqrArgs) -> Result<()> {
+pub(crate) fn run(args: &LqrArgs) -> Result<()> {
     let d = design(&problem(args)?)?;
     let out = if args.json {
         format!("{}\n", json(&d)?)

@@ -19,13 +19,13 @@ use spine::node::{shutdown_flag, stopping};
     spine spy                                  all channels, redrawn twice a second\n  \
     spine spy --channels 'BALANCER/.*' --types my_types/*.lcm\n  \
     spine spy --once --duration-s 2            one snapshot after 2 s (for scripts)")]
-pub struct SpyArgs {
+pub(crate) struct SpyArgs {
     /// Channels to watch (regex over the whole name).
     #[arg(long, default_value = ".*", value_name = "REGEX")]
-    pub channels: String,
+    pub(crate) channels: String,
     /// More LCM type files to decode with (spine's own types are always known).
     #[arg(long, value_name = "FILE.lcm", num_args = 1..)]
-    pub types: Vec<PathBuf>,
+    pub(crate) types: Vec<PathBuf>,
     /// Redraw period, s (0.01 to 3600).
     #[arg(
         long,
@@ -33,13 +33,13 @@ pub struct SpyArgs {
         value_name = "SECONDS",
         value_parser = Real::closed(0.01, 3600.0, "s").parser()
     )]
-    pub refresh_s: f64,
+    pub(crate) refresh_s: f64,
     /// Print one plain snapshot at the end instead of redrawing the screen.
     #[arg(long)]
-    pub once: bool,
+    pub(crate) once: bool,
     /// Stop after this many seconds.
     #[arg(long, value_name = "SECONDS", value_parser = cli_values::SECONDS.parser())]
-    pub duration_s: Option<f64>,
+    pub(crate) duration_s: Option<f64>,
     /// Characters of the decoded latest message to show per channel (0 to 1000000).
     #[arg(
         long,
@@ -47,25 +47,25 @@ pub struct SpyArgs {
         value_name = "CHARS",
         value_parser = Whole::<usize>::new(0, 1_000_000, "characters").parser()
     )]
-    pub width: usize,
+    pub(crate) width: usize,
     /// LCM URL (default: $LCM_DEFAULT_URL, else LCM's default).
     #[arg(long, value_name = "URL")]
-    pub lcm_url: Option<String>,
+    pub(crate) lcm_url: Option<String>,
 }
 
 /// What the spy knows about one channel.
 #[derive(Debug, Default)]
-pub struct ChannelStats {
-    pub count: u64,
-    pub bytes_last: usize,
+pub(crate) struct ChannelStats {
+    pub(crate) count: u64,
+    pub(crate) bytes_last: usize,
     /// Receive times (liblcm's, µs) within the last second, for the rate.
     recent: std::collections::VecDeque<i64>,
     last_us: Option<i64>,
-    pub latest: Vec<u8>,
+    pub(crate) latest: Vec<u8>,
 }
 
 impl ChannelStats {
-    pub fn on_message(&mut self, recv_us: i64, data: &[u8]) {
+    pub(crate) fn on_message(&mut self, recv_us: i64, data: &[u8]) {
         self.count += 1;
         self.bytes_last = data.len();
         self.latest.clear();
@@ -83,7 +83,7 @@ impl ChannelStats {
 
     /// Largest deviation of an inter-arrival gap from the mean gap over the last
     /// second, µs (0 with fewer than three messages).
-    pub fn jitter_us(&self) -> f64 {
+    pub(crate) fn jitter_us(&self) -> f64 {
         if self.recent.len() < 3 {
             return 0.0;
         }
@@ -98,7 +98,7 @@ impl ChannelStats {
     }
 
     /// Messages per second over the last second.
-    pub fn rate_hz(&self, now_us: i64) -> f64 {
+    pub(crate) fn rate_hz(&self, now_us: i64) -> f64 {
         self.recent
             .iter()
             .filter(|&&t| t >= now_us - 1_000_000)
@@ -145,7 +145,7 @@ fn latest_text(db: &spine_lcmgen::TypeDb, data: &[u8]) -> String {
     }
 }
 
-pub fn run(a: &SpyArgs) -> anyhow::Result<()> {
+pub(crate) fn run(a: &SpyArgs) -> anyhow::Result<()> {
     if !(a.refresh_s.is_finite() && a.refresh_s > 0.0) {
         anyhow::bail!("--refresh-s must be positive");
     }

@@ -21,91 +21,46 @@ use spine_drivers::board::{EmulatedBoard, FaultPlan};
 
 use super::driver::{load_hw, load_plant};
 use super::{shutdown_flag, stopping};
-use crate::cli_values::{self, Whole};
 use crate::config;
 
-#[derive(clap::Args, Debug, Clone)]
-#[command(after_help = "Examples:\n  \
-    spine board-emulator --pty --robot balancer --link /tmp/board --q0 0,0.1,0.1,0\n  \
-    spine driver serial --robot balancer --port /tmp/board\n  \
-    spine board-emulator --pty --robot balancer --corrupt-every 50 --reset-at-s 5\n  \
-    echo 'silence 200' > /tmp/board.ctl    # with --control /tmp/board.ctl")]
-pub struct BoardEmulatorArgs {
+/// `spine board-emulator`: the emulated plant, its pseudo-terminal and the faults injected.
+#[derive(Debug, Clone)]
+pub struct BoardEmulatorOptions {
     /// Create a pseudo-terminal pair and serve on its master side (the only transport).
-    #[arg(long)]
     pub pty: bool,
     /// Which robot's plant to emulate.
-    #[arg(long, default_value = "balancer")]
     pub robot: String,
-    /// Make a symlink at PATH to the slave device (replacing an old symlink).
-    #[arg(long, value_name = "PATH")]
+    /// Make a symlink at this path to the slave device (replacing an old symlink).
     pub link: Option<PathBuf>,
-    /// Robot configuration folder holding plant.toml (default config/robots/<robot>).
-    #[arg(long, value_name = "DIR")]
+    /// Robot configuration folder holding plant.toml (default `config/robots/<robot>`).
     pub config: Option<PathBuf>,
-    /// Hardware description (default config/hardware/<robot>-serial.toml).
-    #[arg(long, value_name = "FILE")]
+    /// Hardware description (default `config/hardware/<robot>-serial.toml`).
     pub hw: Option<PathBuf>,
     /// Initial joint positions (plant order). Default: zero.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        value_name = "Q",
-        value_parser = cli_values::JOINT_VALUE.parser()
-    )]
     pub q0: Option<Vec<f64>>,
     /// Initial joint velocities. Default: zero.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        value_name = "QD",
-        value_parser = cli_values::JOINT_VALUE.parser()
-    )]
     pub qd0: Option<Vec<f64>>,
     /// Board control period, µs (100 to 100000).
-    #[arg(
-        long,
-        default_value_t = 1000,
-        value_name = "US",
-        value_parser = Whole::<u32>::new(100, 100_000, "µs").parser()
-    )]
     pub period_us: u32,
     /// Let the plant move before the first setpoint (default: frozen until then).
-    #[arg(long)]
     pub run_before_command: bool,
     /// Drop one byte from every Nth frame sent.
-    #[arg(long, value_name = "N", value_parser = cli_values::EVERY_N.parser())]
     pub drop_every: Option<u64>,
     /// Flip a bit in every Nth frame sent.
-    #[arg(long, value_name = "N", value_parser = cli_values::EVERY_N.parser())]
     pub corrupt_every: Option<u64>,
     /// Send a burst of garbage before every Nth frame.
-    #[arg(long, value_name = "N", value_parser = cli_values::EVERY_N.parser())]
     pub garbage_every: Option<u64>,
     /// Lose every Nth whole frame.
-    #[arg(long, value_name = "N", value_parser = cli_values::EVERY_N.parser())]
     pub lose_every: Option<u64>,
     /// Reset the board this many seconds after the first setpoint.
-    #[arg(long, value_name = "S", value_parser = cli_values::OFFSET_S.parser())]
     pub reset_at_s: Option<f64>,
     /// Go silent this many seconds after the first setpoint …
-    #[arg(long, value_name = "S", value_parser = cli_values::OFFSET_S.parser())]
     pub silence_at_s: Option<f64>,
     /// … for this long, ms (1 to 3600000).
-    #[arg(
-        long,
-        default_value_t = 200,
-        value_name = "MS",
-        value_parser = cli_values::TIMEOUT_MS.parser()
-    )]
     pub silence_ms: u64,
     /// Control file polled every 50 ms for fault commands (see the module doc).
-    #[arg(long, value_name = "FILE")]
     pub control: Option<PathBuf>,
     /// Stop after this many seconds.
-    #[arg(long, value_name = "SECONDS", value_parser = cli_values::SECONDS.parser())]
     pub duration_s: Option<f64>,
 }
 
@@ -196,7 +151,8 @@ fn open_pty(
     Ok((master, pty.slave, slave_path))
 }
 
-pub fn run(args: &BoardEmulatorArgs) -> anyhow::Result<()> {
+/// `spine board-emulator`: serves the emulated board on a pseudo-terminal until stopped.
+pub fn run(args: &BoardEmulatorOptions) -> anyhow::Result<()> {
     if !args.pty {
         anyhow::bail!("only the pseudo-terminal transport exists: pass --pty");
     }

@@ -141,12 +141,20 @@ pub enum StateOutcome {
     Ignored,
     /// No setpoint yet: no command.
     Waiting,
-    /// `cmd` answers the state; `t_s` is its trajectory time (NaN when holding).
-    Answered { t_s: f64 },
+    /// `cmd` answers the state.
+    Answered {
+        /// The state's trajectory time, s (NaN when holding a position).
+        t_s: f64,
+    },
 }
 
+/// The controller's logic without LCM: checks each joint state, keeps trajectory time
+/// per driver session, picks the setpoint and steps the law. The live controller and
+/// offline replay both run it, so they give the same commands bit for bit.
 pub struct ControllerCore {
+    /// The control law.
     pub law: Box<dyn DynLaw>,
+    /// The brain's setpoint samples, by trajectory time.
     pub buf: SetpointBuffer,
     windows: Option<StateWindows>,
     hold_without_setpoint: bool,
@@ -159,11 +167,15 @@ pub struct ControllerCore {
     last_state_seq: Option<i64>,
     /// The latest command; the caller stamps utime, seq and source_id.
     pub cmd: motor_command_t,
+    /// What the core refused or could not do, for `status_t`.
     pub counters: CoreCounters,
+    /// The latest law or dimension error, for the status reason (empty: none yet).
     pub last_error: String,
 }
 
 impl ControllerCore {
+    /// A core around `law`. With `hold_without_setpoint`, a state with no setpoint yet is
+    /// answered by holding the first state of its driver session; else it waits.
     pub fn new(law: Box<dyn DynLaw>, hold_without_setpoint: bool) -> ControllerCore {
         ControllerCore {
             law,

@@ -18,43 +18,34 @@ use spine_controllers::Setpoint;
 use spine_sim::ActuatorCommand;
 
 use super::control_core::{ControllerCore, StateOutcome};
-use super::secure::{self, AuthArgs, Reloader};
-use super::{shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
+use super::secure::{self, AuthOptions, Reloader};
+use super::{shutdown_flag, stopping, CommonOptions, Health, Heartbeat};
 use crate::auth::{Signer, Verifier};
 use crate::msg::{joint_state_t, motor_command_t, setpoint_t, Message};
 use crate::timing::{now_utime, LoopStats};
 
-#[derive(clap::Args, Debug, Clone)]
-#[command(after_help = "Examples:\n  \
-    spine controller lqr_derived --robot balancer\n  \
-    spine controller pct --robot arm3\n  \
-    spine controller npd_plus --robot arm2 --gains my_gains.toml\n\n\
-    LAW is a table name in the robot's gains.toml (config/robots/<robot>/gains.toml).")]
-pub struct ControllerArgs {
+/// `spine controller`: which law, for which robot, from which files.
+#[derive(Debug, Clone)]
+pub struct ControllerOptions {
     /// The law: a table in the gains file, e.g. pct, pct_acc, ct, npd_plus, lqr_derived.
     pub law: String,
     /// Which robot: arm3, arm2 or balancer.
-    #[arg(long)]
     pub robot: String,
-    /// Gains file (default: config/robots/<robot>/gains.toml).
-    #[arg(long, value_name = "FILE")]
+    /// Gains file (default: `config/robots/<robot>/gains.toml`).
     pub gains: Option<PathBuf>,
     /// Safety file whose position windows and velocity limits bound the states this
-    /// controller answers (default: config/robots/<robot>/safety.toml, the driver's).
+    /// controller answers (default: `config/robots/<robot>/safety.toml`, the driver's).
     /// States outside them get no command and are counted as implausible_states.
-    #[arg(long, value_name = "FILE")]
     pub safety: Option<PathBuf>,
     /// Without setpoints, hold the first state received in each driver session (default:
     /// wait for the brain).
-    #[arg(long)]
     pub hold_without_setpoint: bool,
     /// With --keys: sign motor commands with a key of this role.
-    #[arg(long, default_value = "controller", value_name = "ROLE")]
     pub sign_as: String,
-    #[command(flatten)]
-    pub auth: AuthArgs,
-    #[command(flatten)]
-    pub common: CommonArgs,
+    /// Keys and policy.
+    pub auth: AuthOptions,
+    /// Bus, prefix, source id, run length and heartbeat.
+    pub common: CommonOptions,
 }
 
 /// One setpoint sample from the brain.
@@ -66,8 +57,11 @@ pub struct Sample {
     pub seq: i64,
     /// Its trajectory time, s.
     pub t_s: f64,
+    /// Desired joint positions, rad (m for the balancer's `x`).
     pub q: Vec<f64>,
+    /// Desired joint velocities, rad/s (m/s).
     pub qd: Vec<f64>,
+    /// Desired joint accelerations, rad/s² (m/s²).
     pub qdd: Vec<f64>,
 }
 
@@ -105,6 +99,7 @@ impl Sample {
 /// Which sample [`SetpointBuffer::at`] chose for a trajectory time, and how.
 #[derive(Clone, Copy, Debug)]
 pub struct Lookup<'a> {
+    /// The buffered sample nearest in time.
     pub sample: &'a Sample,
     /// How far the sample is extrapolated, s (0 before the first sample; within
     /// ±[`MAX_EXTRAPOLATION_S`]).
@@ -153,6 +148,7 @@ impl SetpointBuffer {
         self.samples.push_back(s);
     }
 
+    /// Whether no sample has arrived (or all were cleared by a restart).
     pub fn is_empty(&self) -> bool {
         self.samples.is_empty()
     }
@@ -297,7 +293,8 @@ impl Ctl {
     }
 }
 
-pub fn run(args: &ControllerArgs) -> anyhow::Result<()> {
+/// `spine controller`: answers every joint state with a command until stopped.
+pub fn run(args: &ControllerOptions) -> anyhow::Result<()> {
     let gains = crate::config::gains_file(&args.robot, args.gains.as_deref())?;
     let law = spine_controllers::build_law(&args.robot, &args.law, &gains.text)
         .map_err(|e| anyhow::anyhow!("{}: law {:?}: {e}", gains.origin, args.law))?;

@@ -4,40 +4,24 @@
 
 use std::time::{Duration, Instant};
 
-use super::CommonArgs;
-use crate::cli_values::{Real, Whole};
+use super::CommonOptions;
 use crate::msg::{joint_state_t, Channels};
 use crate::timing::{now_utime, Ticker};
 
-#[derive(clap::Args, Debug, Clone)]
-#[command(after_help = "Examples:\n  \
-    spine demo pubsub                                 1000 messages at 1 kHz, default URL\n  \
-    spine demo pubsub --count 5000 --rate-hz 5000\n  \
-    spine demo pubsub --lcm-url memq://               in-process only: checks liblcm itself\n\n\
-    Prints how many arrived and the median publish-to-receive time. Nothing received\n\
-    means multicast is not routed on this host (README, \"Tests and the network\").")]
-pub struct PubSubArgs {
+/// `spine demo pubsub`: how many messages, how fast.
+#[derive(Debug, Clone)]
+pub struct PubSubOptions {
     /// Messages to send (1 to 100000).
-    #[arg(
-        long,
-        default_value_t = 1000,
-        value_name = "N",
-        value_parser = Whole::<usize>::new(1, 100_000, "").parser()
-    )]
     pub count: usize,
     /// Publish rate, Hz (1 to 100000).
-    #[arg(
-        long,
-        default_value_t = 1000.0,
-        value_name = "HZ",
-        value_parser = Real::closed(1.0, 100_000.0, "Hz").parser()
-    )]
     pub rate_hz: f64,
-    #[command(flatten)]
-    pub common: CommonArgs,
+    /// Bus, prefix, source id, run length and heartbeat.
+    pub common: CommonOptions,
 }
 
-pub fn pubsub(args: &PubSubArgs) -> anyhow::Result<()> {
+/// `spine demo pubsub`: publishes `count` joint states at `rate_hz` and receives them in
+/// the same process; prints how many arrived and the median latency.
+pub fn pubsub(args: &PubSubOptions) -> anyhow::Result<()> {
     if !(args.rate_hz.is_finite() && args.rate_hz > 0.0) {
         anyhow::bail!("--rate-hz must be a positive number, got {}", args.rate_hz);
     }

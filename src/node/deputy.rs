@@ -6,7 +6,7 @@
 //! launch id) are a fresh desired state: what they ask is started anew, whatever ran for
 //! an earlier launch. Stopping escalates SIGINT, SIGTERM, SIGKILL without blocking the
 //! loop. A process that keeps ending within a second of starting is given up on after
-//! [`MAX_QUICK_EXITS`] tries, and the last lines of its output go into the report.
+//! [`MAX_QUICK_EXITS`](super::procs::MAX_QUICK_EXITS) tries, and the last lines of its output go into the report.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -17,49 +17,28 @@ use anyhow::Context;
 use nix::sys::signal::Signal;
 
 use super::procs::{self, gave_up_line, log_tail, signal, Respawn};
-use super::secure::{AuthArgs, Reloader};
-use super::{shutdown_flag, stopping, CommonArgs};
-use crate::cli_values::Real;
+use super::secure::{AuthOptions, Reloader};
+use super::{shutdown_flag, stopping, CommonOptions};
 use crate::msg::Message;
 use crate::msg::{deputy_info_t, deputy_orders_t, deputy_proc_info_t, deputy_proc_order_t};
 use crate::timing::now_utime;
 
-#[derive(clap::Args, Debug, Clone)]
-#[command(after_help = "Examples:\n  \
-    spine deputy --host cerebellum\n  \
-    LCM_DEFAULT_URL='udpm://239.255.76.67:7667?ttl=1' spine deputy --host actuators --log-dir /var/log/spine\n\n\
-    Run one deputy on every computer of the robot; `spine launch` (the sheriff) sends each\n\
-    its orders. Orders and reports travel on <PREFIX>/DEPUTY/ORDERS and <PREFIX>/DEPUTY/INFO\n\
-    (PREFIX defaults to SPINE). Across machines the LCM URL needs ttl=1.")]
-pub struct DeputyArgs {
+/// `spine deputy`: this host's name, where its processes' output goes, how they are stopped.
+#[derive(Debug, Clone)]
+pub struct DeputyOptions {
     /// This host's name, as launch files refer to it.
-    #[arg(long)]
     pub host: String,
-    /// Folder for each process's output (<name>.log); default: the deputy's own stderr.
-    #[arg(long, value_name = "DIR")]
+    /// Folder for each process's output (`<name>.log`); default: the deputy's own stderr.
     pub log_dir: Option<PathBuf>,
     /// Seconds between the stop signals SIGINT, SIGTERM and SIGKILL (0.05 to 60).
-    #[arg(
-        long,
-        default_value_t = 2.0,
-        value_name = "SECONDS",
-        value_parser = Real::closed(0.05, 60.0, "s").parser()
-    )]
     pub stop_timeout_s: f64,
     /// Report rate, Hz (0.1 to 100).
-    #[arg(
-        long,
-        default_value_t = 1.0,
-        value_name = "HZ",
-        value_parser = Real::closed(0.1, 100.0, "Hz").parser()
-    )]
     pub report_hz: f64,
     /// With --keys (the sheriff's key) and --policy: obey only orders signed by a role
     /// the policy allows on SPINE/DEPUTY/ORDERS, i.e. `spine launch --keys sheriff.key`.
-    #[command(flatten)]
-    pub auth: AuthArgs,
-    #[command(flatten)]
-    pub common: CommonArgs,
+    pub auth: AuthOptions,
+    /// Bus, prefix, source id, run length and heartbeat.
+    pub common: CommonOptions,
 }
 
 enum Stopping {
@@ -383,7 +362,8 @@ impl Deputy {
     }
 }
 
-pub fn run(args: &DeputyArgs) -> anyhow::Result<()> {
+/// `spine deputy`: obeys the sheriff's orders for this host and reports until stopped.
+pub fn run(args: &DeputyOptions) -> anyhow::Result<()> {
     if args.host.is_empty() || args.host.contains('/') {
         anyhow::bail!("--host must be a non-empty name without '/'");
     }

@@ -8,7 +8,7 @@
 //! decision lives in `spine_drivers::Supervisor`, and the per-tick bookkeeping around it (seqs,
 //! the answer window, the counters, the messages) in [`super::driver_core::DriverCore`];
 //! `driver_loop` moves messages between LCM, the backend and the core, and keeps
-//! the wall clock, the heartbeat and shutdown. This module holds the command line and
+//! the wall clock, the heartbeat and shutdown. This module holds the driver's options and
 //! builds the backend. The backend's own counters (protocol faults, I/O errors) go into
 //! `status_t` too.
 
@@ -19,174 +19,105 @@ use spine_drivers::link::SerialLink;
 use spine_drivers::{Backend, HardwareConfig, LinuxBackend, SerialBackend, SimBackend};
 
 use super::driver_loop::{run_loop, LoopSpec};
-use super::secure::AuthArgs;
-use super::CommonArgs;
-use crate::cli_values::{self, Real, Whole};
+use super::secure::AuthOptions;
+use super::CommonOptions;
 use crate::config::{self, Source};
 
-#[derive(clap::Subcommand, Debug, Clone)]
-pub enum DriverKind {
+/// Which driver to run, with its options.
+#[derive(Debug, Clone)]
+pub enum DriverOptions {
     /// A simulated robot: plant, actuators and sensors from `sim`.
-    Sim(SimDriverArgs),
+    Sim(SimDriverOptions),
     /// A motor-controller board on a serial port, speaking spine-proto (proto/README.md).
-    Serial(SerialDriverArgs),
+    Serial(SerialDriverOptions),
     /// Linux counter-subsystem encoders, sysfs PWM and GPIO (a board running Linux).
-    Linux(LinuxDriverArgs),
+    Linux(LinuxDriverOptions),
 }
 
 /// Loop options every driver kind takes.
-#[derive(clap::Args, Debug, Clone)]
-pub struct LoopArgs {
+#[derive(Debug, Clone)]
+pub struct LoopOptions {
     /// Loop rate, Hz (10 to 20000).
-    #[arg(long, default_value_t = 1000.0, value_name = "HZ", value_parser = RATE_HZ.parser())]
     pub rate_hz: f64,
     /// Fraction of the period to wait for the command answering the state just published
     /// (0 to 0.95).
-    #[arg(
-        long,
-        default_value_t = 0.6,
-        value_name = "FRACTION",
-        value_parser = ANSWER_WAIT.parser()
-    )]
     pub answer_wait: f64,
 }
 
-/// The loop rates a driver runs at, Hz.
-const RATE_HZ: Real = Real::closed(10.0, 20_000.0, "Hz");
-/// The fraction of a period a driver waits for its answer.
-const ANSWER_WAIT: Real = Real::closed(0.0, 0.95, "");
-
-#[derive(clap::Args, Debug, Clone)]
-#[command(after_help = "Examples:\n  \
-    spine driver serial --robot balancer --port /dev/ttyACM0\n  \
-    spine board-emulator --pty --robot balancer --link /tmp/board &\n  \
-    spine driver serial --robot balancer --port /tmp/board\n\n\
-    The hardware description (channels, actuators, [serial]) is read from --hw, default\n\
-    config/hardware/<robot>-serial.toml; safety.toml from --config DIR. Both defaults are\n\
-    found on the configuration search path (spine config --help).")]
-pub struct SerialDriverArgs {
+/// `spine driver serial`: a motor-controller board on a serial port.
+#[derive(Debug, Clone)]
+pub struct SerialDriverOptions {
     /// Which robot (names the channels and the default files).
-    #[arg(long)]
     pub robot: String,
-    /// Serial device (a pseudo-terminal for the emulator). Default: [serial].port.
-    #[arg(long, value_name = "PATH")]
+    /// Serial device (a pseudo-terminal for the emulator). Default: `[serial].port`.
     pub port: Option<String>,
-    /// Baud rate (50 to 20000000). Default: [serial].baud.
-    #[arg(
-        long,
-        value_name = "BAUD",
-        value_parser = Whole::<u32>::new(50, 20_000_000, "baud").parser()
-    )]
+    /// Baud rate (50 to 20000000). Default: `[serial].baud`.
     pub baud: Option<u32>,
-    /// Robot configuration folder holding safety.toml (default config/robots/<robot>).
-    #[arg(long, value_name = "DIR")]
+    /// Robot configuration folder holding safety.toml (default `config/robots/<robot>`).
     pub config: Option<PathBuf>,
-    /// Hardware description (default config/hardware/<robot>-serial.toml).
-    #[arg(long, value_name = "FILE")]
+    /// Hardware description (default `config/hardware/<robot>-serial.toml`).
     pub hw: Option<PathBuf>,
-    #[command(flatten)]
-    pub lp: LoopArgs,
-    #[command(flatten)]
-    pub auth: AuthArgs,
-    #[command(flatten)]
-    pub common: CommonArgs,
+    /// Loop rate and answer window.
+    pub lp: LoopOptions,
+    /// Keys and policy.
+    pub auth: AuthOptions,
+    /// Bus, prefix, source id, run length and heartbeat.
+    pub common: CommonOptions,
 }
 
-#[derive(clap::Args, Debug, Clone)]
-#[command(after_help = "Examples:\n  \
-    spine driver linux --robot arm2 --config config/hardware/arm2-linux.toml\n\n\
-    The file's [linux] section names the counter, PWM and GPIO roots and lines;\n\
-    safety.toml comes from --safety DIR (default config/robots/<robot> on the\n\
-    configuration search path, spine config --help).")]
-pub struct LinuxDriverArgs {
+/// `spine driver linux`: counter, PWM and GPIO devices of a board running Linux.
+#[derive(Debug, Clone)]
+pub struct LinuxDriverOptions {
     /// Which robot.
-    #[arg(long)]
     pub robot: String,
-    /// Hardware description with a [linux] section.
-    #[arg(long, value_name = "FILE")]
+    /// Hardware description with a `[linux]` section.
     pub config: PathBuf,
-    /// Robot configuration folder holding safety.toml (default config/robots/<robot>).
-    #[arg(long, value_name = "DIR")]
+    /// Robot configuration folder holding safety.toml (default `config/robots/<robot>`).
     pub safety: Option<PathBuf>,
-    #[command(flatten)]
-    pub lp: LoopArgs,
-    #[command(flatten)]
-    pub auth: AuthArgs,
-    #[command(flatten)]
-    pub common: CommonArgs,
+    /// Loop rate and answer window.
+    pub lp: LoopOptions,
+    /// Keys and policy.
+    pub auth: AuthOptions,
+    /// Bus, prefix, source id, run length and heartbeat.
+    pub common: CommonOptions,
 }
 
-#[derive(clap::Args, Debug, Clone)]
-#[command(after_help = "Examples:\n  \
-    spine driver sim --robot balancer --q0 0,0.1,0.1,0\n  \
-    spine driver sim --robot arm3 --q0=-0.88,1.34,0.33 --qd0=-0.22,0.89,-0.67\n  \
-    spine driver sim --robot arm2 --rate-hz 1000 --duration-s 20")]
-pub struct SimDriverArgs {
+/// `spine driver sim`: a simulated plant.
+#[derive(Debug, Clone)]
+pub struct SimDriverOptions {
     /// Which robot: arm3, arm2 or balancer.
-    #[arg(long)]
     pub robot: String,
     /// Loop rate, Hz (the period the plant is stepped by; 10 to 20000).
-    #[arg(long, default_value_t = 1000.0, value_name = "HZ", value_parser = RATE_HZ.parser())]
     pub rate_hz: f64,
     /// Initial joint positions, comma-separated, in joint order (balancer: x m, theta1,
     /// theta2, psi rad). Default: all zero.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        value_name = "Q",
-        value_parser = cli_values::JOINT_VALUE.parser()
-    )]
     pub q0: Option<Vec<f64>>,
     /// Initial joint velocities, comma-separated. Default: all zero.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        value_name = "QD",
-        value_parser = cli_values::JOINT_VALUE.parser()
-    )]
     pub qd0: Option<Vec<f64>>,
     /// Robot configuration folder holding plant.toml and safety.toml (default
-    /// config/robots/<robot> on the configuration search path, see spine config --help).
-    #[arg(long, value_name = "DIR")]
+    /// `config/robots/<robot>` on the configuration search path, see spine config --help).
     pub config: Option<PathBuf>,
     /// Fraction of the period to wait for the command answering the state just published
     /// (0 to 0.95).
-    #[arg(
-        long,
-        default_value_t = 0.6,
-        value_name = "FRACTION",
-        value_parser = ANSWER_WAIT.parser()
-    )]
     pub answer_wait: f64,
     /// Stop after this much simulated time has run since the first valid command, s
     /// (the run's length whatever the start-up took; --duration-s still bounds wall time).
-    #[arg(long, value_name = "SECONDS", value_parser = cli_values::SECONDS.parser())]
     pub run_s: Option<f64>,
     /// Lock-step simulation: the driver runs on simulated time and waits for the answer
     /// to every state (up to --lockstep-timeout-ms of wall time), as Gazebo's lockstep
     /// mode does. Reproduces an in-process run exactly whatever the machine's load; the
     /// real-time default is what a real robot sees.
-    #[arg(long)]
     pub lockstep: bool,
     /// Wall-clock limit of the lock-step wait for one answer, ms (1 to 3600000).
-    #[arg(
-        long,
-        default_value_t = 200,
-        value_name = "MS",
-        value_parser = cli_values::TIMEOUT_MS.parser()
-    )]
     pub lockstep_timeout_ms: u64,
     /// Let the simulated plant run before the first valid command (by default it stays
     /// frozen at its initial state, so a run starts from that state whatever order the
     /// processes start in).
-    #[arg(long)]
     pub run_before_command: bool,
-    #[command(flatten)]
-    pub auth: AuthArgs,
-    #[command(flatten)]
-    pub common: CommonArgs,
+    /// Keys and policy.
+    pub auth: AuthOptions,
+    /// Bus, prefix, source id, run length and heartbeat.
+    pub common: CommonOptions,
 }
 
 /// Builds the simulated plant of a `plant.toml`'s text; errors name its origin once.
@@ -206,11 +137,12 @@ fn parse_vec(v: &Option<Vec<f64>>, n: usize, what: &str) -> anyhow::Result<Vec<f
     }
 }
 
-pub fn run(kind: &DriverKind) -> anyhow::Result<()> {
+/// `spine driver`: runs the driver loop on the chosen backend until stopped.
+pub fn run(kind: &DriverOptions) -> anyhow::Result<()> {
     match kind {
-        DriverKind::Sim(a) => run_sim(a),
-        DriverKind::Serial(a) => run_serial(a),
-        DriverKind::Linux(a) => run_linux(a),
+        DriverOptions::Sim(a) => run_sim(a),
+        DriverOptions::Serial(a) => run_serial(a),
+        DriverOptions::Linux(a) => run_linux(a),
     }
 }
 
@@ -238,7 +170,7 @@ pub fn load_hw(src: &Source, robot: &str) -> anyhow::Result<HardwareConfig> {
     Ok(hw)
 }
 
-fn run_serial(args: &SerialDriverArgs) -> anyhow::Result<()> {
+fn run_serial(args: &SerialDriverOptions) -> anyhow::Result<()> {
     check_loop_args(args.lp.rate_hz, args.lp.answer_wait)?;
     let safety = config::robot_file(&args.robot, args.config.as_deref(), "safety.toml")?;
     let hw_src = config::hardware_file(&args.robot, "serial", args.hw.as_deref())?;
@@ -274,7 +206,7 @@ fn run_serial(args: &SerialDriverArgs) -> anyhow::Result<()> {
     )
 }
 
-fn run_linux(args: &LinuxDriverArgs) -> anyhow::Result<()> {
+fn run_linux(args: &LinuxDriverOptions) -> anyhow::Result<()> {
     check_loop_args(args.lp.rate_hz, args.lp.answer_wait)?;
     let hw = load_hw(&Source::read(&args.config)?, &args.robot)?;
     let sec = hw
@@ -312,7 +244,7 @@ fn run_linux(args: &LinuxDriverArgs) -> anyhow::Result<()> {
     )
 }
 
-fn run_sim(args: &SimDriverArgs) -> anyhow::Result<()> {
+fn run_sim(args: &SimDriverOptions) -> anyhow::Result<()> {
     check_loop_args(args.rate_hz, args.answer_wait)?;
     let plant_src = config::robot_file(&args.robot, args.config.as_deref(), "plant.toml")?;
     let safety = config::robot_file(&args.robot, args.config.as_deref(), "safety.toml")?;

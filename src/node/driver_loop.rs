@@ -14,8 +14,8 @@ use spine_drivers::{Backend, Dims, SafetyConfig, Supervisor};
 use spine_sim::{ActuatorCommand, JointSample};
 
 use super::driver_core::{DriverCore, DriverCoreConfig};
-use super::secure::{self, AuthArgs, Reloader};
-use super::{run_entropy, shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
+use super::secure::{self, AuthOptions, Reloader};
+use super::{run_entropy, shutdown_flag, stopping, CommonOptions, Health, Heartbeat};
 use crate::auth;
 use crate::config::Source;
 use crate::lcm::Publisher;
@@ -38,8 +38,8 @@ pub(super) struct LoopSpec<'a> {
     pub(super) run_periods: Option<u64>,
     /// The driver's safety.toml.
     pub(super) safety: Source,
-    pub(super) auth: &'a AuthArgs,
-    pub(super) common: &'a CommonArgs,
+    pub(super) auth: &'a AuthOptions,
+    pub(super) common: &'a CommonOptions,
 }
 
 /// A motor command as received, stamped with the local monotonic receipt time.

@@ -10,8 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use crossbeam_channel::{Receiver, RecvTimeoutError};
 
-use super::{shutdown_flag, stopping, CommonArgs, Health, Heartbeat};
-use crate::cli_values::{self, Real, Whole};
+use super::{shutdown_flag, stopping, CommonOptions, Health, Heartbeat};
 use crate::eventlog::LogWriter;
 use crate::lcm::{Lcm, Received};
 use crate::timing::{now_utime, LoopReport};
@@ -21,70 +20,48 @@ use crate::timing::{now_utime, LoopReport};
 /// 10 channels x 1 kHz where the 200 KiB default loses about 3 %.
 pub const LOGGER_DEFAULT_URL: &str = "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304";
 
-#[derive(clap::Args, Debug, Clone)]
-#[command(after_help = "Examples:\n  \
-    spine logger --out run.lcmlog\n  \
-    spine logger --out logs/arm.lcmlog --channels 'ARM3/.*' --split-mb 100\n  \
-    spine logger --out quiet.lcmlog --channels '.*/STATUS/.*' --invert")]
-pub struct LoggerArgs {
+/// `spine logger`: what is recorded, where, and how files are split.
+#[derive(Debug, Clone)]
+pub struct LoggerOptions {
     /// Output file. With --split-mb or --rotate-s, files are OUT.000, OUT.001, …
-    #[arg(long, short, value_name = "FILE")]
     pub out: PathBuf,
     /// Append to OUT if it exists (a respawned logger continues its run's log).
-    #[arg(long, conflicts_with = "force")]
     pub append: bool,
     /// Overwrite OUT if it exists. Without --append or --force an existing OUT is kept
     /// and the log goes to the first free OUT.1, OUT.2, … (as lcm-logger's --increment).
-    #[arg(long)]
     pub force: bool,
     /// Record only channels matching this regex (matched against the whole name).
-    #[arg(long, default_value = ".*", value_name = "REGEX")]
     pub channels: String,
     /// Record the channels that do NOT match --channels.
-    #[arg(long)]
     pub invert: bool,
     /// Start a new file after this many MiB (> 0 and ≤ 1048576, i.e. 1 TiB).
-    #[arg(
-        long,
-        value_name = "MIB",
-        value_parser = Real::above(0.0, 1_048_576.0, "MiB").parser()
-    )]
     pub split_mb: Option<f64>,
     /// Start a new file after this many seconds.
-    #[arg(long, value_name = "SECONDS", value_parser = cli_values::SECONDS.parser())]
     pub rotate_s: Option<f64>,
     /// Flush to the OS at least this often, ms (bounds what a kill -9 can lose; 1 to
     /// 3600000).
-    #[arg(
-        long,
-        default_value_t = 100,
-        value_name = "MS",
-        value_parser = cli_values::TIMEOUT_MS.parser()
-    )]
     pub flush_ms: u64,
     /// Messages buffered between the bus and the disk before drops are counted (1 to
     /// 10000000).
-    #[arg(
-        long,
-        default_value_t = 200_000,
-        value_name = "MESSAGES",
-        value_parser = Whole::<usize>::new(1, 10_000_000, "messages").parser()
-    )]
     pub queue: usize,
     /// Robot name, for the status channel prefix.
-    #[arg(long, default_value = "spine")]
     pub robot: String,
-    #[command(flatten)]
-    pub common: CommonArgs,
+    /// Bus, prefix, source id, run length and heartbeat.
+    pub common: CommonOptions,
 }
 
 /// Counters shared between the writer thread and the heartbeat.
 #[derive(Default, Debug)]
 pub struct LoggerCounters {
+    /// Messages written to the log.
     pub written: AtomicU64,
+    /// Messages received but not selected by the channel filter.
     pub filtered: AtomicU64,
+    /// Bytes of message data written.
     pub bytes: AtomicU64,
+    /// Log files opened (more than 1 after splits or rotations).
     pub files: AtomicU64,
+    /// Writes that failed (the message is lost; the logger goes on).
     pub write_errors: AtomicU64,
 }
 
@@ -235,7 +212,8 @@ fn writer_loop(
     Ok(paths)
 }
 
-pub fn run(args: &LoggerArgs) -> anyhow::Result<()> {
+/// `spine logger`: records the selected channels until stopped.
+pub fn run(args: &LoggerOptions) -> anyhow::Result<()> {
     let anchored = format!("^(?:{})$", args.channels);
     let filter = regex::Regex::new(&anchored)
         .with_context(|| format!("--channels {:?} is not a valid regex", args.channels))?;

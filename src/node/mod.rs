@@ -21,48 +21,52 @@ pub mod secure;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-use crate::cli_values;
 use crate::lcm::{Lcm, Publisher};
 use crate::msg::{status_t, Channels};
 use crate::timing::{now_utime, LoopReport};
 
-/// Options every process role takes.
-#[derive(clap::Args, Clone, Debug)]
-pub struct CommonArgs {
-    /// LCM URL. Default: $LCM_DEFAULT_URL, else udpm://239.255.76.67:7667?ttl=0
-    /// (ttl=0 keeps traffic on this host).
-    #[arg(long, value_name = "URL")]
+/// Options every process role takes (`spine ROLE --lcm-url … --prefix …`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CommonOptions {
+    /// LCM URL; `None`: `$LCM_DEFAULT_URL`, else liblcm's default
+    /// (udpm://239.255.76.67:7667?ttl=0, which keeps traffic on this host).
     pub lcm_url: Option<String>,
-    /// Channel prefix (default: the robot name in upper case), e.g. ARM3 gives
-    /// ARM3/JOINT_STATE.
-    #[arg(long, value_name = "PREFIX")]
+    /// Channel prefix; `None`: the robot name in upper case (ARM3 gives ARM3/JOINT_STATE).
     pub prefix: Option<String>,
-    /// Source id stamped on every message (default: derived from the pid and start time).
-    #[arg(long, value_name = "ID", value_parser = cli_values::ANY_I64.parser())]
+    /// Source id stamped on every message; `None`: [`default_source_id`].
     pub source_id: Option<i64>,
-    /// Stop after this many seconds (default: run until SIGINT/SIGTERM).
-    #[arg(long, value_name = "SECONDS", value_parser = cli_values::SECONDS.parser())]
+    /// Stop after this many seconds; `None`: run until SIGINT/SIGTERM.
     pub duration_s: Option<f64>,
-    /// Status heartbeat rate, Hz (0.01 to 1000).
-    #[arg(
-        long,
-        default_value_t = 10.0,
-        value_name = "HZ",
-        value_parser = cli_values::STATUS_HZ.parser()
-    )]
+    /// Status heartbeat rate, Hz.
     pub status_hz: f64,
 }
 
-impl CommonArgs {
+impl Default for CommonOptions {
+    /// The command line's defaults: no overrides, no time limit, 10 Hz heartbeats.
+    fn default() -> CommonOptions {
+        CommonOptions {
+            lcm_url: None,
+            prefix: None,
+            source_id: None,
+            duration_s: None,
+            status_hz: 10.0,
+        }
+    }
+}
+
+impl CommonOptions {
+    /// The channel names of `robot` under the prefix.
     pub fn channels(&self, robot: &str) -> Channels {
         match &self.prefix {
             Some(p) => Channels { prefix: p.clone() },
             None => Channels::for_robot(robot),
         }
     }
+    /// The source id given, else a fresh [`default_source_id`].
     pub fn source_id(&self) -> i64 {
         self.source_id.unwrap_or_else(default_source_id)
     }
+    /// Opens LCM on the URL given (or the default).
     pub fn open_lcm(&self) -> anyhow::Result<Lcm> {
         Lcm::new(self.lcm_url.as_deref()).map_err(anyhow::Error::from)
     }
@@ -110,6 +114,7 @@ pub fn shutdown_flag() -> anyhow::Result<Arc<AtomicBool>> {
     Ok(flag)
 }
 
+/// Whether the [`shutdown_flag`] is set.
 pub fn stopping(flag: &AtomicBool) -> bool {
     flag.load(Ordering::Relaxed)
 }
@@ -119,6 +124,7 @@ pub fn stopping(flag: &AtomicBool) -> bool {
 pub struct Health<'a> {
     /// Role-specific mode number.
     pub mode: i8,
+    /// The mode's name, e.g. "active", "safe-estop".
     pub mode_name: &'a str,
     /// Fault bits.
     pub faults: i32,
@@ -127,6 +133,7 @@ pub struct Health<'a> {
 }
 
 impl<'a> Health<'a> {
+    /// A healthy mode: no faults, no reason.
     pub fn ok(mode: i8, mode_name: &'a str) -> Health<'a> {
         Health {
             mode,
@@ -147,6 +154,8 @@ pub struct Heartbeat {
 }
 
 impl Heartbeat {
+    /// A heartbeat of process `name` in `role` on `channels`' STATUS channel, at `rate_hz`
+    /// (10 Hz when it is not a positive number).
     pub fn new(
         publisher: Publisher,
         channels: &Channels,

@@ -86,7 +86,7 @@ pub fn gave_up_line(name: &str) -> String {
 }
 
 /// The last [`TAIL_LINES`] lines written to `path` after byte `from` (at most
-/// [`TAIL_BYTES`] of them), for saying why a process ended. Empty when there are none
+/// 2048 bytes of them), for saying why a process ended. Empty when there are none
 /// or the file cannot be read.
 pub fn log_tail(path: &Path, from: u64) -> String {
     use std::io::{Read, Seek, SeekFrom};

@@ -13,104 +13,63 @@
 //! its channel belongs to, so a log can be replayed into a controller that checks keys.
 
 use std::collections::{BTreeSet, HashMap};
-use std::io::{BufReader, Read};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
-use super::{shutdown_flag, stopping, CommonArgs};
+use super::secure::AuthOptions;
+use super::{shutdown_flag, stopping, CommonOptions};
 use crate::auth::payload_of;
-use crate::cli_values::{self, Real};
 use crate::eventlog::LogReader;
 use crate::msg::{joint_state_t, motor_command_t, setpoint_t, Message};
-pub use crate::selection::Selection;
+use crate::selection::{open_log, Selection};
 
 pub use super::offline::EXIT_DIVERGED;
 
-#[derive(clap::Args, Debug, Clone)]
-#[command(after_help = "Examples:\n  \
-    spine replay run.lcmlog                                   play everything at 1x\n  \
-    spine replay run.lcmlog --speed 0 --channels 'ARM3/.*'    as fast as possible\n  \
-    spine replay run.lcmlog --channels 'BALANCER/(JOINT_STATE|SETPOINT)' --start-s 1 --end-s 3\n  \
-    spine replay run.lcmlog --remap ARM3/JOINT_STATE=TEST/JOINT_STATE --loop\n  \
-    spine replay --offline run.lcmlog --law npd_plus --robot arm2\n  \
-    spine replay --offline run.lcmlog --law pct --robot arm3 --gains new.toml --tolerance 1e-9\n\n\
-    Offline exit codes: 0 = the law reproduces the logged commands within --tolerance,\n\
-    2 = it diverges (the first divergence is printed), 1 = error (bad log, law, options).\n\
-    --start-s/--end-s are seconds after the first event of the log.\n\n\
-    Signed logs (a stack run with --keys logs spine.signed_t on JOINT_STATE,\n\
-    MOTOR_COMMAND and SETPOINT): --offline reads the wrapped messages (not verified).\n\
-    Timed replay plays the bytes as logged, so a driver or controller run with --keys\n\
-    rejects the replayed envelopes as stale or replayed, by design. To replay a log\n\
-    (signed or plain) into a controller that checks keys, re-sign it on a test bench:\n  \
-    spine replay run.lcmlog --channels 'ARM3/(JOINT_STATE|SETPOINT)' --resign \\\n      \
-    --keys driver.key,brain.key")]
-pub struct ReplayArgs {
+/// `spine replay`: which log, which part of it, and timed playback or offline re-run.
+#[derive(Debug, Clone)]
+pub struct ReplayOptions {
     /// The log file (lcm-logger format).
-    #[arg(value_name = "LOG")]
     pub log: PathBuf,
     /// Playback speed multiplier (0.001 to 1000000); 0 = as fast as possible.
-    #[arg(
-        long,
-        default_value_t = 1.0,
-        value_name = "F",
-        value_parser = Real::closed(1e-3, 1e6, "").or_zero().parser()
-    )]
     pub speed: f64,
     /// Play only channels matching this regex (matched against the whole name).
-    #[arg(long, default_value = ".*", value_name = "REGEX")]
     pub channels: String,
     /// Play the channels that do NOT match --channels.
-    #[arg(long)]
     pub invert: bool,
     /// Publish channel FROM as TO (exact names; repeatable).
-    #[arg(long, value_name = "FROM=TO")]
     pub remap: Vec<String>,
     /// Start this many seconds after the log's first event.
-    #[arg(long, value_name = "SECONDS", value_parser = cli_values::OFFSET_S.parser())]
     pub start_s: Option<f64>,
     /// Stop this many seconds after the log's first event.
-    #[arg(long, value_name = "SECONDS", value_parser = cli_values::OFFSET_S.parser())]
     pub end_s: Option<f64>,
     /// Play the selection again and again (until SIGINT/SIGTERM or --duration-s).
-    #[arg(long = "loop")]
     pub looped: bool,
     /// Do not publish: step a law in-process on the logged states and setpoints and diff
     /// its commands against the logged ones.
-    #[arg(long)]
     pub offline: bool,
     /// Offline: the law (a table of the gains file).
-    #[arg(long, value_name = "LAW")]
     pub law: Option<String>,
     /// Offline: the robot (arm3, arm2, balancer).
-    #[arg(long, value_name = "ROBOT")]
     pub robot: Option<String>,
     /// Offline: the safety file whose windows bound the states the controller answered,
-    /// as `spine controller --safety` (default config/robots/<robot>/safety.toml).
-    #[arg(long, value_name = "FILE")]
+    /// as `spine controller --safety` (default `config/robots/<robot>/safety.toml`).
     pub safety: Option<PathBuf>,
-    /// Offline: gains file (default config/robots/<robot>/gains.toml).
-    #[arg(long, value_name = "FILE")]
+    /// Offline: gains file (default `config/robots/<robot>/gains.toml`).
     pub gains: Option<PathBuf>,
     /// Offline: largest absolute command difference still counted as reproduced (≥ 0).
-    #[arg(
-        long,
-        default_value_t = 0.0,
-        value_name = "X",
-        value_parser = Real::closed(0.0, f64::INFINITY, "").parser()
-    )]
     pub tolerance: f64,
     /// Timed replay: re-sign every message on a protected channel (JOINT_STATE as role
     /// driver, SETPOINT as brain, MOTOR_COMMAND as controller, ESTOP as operator) with
     /// fresh stamps, using the --keys given. Test benches only: whoever holds these keys
     /// can command the robot.
-    #[arg(long)]
     pub resign: bool,
-    #[command(flatten)]
-    pub auth: super::secure::AuthArgs,
-    #[command(flatten)]
-    pub common: CommonArgs,
+    /// Keys and policy.
+    pub auth: AuthOptions,
+    /// Bus, prefix, source id, run length and heartbeat.
+    pub common: CommonOptions,
 }
 
 /// Re-signs logged messages for `--resign`: one signer per (role, source id), each
@@ -173,11 +132,6 @@ impl Resigner {
     }
 }
 
-/// Opens a log for reading; the error names it.
-pub(super) fn open_log(path: &Path) -> anyhow::Result<LogReader<BufReader<std::fs::File>>> {
-    LogReader::open(path).with_context(|| format!("opening log {}", path.display()))
-}
-
 fn report_damage<R: Read>(path: &Path, r: &LogReader<R>) {
     for d in r.damage() {
         eprintln!("spine replay: {}: {d}", path.display());
@@ -185,7 +139,7 @@ fn report_damage<R: Read>(path: &Path, r: &LogReader<R>) {
 }
 
 /// Timed replay onto the bus.
-fn run_live(args: &ReplayArgs) -> anyhow::Result<()> {
+fn run_live(args: &ReplayOptions) -> anyhow::Result<()> {
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         anyhow::bail!("--speed must be a non-negative number, got {}", args.speed);
     }
@@ -301,7 +255,7 @@ fn run_live(args: &ReplayArgs) -> anyhow::Result<()> {
 }
 
 /// `spine replay`. Returns the process exit code (0, or [`EXIT_DIVERGED`] offline).
-pub fn run(args: &ReplayArgs) -> anyhow::Result<i32> {
+pub fn run(args: &ReplayOptions) -> anyhow::Result<i32> {
     if args.offline {
         let robot = args
             .robot

@@ -13,22 +13,22 @@ use crate::lcm::Publisher;
 use crate::msg::Message;
 use crate::timing::now_utime;
 
-/// Key and policy options of a process that signs or checks command channels.
-#[derive(clap::Args, Clone, Debug, Default)]
-pub struct AuthArgs {
-    /// Key file (repeat, or separate with commas, for several roles; mode 0600, made by
-    /// `spine keys generate`). With keys, this process signs what it commands and checks
-    /// what commands it. Re-read on SIGHUP, e.g. after `spine keys rotate`.
-    #[arg(long = "keys", value_name = "FILE", value_delimiter = ',')]
+/// Key and policy options of a process that signs or checks command channels
+/// (`--keys`, `--policy`).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct AuthOptions {
+    /// Key files (mode 0600, made by `spine keys generate`), one or more roles. With
+    /// keys, the process signs what it commands and checks what commands it; they are
+    /// re-read on SIGHUP. Empty: unauthenticated.
     pub keys: Vec<PathBuf>,
     /// Access policy (TOML; example config/auth/policy.toml): which roles and source ids
-    /// may send on which channels. Required with --keys by processes that receive
-    /// commands (driver, controller, deputy). Re-read on SIGHUP.
-    #[arg(long, value_name = "FILE")]
+    /// may send on which channels. Required with keys by processes that receive commands
+    /// (driver, controller, deputy); re-read on SIGHUP.
     pub policy: Option<PathBuf>,
 }
 
-impl AuthArgs {
+impl AuthOptions {
+    /// Whether keys are configured.
     pub fn enabled(&self) -> bool {
         !self.keys.is_empty()
     }
@@ -109,6 +109,7 @@ pub struct Reloader {
 }
 
 impl Reloader {
+    /// Installs the SIGHUP handler.
     pub fn register() -> anyhow::Result<Reloader> {
         let signal = Arc::new(AtomicBool::new(false));
         signal_hook::flag::register(signal_hook::consts::SIGHUP, Arc::clone(&signal))?;
@@ -130,7 +131,7 @@ impl Reloader {
     pub fn reload(
         &mut self,
         name: &str,
-        auth: &AuthArgs,
+        auth: &AuthOptions,
         signer: Option<&mut Signer>,
         verifier: Option<&mut Verifier>,
     ) {
@@ -256,16 +257,16 @@ mod tests {
 
     #[test]
     fn options_are_checked_together() {
-        let none = AuthArgs::default();
+        let none = AuthOptions::default();
         assert!(none.verifier("x").expect("no keys is fine").is_none());
         assert!(none.signer("controller", 1).expect("fine").is_none());
-        let policy_only = AuthArgs {
+        let policy_only = AuthOptions {
             keys: vec![],
             policy: Some("p.toml".into()),
         };
         let e = policy_only.verifier("x").expect_err("policy without keys");
         assert!(e.to_string().contains("without --keys"));
-        let keys_only = AuthArgs {
+        let keys_only = AuthOptions {
             keys: vec!["k.key".into()],
             policy: None,
         };

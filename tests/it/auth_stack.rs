@@ -207,25 +207,11 @@ fn signed_balancer_balances_as_the_unsigned_one_does() {
     assert!(n_signed > 0);
 }
 
-#[test]
-fn a_stray_process_cannot_move_any_actuator() {
-    let _g = common::stack_lock();
-    let k = Keys::new();
-    // 1. a signed arm3 run to steal valid commands from
-    let rec = Session::new("auth-rec");
-    let logger = rec.logger("10");
-    let driver = arm3_signed_driver(&rec, &k, &["--run-s", "1.5", "--duration-s", "20"]);
-    let (controller, brain) = arm3_signed_controller_and_brain(&rec, &k);
-    rec.wait(vec![driver]);
-    rec.stop(vec![controller, brain], logger);
-    let stolen = rec.read("arm3");
-    assert!(stolen.commands.len() > 1000, "{}", logs(&rec.dir));
-
-    // 2. a driver with keys and no controller of its own; the strays try everything
-    let sess = Session::new("auth-stray");
-    let logger = sess.logger("12");
-    let driver = arm3_signed_driver(&sess, &k, &["--duration-s", "9"]);
-    std::thread::sleep(Duration::from_millis(500));
+/// The strays of [`a_stray_process_cannot_move_any_actuator`], each sending motor
+/// commands for 3 s: unsigned, with a key the driver does not know, with a forged copy of
+/// the controller's key, with a key of a role not allowed on commands, and with the
+/// brain's key (not in the driver's key ring).
+fn spawn_strays(sess: &Session, k: &Keys) -> Vec<Child> {
     let stray = |name: &str, extra: &[&str]| {
         let mut a = vec![
             "chaos",
@@ -254,7 +240,7 @@ fn a_stray_process_cannot_move_any_actuator() {
     let forged = k.forged("controller");
     let brain_key = k.path("brain");
     let operator_key = k.path("operator");
-    let strays = vec![
+    vec![
         stray("unsigned", &[]),
         stray("wrong-key", &["--keys", &other]),
         stray("forged-key", &["--keys", &forged]),
@@ -282,46 +268,18 @@ fn a_stray_process_cannot_move_any_actuator() {
                 "1001",
             ],
         ),
-    ];
-    // valid signed commands from the recorded run, replayed by the real lcm-logplayer
-    let player = sess
-        .ns
-        .command("lcm-logplayer")
-        .args(["-e", "^ARM3/MOTOR_COMMAND$"])
-        .arg(&rec.log)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("lcm-logplayer (liblcm-bin)");
-    sess.wait(strays);
-    let mut player = player;
-    let played = player.wait().expect("lcm-logplayer");
-    assert!(played.success());
-    sess.wait(vec![driver]);
-    sess.stop(vec![], logger);
+    ]
+}
 
-    let run = sess.read("arm3");
-    let q0 = Q_U;
-    assert!(run.states.len() > 5000, "{}", logs(&sess.dir));
-    let moved = run
-        .states
-        .iter()
-        .filter(|s| s.q != q0 || s.qd.iter().any(|v| *v != 0.0))
-        .count();
-    assert_eq!(moved, 0, "the arm moved in {moved} states");
-    assert!(
-        run.status_modes
-            .iter()
-            .filter(|(_, n, _)| n.starts_with("driver"))
-            .all(|(_, _, m)| m == "startup"),
-        "the driver left its start-up (safe) mode"
-    );
+/// The driver's last heartbeat after the strays: it accepted none of their commands and
+/// counted each under its reject reason, and the stolen (replayed) commands as stale or
+/// replayed.
+fn check_stray_counters(sess: &Session, run: &Run, replayed: i64) {
     let last = driver_statuses(&sess.log, "ARM3")
         .pop()
         .expect("driver statuses");
     let c = |n: &str| last.1.get(n).copied().unwrap_or(-1);
     let sent = |name: &str| reported(&sess.dir, name, "commands sent");
-    let replayed = stolen.commands.len() as i64;
     eprintln!(
         "sent: unsigned {}, wrong key {}, forged key {}, operator key {}, brain key {}, replayed log {replayed}; \
          driver counted: unsigned {}, unknown_key {}, bad_mac {}, not_authorised {}, stale {}, \
@@ -359,16 +317,72 @@ fn a_stray_process_cannot_move_any_actuator() {
         "the replayed log"
     );
     assert!(c("auth_rejected_stale") > 0);
-    let reason = &status_of(&run, "driver").reason;
+    let reason = &status_of(run, "driver").reason;
     assert!(reason.contains("no valid command"), "{reason:?}");
+}
+
+#[test]
+fn a_stray_process_cannot_move_any_actuator() {
+    let _g = common::stack_lock();
+    let k = Keys::new();
+    // 1. a signed arm3 run to steal valid commands from
+    let rec = Session::new("auth-rec");
+    let logger = rec.logger("10");
+    let driver = arm3_signed_driver(&rec, &k, &["--run-s", "1.5", "--duration-s", "20"]);
+    let (controller, brain) = arm3_signed_controller_and_brain(&rec, &k);
+    rec.wait(vec![driver]);
+    rec.stop(vec![controller, brain], logger);
+    let stolen = rec.read("arm3");
+    assert!(stolen.commands.len() > 1000, "{}", logs(&rec.dir));
+
+    // 2. a driver with keys and no controller of its own; the strays try everything
+    let sess = Session::new("auth-stray");
+    let logger = sess.logger("12");
+    let driver = arm3_signed_driver(&sess, &k, &["--duration-s", "9"]);
+    std::thread::sleep(Duration::from_millis(500));
+    let strays = spawn_strays(&sess, &k);
+    // valid signed commands from the recorded run, replayed by the real lcm-logplayer
+    let player = sess
+        .ns
+        .command("lcm-logplayer")
+        .args(["-e", "^ARM3/MOTOR_COMMAND$"])
+        .arg(&rec.log)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("lcm-logplayer (liblcm-bin)");
+    sess.wait(strays);
+    let mut player = player;
+    let played = player.wait().expect("lcm-logplayer");
+    assert!(played.success());
+    sess.wait(vec![driver]);
+    sess.stop(vec![], logger);
+
+    let run = sess.read("arm3");
+    let q0 = Q_U;
+    assert!(run.states.len() > 5000, "{}", logs(&sess.dir));
+    let moved = run
+        .states
+        .iter()
+        .filter(|s| s.q != q0 || s.qd.iter().any(|v| *v != 0.0))
+        .count();
+    assert_eq!(moved, 0, "the arm moved in {moved} states");
+    assert!(
+        run.status_modes
+            .iter()
+            .filter(|(_, n, _)| n.starts_with("driver"))
+            .all(|(_, _, m)| m == "startup"),
+        "the driver left its start-up (safe) mode"
+    );
+    check_stray_counters(&sess, &run, stolen.commands.len() as i64);
 }
 
 /// Largest difference between a run's tracking error and the in-process run's, rad, and
 /// how many states were compared.
 fn diff_from_in_process(run: &Run, spec: &StackSpec<'_>) -> (f64, usize) {
     let local = errors_of(&in_process(spec), spec.robot, spec.scenario);
-    let mut sc =
-        spine::node::brain::Scenario::parse(spec.robot, Some(spec.scenario)).expect("scenario");
+    let mut sc = spine_controllers::scenario::Scenario::parse(spec.robot, Some(spec.scenario))
+        .expect("scenario");
     let errs = run.tracking_errors(&mut sc).expect("errors");
     let max = errs
         .iter()
@@ -577,11 +591,9 @@ fn estop_asserts_unsigned_but_releases_only_signed() {
     assert!(last["auth_rejected_unsigned"] >= 3, "the unsigned releases");
 }
 
-#[test]
-fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
-    let _g = common::stack_lock();
-    let k = Keys::new();
-    // each "host" has its own copy of the controller key, as after scp
+/// Each "host" its own copy of the controller key, as after scp: the actuators' and the
+/// cerebellum's key file paths.
+fn host_key_copies(k: &Keys) -> (String, String) {
     let (act, cer) = (k.dir.join("actuators"), k.dir.join("cerebellum"));
     for d in [&act, &cer] {
         std::fs::create_dir_all(d).expect("mkdir");
@@ -598,10 +610,18 @@ fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
         .to_str()
         .expect("utf8")
         .to_owned();
-    let old_id = k.key_id("controller");
-    let policy = k.policy();
-    let sess = Session::new("auth-rotate");
-    let logger = sess.logger("20");
+    (act_key, cer_key)
+}
+
+/// A signed balancer: the driver with the actuators' copy of the controller key, the
+/// controller (source 1001) with the cerebellum's, and the brain standing.
+fn spawn_signed_balancer(
+    sess: &Session,
+    k: &Keys,
+    act_key: &str,
+    cer_key: &str,
+    policy: &str,
+) -> (Child, Child, Child) {
     let dkeys = format!("{act_key},{},{}", k.path("operator"), k.path("driver"));
     let driver = sess.spawn(
         "driver",
@@ -619,7 +639,7 @@ fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
             "--keys",
             &dkeys,
             "--policy",
-            &policy,
+            policy,
         ],
     );
     let ckeys = format!("{cer_key},{},{}", k.path("brain"), k.path("driver"));
@@ -633,7 +653,7 @@ fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
             "--keys",
             &ckeys,
             "--policy",
-            &policy,
+            policy,
             "--source-id",
             "1001",
         ],
@@ -642,11 +662,21 @@ fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
     let mut b = vec!["brain", "--robot", "balancer", "--scenario", "stand"];
     b.extend(bargs.iter().map(String::as_str));
     let brain = sess.spawn("brain", &b);
-    std::thread::sleep(Duration::from_millis(3000));
-    // rotate: verifiers first, then the signer, within the 3 s overlap
+    (driver, controller, brain)
+}
+
+/// `spine keys rotate --overlap-s 3` on the cerebellum's key, the new file to the
+/// driver's host (SIGHUP), and 0.5 s later to the controller's (SIGHUP).
+fn rotate_controller_key(
+    k: &Keys,
+    act_key: &str,
+    cer_key: &str,
+    driver: &Child,
+    controller: &Child,
+) {
     let new_file = k.dir.join("controller.key.new");
     let out = Command::new(spine_bin())
-        .args(["keys", "rotate", "--in", &cer_key, "--out"])
+        .args(["keys", "rotate", "--in", cer_key, "--out"])
         .arg(&new_file)
         .args(["--overlap-s", "3"])
         .output()
@@ -657,33 +687,17 @@ fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
         String::from_utf8_lossy(&out.stderr)
     );
     let text = std::fs::read_to_string(&new_file).expect("new key file");
-    write_secret(Path::new(&act_key), &text);
-    sighup(&driver);
+    write_secret(Path::new(act_key), &text);
+    sighup(driver);
     std::thread::sleep(Duration::from_millis(500));
-    write_secret(Path::new(&cer_key), &text);
-    sighup(&controller);
-    // after the overlap the old key is refused
-    std::thread::sleep(Duration::from_millis(3500));
-    let old = sess.spawn(
-        "old-key",
-        &[
-            "chaos",
-            "command",
-            "--robot",
-            "balancer",
-            "--values",
-            "0,0",
-            "--keys",
-            &k.path("controller"),
-            "--duration-s",
-            "0.5",
-        ],
-    );
-    sess.wait(vec![old, driver]);
-    sess.stop(vec![controller, brain], logger);
+    write_secret(Path::new(cer_key), &text);
+    sighup(controller);
+}
 
-    // the key ids of the commands, in log order, and the largest gap between commands
-    let mut r = LogReader::open(&sess.log).expect("log");
+/// The key ids of the controller's commands (source 1001) in log order, each once per
+/// change, and the largest gap between them, µs.
+fn command_key_ids(log: &Path) -> (Vec<String>, i64) {
+    let mut r = LogReader::open(log).expect("log");
     let mut ids: Vec<String> = Vec::new();
     let (mut prev, mut gap_us) = (None::<i64>, 0i64);
     while let Some(ev) = r.next_event().expect("read") {
@@ -705,6 +719,44 @@ fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
         }
         prev = Some(ev.utime);
     }
+    (ids, gap_us)
+}
+
+#[test]
+fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
+    let _g = common::stack_lock();
+    let k = Keys::new();
+    let (act_key, cer_key) = host_key_copies(&k);
+    let old_id = k.key_id("controller");
+    let policy = k.policy();
+    let sess = Session::new("auth-rotate");
+    let logger = sess.logger("20");
+    let (driver, controller, brain) = spawn_signed_balancer(&sess, &k, &act_key, &cer_key, &policy);
+    std::thread::sleep(Duration::from_millis(3000));
+    // rotate: verifiers first, then the signer, within the 3 s overlap
+    rotate_controller_key(&k, &act_key, &cer_key, &driver, &controller);
+    // after the overlap the old key is refused
+    std::thread::sleep(Duration::from_millis(3500));
+    let old = sess.spawn(
+        "old-key",
+        &[
+            "chaos",
+            "command",
+            "--robot",
+            "balancer",
+            "--values",
+            "0,0",
+            "--keys",
+            &k.path("controller"),
+            "--duration-s",
+            "0.5",
+        ],
+    );
+    sess.wait(vec![old, driver]);
+    sess.stop(vec![controller, brain], logger);
+
+    // the key ids of the commands, in log order, and the largest gap between commands
+    let (ids, gap_us) = command_key_ids(&sess.log);
     let run = sess.read("balancer");
     let tilt_late = run
         .states

@@ -11,7 +11,7 @@ use std::time::Duration;
 use common::stack::{errors_of, in_process, run_stack, Session, StackSpec, ThreeHosts};
 use spine::analysis::{self, Run};
 use spine::msg::Channels;
-use spine::node::brain::Scenario;
+use spine_controllers::scenario::Scenario;
 use spine_sim::arm3::{QD_U, QD_UP, Q_P, Q_U};
 
 fn close(lcm: f64, local: f64, rel: f64, abs: f64) -> bool {

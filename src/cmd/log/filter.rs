@@ -7,9 +7,9 @@ use std::path::Path;
 
 use anyhow::Context;
 use spine::eventlog::LogWriter;
-use spine::selection::Selection;
+use spine::selection::{open_log, Selection};
 
-use super::{damage_exit, open, seen_selected, FilterArgs};
+use super::{damage_exit, seen_selected, FilterArgs};
 
 /// `log filter --drop-fraction`: drops a reproducible pseudo-random fraction of the
 /// events on some channels.
@@ -18,7 +18,7 @@ pub(super) struct Dropper {
     fraction: f64,
     state: u64,
     /// Events dropped so far.
-    pub dropped: u64,
+    pub(crate) dropped: u64,
 }
 
 impl Dropper {
@@ -63,7 +63,7 @@ pub(super) fn filter(
     sel: &Selection,
     dropper: &mut Dropper,
 ) -> anyhow::Result<(u64, u64, Vec<String>)> {
-    let mut r = open(input)?;
+    let mut r = open_log(input)?;
     let mut w =
         LogWriter::create(output).with_context(|| format!("creating log {}", output.display()))?;
     let (mut kept, mut read) = (0u64, 0u64);

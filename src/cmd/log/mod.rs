@@ -5,7 +5,8 @@
 //! seq, utime, key id: **not verified**, the tools hold no keys) and the message inside
 //! it, decoded by its payload fingerprint ([`unwrap_decode`]); `filter` copies bytes.
 //!
-//! Decoding lives in [`spine::inspect`]; `filter` and `plot` have modules of their own.
+//! Decoding lives in [`spine::inspect`], field paths and figures in [`spine::plot`];
+//! `filter` and `plot` have modules of their own.
 //!
 //! Exit codes: 0 = done, the log is intact; [`EXIT_DAMAGED`] (2) = done, but the log is
 //! damaged (a cut-off last event or garbage between events; everything readable was
@@ -24,16 +25,16 @@ use spine::cli_values::{Real, Whole, OFFSET_S};
 use spine::eventlog::{LogEvent, LogReader};
 use spine::inspect::{fingerprint, type_db, type_names, unwrap_decode, Envelope};
 use spine::msg::Message;
-use spine::selection::Selection;
+use spine::selection::{open_log, Selection};
 
 /// Exit code when a log was read up to damage (see the module docs).
-pub const EXIT_DAMAGED: i32 = 2;
+pub(crate) const EXIT_DAMAGED: i32 = 2;
 
 mod filter;
 mod plot;
 
 #[derive(clap::Subcommand, Debug, Clone)]
-pub enum LogCmd {
+pub(crate) enum LogCmd {
     /// Channels, message counts, rates, duration and types of a log; damage is reported.
     #[command(after_help = "Examples:\n  \
         spine log info run.lcmlog\n  \
@@ -71,56 +72,56 @@ pub enum LogCmd {
 }
 
 #[derive(clap::Args, Debug, Clone)]
-pub struct InfoArgs {
+pub(crate) struct InfoArgs {
     /// The log file.
-    pub log: PathBuf,
+    pub(crate) log: PathBuf,
     /// More LCM type files to identify messages by.
     #[arg(long, value_name = "FILE.lcm", num_args = 1..)]
-    pub types: Vec<PathBuf>,
+    pub(crate) types: Vec<PathBuf>,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum DumpFormat {
+pub(crate) enum DumpFormat {
     Jsonl,
     Csv,
 }
 
 #[derive(clap::Args, Debug, Clone)]
-pub struct DumpArgs {
+pub(crate) struct DumpArgs {
     /// The log file.
-    pub log: PathBuf,
+    pub(crate) log: PathBuf,
     /// Only channels matching this regex (whole name). `--channel` is an old name of it.
     #[arg(long, alias = "channel", default_value = ".*", value_name = "REGEX")]
-    pub channels: String,
+    pub(crate) channels: String,
     /// Output format. CSV needs one column layout: select one channel.
     #[arg(long, value_enum, default_value_t = DumpFormat::Jsonl)]
-    pub format: DumpFormat,
+    pub(crate) format: DumpFormat,
     /// More LCM type files to decode with.
     #[arg(long, value_name = "FILE.lcm", num_args = 1..)]
-    pub types: Vec<PathBuf>,
+    pub(crate) types: Vec<PathBuf>,
     /// Write here instead of stdout.
     #[arg(long, short, value_name = "FILE")]
-    pub out: Option<PathBuf>,
+    pub(crate) out: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug, Clone)]
-pub struct FilterArgs {
+pub(crate) struct FilterArgs {
     /// Input log.
-    pub input: PathBuf,
+    pub(crate) input: PathBuf,
     /// Output log (created or truncated).
-    pub output: PathBuf,
+    pub(crate) output: PathBuf,
     /// Keep channels matching this regex (whole name).
     #[arg(long, default_value = ".*", value_name = "REGEX")]
-    pub channels: String,
+    pub(crate) channels: String,
     /// Keep the channels that do NOT match --channels.
     #[arg(long)]
-    pub invert: bool,
+    pub(crate) invert: bool,
     /// Keep events from this many seconds after the first event on.
     #[arg(long, value_name = "SECONDS", value_parser = OFFSET_S.parser())]
-    pub start_s: Option<f64>,
+    pub(crate) start_s: Option<f64>,
     /// Keep events up to this many seconds after the first event.
     #[arg(long, value_name = "SECONDS", value_parser = OFFSET_S.parser())]
-    pub end_s: Option<f64>,
+    pub(crate) end_s: Option<f64>,
     /// Drop this fraction (0 to 1) of the kept events on the --drop-channels, chosen
     /// pseudo-randomly: the log of a lossy logger, to test replay against.
     #[arg(
@@ -129,10 +130,10 @@ pub struct FilterArgs {
         value_name = "F",
         value_parser = Real::closed(0.0, 1.0, "").parser()
     )]
-    pub drop_fraction: f64,
+    pub(crate) drop_fraction: f64,
     /// The channels --drop-fraction applies to (regex, whole name).
     #[arg(long, default_value = ".*", value_name = "REGEX")]
-    pub drop_channels: String,
+    pub(crate) drop_channels: String,
     /// Seed of --drop-fraction's choice: the same seed drops the same events.
     #[arg(
         long,
@@ -140,29 +141,25 @@ pub struct FilterArgs {
         value_name = "N",
         value_parser = Whole::<u64>::new(0, u64::MAX, "").parser()
     )]
-    pub seed: u64,
+    pub(crate) seed: u64,
 }
 
 #[derive(clap::Args, Debug, Clone)]
-pub struct PlotArgs {
+pub(crate) struct PlotArgs {
     /// The log file.
-    pub log: PathBuf,
+    pub(crate) log: PathBuf,
     /// The channel (exact name).
     #[arg(long)]
-    pub channel: String,
+    pub(crate) channel: String,
     /// A numeric field: `name`, `name[i]`, `a.b[i][j]` (repeatable).
     #[arg(long, required = true)]
-    pub field: Vec<String>,
+    pub(crate) field: Vec<String>,
     /// Output PNG.
     #[arg(long, short)]
-    pub out: PathBuf,
+    pub(crate) out: PathBuf,
     /// More LCM type files to decode with.
     #[arg(long, value_name = "FILE.lcm", num_args = 1..)]
-    pub types: Vec<PathBuf>,
-}
-
-fn open(path: &Path) -> anyhow::Result<LogReader<std::io::BufReader<std::fs::File>>> {
-    LogReader::open(path).with_context(|| format!("opening log {}", path.display()))
+    pub(crate) types: Vec<PathBuf>,
 }
 
 fn damage_code<R: Read>(what: &str, path: &Path, r: &LogReader<R>) -> i32 {
@@ -196,22 +193,22 @@ fn seen_selected(sel: &Selection, seen: &mut BTreeSet<String>, channel: &str) ->
 
 /// Per-channel summary of a log.
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct ChannelInfo {
-    pub events: u64,
-    pub bytes: u64,
-    pub first_utime: i64,
-    pub last_utime: i64,
+pub(crate) struct ChannelInfo {
+    pub(crate) events: u64,
+    pub(crate) bytes: u64,
+    pub(crate) first_utime: i64,
+    pub(crate) last_utime: i64,
     /// Fingerprints seen, with counts.
-    pub fingerprints: BTreeMap<u64, u64>,
+    pub(crate) fingerprints: BTreeMap<u64, u64>,
     /// Events shorter than a fingerprint.
-    pub short: u64,
+    pub(crate) short: u64,
     /// Inside `spine.signed_t` envelopes: the wrapped types' fingerprints, with counts.
-    pub signed_inner: BTreeMap<u64, u64>,
+    pub(crate) signed_inner: BTreeMap<u64, u64>,
 }
 
 impl ChannelInfo {
     /// Messages per second between the first and last event.
-    pub fn rate_hz(&self) -> f64 {
+    pub(crate) fn rate_hz(&self) -> f64 {
         if self.events < 2 || self.last_utime <= self.first_utime {
             return 0.0;
         }
@@ -221,24 +218,24 @@ impl ChannelInfo {
 
 /// A whole log's summary.
 #[derive(Clone, Debug, Default)]
-pub struct LogInfo {
-    pub channels: BTreeMap<String, ChannelInfo>,
-    pub events: u64,
-    pub first_utime: Option<i64>,
-    pub last_utime: i64,
-    pub damage: Vec<String>,
+pub(crate) struct LogInfo {
+    pub(crate) channels: BTreeMap<String, ChannelInfo>,
+    pub(crate) events: u64,
+    pub(crate) first_utime: Option<i64>,
+    pub(crate) last_utime: i64,
+    pub(crate) damage: Vec<String>,
 }
 
 impl LogInfo {
-    pub fn duration_s(&self) -> f64 {
+    pub(crate) fn duration_s(&self) -> f64 {
         self.first_utime
             .map_or(0.0, |f| (self.last_utime - f) as f64 * 1e-6)
     }
 }
 
 /// Reads a log's summary (without decoding messages).
-pub fn info(path: &Path) -> anyhow::Result<LogInfo> {
-    let mut r = open(path)?;
+pub(crate) fn info(path: &Path) -> anyhow::Result<LogInfo> {
+    let mut r = open_log(path)?;
     let mut out = LogInfo::default();
     while let Some(ev) = r.next_event().context("reading the log")? {
         out.events += 1;
@@ -392,7 +389,7 @@ fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
         None => Box::new(std::io::stdout().lock()),
     };
     let mut w = BufWriter::new(sink);
-    let mut r = open(&a.log)?;
+    let mut r = open_log(&a.log)?;
     let mut undecodable = 0u64;
     let mut n = 0u64;
     let mut seen = BTreeSet::new();
@@ -481,7 +478,7 @@ fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
     Ok(damage_code("dump", &a.log, &r))
 }
 
-pub fn run(cmd: &LogCmd) -> anyhow::Result<i32> {
+pub(crate) fn run(cmd: &LogCmd) -> anyhow::Result<i32> {
     match cmd {
         LogCmd::Info(a) => run_info(a),
         LogCmd::Dump(a) => run_dump(a),
@@ -492,10 +489,10 @@ pub fn run(cmd: &LogCmd) -> anyhow::Result<i32> {
 
 #[cfg(test)]
 mod tests {
-    use super::plot::{field_value, parse_field};
     use super::*;
     use spine::inspect::decode;
     use spine::msg::{joint_state_t, Message};
+    use spine::plot::{field_value, parse_field};
 
     #[test]
     fn builtin_types_decode_generated_bytes() {

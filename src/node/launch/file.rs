@@ -5,16 +5,20 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+/// A launch file: the run's name and length, and its processes in start order.
 #[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct LaunchFile {
+    /// The run's name (run folders are `<name>-<timestamp>`).
     pub name: String,
     /// Robot whose channels the summary reads.
     pub robot: Option<String>,
     /// Brain scenario, for tracking errors in the summary.
     pub scenario: Option<String>,
+    /// Run length, s (default 10).
     #[serde(default = "default_duration")]
     pub duration_s: f64,
+    /// Folder under which run folders are made (default runs/).
     pub run_root: Option<PathBuf>,
     /// Seconds to wait after each of SIGINT and SIGTERM.
     #[serde(
@@ -22,6 +26,7 @@ pub struct LaunchFile {
         deserialize_with = "crate::cli_values::de_offset_s"
     )]
     pub stop_timeout_s: f64,
+    /// The `[[process]]` entries, in start order.
     #[serde(rename = "process")]
     pub processes: Vec<ProcessSpec>,
 }
@@ -33,9 +38,11 @@ fn default_stop_timeout() -> f64 {
     2.0
 }
 
+/// One `[[process]]` of a launch file.
 #[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct ProcessSpec {
+    /// Its name, unique in the file (its log is `<name>.log`).
     pub name: String,
     /// Arguments to `spine`.
     pub args: Vec<String>,

@@ -15,44 +15,29 @@ mod summary;
 pub use file::{LaunchFile, ProcessSpec};
 
 use super::procs::{self, gave_up_line, stop_child, Respawn, MAX_QUICK_EXITS};
+use super::secure::AuthOptions;
 use super::{shutdown_flag, stopping};
 
 use crate::msg::{deputy_info_t, deputy_orders_t, deputy_proc_order_t, Channels};
 
-#[derive(clap::Args, Debug, Clone)]
-#[command(after_help = "Example launch file:\n\n  \
-    name = \"balancer\"\n  robot = \"balancer\"\n  duration_s = 10.0\n\n  \
-    [[process]]\n  name = \"logger\"\n  args = [\"logger\", \"--out\", \"{run}/run.lcmlog\"]\n\n  \
-    [[process]]\n  name = \"driver\"\n  args = [\"driver\", \"sim\", \"--robot\", \"balancer\", \"--q0\", \"0,0.1,0.1,0\"]\n  respawn = true\n\n\
-    `{run}` in arguments becomes the run folder. Each process runs `spine ARGS...`.\n\n\
-    Examples:\n  \
-    spine launch launch/balancer.toml\n  \
-    spine launch balancer                                               the built-in copy, from any folder\n  \
-    spine launch launch/balancer.toml --duration-s 5 --run-dir /tmp/runs\n  \
-    spine launch launch/balancer-signed.toml --run-folder runs/signed   keys in runs/signed/keys/ first\n  \
-    spine launch tests/launch/multihost.toml                            with a deputy on each host")]
-pub struct LaunchArgs {
+/// `spine launch`: the launch file and where the run goes.
+#[derive(Debug, Clone)]
+pub struct LaunchOptions {
     /// The launch file (TOML); a name that is no file, such as `balancer` or
     /// `launch/balancer.toml` outside a checkout, is the built-in launch file of that name.
     pub file: PathBuf,
     /// Override the run length, s.
-    #[arg(long, value_name = "SECONDS", value_parser = crate::cli_values::SECONDS.parser())]
     pub duration_s: Option<f64>,
     /// Folder under which the run folder is created (default: the file's `run_root`, else runs/).
-    #[arg(long, value_name = "DIR")]
     pub run_dir: Option<PathBuf>,
-    /// Exact run folder to use (created; default: <run-dir>/<name>-<timestamp>).
-    #[arg(long, value_name = "DIR")]
+    /// Exact run folder to use (created; default: `<run-dir>/<name>-<timestamp>`).
     pub run_folder: Option<PathBuf>,
     /// Skip the summary, CSV and figures.
-    #[arg(long)]
     pub no_summary: bool,
     /// With --keys: sign the deputies' orders with a key of this role.
-    #[arg(long, default_value = "sheriff", value_name = "ROLE")]
     pub sign_as: String,
     /// --keys: the sheriff's key, for deputies that check orders (--policy is not used).
-    #[command(flatten)]
-    pub auth: super::secure::AuthArgs,
+    pub auth: AuthOptions,
 }
 
 /// Latest report of a remote process by its deputy, for this launch.
@@ -336,7 +321,9 @@ fn follow_remote(p: &mut Proc, host: &str, now: RemoteState, started: Instant) {
     p.remote_state = Some(now);
 }
 
-pub fn run(args: &LaunchArgs) -> anyhow::Result<()> {
+/// `spine launch`: starts the file's processes (here or through deputies), supervises
+/// them for the run's length, stops them and writes the summary.
+pub fn run(args: &LaunchOptions) -> anyhow::Result<()> {
     let file = LaunchFile::parse(&crate::config::launch_file(&args.file)?)?;
     let duration = args.duration_s.unwrap_or(file.duration_s);
     if !(duration.is_finite() && duration > 0.0) {
@@ -517,7 +504,7 @@ impl Sheriff {
     fn new(
         name: &str,
         run_dir: &Path,
-        auth: &super::secure::AuthArgs,
+        auth: &AuthOptions,
         sign_as: &str,
     ) -> anyhow::Result<Sheriff> {
         let source_id = super::default_source_id();

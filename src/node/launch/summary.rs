@@ -8,7 +8,7 @@ use anyhow::Context;
 use super::{LaunchFile, Proc};
 use crate::analysis::{self, Run};
 use crate::msg::Channels;
-use crate::node::brain::Scenario;
+use spine_controllers::scenario::Scenario;
 
 pub(super) fn summarize(file: &LaunchFile, run_dir: &Path, procs: &[Proc]) -> anyhow::Result<()> {
     let Some(robot) = &file.robot else {
@@ -95,7 +95,7 @@ pub(super) fn summarize(file: &LaunchFile, run_dir: &Path, procs: &[Proc]) -> an
     let csv = run_dir.join("joint_state.csv");
     analysis::write_states_csv(&run, &csv)?;
     let png = run_dir.join(format!("{robot}.png"));
-    analysis::write_states_figure(&run, &png, &format!("{} over LCM", file.name))?;
+    crate::plot::write_states_figure(&run, &png, &format!("{} over LCM", file.name))?;
     let summary = run_dir.join("summary.md");
     std::fs::write(&summary, &md).with_context(|| format!("writing {}", summary.display()))?;
     println!(

@@ -28,13 +28,13 @@ use spine_controllers::{DynLaw, Setpoint};
 
 use super::control_core::{ControllerCore, StateOutcome};
 use super::controller::Sample;
-use super::replay::open_log;
 use crate::auth::payload_of;
 use crate::msg::{
     joint_state_t, motor_command_t, setpoint_t, Channels, LawInputs, Message,
     PRE_INPUTS_COMMAND_FINGERPRINT,
 };
 use crate::progress::Steps;
+use crate::selection::open_log;
 
 /// Exit code of `spine replay --offline` when the replayed commands differ from the logged
 /// ones by more than `--tolerance` (1 is any other error).
@@ -56,10 +56,12 @@ pub struct Divergence {
     /// Joint index (into value/k4/qdd_ref), or None when the difference is not per joint.
     pub joint: Option<usize>,
     /// Which part differs: "value", "k4", "qdd_ref", "mode", "value length", …, or
-    /// "not reproduced: <why>" when the law gave no command although its inputs are in
+    /// `"not reproduced: <why>"` when the law gave no command although its inputs are in
     /// the log.
     pub what: String,
+    /// The logged command's value.
     pub logged: f64,
+    /// The replayed law's value.
     pub replayed: f64,
 }
 
@@ -99,16 +101,21 @@ pub struct OfflineReport {
     pub not_reproduced: u64,
     /// Commands whose mode differs.
     pub mode_mismatches: u64,
+    /// Joint states in the log.
     pub states: u64,
+    /// Setpoint samples in the log.
     pub setpoints: u64,
+    /// Motor commands in the log.
     pub logged_commands: u64,
     /// Controllers (command source ids) in the log.
     pub sources: u64,
+    /// Steps the replayed law refused (e.g. a non-finite command).
     pub law_errors: u64,
     /// Messages on the three channels that do not decode as their type.
     pub undecodable: u64,
     /// Of those, commands of the `motor_command_t` that did not name its inputs yet.
     pub pre_inputs_commands: u64,
+    /// The first command replay and log disagree on beyond the tolerance, if any.
     pub first_divergence: Option<Divergence>,
     /// Damage found in the log.
     pub damage: Vec<String>,

@@ -10,7 +10,7 @@ use super::netns::NetNs;
 use super::spine_bin;
 use spine::analysis::Run;
 use spine::msg::Channels;
-use spine::node::brain::Scenario;
+use spine_controllers::scenario::Scenario;
 use spine_sim::arm3::Q_U;
 
 /// The repository root (tests run processes from there so config/ is found).
