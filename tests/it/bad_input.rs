@@ -55,6 +55,137 @@ fn write_log(path: &Path, n: i64) {
     w.into_inner().expect("flush log");
 }
 
+/// Where the path cases point for a missing file or folder.
+const MISSING: &str = "/nonexistent/spine-test";
+
+/// `MISSING/leaf`.
+fn m(leaf: &str) -> String {
+    format!("{MISSING}/{leaf}")
+}
+
+/// One case of [`file_errors_name_their_path`]: the arguments, and the path the error
+/// must name.
+fn case(args: &[&str], path: &str) -> (Vec<String>, String) {
+    (
+        args.iter().map(|a| (*a).to_owned()).collect(),
+        path.to_owned(),
+    )
+}
+
+/// The commands of [`file_errors_name_their_path`], each given a path it cannot use
+/// (missing, unwritable, or a file where a folder should be), with that path. The
+/// seventh (index 6) writes a figure into a missing folder.
+fn path_cases(log: &str, file: &str, launch: &str, lcm_file: &str) -> Vec<(Vec<String>, String)> {
+    let plot = [
+        "log",
+        "plot",
+        log,
+        "--channel",
+        "T/JOINT_STATE",
+        "--field",
+        "position[0]",
+        "-o",
+        "/nonexistent/dir/x.png",
+    ];
+    let offline = [
+        "replay",
+        "--offline",
+        "--robot",
+        "arm2",
+        "--law",
+        "npd_plus",
+        "--gains",
+        &m("gains.toml"),
+        log,
+    ];
+    let serial = [
+        "driver",
+        "serial",
+        "--robot",
+        "balancer",
+        "--hw",
+        &m("hw.toml"),
+        "--port",
+        "/dev/null",
+    ];
+    let keys = [
+        "driver",
+        "sim",
+        "--robot",
+        "arm3",
+        "--keys",
+        &m("k.key"),
+        "--policy",
+        &m("policy.toml"),
+    ];
+    let gains = [
+        "controller",
+        "pd",
+        "--robot",
+        "arm3",
+        "--gains",
+        &m("g.toml"),
+    ];
+    vec![
+        case(&["experiment", "all", "--out", "/proc/foo"], "/proc/foo"),
+        case(&["experiment", "seed000", "--out", file], file),
+        case(&["log", "info", &m("x.lcmlog")], &m("x.lcmlog")),
+        case(&["log", "info", log, "--types", &m("t.lcm")], &m("t.lcm")),
+        case(
+            &["log", "dump", log, "-o", &m("out.jsonl")],
+            &m("out.jsonl"),
+        ),
+        case(&["log", "filter", log, &m("out.lcmlog")], &m("out.lcmlog")),
+        case(&plot, "/nonexistent/dir/x.png"),
+        case(&["replay", &m("x.lcmlog")], &m("x.lcmlog")),
+        case(&offline, &m("gains.toml")),
+        case(&["lqr", "--matrices", &m("m.toml")], &m("m.toml")),
+        case(&["launch", &m("l.toml")], &m("l.toml")),
+        case(&["launch", launch, "--run-folder", file], file),
+        case(
+            &["keys", "generate", "--role", "x", "--out", &m("k.key")],
+            &m("k.key"),
+        ),
+        case(&["keys", "fingerprint", &m("k.key")], &m("k.key")),
+        case(&["lcm-gen", "--fingerprints", &m("a.lcm")], &m("a.lcm")),
+        case(&["lcm-gen", "--rust", "-o", "/proc/x", lcm_file], "/proc/x"),
+        case(
+            &["driver", "sim", "--robot", "balancer", "--config", MISSING],
+            &m("plant.toml"),
+        ),
+        case(&serial, &m("hw.toml")),
+        case(
+            &[
+                "driver",
+                "linux",
+                "--robot",
+                "arm2",
+                "--config",
+                &m("hw.toml"),
+            ],
+            &m("hw.toml"),
+        ),
+        case(&keys, &m("policy.toml")),
+        case(&gains, &m("g.toml")),
+        case(
+            &[
+                "board-emulator",
+                "--pty",
+                "--robot",
+                "balancer",
+                "--hw",
+                &m("hw.toml"),
+            ],
+            &m("hw.toml"),
+        ),
+        case(&["bench", "table", "--input", &m("r.jsonl")], &m("r.jsonl")),
+        case(
+            &["deputy", "--host", "h1", "--log-dir", "/proc/spine-logs"],
+            "/proc/spine-logs",
+        ),
+    ]
+}
+
 #[test]
 fn file_errors_name_their_path() {
     let d = tmpdir();
@@ -68,224 +199,8 @@ fn file_errors_name_their_path() {
         "name = \"one\"\n[[process]]\nname = \"a\"\nargs = [\"lqr\", \"--model\", \"balancer-paper\"]\n",
     )
     .expect("launch file");
-    let missing = "/nonexistent/spine-test";
-    let m = |leaf: &str| format!("{missing}/{leaf}");
     let lcm_file = root().join("lcmtypes/estop_t.lcm");
-    // (arguments, the path the error must name)
-    let cases: Vec<(Vec<String>, String)> = vec![
-        (
-            vec![
-                "experiment".into(),
-                "all".into(),
-                "--out".into(),
-                "/proc/foo".into(),
-            ],
-            "/proc/foo".into(),
-        ),
-        (
-            vec![
-                "experiment".into(),
-                "seed000".into(),
-                "--out".into(),
-                s(&file).into(),
-            ],
-            s(&file).into(),
-        ),
-        (
-            vec!["log".into(), "info".into(), m("x.lcmlog")],
-            m("x.lcmlog"),
-        ),
-        (
-            vec![
-                "log".into(),
-                "info".into(),
-                s(&log).into(),
-                "--types".into(),
-                m("t.lcm"),
-            ],
-            m("t.lcm"),
-        ),
-        (
-            vec![
-                "log".into(),
-                "dump".into(),
-                s(&log).into(),
-                "-o".into(),
-                m("out.jsonl"),
-            ],
-            m("out.jsonl"),
-        ),
-        (
-            vec![
-                "log".into(),
-                "filter".into(),
-                s(&log).into(),
-                m("out.lcmlog"),
-            ],
-            m("out.lcmlog"),
-        ),
-        (
-            vec![
-                "log".into(),
-                "plot".into(),
-                s(&log).into(),
-                "--channel".into(),
-                "T/JOINT_STATE".into(),
-                "--field".into(),
-                "position[0]".into(),
-                "-o".into(),
-                "/nonexistent/dir/x.png".into(),
-            ],
-            "/nonexistent/dir/x.png".into(),
-        ),
-        (vec!["replay".into(), m("x.lcmlog")], m("x.lcmlog")),
-        (
-            vec![
-                "replay".into(),
-                "--offline".into(),
-                "--robot".into(),
-                "arm2".into(),
-                "--law".into(),
-                "npd_plus".into(),
-                "--gains".into(),
-                m("gains.toml"),
-                s(&log).into(),
-            ],
-            m("gains.toml"),
-        ),
-        (
-            vec!["lqr".into(), "--matrices".into(), m("m.toml")],
-            m("m.toml"),
-        ),
-        (vec!["launch".into(), m("l.toml")], m("l.toml")),
-        (
-            vec![
-                "launch".into(),
-                s(&launch).into(),
-                "--run-folder".into(),
-                s(&file).into(),
-            ],
-            s(&file).into(),
-        ),
-        (
-            vec![
-                "keys".into(),
-                "generate".into(),
-                "--role".into(),
-                "x".into(),
-                "--out".into(),
-                m("k.key"),
-            ],
-            m("k.key"),
-        ),
-        (
-            vec!["keys".into(), "fingerprint".into(), m("k.key")],
-            m("k.key"),
-        ),
-        (
-            vec!["lcm-gen".into(), "--fingerprints".into(), m("a.lcm")],
-            m("a.lcm"),
-        ),
-        (
-            vec![
-                "lcm-gen".into(),
-                "--rust".into(),
-                "-o".into(),
-                "/proc/x".into(),
-                s(&lcm_file).into(),
-            ],
-            "/proc/x".into(),
-        ),
-        (
-            vec![
-                "driver".into(),
-                "sim".into(),
-                "--robot".into(),
-                "balancer".into(),
-                "--config".into(),
-                missing.into(),
-            ],
-            m("plant.toml"),
-        ),
-        (
-            vec![
-                "driver".into(),
-                "serial".into(),
-                "--robot".into(),
-                "balancer".into(),
-                "--hw".into(),
-                m("hw.toml"),
-                "--port".into(),
-                "/dev/null".into(),
-            ],
-            m("hw.toml"),
-        ),
-        (
-            vec![
-                "driver".into(),
-                "linux".into(),
-                "--robot".into(),
-                "arm2".into(),
-                "--config".into(),
-                m("hw.toml"),
-            ],
-            m("hw.toml"),
-        ),
-        (
-            vec![
-                "driver".into(),
-                "sim".into(),
-                "--robot".into(),
-                "arm3".into(),
-                "--keys".into(),
-                m("k.key"),
-                "--policy".into(),
-                m("policy.toml"),
-            ],
-            m("policy.toml"),
-        ),
-        (
-            vec![
-                "controller".into(),
-                "pd".into(),
-                "--robot".into(),
-                "arm3".into(),
-                "--gains".into(),
-                m("g.toml"),
-            ],
-            m("g.toml"),
-        ),
-        (
-            vec![
-                "board-emulator".into(),
-                "--pty".into(),
-                "--robot".into(),
-                "balancer".into(),
-                "--hw".into(),
-                m("hw.toml"),
-            ],
-            m("hw.toml"),
-        ),
-        (
-            vec![
-                "bench".into(),
-                "table".into(),
-                "--input".into(),
-                m("r.jsonl"),
-            ],
-            m("r.jsonl"),
-        ),
-        (
-            vec![
-                "deputy".into(),
-                "--host".into(),
-                "h1".into(),
-                "--log-dir".into(),
-                "/proc/spine-logs".into(),
-            ],
-            "/proc/spine-logs".into(),
-        ),
-    ];
+    let cases = path_cases(s(&log), s(&file), s(&launch), s(&lcm_file));
     for (args, path) in &cases {
         run_isolated(args).fails_with(1, &[path.as_str()]);
     }
@@ -426,66 +341,84 @@ fn check_every_table(original: &Path, target: &Path, args: &[String]) -> usize {
     n
 }
 
-#[test]
-fn every_config_file_rejects_an_unknown_key_with_file_line_and_valid_keys() {
-    let d = tmpdir();
-    let own = |a: &[&str]| a.iter().map(|x| (*x).to_owned()).collect::<Vec<String>>();
+/// `args` as owned strings.
+fn own(a: &[&str]) -> Vec<String> {
+    a.iter().map(|x| (*x).to_owned()).collect()
+}
+
+/// A robot's plant.toml, safety.toml (and the drivers crate's starting safety config)
+/// and gains.toml, copied into `d/ROBOT`, each table given a bogus key in turn: the
+/// tables checked per file.
+fn check_robot_configs(d: &Path, robot: &str) -> Vec<usize> {
     let mut checked = Vec::new();
-    for robot in ["arm3", "arm2", "balancer"] {
-        let cfg = d.join(robot);
-        std::fs::create_dir_all(&cfg).expect("dir");
-        let src = root().join("config/robots").join(robot);
-        for f in ["plant.toml", "safety.toml", "gains.toml"] {
-            std::fs::copy(src.join(f), cfg.join(f)).expect("copy config");
-        }
-        let drive = own(&["driver", "sim", "--robot", robot, "--config", s(&cfg)]);
-        checked.push(check_every_table(
-            &src.join("plant.toml"),
-            &cfg.join("plant.toml"),
-            &drive,
-        ));
-        checked.push(check_every_table(
-            &src.join("safety.toml"),
-            &cfg.join("safety.toml"),
-            &drive,
-        ));
-        // the drivers crate's starting safety configs are safety.toml files too
-        let start = root().join("drivers/configs").join(format!("{robot}.toml"));
-        checked.push(check_every_table(&start, &cfg.join("safety.toml"), &drive));
-        std::fs::copy(src.join("safety.toml"), cfg.join("safety.toml")).expect("restore");
-        // gains: each table is checked by building that law
-        let gains = cfg.join("gains.toml");
-        let text = std::fs::read_to_string(src.join("gains.toml")).expect("gains");
-        for t in tables(&text) {
-            let law = if t.header_line == 0 {
-                "any".to_owned()
-            } else {
-                let h = text.lines().nth(t.header_line - 1).expect("header");
-                h.trim()
-                    .trim_start_matches('[')
-                    .split(']')
-                    .next()
-                    .expect("name")
-                    .to_owned()
-            };
-            std::fs::write(&gains, with_bogus_key(&text, t.header_line)).expect("write");
-            let line = format!("line {}", t.header_line + 1);
-            let r = run_isolated(&["controller", &law, "--robot", robot, "--gains", s(&gains)]);
-            r.fails_with(1, &[s(&gains), line.as_str(), "bogus_key"]);
-            if t.header_line == 0 {
-                assert!(r.stderr.contains("outside any [table]"), "{}", r.stderr);
-            } else {
-                let k = t.first_key.as_deref().expect("a key");
-                assert!(
-                    lists_valid_key(&r.stderr, k),
-                    "{}: {k} not listed:\n{}",
-                    r.what,
-                    r.stderr
-                );
-            }
-        }
-        checked.push(tables(&text).len());
+    let cfg = d.join(robot);
+    std::fs::create_dir_all(&cfg).expect("dir");
+    let src = root().join("config/robots").join(robot);
+    for f in ["plant.toml", "safety.toml", "gains.toml"] {
+        std::fs::copy(src.join(f), cfg.join(f)).expect("copy config");
     }
+    let drive = own(&["driver", "sim", "--robot", robot, "--config", s(&cfg)]);
+    checked.push(check_every_table(
+        &src.join("plant.toml"),
+        &cfg.join("plant.toml"),
+        &drive,
+    ));
+    checked.push(check_every_table(
+        &src.join("safety.toml"),
+        &cfg.join("safety.toml"),
+        &drive,
+    ));
+    // the drivers crate's starting safety configs are safety.toml files too
+    let start = root().join("drivers/configs").join(format!("{robot}.toml"));
+    checked.push(check_every_table(&start, &cfg.join("safety.toml"), &drive));
+    std::fs::copy(src.join("safety.toml"), cfg.join("safety.toml")).expect("restore");
+    checked.push(check_every_gain_table(
+        &src.join("gains.toml"),
+        &cfg.join("gains.toml"),
+        robot,
+    ));
+    checked
+}
+
+/// Each table of the gains file `original` (and the keys outside any table) given a
+/// bogus key in turn, in `gains`, checked by building that law: how many tables.
+fn check_every_gain_table(original: &Path, gains: &Path, robot: &str) -> usize {
+    let text = std::fs::read_to_string(original).expect("gains");
+    for t in tables(&text) {
+        let law = if t.header_line == 0 {
+            "any".to_owned()
+        } else {
+            let h = text.lines().nth(t.header_line - 1).expect("header");
+            h.trim()
+                .trim_start_matches('[')
+                .split(']')
+                .next()
+                .expect("name")
+                .to_owned()
+        };
+        std::fs::write(gains, with_bogus_key(&text, t.header_line)).expect("write");
+        let line = format!("line {}", t.header_line + 1);
+        let r = run_isolated(&["controller", &law, "--robot", robot, "--gains", s(gains)]);
+        r.fails_with(1, &[s(gains), line.as_str(), "bogus_key"]);
+        if t.header_line == 0 {
+            assert!(r.stderr.contains("outside any [table]"), "{}", r.stderr);
+        } else {
+            let k = t.first_key.as_deref().expect("a key");
+            assert!(
+                lists_valid_key(&r.stderr, k),
+                "{}: {k} not listed:\n{}",
+                r.what,
+                r.stderr
+            );
+        }
+    }
+    tables(&text).len()
+}
+
+/// The hardware descriptions and the launch files, each table given a bogus key in turn
+/// (in `d`): the tables checked per file.
+fn check_hardware_and_launch_files(d: &Path) -> Vec<usize> {
+    let mut checked = Vec::new();
     // hardware descriptions
     let hw = d.join("hw.toml");
     let serial = root().join("config/hardware/balancer-serial.toml");
@@ -525,6 +458,13 @@ fn every_config_file_rejects_an_unknown_key_with_file_line_and_valid_keys() {
         ));
         assert!(!run_folder.exists(), "a bad launch file started a run");
     }
+    checked
+}
+
+/// The access policy and a key file, each table given a bogus key in turn (in `d`): the
+/// tables checked per file.
+fn check_policy_and_key_files(d: &Path) -> Vec<usize> {
+    let mut checked = Vec::new();
     // the access policy (checked before the keys are read)
     let key = d.join("controller.key");
     let st = Command::new(spine_bin())
@@ -559,6 +499,18 @@ fn every_config_file_rejects_an_unknown_key_with_file_line_and_valid_keys() {
         &bad_key,
         &own(&["keys", "fingerprint", s(&bad_key)]),
     ));
+    checked
+}
+
+#[test]
+fn every_config_file_rejects_an_unknown_key_with_file_line_and_valid_keys() {
+    let d = tmpdir();
+    let mut checked = Vec::new();
+    for robot in ["arm3", "arm2", "balancer"] {
+        checked.extend(check_robot_configs(&d, robot));
+    }
+    checked.extend(check_hardware_and_launch_files(&d));
+    checked.extend(check_policy_and_key_files(&d));
     // lqr's matrices file (hand-read, like gains.toml)
     let m = d.join("m.toml");
     std::fs::write(

@@ -839,30 +839,14 @@ fn show(args: &[OsString]) -> String {
         .join(" ")
 }
 
-#[test]
-fn no_hostile_value_makes_any_subcommand_panic() {
-    if !common::netns::reexec_in_private_netns(
-        module_path!(),
-        "no_hostile_value_makes_any_subcommand_panic",
-    ) {
-        return;
-    }
-    let started = Instant::now();
-    let scratch = tempfile::tempdir().expect("scratch dir");
-    let dir = scratch.path();
-    // runs start in a folder that links to the repository's files, so examples'
-    // relative paths work, and anything a run writes (run folders, logs) lands here
-    for name in repo_entries() {
-        std::os::unix::fs::symlink(repo().join(&name), dir.join(&name)).expect("link");
-    }
-    write_fixture_log(&dir.join("run.lcmlog"));
-    let outs = dir.join("out");
-    std::fs::create_dir(&outs).expect("output folder");
+/// One run of [`no_hostile_value_makes_any_subcommand_panic`]: the leaf (its index),
+/// the arguments, whether the value is typed, and whether it is an option's value rather
+/// than a positional.
+type Job = (usize, Vec<OsString>, bool, bool);
 
-    // every leaf command, with its first example as the base line
-    // (leaf, args, typed value, an option's value rather than a positional)
-    let mut jobs: Vec<(usize, Vec<OsString>, bool, bool)> = Vec::new();
-    let leaves: Vec<&Node> = tree().iter().filter(|n| n.subcommands.is_empty()).collect();
+/// Each leaf's base line (its first example, kept hermetic: `dir` for anything it
+/// writes), and every (leaf, target) a value can be put in.
+fn bases_and_probes(leaves: &[&Node], dir: &Path) -> (Vec<Vec<Item>>, Vec<(usize, Target)>) {
     let mut bases = Vec::new();
     let mut probes = Vec::new();
     for (li, node) in leaves.iter().enumerate() {
@@ -899,10 +883,19 @@ fn no_hostile_value_makes_any_subcommand_panic() {
         }
         bases.push(base);
     }
-    // which targets take typed values (numbers, choices): they refuse a word that is
-    // no number and no choice, while names and paths take it
+    (bases, probes)
+}
+
+/// Which targets take typed values (numbers, choices): they refuse a word that is no
+/// number and no choice, while names and paths take it.
+fn typed_targets(
+    leaves: &[&Node],
+    bases: &[Vec<Item>],
+    probes: &[(usize, Target)],
+    dir: &Path,
+) -> Vec<bool> {
     let mut typed_targets = Vec::new();
-    for (li, t) in &probes {
+    for (li, t) in probes {
         let node = leaves[*li];
         let mut args: Vec<OsString> = node.path.iter().map(OsString::from).collect();
         args.extend(with_value(node, &bases[*li], t, OsStr::new("x@probe")));
@@ -914,24 +907,12 @@ fn no_hostile_value_makes_any_subcommand_panic() {
             .expect("probe");
         typed_targets.push(!out.status.success());
     }
-    let values = hostile_values();
-    for ((li, t), typed) in probes.iter().zip(&typed_targets) {
-        let node = leaves[*li];
-        let vals: &[OsString] = if *typed {
-            &values
-        } else {
-            &values[values.len() - 2..]
-        };
-        for v in vals {
-            let mut args: Vec<OsString> = node.path.iter().map(OsString::from).collect();
-            args.extend(with_value(node, &bases[*li], t, v));
-            jobs.push((*li, args, *typed, matches!(t, Target::Opt(_))));
-        }
-    }
-    let n_typed = typed_targets.iter().filter(|t| **t).count();
-    assert!(n_typed > 60, "only {n_typed} typed options found");
+    typed_targets
+}
 
-    let total = jobs.len();
+/// Runs every job on 8 worker threads in `dir` (output of job k in `outs/k.txt`), each
+/// stopped after 5 s: (leaf, typed, is an option's value, outcome) per job.
+fn run_jobs(jobs: Vec<Job>, dir: &Path, outs: &Path) -> Vec<(usize, bool, bool, Outcome)> {
     let queue = Arc::new(Mutex::new(jobs.into_iter().enumerate().collect::<Vec<_>>()));
     let results = Arc::new(Mutex::new(Vec::new()));
     let workers: Vec<_> = (0..8)
@@ -939,7 +920,7 @@ fn no_hostile_value_makes_any_subcommand_panic() {
             let queue = Arc::clone(&queue);
             let results = Arc::clone(&results);
             let dir = dir.to_path_buf();
-            let outs = outs.clone();
+            let outs = outs.to_path_buf();
             std::thread::spawn(move || loop {
                 let Some((k, (li, args, typed, is_opt))) = queue.lock().expect("queue").pop()
                 else {
@@ -961,61 +942,129 @@ fn no_hostile_value_makes_any_subcommand_panic() {
     for w in workers {
         w.join().expect("worker");
     }
-    let results = std::mem::take(&mut *results.lock().expect("results"));
+    let mut done = results.lock().expect("results");
+    std::mem::take(&mut *done)
+}
 
+/// Checks one run of a hostile value into `failures`; returns whether the parser refused
+/// it (a usage error).
+fn check_outcome(
+    node: &Node,
+    typed: bool,
+    is_opt: bool,
+    o: &Outcome,
+    failures: &mut Vec<String>,
+) -> bool {
+    let last = o.args.last().cloned().unwrap_or_default();
+    let crashed = o.code.is_none() && !o.killed;
+    if o.code == Some(101) || o.output.contains("panicked at") || crashed {
+        failures.push(format!(
+            "PANIC or crash ({:?}): spine {}\n{}",
+            o.code,
+            show(&o.args),
+            o.output
+        ));
+        return false;
+    }
+    // an option's negative value is its value (a positional's may still be a flag)
+    let taken_for_flag = o.output.contains("unexpected argument '-");
+    if is_opt && taken_for_flag {
+        failures.push(format!(
+            "negative value taken for a flag: spine {}\n{}",
+            show(&o.args),
+            o.output
+        ));
+    }
+    if o.code == Some(2) && o.output.contains("For more information, try '--help'") {
+        failures.push(format!(
+            "a command-line error must exit 1, not 2 (damaged log, diverged replay): \
+             spine {}\n{}",
+            show(&o.args),
+            o.output
+        ));
+    }
+    if !is_usage_error(o) {
+        return false;
+    }
+    // a refused typed value is explained: the option and what it allows
+    let utf8 = last.to_str().is_some();
+    if typed && utf8 && !taken_for_flag {
+        let names_it = node.options.iter().any(|op| {
+            o.output.contains(&format!("'--{} <", op.long))
+                || o.output.contains(&format!("'--{}'", op.long))
+        }) || node.positionals.iter().any(|p| o.output.contains(&p.shown));
+        let says_range = o.output.contains("must be")
+            || o.output.contains("possible values")
+            || o.output.contains("cannot be used with");
+        if !(names_it && says_range) {
+            failures.push(format!(
+                "refused without naming the option and its range: spine {}\n{}",
+                show(&o.args),
+                o.output
+            ));
+        }
+    }
+    true
+}
+
+#[test]
+fn no_hostile_value_makes_any_subcommand_panic() {
+    if !common::netns::reexec_in_private_netns(
+        module_path!(),
+        "no_hostile_value_makes_any_subcommand_panic",
+    ) {
+        return;
+    }
+    let started = Instant::now();
+    let scratch = tempfile::tempdir().expect("scratch dir");
+    let dir = scratch.path();
+    // runs start in a folder that links to the repository's files, so examples'
+    // relative paths work, and anything a run writes (run folders, logs) lands here
+    for name in repo_entries() {
+        std::os::unix::fs::symlink(repo().join(&name), dir.join(&name)).expect("link");
+    }
+    write_fixture_log(&dir.join("run.lcmlog"));
+    let outs = dir.join("out");
+    std::fs::create_dir(&outs).expect("output folder");
+
+    // every leaf command, with its first example as the base line
+    let leaves: Vec<&Node> = tree().iter().filter(|n| n.subcommands.is_empty()).collect();
+    let (bases, probes) = bases_and_probes(&leaves, dir);
+    let typed_targets = typed_targets(&leaves, &bases, &probes, dir);
+    let values = hostile_values();
+    let mut jobs: Vec<Job> = Vec::new();
+    for ((li, t), typed) in probes.iter().zip(&typed_targets) {
+        let node = leaves[*li];
+        let vals: &[OsString] = if *typed {
+            &values
+        } else {
+            &values[values.len() - 2..]
+        };
+        for v in vals {
+            let mut args: Vec<OsString> = node.path.iter().map(OsString::from).collect();
+            args.extend(with_value(node, &bases[*li], t, v));
+            jobs.push((*li, args, *typed, matches!(t, Target::Opt(_))));
+        }
+    }
+    let n_typed = typed_targets.iter().filter(|t| **t).count();
+    assert!(n_typed > 60, "only {n_typed} typed options found");
+
+    let total = jobs.len();
+    let results = run_jobs(jobs, dir, &outs);
     let mut failures = Vec::new();
     let (mut refused, mut killed) = (0, 0);
     for (li, typed, is_opt, o) in &results {
-        let node = leaves[*li];
-        let last = o.args.last().cloned().unwrap_or_default();
         let crashed = o.code.is_none() && !o.killed;
-        if o.code == Some(101) || o.output.contains("panicked at") || crashed {
-            failures.push(format!(
-                "PANIC or crash ({:?}): spine {}\n{}",
-                o.code,
-                show(&o.args),
-                o.output
-            ));
-            continue;
-        }
-        // an option's negative value is its value (a positional's may still be a flag)
-        let taken_for_flag = o.output.contains("unexpected argument '-");
-        if *is_opt && taken_for_flag {
-            failures.push(format!(
-                "negative value taken for a flag: spine {}\n{}",
-                show(&o.args),
-                o.output
-            ));
-        }
-        if o.code == Some(2) && o.output.contains("For more information, try '--help'") {
-            failures.push(format!(
-                "a command-line error must exit 1, not 2 (damaged log, diverged replay): \
-                 spine {}\n{}",
-                show(&o.args),
-                o.output
-            ));
-        }
-        killed += usize::from(o.killed);
-        if is_usage_error(o) {
-            refused += 1;
-            // a refused typed value is explained: the option and what it allows
-            let utf8 = last.to_str().is_some();
-            if *typed && utf8 && !taken_for_flag {
-                let names_it = node.options.iter().any(|op| {
-                    o.output.contains(&format!("'--{} <", op.long))
-                        || o.output.contains(&format!("'--{}'", op.long))
-                }) || node.positionals.iter().any(|p| o.output.contains(&p.shown));
-                let says_range = o.output.contains("must be")
-                    || o.output.contains("possible values")
-                    || o.output.contains("cannot be used with");
-                if !(names_it && says_range) {
-                    failures.push(format!(
-                        "refused without naming the option and its range: spine {}\n{}",
-                        show(&o.args),
-                        o.output
-                    ));
-                }
-            }
+        let panicked = o.code == Some(101) || o.output.contains("panicked at") || crashed;
+        refused += usize::from(check_outcome(
+            leaves[*li],
+            *typed,
+            *is_opt,
+            o,
+            &mut failures,
+        ));
+        if !panicked {
+            killed += usize::from(o.killed);
         }
     }
     let wall = started.elapsed();

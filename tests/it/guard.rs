@@ -16,7 +16,7 @@ use crate::common;
 
 use std::collections::HashMap;
 use std::net::{Ipv4Addr, SocketAddrV4, UdpSocket};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -453,12 +453,9 @@ fn both_liblcm_crashes_sent_at_every_role_leave_every_process_alive() {
     }
 }
 
-#[test]
-fn a_60_s_datagram_fuzzer_finds_no_crash_and_no_memory_error() {
-    let _g = common::stack_lock();
-    let fuzz_s = 60;
-    let s = Session::new("fuzz");
-    let secs = (fuzz_s + 12).to_string();
+/// spine's logger under valgrind for `secs`, recording the deputy channels; valgrind's
+/// report goes to the returned file.
+fn spawn_logger_under_valgrind(s: &Session, secs: &str) -> (Child, PathBuf) {
     // spine's logger (and liblcm in it) under valgrind: every datagram that gets past the
     // guard goes through liblcm's parser there; it records the deputy channels the
     // grammar aims at (little to write). Memcheck looks for what AddressSanitizer would:
@@ -485,7 +482,7 @@ fn a_60_s_datagram_fuzzer_finds_no_crash_and_no_memory_error() {
             "--channels",
             "SPINE/.*",
             "--duration-s",
-            &secs,
+            secs,
         ])
         .current_dir(root())
         .stdin(Stdio::null())
@@ -494,21 +491,12 @@ fn a_60_s_datagram_fuzzer_finds_no_crash_and_no_memory_error() {
     let vg_logger: Child = vg_cmd
         .spawn()
         .expect("valgrind (Debian's valgrind package)");
-    // the balancer's own record
-    let log = s.log.clone();
-    let logger = s.spawn(
-        "logger",
-        &[
-            "logger",
-            "--out",
-            log.to_str().expect("utf8"),
-            "--channels",
-            "BALANCER/.*",
-            "--duration-s",
-            &secs,
-        ],
-    );
-    std::thread::sleep(Duration::from_secs(3));
+    (vg_logger, vg)
+}
+
+/// A balancer standing for `secs` (the driver's commanded run `run_s`): driver,
+/// controller and brain.
+fn spawn_standing_balancer(s: &Session, run_s: &str, secs: &str) -> (Child, Child, Child) {
     let driver = s.spawn(
         "driver",
         &[
@@ -518,9 +506,9 @@ fn a_60_s_datagram_fuzzer_finds_no_crash_and_no_memory_error() {
             "balancer",
             "--q0=0,0.1,0.1,0",
             "--run-s",
-            &(fuzz_s + 6).to_string(),
+            run_s,
             "--duration-s",
-            &secs,
+            secs,
         ],
     );
     let controller = s.spawn(
@@ -537,33 +525,64 @@ fn a_60_s_datagram_fuzzer_finds_no_crash_and_no_memory_error() {
             &format!("stand:{secs}"),
         ],
     );
-    std::thread::sleep(Duration::from_secs(2));
+    (driver, controller, brain)
+}
+
+/// The control publisher: 20 000 messages at 400 Hz on CONTROL, at real-time priority,
+/// its output in control.log.
+fn spawn_control_publisher(s: &Session) -> Child {
     // the control publisher: 20 000 messages at 400 Hz through the whole fuzz, all of
     // which must arrive. At real-time priority and with a receive buffer that holds more
     // than three of the fuzzer's 64 KiB datagrams, as a robot's process would be: UDP
     // loses what overflows a socket's buffer, guard or not.
     let control_log = std::fs::File::create(s.dir.join("control.log")).expect("log");
-    let control =
-        s.ns.command("chrt")
-            .args(["-f", "50"])
-            .arg(spine_bin())
-            .args([
-                "demo",
-                "pubsub",
-                "--count",
-                "20000",
-                "--rate-hz",
-                "400",
-                "--prefix",
-                "CONTROL",
-                "--lcm-url",
-                "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304",
-            ])
-            .stdin(Stdio::null())
-            .stderr(control_log.try_clone().expect("clone"))
-            .stdout(control_log)
-            .spawn()
-            .expect("control publisher");
+    s.ns.command("chrt")
+        .args(["-f", "50"])
+        .arg(spine_bin())
+        .args([
+            "demo",
+            "pubsub",
+            "--count",
+            "20000",
+            "--rate-hz",
+            "400",
+            "--prefix",
+            "CONTROL",
+            "--lcm-url",
+            "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304",
+        ])
+        .stdin(Stdio::null())
+        .stderr(control_log.try_clone().expect("clone"))
+        .stdout(control_log)
+        .spawn()
+        .expect("control publisher")
+}
+
+#[test]
+fn a_60_s_datagram_fuzzer_finds_no_crash_and_no_memory_error() {
+    let _g = common::stack_lock();
+    let fuzz_s = 60;
+    let s = Session::new("fuzz");
+    let secs = (fuzz_s + 12).to_string();
+    let (vg_logger, vg) = spawn_logger_under_valgrind(&s, &secs);
+    // the balancer's own record
+    let log = s.log.clone();
+    let logger = s.spawn(
+        "logger",
+        &[
+            "logger",
+            "--out",
+            log.to_str().expect("utf8"),
+            "--channels",
+            "BALANCER/.*",
+            "--duration-s",
+            &secs,
+        ],
+    );
+    std::thread::sleep(Duration::from_secs(3));
+    let (driver, controller, brain) = spawn_standing_balancer(&s, &(fuzz_s + 6).to_string(), &secs);
+    std::thread::sleep(Duration::from_secs(2));
+    let control = spawn_control_publisher(&s);
     let fuzz_secs = fuzz_s.to_string();
     chaos(
         &s,

@@ -501,14 +501,8 @@ fn json_f64s(line: &str, field: &str) -> Vec<f64> {
         .collect()
 }
 
-#[test]
-fn log_dump_filter_and_plot() {
-    let dir = tmpdir();
-    let (bytes, _, msgs) = sample_log(usize::MAX);
-    let p = dir.join("in.lcmlog");
-    std::fs::write(&p, &bytes).expect("write");
-    let ps = p.to_str().expect("utf8");
-    // jsonl: every field of the states decodes to the exact value
+/// `log dump` as JSON lines: every field of the states decodes to the exact value.
+fn check_jsonl_dump(ps: &str, msgs: &[Event]) {
     let o = spine(&["log", "dump", ps, "--channel", "T/JOINT_STATE"]);
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
@@ -538,7 +532,10 @@ fn log_dump_filter_and_plot() {
         assert_eq!(data["names"][2], "ünï");
         assert_eq!(data["status"][2].as_i64(), Some(i64::from(i32::MIN)));
     }
-    // undecodable: hex with a note
+}
+
+/// `log dump` of undecodable events: hex with a note.
+fn check_undecodable_dump(ps: &str) {
     let o = spine(&["log", "dump", ps, "--channel", "T/RAW|T/BIG"]);
     let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
     let raw = stdout
@@ -551,7 +548,10 @@ fn log_dump_filter_and_plot() {
     assert!(j["note"]
         .as_str()
         .is_some_and(|n| n.contains("undecodable")));
-    // csv of one channel; a mixed selection is refused with a hint
+}
+
+/// `log dump --format csv` of one channel; a mixed selection is refused with a hint.
+fn check_csv_dump(ps: &str, msgs: &[Event]) {
     let o = spine(&[
         "log",
         "dump",
@@ -589,7 +589,10 @@ fn log_dump_filter_and_plot() {
     let o = spine(&["log", "dump", ps, "--format", "csv"]);
     assert_eq!(o.status.code(), Some(1));
     assert!(text(&o).contains("CSV needs one layout"), "{}", text(&o));
-    // a type of the user's own, given with --types: named by info, decoded by dump
+}
+
+/// A type of the user's own, given with --types: named by info, decoded by dump.
+fn check_user_types(dir: &Path) {
     let types = dir.join("mine.lcm");
     std::fs::write(
         &types,
@@ -623,7 +626,10 @@ fn log_dump_filter_and_plot() {
     let o = spine(&["log", "info", ms, "--types", "/nonexistent.lcm"]);
     assert_eq!(o.status.code(), Some(1));
     assert!(text(&o).contains("/nonexistent.lcm"), "{}", text(&o));
-    // filter: channels and a time window (events are 1 ms apart)
+}
+
+/// `log filter`: channels and a time window (events are 1 ms apart).
+fn check_filter(dir: &Path, ps: &str, msgs: &[Event]) {
     let out = dir.join("out.lcmlog");
     let o = spine(&[
         "log",
@@ -647,7 +653,10 @@ fn log_dump_filter_and_plot() {
         .map(|(_, m)| m.clone())
         .collect();
     assert_eq!(got, want);
-    // plot: a PNG, and a clear error for a field that is not there
+}
+
+/// `log plot`: a PNG, and a clear error for a field that is not there.
+fn check_plot(dir: &Path, ps: &str) {
     let png = dir.join("q.png");
     let o = spine(&[
         "log",
@@ -682,6 +691,21 @@ fn log_dump_filter_and_plot() {
         "{}",
         text(&o)
     );
+}
+
+#[test]
+fn log_dump_filter_and_plot() {
+    let dir = tmpdir();
+    let (bytes, _, msgs) = sample_log(usize::MAX);
+    let p = dir.join("in.lcmlog");
+    std::fs::write(&p, &bytes).expect("write");
+    let ps = p.to_str().expect("utf8");
+    check_jsonl_dump(ps, &msgs);
+    check_undecodable_dump(ps);
+    check_csv_dump(ps, &msgs);
+    check_user_types(&dir);
+    check_filter(&dir, ps, &msgs);
+    check_plot(&dir, ps);
 }
 
 // ---- recorded stack runs ----------------------------------------------------------
