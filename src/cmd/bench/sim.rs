@@ -22,7 +22,7 @@ pub(super) fn run(a: &BenchArgs) -> Result<()> {
     let arm3 = |sub: usize, record: bool| -> Result<Vec<f64>> {
         let mut traj = Vec::new();
         let mut p = Arm3Plant::new(spine_sim::arm3::Arm3::paper()).with_substeps(sub);
-        let q0 = Vector3::new(-0.88, 1.34, 0.33);
+        let q0 = Vector3::from(spine_sim::arm3::Q_U);
         p.set_state(&q0, &Vector3::zeros()).map_err(err)?;
         let g0 = p.model.gravity_trig(&spine_sim::arm3::Arm3Trig::new(&q0));
         let kp = Vector3::new(230.0, 150.0, 40.0);
