@@ -18,6 +18,7 @@ pub mod gains;
 pub mod generic;
 pub mod law;
 pub mod lqr;
+pub mod scenario;
 pub mod trajectory;
 pub mod waypoints;
 

@@ -28,33 +28,33 @@ Examples:\n  \
     spine dynamics --urdf ur5.urdf --q=0,-1.57,1.57,0,0,0 --v=0.1,0,0,0,0,0 --tau=0,0,0,0,0,0\n  \
     spine dynamics --urdf panda.urdf --joints=panda_joint1,panda_joint2 --lock=panda_joint4=-1.5 --json"
 )]
-pub struct DynamicsArgs {
+pub(crate) struct DynamicsArgs {
     /// The robot's URDF file.
     #[arg(long, value_name = "FILE")]
-    pub urdf: PathBuf,
+    pub(crate) urdf: PathBuf,
     /// The actuated joints, comma-separated, in the order of q, v and tau (default: every
     /// movable joint, in the file's order). The others are locked (see --lock).
     #[arg(long, value_delimiter = ',', value_name = "NAMES")]
-    pub joints: Option<Vec<String>>,
+    pub(crate) joints: Option<Vec<String>>,
     /// Positions of locked joints, NAME=VALUE comma-separated, rad or m (default 0, or the
     /// nearest limit when 0 is outside them).
     #[arg(long, value_delimiter = ',', value_name = "NAME=VALUE", value_parser = parse_lock)]
-    pub lock: Vec<(String, f64)>,
+    pub(crate) lock: Vec<(String, f64)>,
     /// Joint positions, comma-separated, rad or m (default: all zero).
     #[arg(long, value_delimiter = ',', value_name = "Q", value_parser = cli_values::JOINT_VALUE.parser())]
-    pub q: Option<Vec<f64>>,
+    pub(crate) q: Option<Vec<f64>>,
     /// Joint velocities, comma-separated, rad/s or m/s (default: all zero).
     #[arg(long, value_delimiter = ',', value_name = "V", value_parser = cli_values::JOINT_VALUE.parser())]
-    pub v: Option<Vec<f64>>,
+    pub(crate) v: Option<Vec<f64>>,
     /// Joint torques (forces) for qdd, comma-separated, N·m or N (default: all zero).
     #[arg(long, value_delimiter = ',', value_name = "TAU", value_parser = cli_values::JOINT_VALUE.parser())]
-    pub tau: Option<Vec<f64>>,
+    pub(crate) tau: Option<Vec<f64>>,
     /// Gravity in the base frame, m/s², comma-separated x,y,z.
     #[arg(long, value_delimiter = ',', value_name = "X,Y,Z", num_args = 1, value_parser = cli_values::JOINT_VALUE.parser())]
-    pub gravity: Option<Vec<f64>>,
+    pub(crate) gravity: Option<Vec<f64>>,
     /// Print one JSON object (default: a readable table).
     #[arg(long)]
-    pub json: bool,
+    pub(crate) json: bool,
 }
 
 fn parse_lock(s: &str) -> Result<(String, f64), String> {
@@ -83,7 +83,7 @@ fn vector(v: &Option<Vec<f64>>, robot: &Robot, what: &str) -> anyhow::Result<Vec
 }
 
 /// Every term of the help text, in joint order.
-pub fn evaluate(robot: &Robot, q: &[f64], v: &[f64], tau: &[f64]) -> anyhow::Result<Value> {
+pub(crate) fn evaluate(robot: &Robot, q: &[f64], v: &[f64], tau: &[f64]) -> anyhow::Result<Value> {
     let n = robot.dof();
     let model = &robot.model;
     let mut data = Data::new(model);
@@ -144,7 +144,7 @@ pub fn evaluate(robot: &Robot, q: &[f64], v: &[f64], tau: &[f64]) -> anyhow::Res
 }
 
 /// Runs `spine dynamics`.
-pub fn run(a: &DynamicsArgs) -> anyhow::Result<()> {
+pub(crate) fn run(a: &DynamicsArgs) -> anyhow::Result<()> {
     let sel = Selection {
         joints: a.joints.clone(),
         locked: a.lock.clone(),
