@@ -1,10 +1,15 @@
 //! [`RigidBodyPlant`]: any fixed-base tree of `rbd` (a URDF robot) as a `SimPlant`, in the
-//! bus's joint order: torque commands held over the control period, `substeps` RK4 steps of
-//! `M(q) q̈ + C(q, q̇) q̇ + g(q) = τ − D q̇ − F_c(q̇)` by the articulated-body algorithm.
+//! bus's joint order: torque commands held over the control period, `substeps` steps of
+//! `M(q) q̈ + C(q, q̇) q̇ + g(q) = τ − D q̇ − F_c sgn(q̇)` per period.
 //!
-//! - Friction per joint: viscous `D` (URDF `<dynamics damping>`) and Coulomb `F_c`
-//!   (`friction`), smoothed as `F_c tanh(q̇ / coulomb_band_radps)` so that RK4 stays smooth
-//!   (default band 0.01 rad/s; the friction is within 1 % of its level above 0.03 rad/s).
+//! - Each substep is one RK4 step of the rigid body under the command (the articulated-body
+//!   algorithm), then joint friction as an implicit step on each joint's apparent inertia
+//!   `M_ii` (taken once per period): `v ← (v − h F_c/M_ii sgn v) / (1 + h D / M_ii)`, Coulomb first, which
+//!   brings a joint to rest and holds it there (its position kept) while the friction
+//!   level can. Real URDFs put friction of 1 N·m on links of 1e-4 kg·m² (xArm7): explicit
+//!   RK4 at 0.25 ms diverges on that; the implicit step cannot. Without friction (the
+//!   energy checks) the steps are plain RK4.
+//! - Viscous `D` is URDF `<dynamics damping>`, Coulomb `F_c` is `friction`.
 //! - Actuators: commands saturate at each joint's effort limit (URDF `<limit effort>`);
 //!   optional DC motors add their reflected rotor inertia `N² J` (armature) and cap the
 //!   torque at the motor's peak, whichever is lower.
@@ -14,8 +19,6 @@ use crate::motor::DcMotorParams;
 use crate::plant::{ActuatorCommand, JointSample, PlantError, SimPlant};
 use crate::rbd::Dynamics;
 
-/// Default velocity scale of the smoothed Coulomb friction, rad/s (or m/s).
-pub const DEFAULT_COULOMB_BAND: f64 = 0.01;
 /// Default RK4 substeps per control period.
 pub const DEFAULT_SUBSTEPS: usize = 4;
 
@@ -29,8 +32,6 @@ pub struct RigidBodyPlant {
     pub damping: Vec<f64>,
     /// Coulomb friction level, N·m (N), joint order.
     pub coulomb: Vec<f64>,
-    /// Velocity scale of the Coulomb smoothing, rad/s (m/s).
-    pub coulomb_band: f64,
     /// Torque saturation per joint, N·m (N); +∞ for none.
     pub effort_limit: Vec<f64>,
     substeps: usize,
@@ -50,6 +51,13 @@ struct Rk4Scratch {
     dq: [Vec<f64>; 4],
     dv: [Vec<f64>; 4],
     tau: Vec<f64>,
+    /// The state at the substep's start.
+    q_start: Vec<f64>,
+    v_start: Vec<f64>,
+    /// Apparent inertia `M_ii` of each joint this period, kg·m² or kg.
+    m_diag: Vec<f64>,
+    /// The mass matrix (workspace for `m_diag`).
+    mass: nalgebra::DMatrix<f64>,
 }
 
 impl RigidBodyPlant {
@@ -68,7 +76,6 @@ impl RigidBodyPlant {
             names,
             damping,
             coulomb,
-            coulomb_band: DEFAULT_COULOMB_BAND,
             effort_limit,
             substeps: DEFAULT_SUBSTEPS,
             q: z(),
@@ -82,6 +89,10 @@ impl RigidBodyPlant {
                 dq: [z(), z(), z(), z()],
                 dv: [z(), z(), z(), z()],
                 tau: z(),
+                q_start: z(),
+                v_start: z(),
+                m_diag: z(),
+                mass: nalgebra::DMatrix::zeros(n, n),
             },
             dynamics,
         }
@@ -131,66 +142,62 @@ impl RigidBodyPlant {
         &self.v
     }
 
-    /// `v̇` at (q, v) for the applied torque `applied` (friction subtracted here).
-    fn acceleration(
-        dynamics: &mut Dynamics,
-        friction: (&[f64], &[f64], f64),
-        applied: &[f64],
-        q: &[f64],
-        v: &[f64],
-        tau: &mut [f64],
-        dv: &mut [f64],
-    ) -> Result<(), PlantError> {
-        let (damping, coulomb, band) = friction;
-        for k in 0..q.len() {
-            tau[k] = applied[k] - damping[k] * v[k] - coulomb[k] * (v[k] / band).tanh();
-        }
-        dynamics
-            .forward(q, v, tau, dv)
-            .map_err(|e| PlantError::Dimension {
-                expected: e.want,
-                got: e.got,
-            })
-    }
-
-    /// One RK4 step over `h` with `self.effort` applied.
+    /// One RK4 step over `h` of the rigid body under `self.effort` (no friction).
     fn rk4(&mut self, h: f64) -> Result<(), PlantError> {
         let n = self.q.len();
         let s = &mut self.scratch;
-        let friction = (
-            self.damping.as_slice(),
-            self.coulomb.as_slice(),
-            self.coulomb_band,
-        );
-        let weights = [0.0, 0.5, 0.5, 1.0];
-        for stage in 0..4 {
-            let w = weights[stage] * h;
+        for (stage, w) in [0.0, 0.5, 0.5, 1.0].into_iter().enumerate() {
             if stage == 0 {
                 s.q.copy_from_slice(&self.q);
                 s.v.copy_from_slice(&self.v);
             } else {
+                let (dq, dv) = (&s.dq[stage - 1], &s.dv[stage - 1]);
                 for k in 0..n {
-                    s.q[k] = self.q[k] + w * s.dq[stage - 1][k];
-                    s.v[k] = self.v[k] + w * s.dv[stage - 1][k];
+                    s.q[k] = self.q[k] + w * h * dq[k];
+                    s.v[k] = self.v[k] + w * h * dv[k];
                 }
             }
             s.dq[stage].copy_from_slice(&s.v);
-            let dv = &mut s.dv[stage];
-            Self::acceleration(
-                &mut self.dynamics,
-                friction,
-                &self.effort,
-                &s.q,
-                &s.v,
-                &mut s.tau,
-                dv,
-            )?;
+            self.dynamics
+                .forward(&s.q, &s.v, &self.effort, &mut s.dv[stage])
+                .map_err(dimension)?;
         }
         for k in 0..n {
             self.q[k] += h / 6.0 * (s.dq[0][k] + 2.0 * (s.dq[1][k] + s.dq[2][k]) + s.dq[3][k]);
             self.v[k] += h / 6.0 * (s.dv[0][k] + 2.0 * (s.dv[1][k] + s.dv[2][k]) + s.dv[3][k]);
         }
         Ok(())
+    }
+
+    /// Joint friction over `h`, implicit on each joint's apparent inertia. A joint that
+    /// was at rest when the substep began and that friction holds keeps its position.
+    fn friction(&mut self, h: f64) {
+        let s = &self.scratch;
+        for k in 0..self.q.len() {
+            let (d, fc) = (self.damping[k], self.coulomb[k]);
+            if d == 0.0 && fc == 0.0 {
+                continue;
+            }
+            // m v̇ = −F_c sgn v − D v, implicit: v' = (v − h F_c/m sgn v) / (1 + h D/m)
+            let m = s.m_diag[k].max(1e-12);
+            let v = self.v[k];
+            let dv = h * fc / m;
+            if v.abs() <= dv {
+                if s.v_start[k] == 0.0 {
+                    self.q[k] = s.q_start[k];
+                }
+                self.v[k] = 0.0;
+            } else {
+                self.v[k] = (v - dv * v.signum()) / (1.0 + h * d / m);
+            }
+        }
+    }
+}
+
+fn dimension(e: crate::rbd::DimensionError) -> PlantError {
+    PlantError::Dimension {
+        expected: e.want,
+        got: e.got,
     }
 }
 
@@ -245,37 +252,48 @@ impl SimPlant for RigidBodyPlant {
                 if t.iter().any(|x| !x.is_finite()) {
                     return Err(PlantError::NonFinite);
                 }
-                for k in 0..n {
-                    let lim = self.effort_limit[k];
-                    self.effort[k] = t[k].clamp(-lim, lim);
+                for ((e, &t), &lim) in self.effort.iter_mut().zip(t).zip(&self.effort_limit) {
+                    *e = t.clamp(-lim, lim);
                 }
             }
             other => return Err(PlantError::Unsupported(other.kind())),
         }
+        let has_friction = self.damping.iter().chain(&self.coulomb).any(|&f| f > 0.0);
+        if has_friction {
+            let s = &mut self.scratch;
+            self.dynamics
+                .mass(&self.q, &mut s.mass)
+                .map_err(dimension)?;
+            for k in 0..n {
+                s.m_diag[k] = s.mass[(k, k)];
+            }
+        }
         let h = dt_s / self.substeps as f64;
         for _ in 0..self.substeps {
+            self.scratch.q_start.copy_from_slice(&self.q);
+            self.scratch.v_start.copy_from_slice(&self.v);
             self.rk4(h)?;
+            if has_friction {
+                self.friction(h);
+            }
         }
         self.t_s += dt_s;
         if self.q.iter().chain(&self.v).any(|x| !x.is_finite()) {
             return Err(PlantError::Diverged { t_s: self.t_s });
         }
-        // the acceleration at the new state, for the joint sample
+        // the acceleration at the new state under the command and the friction now
         let s = &mut self.scratch;
-        let friction = (
-            self.damping.as_slice(),
-            self.coulomb.as_slice(),
-            self.coulomb_band,
-        );
-        Self::acceleration(
-            &mut self.dynamics,
-            friction,
-            &self.effort,
-            &self.q,
-            &self.v,
-            &mut s.tau,
-            &mut self.qdd,
-        )
+        for k in 0..n {
+            let fc = if self.v[k] == 0.0 {
+                0.0
+            } else {
+                self.coulomb[k] * self.v[k].signum()
+            };
+            s.tau[k] = self.effort[k] - self.damping[k] * self.v[k] - fc;
+        }
+        self.dynamics
+            .forward(&self.q, &self.v, &s.tau, &mut self.qdd)
+            .map_err(dimension)
     }
 
     fn sample_into(&self, out: &mut JointSample) {

@@ -250,8 +250,8 @@ pub fn aba<'d>(
     check("v", v, n)?;
     check("tau", tau, n)?;
     update_transforms(model, data, q);
-    for i in 0..n {
-        let vj = subspace(model, i).scale(v[i]);
+    for (i, &vq) in v.iter().enumerate() {
+        let vj = subspace(model, i).scale(vq);
         let (vi, ci) = match model.parent[i] {
             None => (vj, Motion::ZERO),
             Some(p) => {

@@ -170,6 +170,7 @@ fn arm3_tree() -> Model {
     let mut m = Model::new("arm3");
     m.gravity_mps2 = Vector3::new(0.0, -p.gravity_mps2, 0.0);
     let mut offset = 0.0;
+    #[allow(clippy::needless_range_loop)] // i indexes four parameter arrays alike
     for i in 0..3 {
         let placement = Transform::from_pose(&Matrix3::identity(), &Vector3::new(offset, 0.0, 0.0));
         let j = p.inertia_kgm2[i];

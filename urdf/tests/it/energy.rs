@@ -95,3 +95,39 @@ fn the_rk4_plant_keeps_its_energy_and_moves_as_commanded() {
     assert_eq!(s.effort, vec![150.0, 150.0, 150.0, 28.0, 28.0, 28.0]);
     assert_eq!(s.names[0], "shoulder_pan_joint");
 }
+
+/// One light link (1e-4 kg·m²) with xArm7's friction: damping 2 N·m·s/rad, Coulomb 1 N·m.
+const STIFF: &str = r#"<robot name="stiff">
+  <link name="base"/>
+  <link name="tip"><inertial><origin xyz="0.01 0 0"/><mass value="0.17"/>
+    <inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link>
+  <joint name="j" type="revolute"><parent link="base"/><child link="tip"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="10" velocity="3"/><dynamics damping="2" friction="1"/></joint>
+</robot>"#;
+
+#[test]
+fn stiff_joint_friction_neither_diverges_nor_creeps() {
+    let robot = Robot::parse(STIFF, &Selection::default()).expect("valid");
+    let mut plant = RigidBodyPlant::new(robot.name(), robot.dynamics());
+    // spinning at 3 rad/s: friction stops it, without the blow-up of explicit RK4
+    plant.reset(&[0.0], &[3.0]).expect("reset");
+    for _ in 0..200 {
+        plant
+            .step(&ActuatorCommand::Disabled, 1e-3)
+            .expect("stays finite");
+    }
+    assert_eq!(plant.v(), [0.0], "friction brought it to rest");
+    // a torque below the Coulomb level holds it exactly where it is
+    let q = plant.q()[0];
+    for _ in 0..1000 {
+        plant
+            .step(&ActuatorCommand::Torque(vec![0.5]), 1e-3)
+            .expect("steps");
+    }
+    assert_eq!(plant.q()[0], q, "no creep below the friction level");
+    // above it, the joint breaks away
+    plant
+        .step(&ActuatorCommand::Torque(vec![2.0]), 1e-3)
+        .expect("steps");
+    assert!(plant.v()[0] > 0.0);
+}
