@@ -228,6 +228,12 @@ fn seq_gaps(seqs: impl Iterator<Item = i64>) -> u64 {
     gaps
 }
 
+/// Values in scientific notation, `[1.23e-4, 5.00e-6]`.
+pub fn sci(v: &[f64]) -> String {
+    let items: Vec<String> = v.iter().map(|x| format!("{x:.2e}")).collect();
+    format!("[{}]", items.join(", "))
+}
+
 /// Max |e_j| over t in [t0, t1] for each joint.
 pub fn max_abs_err(errs: &[(f64, Vec<f64>)], t0: f64, t1: f64) -> Vec<f64> {
     let n = errs.first().map_or(0, |e| e.1.len());

@@ -27,3 +27,4 @@ pub mod progress;
 pub mod selection;
 pub mod stdout;
 pub mod timing;
+pub mod urdf_robot;

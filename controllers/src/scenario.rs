@@ -140,6 +140,13 @@ pub enum Scenario {
     Arm2,
     /// A balancer plan, run in order, the last segment held.
     Balancer(Vec<Segment>),
+    /// Joint waypoints of any robot (`spine brain --waypoints`), the last one held.
+    Waypoints {
+        /// The planned trajectory.
+        trajectory: Box<crate::waypoints::Trajectory>,
+        /// The robot's joints, in the vectors' order.
+        names: Vec<String>,
+    },
 }
 
 /// Parses a balancer plan: comma-separated `stand:SECONDS`, `drive:METRES` and
@@ -209,10 +216,14 @@ impl Scenario {
 
     /// The joint names of the robot, in the order of the samples' vectors.
     pub fn joint_names(&self) -> Vec<String> {
+        if let Scenario::Waypoints { names, .. } = self {
+            return names.clone();
+        }
         let v: &[&str] = match self {
             Scenario::Arm3(_) => &["q1", "q2", "q3"],
             Scenario::Arm2 => &["q1", "q2"],
             Scenario::Balancer(_) => &["x", "theta1", "theta2", "psi"],
+            Scenario::Waypoints { .. } => &[],
         };
         v.iter().map(|s| (*s).to_owned()).collect()
     }
@@ -243,6 +254,12 @@ impl Scenario {
                 ))
             }
             Scenario::Balancer(plan) => plan_at(plan, t_s),
+            Scenario::Waypoints { trajectory, names } => {
+                let n = names.len();
+                let (mut q, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+                trajectory.at(t_s, &mut q, &mut qd, &mut qdd);
+                Ok(sample(SetpointMode::Track, &q, &qd, &qdd, 0.0))
+            }
         }
     }
 }

@@ -60,6 +60,9 @@ pub struct WaypointFile {
     /// Segment shape.
     #[serde(default)]
     pub interpolation: Interpolation,
+    /// Acceleration limits, rad/s² or m/s², per joint (default: the planner's caller's).
+    #[serde(default)]
+    pub max_acceleration: Option<Vec<f64>>,
     /// The waypoints, in order; the first is where the trajectory starts.
     pub waypoint: Vec<Waypoint>,
 }
@@ -394,6 +397,7 @@ pub fn parse_file(text: &str, path_hint: &str) -> Result<WaypointFile, WaypointE
     Ok(WaypointFile {
         joints: Some(joints),
         interpolation: Interpolation::Quintic,
+        max_acceleration: None,
         waypoint,
     })
 }

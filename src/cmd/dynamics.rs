@@ -38,7 +38,7 @@ pub(crate) struct DynamicsArgs {
     pub(crate) joints: Option<Vec<String>>,
     /// Positions of locked joints, NAME=VALUE comma-separated, rad or m (default 0, or the
     /// nearest limit when 0 is outside them).
-    #[arg(long, value_delimiter = ',', value_name = "NAME=VALUE", value_parser = parse_lock)]
+    #[arg(long, value_delimiter = ',', value_name = "NAME=VALUE", value_parser = super::roles::parse_lock)]
     pub(crate) lock: Vec<(String, f64)>,
     /// Joint positions, comma-separated, rad or m (default: all zero).
     #[arg(long, value_delimiter = ',', value_name = "Q", value_parser = cli_values::JOINT_VALUE.parser())]
@@ -55,17 +55,6 @@ pub(crate) struct DynamicsArgs {
     /// Print one JSON object (default: a readable table).
     #[arg(long)]
     pub(crate) json: bool,
-}
-
-fn parse_lock(s: &str) -> Result<(String, f64), String> {
-    let (name, value) = s
-        .split_once('=')
-        .ok_or_else(|| format!("`{s}` is not NAME=VALUE"))?;
-    let q = cli_values::JOINT_VALUE.parse(value)?;
-    if name.is_empty() {
-        return Err(format!("`{s}` has no joint name"));
-    }
-    Ok((name.to_string(), q))
 }
 
 /// A vector argument in joint order (zeros when absent), checked against the robot.

@@ -4,6 +4,7 @@
 //! the sample it needs. The scenarios themselves are pure functions of trajectory time,
 //! in [`spine_controllers::scenario`].
 
+use anyhow::Context;
 use std::time::{Duration, Instant};
 
 use spine_controllers::scenario::{Scenario, SetpointMode};
@@ -16,8 +17,12 @@ use crate::timing::{now_utime, LoopReport, Ticker};
 /// What `spine brain` streams, how fast and how far ahead.
 #[derive(Debug, Clone)]
 pub struct BrainOptions {
-    /// Which robot: arm3, arm2 or balancer.
+    /// Which robot: arm3, arm2 or balancer (ignored with `urdf`).
     pub robot: String,
+    /// A URDF robot instead, following `waypoints`.
+    pub urdf: Option<crate::urdf_robot::UrdfSpec>,
+    /// The waypoint file (needed with `urdf`).
+    pub waypoints: Option<std::path::PathBuf>,
     /// The scenario ([`Scenario::parse`]); `None`: line-u, sinusoid or stand.
     pub scenario: Option<String>,
     /// Setpoint sample rate, Hz (1 to 20000).
@@ -45,6 +50,66 @@ pub fn mode_code(mode: SetpointMode) -> i8 {
     }
 }
 
+/// The scenario of `args` and the robot id: waypoints for a URDF robot, else the paper
+/// robot's scenario.
+pub fn scenario_of(args: &BrainOptions) -> anyhow::Result<(Scenario, String)> {
+    let Some(spec) = &args.urdf else {
+        return Ok((
+            Scenario::parse(&args.robot, args.scenario.as_deref())?,
+            args.robot.clone(),
+        ));
+    };
+    let path = args
+        .waypoints
+        .as_ref()
+        .ok_or_else(|| anyhow::anyhow!("a URDF robot's brain needs --waypoints FILE"))?;
+    waypoint_scenario(spec, path)
+}
+
+/// The waypoints of `path` planned within the limits of the URDF robot `spec`, and the
+/// robot id.
+pub fn waypoint_scenario(
+    spec: &crate::urdf_robot::UrdfSpec,
+    path: &std::path::Path,
+) -> anyhow::Result<(Scenario, String)> {
+    let robot = spec.load()?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let file = spine_controllers::waypoints::parse_file(&text, &path.to_string_lossy())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let names = robot.robot.joint_names();
+    if let Some(j) = &file.joints {
+        if *j != names {
+            anyhow::bail!(
+                "{}: {}",
+                path.display(),
+                spine_controllers::waypoints::WaypointError::Joints {
+                    file: j.clone(),
+                    robot: names
+                }
+            );
+        }
+    }
+    let limits = robot.limits(file.max_acceleration.as_deref())?;
+    let trajectory =
+        spine_controllers::waypoints::Trajectory::plan(file.interpolation, &file.waypoint, &limits)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    eprintln!(
+        "brain-{}: {} waypoints from {}, {:.3} s",
+        robot.id,
+        file.waypoint.len(),
+        path.display(),
+        trajectory.duration_s()
+    );
+    Ok((
+        Scenario::Waypoints {
+            trajectory: Box::new(trajectory),
+            names,
+        },
+        robot.id,
+    ))
+}
+
 /// `spine brain`: streams the scenario's setpoints until stopped.
 pub fn run(args: &BrainOptions) -> anyhow::Result<()> {
     if !(args.rate_hz.is_finite() && args.rate_hz > 0.0 && args.rate_hz <= 20_000.0) {
@@ -53,7 +118,11 @@ pub fn run(args: &BrainOptions) -> anyhow::Result<()> {
     if !(args.lookahead_s.is_finite() && (0.0..=5.0).contains(&args.lookahead_s)) {
         anyhow::bail!("--lookahead-s must be between 0 and 5 s");
     }
-    let mut scenario = Scenario::parse(&args.robot, args.scenario.as_deref())?;
+    let (mut scenario, robot) = scenario_of(args)?;
+    let args = &BrainOptions {
+        robot,
+        ..args.clone()
+    };
     let stop = shutdown_flag()?;
     let ch = args.common.channels(&args.robot);
     let source_id = args.common.source_id();

@@ -29,8 +29,10 @@ use crate::timing::{now_utime, LoopStats};
 pub struct ControllerOptions {
     /// The law: a table in the gains file, e.g. pct, pct_acc, ct, npd_plus, lqr_derived.
     pub law: String,
-    /// Which robot: arm3, arm2 or balancer.
+    /// Which robot: arm3, arm2 or balancer (ignored with `urdf`).
     pub robot: String,
+    /// A URDF robot and a generic law instead (`crate::urdf_robot`).
+    pub urdf: Option<crate::urdf_robot::UrdfSpec>,
     /// Gains file (default: `config/robots/<robot>/gains.toml`).
     pub gains: Option<PathBuf>,
     /// Safety file whose position windows and velocity limits bound the states this
@@ -293,8 +295,26 @@ impl Ctl {
     }
 }
 
-/// `spine controller`: answers every joint state with a command until stopped.
-pub fn run(args: &ControllerOptions) -> anyhow::Result<()> {
+/// The law of `args` and the robot id: a generic law for a URDF robot, else the paper
+/// robot's law from its gains file.
+pub fn build_law(
+    args: &ControllerOptions,
+) -> anyhow::Result<(Box<dyn spine_controllers::DynLaw>, String)> {
+    if let Some(spec) = &args.urdf {
+        let robot = spec.load()?;
+        let law = robot.law(&args.law, args.gains.as_deref())?;
+        eprintln!(
+            "controller-{}-{}: {} joints from {}, gains from {}",
+            robot.id,
+            args.law,
+            robot.robot.dof(),
+            robot.path.display(),
+            args.gains
+                .as_ref()
+                .map_or("M(q0) (defaults)".to_string(), |g| g.display().to_string())
+        );
+        return Ok((law, robot.id));
+    }
     let gains = crate::config::gains_file(&args.robot, args.gains.as_deref())?;
     let law = spine_controllers::build_law(&args.robot, &args.law, &gains.text)
         .map_err(|e| anyhow::anyhow!("{}: law {:?}: {e}", gains.origin, args.law))?;
@@ -302,6 +322,16 @@ pub fn run(args: &ControllerOptions) -> anyhow::Result<()> {
         "controller-{}-{}: gains from {}",
         args.robot, args.law, gains.origin
     );
+    Ok((law, args.robot.clone()))
+}
+
+/// `spine controller`: answers every joint state with a command until stopped.
+pub fn run(args: &ControllerOptions) -> anyhow::Result<()> {
+    let (law, robot) = build_law(args)?;
+    let args = &ControllerOptions {
+        robot,
+        ..args.clone()
+    };
     let stop = shutdown_flag()?;
     let ch = args.common.channels(&args.robot);
     let source_id = args.common.source_id();
@@ -316,7 +346,11 @@ pub fn run(args: &ControllerOptions) -> anyhow::Result<()> {
         source_id,
         args.common.status_hz,
     );
-    let windows = super::control_core::windows_for(&args.robot, args.safety.as_deref())?;
+    let windows = match (&args.urdf, &args.safety) {
+        // a URDF robot has no config/robots/<robot>/safety.toml to default to
+        (Some(_), None) => None,
+        _ => super::control_core::windows_for(&args.robot, args.safety.as_deref())?,
+    };
     let mut core = ControllerCore::new(law, args.hold_without_setpoint);
     if let Some(w) = windows {
         core = core.with_windows(w)?;

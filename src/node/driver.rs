@@ -85,8 +85,12 @@ pub struct LinuxDriverOptions {
 /// `spine driver sim`: a simulated plant.
 #[derive(Debug, Clone)]
 pub struct SimDriverOptions {
-    /// Which robot: arm3, arm2 or balancer.
+    /// Which robot: arm3, arm2 or balancer (ignored with `urdf`).
     pub robot: String,
+    /// A URDF robot instead (`crate::urdf_robot`).
+    pub urdf: Option<crate::urdf_robot::UrdfSpec>,
+    /// With `urdf`: a TOML file of `[[motor]]` tables, one per actuated joint.
+    pub motors: Option<PathBuf>,
     /// Loop rate, Hz (the period the plant is stepped by; 10 to 20000).
     pub rate_hz: f64,
     /// Initial joint positions, comma-separated, in joint order (balancer: x m, theta1,
@@ -246,6 +250,21 @@ fn run_linux(args: &LinuxDriverOptions) -> anyhow::Result<()> {
 
 fn run_sim(args: &SimDriverOptions) -> anyhow::Result<()> {
     check_loop_args(args.rate_hz, args.answer_wait)?;
+    if let Some(spec) = &args.urdf {
+        let robot = spec.load()?;
+        let plant = robot.plant(args.motors.as_deref())?;
+        eprintln!(
+            "driver-sim-{}: plant from {} ({} joints)",
+            robot.id,
+            robot.path.display(),
+            robot.robot.dof()
+        );
+        let safety = match &args.config {
+            Some(dir) => config::robot_file(&robot.id, Some(dir), "safety.toml")?,
+            None => robot.safety_source()?,
+        };
+        return run_sim_plant(args, &robot.id, Box::new(plant), safety);
+    }
     let plant_src = config::robot_file(&args.robot, args.config.as_deref(), "plant.toml")?;
     let safety = config::robot_file(&args.robot, args.config.as_deref(), "safety.toml")?;
     let plant = load_plant(&plant_src)?;
@@ -258,6 +277,16 @@ fn run_sim(args: &SimDriverOptions) -> anyhow::Result<()> {
             args.robot
         );
     }
+    run_sim_plant(args, &args.robot, plant, safety)
+}
+
+/// Runs the simulated driver loop of `plant` for robot `robot`.
+fn run_sim_plant(
+    args: &SimDriverOptions,
+    robot: &str,
+    plant: Box<dyn spine_sim::SimPlant>,
+    safety: config::Source,
+) -> anyhow::Result<()> {
     let n_joints = plant.joint_names().len();
     let q0 = parse_vec(&args.q0, n_joints, "q0")?;
     let qd0 = parse_vec(&args.qd0, n_joints, "qd0")?;
@@ -265,7 +294,7 @@ fn run_sim(args: &SimDriverOptions) -> anyhow::Result<()> {
     run_loop(
         backend,
         &LoopSpec {
-            robot: &args.robot,
+            robot,
             kind: "sim",
             rate_hz: args.rate_hz,
             answer_wait: args.answer_wait,

@@ -54,6 +54,8 @@ pub struct ReplayOptions {
     pub law: Option<String>,
     /// Offline: the robot (arm3, arm2, balancer).
     pub robot: Option<String>,
+    /// Offline: a URDF robot and its generic law instead.
+    pub urdf: Option<crate::urdf_robot::UrdfSpec>,
     /// Offline: the safety file whose windows bound the states the controller answered,
     /// as `spine controller --safety` (default `config/robots/<robot>/safety.toml`).
     pub safety: Option<PathBuf>,
@@ -257,14 +259,25 @@ fn run_live(args: &ReplayOptions) -> anyhow::Result<()> {
 /// `spine replay`. Returns the process exit code (0, or [`EXIT_DIVERGED`] offline).
 pub fn run(args: &ReplayOptions) -> anyhow::Result<i32> {
     if args.offline {
-        let robot = args
-            .robot
-            .as_deref()
-            .ok_or_else(|| anyhow::anyhow!("--offline needs --robot"))?;
         let law = args
             .law
             .as_deref()
             .ok_or_else(|| anyhow::anyhow!("--offline needs --law"))?;
+        if let Some(spec) = &args.urdf {
+            let robot = spec.load()?;
+            return super::offline::run_urdf(
+                &args.log,
+                &robot,
+                law,
+                args.gains.as_deref(),
+                &args.common.channels(&robot.id),
+                args.tolerance,
+            );
+        }
+        let robot = args
+            .robot
+            .as_deref()
+            .ok_or_else(|| anyhow::anyhow!("--offline needs --robot or --urdf"))?;
         super::offline::run(
             &args.log,
             robot,

@@ -29,3 +29,4 @@ mod reliability;
 mod replay_loggers;
 mod serial;
 mod stack;
+mod urdf_stack;

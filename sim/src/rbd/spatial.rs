@@ -363,8 +363,13 @@ impl RigidInertia {
         let h_rot = e.tr_mul(&self.h);
         let h = h_rot + r * self.mass_kg;
         let i_rot = e.tr_mul(&(self.i_o * e));
-        let rx = skew(r);
-        let i_o = i_rot - rx * skew(&h_rot) - skew(&h) * rx;
+        // [r]×[a]× = a rᵀ − (r·a) 1, so no 3×3 product is needed for the shift
+        let shift = h_rot * r.transpose() + r * h.transpose();
+        let mut i_o = i_rot - shift;
+        let d = r.dot(&h_rot) + h.dot(r);
+        for k in 0..3 {
+            i_o[(k, k)] += d;
+        }
         RigidInertia {
             mass_kg: self.mass_kg,
             h,

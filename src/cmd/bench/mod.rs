@@ -17,6 +17,9 @@
 //!   jitter for each robot, against the C ping-pong with the same message sizes, and the
 //!   same stack with signed channels (`--keys`/`--policy`) against the unsigned one.
 //! * `laws`, `sim` — ns per control step, and the plants' real-time factors.
+//! * `rbd` — RNEA, CRBA and ABA in ns per call on URDF arms against pinocchio's C++, and a
+//!   URDF arm's real-time factor against MuJoCo (not part of `all`: it builds pinocchio's
+//!   C++ baseline, about 2 minutes).
 //! * `logger` — `spine logger` against `/usr/bin/lcm-logger` on the same stream.
 //!
 //! Network benchmarks re-run this binary inside a private network namespace
@@ -28,6 +31,7 @@ mod codec;
 mod guard;
 mod laws;
 mod logger;
+mod rbd;
 mod sim;
 mod stack;
 mod transport;
@@ -60,6 +64,9 @@ pub(crate) enum Which {
     Stack,
     Laws,
     Sim,
+    /// RNEA, CRBA, ABA on URDF arms against pinocchio's C++, and a URDF arm's real-time
+    /// factor against MuJoCo (builds bench/pinocchio.cpp; uses target/py-rbd).
+    Rbd,
     /// spine logger against /usr/bin/lcm-logger on the same stream (private namespace).
     Logger,
     /// Render a file of result lines (--input) as a Markdown table.
@@ -215,6 +222,10 @@ pub(crate) fn run(a: &BenchArgs) -> Result<()> {
         Which::Sim => {
             steps.step("sim");
             sim::run(a)
+        }
+        Which::Rbd => {
+            steps.step("rbd");
+            rbd::run(a)
         }
         Which::Transport | Which::Guard | Which::Stack | Which::Net | Which::Logger => {
             if std::env::var_os(INSIDE_VAR).is_none() {

@@ -15,9 +15,19 @@ use super::{AuthArgs, CommonArgs};
     spine brain --robot arm3 --scenario line-u\n  \
     spine brain --robot balancer --scenario stand:3,drive:1.0,stand:2,turn:1.57")]
 pub(crate) struct BrainArgs {
-    /// Which robot: arm3, arm2 or balancer.
-    #[arg(long)]
-    pub(crate) robot: String,
+    /// Which robot: arm3, arm2 or balancer (or --urdf with --waypoints).
+    #[arg(long, required_unless_present = "urdf", conflicts_with = "urdf")]
+    pub(crate) robot: Option<String>,
+    /// A URDF robot instead of --robot: follow --waypoints within its joint limits.
+    #[command(flatten)]
+    pub(crate) urdf: super::UrdfArgs,
+    /// With --urdf: joint waypoints, TOML (`[[waypoint]] q = [...]`, optional `t_s`,
+    /// `interpolation = "quintic"|"trapezoid"`, `max_acceleration = [...]`) or CSV (a
+    /// header of joint names, optionally led by `t_s`). Untimed segments are as fast as
+    /// the velocity and acceleration limits allow; waypoints outside the position limits
+    /// are refused.
+    #[arg(long, value_name = "FILE", requires = "urdf")]
+    pub(crate) waypoints: Option<std::path::PathBuf>,
     /// The scenario (see below). Default: line-u, sinusoid or stand.
     #[arg(long)]
     pub(crate) scenario: Option<String>,
@@ -53,7 +63,9 @@ pub(crate) struct BrainArgs {
 impl From<&BrainArgs> for BrainOptions {
     fn from(a: &BrainArgs) -> BrainOptions {
         BrainOptions {
-            robot: a.robot.clone(),
+            robot: a.robot.clone().unwrap_or_default(),
+            urdf: a.urdf.spec(),
+            waypoints: a.waypoints.clone(),
             scenario: a.scenario.clone(),
             rate_hz: a.rate_hz,
             lookahead_s: a.lookahead_s,

@@ -15,9 +15,14 @@ use super::{AuthArgs, CommonArgs};
 pub(crate) struct ControllerArgs {
     /// The law: a table in the gains file, e.g. pct, pct_acc, ct, npd_plus, lqr_derived.
     pub(crate) law: String,
-    /// Which robot: arm3, arm2 or balancer.
-    #[arg(long)]
-    pub(crate) robot: String,
+    /// Which robot: arm3, arm2 or balancer (or --urdf, whose laws are pid, pd_gravity,
+    /// computed_torque and gravity_comp).
+    #[arg(long, required_unless_present = "urdf", conflicts_with = "urdf")]
+    pub(crate) robot: Option<String>,
+    /// A URDF robot instead of --robot: a generic law on its rigid-body model, gains from
+    /// the law's table in --gains or derived from M(q0).
+    #[command(flatten)]
+    pub(crate) urdf: super::UrdfArgs,
     /// Gains file (default: config/robots/<robot>/gains.toml).
     #[arg(long, value_name = "FILE")]
     pub(crate) gains: Option<PathBuf>,
@@ -43,7 +48,8 @@ impl From<&ControllerArgs> for ControllerOptions {
     fn from(a: &ControllerArgs) -> ControllerOptions {
         ControllerOptions {
             law: a.law.clone(),
-            robot: a.robot.clone(),
+            robot: a.robot.clone().unwrap_or_default(),
+            urdf: a.urdf.spec(),
             gains: a.gains.clone(),
             safety: a.safety.clone(),
             hold_without_setpoint: a.hold_without_setpoint,

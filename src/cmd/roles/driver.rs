@@ -115,11 +115,20 @@ pub(crate) struct LinuxDriverArgs {
 #[command(after_help = "Examples:\n  \
     spine driver sim --robot balancer --q0 0,0.1,0.1,0\n  \
     spine driver sim --robot arm3 --q0=-0.88,1.34,0.33 --qd0=-0.22,0.89,-0.67\n  \
-    spine driver sim --robot arm2 --rate-hz 1000 --duration-s 20")]
+    spine driver sim --robot arm2 --rate-hz 1000 --duration-s 20\n  \
+    spine driver sim --urdf config/robots/ur5e/ur5e.urdf --q0=0,-1.2,1,0,0,0 --lockstep")]
 pub(crate) struct SimDriverArgs {
-    /// Which robot: arm3, arm2 or balancer.
-    #[arg(long)]
-    pub(crate) robot: String,
+    /// Which robot: arm3, arm2 or balancer (or --urdf).
+    #[arg(long, required_unless_present = "urdf", conflicts_with = "urdf")]
+    pub(crate) robot: Option<String>,
+    /// A URDF robot instead of --robot: the rigid-body plant of the file, its joint
+    /// friction and effort limits, and safety defaults from its limits.
+    #[command(flatten)]
+    pub(crate) urdf: super::UrdfArgs,
+    /// With --urdf: DC motors, one `[[motor]]` table per actuated joint (plant.toml's
+    /// fields): their rotor inertia and peak torque (default: ideal torque sources).
+    #[arg(long, value_name = "FILE", requires = "urdf")]
+    pub(crate) motors: Option<PathBuf>,
     /// Loop rate, Hz (the period the plant is stepped by; 10 to 20000).
     #[arg(long, default_value_t = 1000.0, value_name = "HZ", value_parser = RATE_HZ.parser())]
     pub(crate) rate_hz: f64,
@@ -224,7 +233,9 @@ impl From<&LinuxDriverArgs> for LinuxDriverOptions {
 impl From<&SimDriverArgs> for SimDriverOptions {
     fn from(a: &SimDriverArgs) -> SimDriverOptions {
         SimDriverOptions {
-            robot: a.robot.clone(),
+            robot: a.robot.clone().unwrap_or_default(),
+            urdf: a.urdf.spec(),
+            motors: a.motors.clone(),
             rate_hz: a.rate_hz,
             q0: a.q0.clone(),
             qd0: a.qd0.clone(),

@@ -82,3 +82,43 @@ impl From<&AuthArgs> for AuthOptions {
         }
     }
 }
+
+/// A robot from a URDF file, for the driver, controller, brain and replay.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub(crate) struct UrdfArgs {
+    /// The robot's URDF file: any arm of revolute, continuous, prismatic and fixed joints
+    /// (instead of --robot; the channel prefix is the URDF's robot name).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) urdf: Option<PathBuf>,
+    /// With --urdf: the actuated joints, comma-separated, in the order of every vector
+    /// (default: every movable joint, in the file's order). The others are locked.
+    #[arg(long, value_delimiter = ',', value_name = "NAMES", requires = "urdf")]
+    pub(crate) joints: Option<Vec<String>>,
+    /// With --urdf: positions of locked joints, NAME=VALUE comma-separated, rad or m
+    /// (default 0, or the nearest limit).
+    #[arg(long, value_delimiter = ',', value_name = "NAME=VALUE", value_parser = parse_lock, requires = "urdf")]
+    pub(crate) lock: Vec<(String, f64)>,
+}
+
+impl UrdfArgs {
+    /// The URDF robot, when --urdf is given.
+    pub(crate) fn spec(&self) -> Option<spine::urdf_robot::UrdfSpec> {
+        self.urdf.as_ref().map(|urdf| spine::urdf_robot::UrdfSpec {
+            urdf: urdf.clone(),
+            joints: self.joints.clone(),
+            lock: self.lock.clone(),
+        })
+    }
+}
+
+/// `NAME=VALUE` with VALUE a joint position (rad or m).
+pub(crate) fn parse_lock(s: &str) -> Result<(String, f64), String> {
+    let (name, value) = s
+        .split_once('=')
+        .ok_or_else(|| format!("`{s}` is not NAME=VALUE"))?;
+    let q = cli_values::JOINT_VALUE.parse(value)?;
+    if name.is_empty() {
+        return Err(format!("`{s}` has no joint name"));
+    }
+    Ok((name.to_string(), q))
+}

@@ -65,6 +65,10 @@ pub(crate) struct ReplayArgs {
     /// Offline: the robot (arm3, arm2, balancer).
     #[arg(long, value_name = "ROBOT")]
     pub(crate) robot: Option<String>,
+    /// Offline: a URDF robot instead of --robot, with its generic law (as `spine
+    /// controller --urdf`).
+    #[command(flatten)]
+    pub(crate) urdf: super::UrdfArgs,
     /// Offline: the safety file whose windows bound the states the controller answered,
     /// as `spine controller --safety` (default config/robots/<robot>/safety.toml).
     #[arg(long, value_name = "FILE")]
@@ -106,6 +110,7 @@ impl From<&ReplayArgs> for ReplayOptions {
             offline: a.offline,
             law: a.law.clone(),
             robot: a.robot.clone(),
+            urdf: a.urdf.spec(),
             safety: a.safety.clone(),
             gains: a.gains.clone(),
             tolerance: a.tolerance,

@@ -15,6 +15,10 @@ pub struct LaunchFile {
     pub robot: Option<String>,
     /// Brain scenario, for tracking errors in the summary.
     pub scenario: Option<String>,
+    /// A URDF robot's file, with `waypoints`: the summary's tracking errors follow them.
+    pub urdf: Option<PathBuf>,
+    /// The brain's waypoint file (with `urdf`).
+    pub waypoints: Option<PathBuf>,
     /// Run length, s (default 10).
     #[serde(default = "default_duration")]
     pub duration_s: f64,

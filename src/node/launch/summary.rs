@@ -78,6 +78,16 @@ pub(super) fn summarize(file: &LaunchFile, run_dir: &Path, procs: &[Proc]) -> an
             settle.map_or("never commanded".into(), |t| format!("{t:.2} s")),
         );
         line("peak axle speed", format!("{speed:.3} m/s"));
+    } else if let (Some(urdf), Some(waypoints)) = (&file.urdf, &file.waypoints) {
+        let spec = crate::urdf_robot::UrdfSpec {
+            urdf: urdf.clone(),
+            joints: None,
+            lock: Vec::new(),
+        };
+        let (mut sc, _) = crate::node::brain::waypoint_scenario(&spec, waypoints)?;
+        let errs = run.tracking_errors(&mut sc)?;
+        let m = analysis::max_abs_err(&errs, 0.0, f64::INFINITY);
+        line("max |e| per joint", format!("{} rad", analysis::sci(&m)));
     } else if let Some(name) = &file.scenario {
         let mut sc = Scenario::parse(robot, Some(name))?;
         let errs = run.tracking_errors(&mut sc)?;

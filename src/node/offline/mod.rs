@@ -546,6 +546,41 @@ pub fn offline_replay_cores(
     Ok(rp.finish())
 }
 
+/// `spine replay --offline --urdf`: as [`run`], with the URDF robot's generic law.
+pub fn run_urdf(
+    log: &Path,
+    robot: &crate::urdf_robot::UrdfRobot,
+    law_name: &str,
+    gains: Option<&Path>,
+    channels: &Channels,
+    tolerance: f64,
+) -> anyhow::Result<i32> {
+    // built once here so that a bad gains file is an error before any work
+    robot.law(law_name, gains)?;
+    let mut make = || -> anyhow::Result<ControllerCore> {
+        Ok(ControllerCore::new(robot.law(law_name, gains)?, false))
+    };
+    report(log, &robot.id, channels, &mut make, tolerance)
+}
+
+/// Runs the two passes with `make`'s cores, prints the report, returns the exit code.
+fn report(
+    log: &Path,
+    robot: &str,
+    channels: &Channels,
+    make: &mut dyn FnMut() -> anyhow::Result<ControllerCore>,
+    tolerance: f64,
+) -> anyhow::Result<i32> {
+    let mut steps = Steps::new("replay", 2);
+    let rep = offline_replay_cores(log, channels, make, tolerance, Some(&mut steps))?;
+    steps.finish();
+    print_report(&rep, tolerance)?;
+    if rep.compared == 0 {
+        anyhow::bail!("{}", nothing_compared(&rep, log, robot, channels));
+    }
+    Ok(if rep.diverged() { EXIT_DIVERGED } else { 0 })
+}
+
 /// `spine replay --offline`: replays, prints the report, and returns the exit code.
 pub fn run(
     log: &Path,
@@ -570,14 +605,7 @@ pub fn run(
             None => Ok(core),
         }
     };
-    let mut steps = Steps::new("replay", 2);
-    let rep = offline_replay_cores(log, channels, &mut make, tolerance, Some(&mut steps))?;
-    steps.finish();
-    print_report(&rep, tolerance)?;
-    if rep.compared == 0 {
-        anyhow::bail!("{}", nothing_compared(&rep, log, robot, channels));
-    }
-    Ok(if rep.diverged() { EXIT_DIVERGED } else { 0 })
+    report(log, robot, channels, &mut make, tolerance)
 }
 
 fn print_report(rep: &OfflineReport, tolerance: f64) -> anyhow::Result<()> {
