@@ -71,6 +71,10 @@ pub const BUILT_IN: &[(&str, &str)] = &[
         "robots/balancer/safety.toml",
         include_str!("../config/robots/balancer/safety.toml"),
     ),
+    (
+        "robots/ur5e/waypoints.toml",
+        include_str!("../config/robots/ur5e/waypoints.toml"),
+    ),
 ];
 
 /// The launch files shipped under `launch/`, compiled in, so `spine launch balancer`

@@ -38,7 +38,7 @@ pub(crate) struct DynamicsArgs {
     pub(crate) joints: Option<Vec<String>>,
     /// Positions of locked joints, NAME=VALUE comma-separated, rad or m (default 0, or the
     /// nearest limit when 0 is outside them).
-    #[arg(long, value_delimiter = ',', value_name = "NAME=VALUE", value_parser = super::roles::parse_lock)]
+    #[arg(long, value_delimiter = ',', value_name = "NAME=VALUE", value_parser = super::roles::parse_lock, allow_hyphen_values = true)]
     pub(crate) lock: Vec<(String, f64)>,
     /// Joint positions, comma-separated, rad or m (default: all zero).
     #[arg(long, value_delimiter = ',', value_name = "Q", value_parser = cli_values::JOINT_VALUE.parser())]

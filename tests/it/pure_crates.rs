@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// The crates that must build with liblcm hidden.
-const PURE: [&str; 10] = [
+const PURE: [&str; 11] = [
     "spine-lcmgen",
     "spine-msg",
     "spine-eventlog",
@@ -17,6 +17,7 @@ const PURE: [&str; 10] = [
     "spine-wire",
     "spine-proto",
     "spine-sim",
+    "spine-urdf",
     "spine-controllers",
     "spine-drivers",
     "spine-experiments",

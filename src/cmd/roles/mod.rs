@@ -96,7 +96,7 @@ pub(crate) struct UrdfArgs {
     pub(crate) joints: Option<Vec<String>>,
     /// With --urdf: positions of locked joints, NAME=VALUE comma-separated, rad or m
     /// (default 0, or the nearest limit).
-    #[arg(long, value_delimiter = ',', value_name = "NAME=VALUE", value_parser = parse_lock, requires = "urdf")]
+    #[arg(long, value_delimiter = ',', value_name = "NAME=VALUE", value_parser = parse_lock, requires = "urdf", allow_hyphen_values = true)]
     pub(crate) lock: Vec<(String, f64)>,
 }
 
@@ -113,12 +113,16 @@ impl UrdfArgs {
 
 /// `NAME=VALUE` with VALUE a joint position (rad or m).
 pub(crate) fn parse_lock(s: &str) -> Result<(String, f64), String> {
-    let (name, value) = s
-        .split_once('=')
-        .ok_or_else(|| format!("`{s}` is not NAME=VALUE"))?;
-    let q = cli_values::JOINT_VALUE.parse(value)?;
+    let shape = || {
+        format!(
+            "`{s}` must be NAME=VALUE: a joint's name, `=`, and its position, {}",
+            cli_values::JOINT_VALUE.describe()
+        )
+    };
+    let (name, value) = s.split_once('=').ok_or_else(shape)?;
     if name.is_empty() {
-        return Err(format!("`{s}` has no joint name"));
+        return Err(shape());
     }
+    let q = cli_values::JOINT_VALUE.parse(value)?;
     Ok((name.to_string(), q))
 }
