@@ -137,3 +137,37 @@ fn the_counter_counts() {
         "read() allocates its sample: {info:?}"
     );
 }
+
+/// The rigid-body algorithms and the URDF plant allocate nothing per call once sized: the
+/// UR5e of config/robots/ur5e, RNEA, CRBA, ABA and forward kinematics through
+/// `rbd::Dynamics`, and 1 000 periods of `RigidBodyPlant::step` (4 RK4 substeps each).
+#[test]
+fn rigid_body_dynamics_and_the_urdf_plant_allocate_nothing() {
+    use spine_sim::rigid_plant::RigidBodyPlant;
+    use spine_sim::{ActuatorCommand, SimPlant};
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/robots/ur5e/ur5e.urdf");
+    let robot = spine_urdf::Robot::load(&path, &spine_urdf::Selection::default()).expect("ur5e");
+    let mut dynamics = robot.dynamics();
+    let mut plant = RigidBodyPlant::new(robot.name(), robot.dynamics());
+    plant.reset(&[0.1; 6], &[0.0; 6]).expect("reset");
+    let cmd = ActuatorCommand::Torque(vec![1.0; 6]);
+    let (q, v) = ([0.3, -1.2, 1.0, -0.5, 0.8, 0.2], [0.5; 6]);
+    let mut out = [0.0; 6];
+    let mut mass = nalgebra::DMatrix::zeros(6, 6);
+    // warm-up: sizes everything
+    plant.step(&cmd, 1e-3).expect("step");
+    let n = measure(|| {
+        for _ in 0..100 {
+            dynamics.inverse(&q, &v, &v, &mut out).expect("sizes");
+            dynamics.bias(&q, &v, &mut out).expect("sizes");
+            dynamics.forward(&q, &v, &v, &mut out).expect("sizes");
+            dynamics.mass(&q, &mut mass).expect("sizes");
+            dynamics.energy(&q, &v).expect("sizes");
+        }
+        for _ in 0..1000 {
+            plant.step(&cmd, 1e-3).expect("step");
+        }
+    });
+    assert_eq!(n.count_total, 0, "{} allocations", n.count_total);
+}

@@ -131,3 +131,39 @@ fn stiff_joint_friction_neither_diverges_nor_creeps() {
         .expect("steps");
     assert!(plant.v()[0] > 0.0);
 }
+
+#[test]
+fn dc_motors_add_their_rotor_inertia_and_cap_the_torque() {
+    use spine_sim::motor::DcMotorParams;
+    let robot = Robot::parse(STIFF, &Selection::default()).expect("valid");
+    let motor = DcMotorParams {
+        resistance_ohm: 1.0,
+        inductance_h: 1e-3,
+        kt_nm_per_a: 0.05,
+        ke_v_s_per_rad: 0.05,
+        gear_ratio: 50.0,
+        rotor_inertia_kgm2: 1e-6,
+        viscous_nms_per_rad: 0.0,
+        coulomb_nm: 0.0,
+        voltage_limit_v: 24.0,
+        current_limit_a: 2.0,
+        current_loop_tau_s: 1e-4,
+    };
+    let mut plant = RigidBodyPlant::new(robot.name(), robot.dynamics())
+        .with_motors(std::slice::from_ref(&motor))
+        .expect("one motor per joint");
+    // N² J = 2500 × 1e-6 = 2.5e-3 kg·m² joins the link's 1.17e-4 on M's diagonal
+    let mut m = nalgebra::DMatrix::zeros(1, 1);
+    plant.dynamics_mut().mass(&[0.0], &mut m).expect("sizes");
+    assert!((m[(0, 0)] - (1.17e-4 + 2.5e-3)).abs() < 1e-12, "{m}");
+    // peak torque N Kt I = 50 × 0.05 × 2 = 5 N·m, below the URDF's 10
+    plant.reset(&[0.0], &[0.0]).expect("reset");
+    plant
+        .step(&ActuatorCommand::Torque(vec![100.0]), 1e-3)
+        .expect("steps");
+    assert_eq!(plant.sample().effort, vec![5.0]);
+    // a motor count that does not fit is refused
+    let two =
+        RigidBodyPlant::new(robot.name(), robot.dynamics()).with_motors(&[motor.clone(), motor]);
+    assert!(two.is_err());
+}
