@@ -31,7 +31,8 @@ impl JointKind {
     pub fn transform(&self, q: f64) -> Transform {
         match self {
             JointKind::Revolute { axis } => Transform {
-                rot: axis_angle(axis, q).transpose(),
+                // R(a, −q) = R(a, q)ᵀ
+                rot: axis_angle(axis, -q),
                 trans: Vector3::zeros(),
             },
             JointKind::Prismatic { axis } => Transform {

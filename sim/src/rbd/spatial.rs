@@ -277,8 +277,20 @@ impl Transform {
 #[inline]
 pub fn axis_angle(axis: &Vector3<f64>, angle_rad: f64) -> Matrix3<f64> {
     let (s, c) = angle_rad.sin_cos();
-    let k = skew(axis);
-    Matrix3::identity() + k * s + (k * k) * (1.0 - c)
+    // [a]×² = a aᵀ − 1 for a unit axis: R = c 1 + s [a]× + (1 − c) a aᵀ, no 3×3 product
+    let (x, y, z) = (axis.x, axis.y, axis.z);
+    let t = 1.0 - c;
+    Matrix3::new(
+        c + t * x * x,
+        t * x * y - s * z,
+        t * x * z + s * y,
+        t * x * y + s * z,
+        c + t * y * y,
+        t * y * z - s * x,
+        t * x * z - s * y,
+        t * y * z + s * x,
+        c + t * z * z,
+    )
 }
 
 /// URDF's `rpy` (fixed axes X, then Y, then Z): `R = Rz(yaw) Ry(pitch) Rx(roll)`.
