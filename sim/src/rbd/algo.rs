@@ -79,7 +79,8 @@ impl Data {
     }
 }
 
-fn check(what: &'static str, x: &[f64], n: usize) -> Result<(), DimensionError> {
+/// `Ok` when `x` has `n` entries, else the error naming `what`.
+pub(super) fn check(what: &'static str, x: &[f64], n: usize) -> Result<(), DimensionError> {
     if x.len() == n {
         Ok(())
     } else {

@@ -83,17 +83,7 @@ impl Dynamics {
         a: Option<&[f64]>,
     ) -> Result<(), DimensionError> {
         let n = self.dof();
-        let check = |what, x: &[f64]| {
-            if x.len() == n {
-                Ok(())
-            } else {
-                Err(DimensionError {
-                    what,
-                    got: x.len(),
-                    want: n,
-                })
-            }
-        };
+        let check = |what, x: &[f64]| algo::check(what, x, n);
         check("q", q)?;
         for (k, &b) in self.order.iter().enumerate() {
             self.qm[b] = q[k];
@@ -120,15 +110,7 @@ impl Dynamics {
     }
 
     fn check_out(&self, out: &[f64]) -> Result<(), DimensionError> {
-        if out.len() == self.dof() {
-            Ok(())
-        } else {
-            Err(DimensionError {
-                what: "output",
-                got: out.len(),
-                want: self.dof(),
-            })
-        }
+        algo::check("output", out, self.dof())
     }
 
     /// Gravity torques g(q) into `out`, N·m or N.
