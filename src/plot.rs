@@ -31,19 +31,41 @@ pub fn effort_unit(names: &[String]) -> &'static str {
 
 /// One panel per joint position, plus a panel of efforts.
 pub fn write_states_figure(run: &Run, path: &Path, title: &str) -> anyhow::Result<()> {
+    write_tracking_figure(run, None, path, title)
+}
+
+/// [`write_states_figure`] with each joint's desired angle from `desired` (the brain's
+/// scenario) drawn beside the actual one.
+pub fn write_tracking_figure(
+    run: &Run,
+    desired: Option<&mut spine_controllers::scenario::Scenario>,
+    path: &Path,
+    title: &str,
+) -> anyhow::Result<()> {
     let mut panels = Vec::new();
+    let times: Vec<f64> = run.active().map(|s| s.t_s).collect();
+    let mut wanted: Vec<Vec<f64>> = Vec::with_capacity(times.len());
+    if let Some(sc) = desired {
+        for &t in &times {
+            wanted.push(sc.at(t)?.q);
+        }
+    }
     for (j, n) in run.names.iter().enumerate() {
         let pts: Vec<(f64, f64)> = run
             .active()
             .filter_map(|s| s.q.get(j).map(|q| (s.t_s, *q)))
             .collect();
         let unit = if n == "x" { "m" } else { "rad" };
-        panels.push(Panel::new(
-            n,
-            "t (s)",
-            unit,
-            vec![Series::new(n.clone(), thin(&pts, 2000))],
-        ));
+        let mut series = vec![Series::new(n.clone(), thin(&pts, 2000))];
+        if !wanted.is_empty() {
+            let want: Vec<(f64, f64)> = times
+                .iter()
+                .zip(&wanted)
+                .filter_map(|(t, q)| q.get(j).map(|q| (*t, *q)))
+                .collect();
+            series.push(Series::new(format!("{n} desired"), thin(&want, 2000)));
+        }
+        panels.push(Panel::new(n, "t (s)", unit, series));
     }
     // Only the actuated joints: the balancer's tilts and heading carry effort 0 always.
     let effort: Vec<Series> = run

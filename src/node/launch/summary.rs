@@ -67,6 +67,8 @@ pub(super) fn summarize(file: &LaunchFile, run_dir: &Path, procs: &[Proc]) -> an
         Some(_) => line("driver: command authentication", "off (no --keys)".into()),
         None => {}
     }
+    // the brain's trajectory, drawn beside the joints when the run has one
+    let mut desired: Option<Scenario> = None;
     if robot == "balancer" {
         let (tilt, settle, speed) = analysis::balancer_metrics(&run, 0.01);
         line(
@@ -88,11 +90,13 @@ pub(super) fn summarize(file: &LaunchFile, run_dir: &Path, procs: &[Proc]) -> an
         let errs = run.tracking_errors(&mut sc)?;
         let m = analysis::max_abs_err(&errs, 0.0, f64::INFINITY);
         line("max |e| per joint", format!("{} rad", analysis::sci(&m)));
+        desired = Some(sc);
     } else if let Some(name) = &file.scenario {
         let mut sc = Scenario::parse(robot, Some(name))?;
         let errs = run.tracking_errors(&mut sc)?;
         let m = analysis::max_abs_err(&errs, 0.0, f64::INFINITY);
         line("max |e| per joint", format!("{m:.5?} rad"));
+        desired = Some(sc);
     }
     for p in procs {
         if !p.exits.is_empty() {
@@ -105,7 +109,8 @@ pub(super) fn summarize(file: &LaunchFile, run_dir: &Path, procs: &[Proc]) -> an
     let csv = run_dir.join("joint_state.csv");
     analysis::write_states_csv(&run, &csv)?;
     let png = run_dir.join(format!("{robot}.png"));
-    crate::plot::write_states_figure(&run, &png, &format!("{} over LCM", file.name))?;
+    let title = format!("{} over LCM", file.name);
+    crate::plot::write_tracking_figure(&run, desired.as_mut(), &png, &title)?;
     let summary = run_dir.join("summary.md");
     std::fs::write(&summary, &md).with_context(|| format!("writing {}", summary.display()))?;
     println!(
