@@ -74,6 +74,16 @@ impl UrdfSpec {
         for w in &robot.warnings {
             eprintln!("spine: warning: {}: {w}", self.urdf.display());
         }
+        for j in robot.joints().filter(|j| j.lower >= j.upper) {
+            eprintln!(
+                "spine: warning: {}: joint {}: position limits [{}, {}] leave no range \
+                 (URDF's default for a <limit> without lower and upper); taken as unlimited",
+                self.urdf.display(),
+                j.name,
+                j.lower,
+                j.upper
+            );
+        }
         Ok(UrdfRobot {
             id: robot_id(robot.name()),
             robot,
@@ -82,12 +92,24 @@ impl UrdfSpec {
     }
 }
 
+/// A joint's position window: its limits, or unlimited when they leave no range.
+fn window(j: &spine_sim::rbd::JointInfo) -> (f64, f64) {
+    if j.lower < j.upper {
+        (j.lower, j.upper)
+    } else {
+        (f64::NEG_INFINITY, f64::INFINITY)
+    }
+}
+
 impl UrdfRobot {
     /// q0 for default gains: every joint at 0, or at its nearest limit.
     pub fn q_default(&self) -> Vec<f64> {
         self.robot
             .joints()
-            .map(|j| 0.0_f64.clamp(j.lower, j.upper))
+            .map(|j| {
+                let (lo, hi) = window(j);
+                0.0_f64.clamp(lo, hi)
+            })
             .collect()
     }
 
@@ -162,8 +184,8 @@ impl UrdfRobot {
             self.path.display(),
             list(effort),
             list(velocity),
-            list(joints.iter().map(|j| j.lower).collect()),
-            list(joints.iter().map(|j| j.upper).collect()),
+            list(joints.iter().map(|j| window(j).0).collect()),
+            list(joints.iter().map(|j| window(j).1).collect()),
             list(gains.kp),
             list(gains.kd),
         );
@@ -219,8 +241,8 @@ impl UrdfRobot {
         };
         Ok(JointLimits {
             names: self.robot.joint_names(),
-            lower: joints.iter().map(|j| j.lower).collect(),
-            upper: joints.iter().map(|j| j.upper).collect(),
+            lower: joints.iter().map(|j| window(j).0).collect(),
+            upper: joints.iter().map(|j| window(j).1).collect(),
             velocity,
             acceleration,
         })
