@@ -5,7 +5,7 @@ use anyhow::Context;
 use clap::Args;
 use serde_json::{json, Map, Value};
 use spine::cli_values;
-use spine_sim::rbd::{self, Data};
+use spine_sim::rbd;
 use spine_urdf::{Robot, Selection};
 use std::io::Write;
 use std::path::PathBuf;
@@ -74,32 +74,22 @@ fn vector(v: &Option<Vec<f64>>, robot: &Robot, what: &str) -> anyhow::Result<Vec
 /// Every term of the help text, in joint order.
 pub(crate) fn evaluate(robot: &Robot, q: &[f64], v: &[f64], tau: &[f64]) -> anyhow::Result<Value> {
     let n = robot.dof();
-    let model = &robot.model;
-    let mut data = Data::new(model);
-    let (mut qm, mut vm, mut tm) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    robot.to_model(q, &mut qm);
-    robot.to_model(v, &mut vm);
-    robot.to_model(tau, &mut tm);
-    let mut out = vec![0.0; n];
-    let mut in_joint_order = |x: &[f64]| {
-        robot.from_model(x, &mut out);
-        out.clone()
-    };
-    let mass = rbd::crba(model, &mut data, &qm)?.clone();
-    let g = in_joint_order(rbd::gravity(model, &mut data, &qm)?.as_slice());
-    let bias = in_joint_order(rbd::bias(model, &mut data, &qm, &vm)?.as_slice());
-    let qdd = in_joint_order(rbd::aba(model, &mut data, &qm, &vm, &tm)?.as_slice());
+    // joint order in and out; the algorithms' body order stays inside `Dynamics`
+    let mut dynamics = robot.dynamics();
+    let mut mass = nalgebra::DMatrix::zeros(n, n);
+    dynamics.mass(q, &mut mass)?;
+    let (mut g, mut bias, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    dynamics.gravity(q, &mut g)?;
+    dynamics.bias(q, v, &mut bias)?;
+    dynamics.forward(q, v, tau, &mut qdd)?;
     let rows: Vec<Vec<f64>> = (0..n)
-        .map(|i| {
-            (0..n)
-                .map(|j| mass[(robot.body_of(i), robot.body_of(j))])
-                .collect()
-        })
+        .map(|i| (0..n).map(|j| mass[(i, j)]).collect())
         .collect();
-    rbd::forward_kinematics(model, &mut data, &qm)?;
+    dynamics.forward_kinematics(q)?;
+    let model = &dynamics.model;
     let mut fk = Map::new();
     for (k, frame) in model.frames.iter().enumerate() {
-        let (r, p) = rbd::algo::frame_pose(model, &data, k);
+        let (r, p) = rbd::algo::frame_pose(model, &dynamics.data, k);
         let quat = nalgebra::UnitQuaternion::from_matrix(&r);
         fk.insert(
             frame.name.clone(),

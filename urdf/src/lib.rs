@@ -136,27 +136,8 @@ impl Robot {
         self.joints().map(|j| j.name.clone()).collect()
     }
 
-    /// `order[k]`: the model body of the k-th joint.
-    pub fn body_of(&self, k: usize) -> usize {
-        self.order[k]
-    }
-
     /// True when the joint order is the model's body order (no permutation needed).
     pub fn is_model_order(&self) -> bool {
         self.order.iter().enumerate().all(|(k, &b)| k == b)
-    }
-
-    /// Joint-order values into model (body) order: `out[order[k]] = x[k]`.
-    pub fn to_model(&self, x: &[f64], out: &mut [f64]) {
-        for (k, &b) in self.order.iter().enumerate() {
-            out[b] = x[k];
-        }
-    }
-
-    /// Model-order values into joint order: `out[k] = x[order[k]]`.
-    pub fn from_model(&self, x: &[f64], out: &mut [f64]) {
-        for (k, &b) in self.order.iter().enumerate() {
-            out[k] = x[b];
-        }
     }
 }

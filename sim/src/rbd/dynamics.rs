@@ -185,6 +185,13 @@ impl Dynamics {
         Ok(())
     }
 
+    /// Forward kinematics at `q`: every body's pose into `self.data` (read the frames with
+    /// `algo::frame_pose(&self.model, &self.data, k)`).
+    pub fn forward_kinematics(&mut self, q: &[f64]) -> Result<(), DimensionError> {
+        self.load(q, None, None)?;
+        algo::forward_kinematics(&self.model, &mut self.data, &self.qm)
+    }
+
     /// Kinetic plus potential energy at (q, v), J (potential zero at the base origin).
     pub fn energy(&mut self, q: &[f64], v: &[f64]) -> Result<f64, DimensionError> {
         self.load(q, Some(v), None)?;
