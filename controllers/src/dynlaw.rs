@@ -98,23 +98,38 @@ impl<L, const N: usize> DynAdapter<L, N> {
     }
 }
 
-fn vec_of<const N: usize>(
+/// `Ok` when `v` has `n` finite values (or is empty and `allow_empty`): the input check
+/// of every dynamic law.
+pub(crate) fn check_values(
     v: &[f64],
     field: &'static str,
+    n: usize,
     allow_empty: bool,
-) -> Result<SVector<f64, N>, LawError> {
+) -> Result<(), LawError> {
     if v.is_empty() && allow_empty {
-        return Ok(SVector::zeros());
+        return Ok(());
     }
-    if v.len() != N {
+    if v.len() != n {
         return Err(LawError::Dimension {
             field,
-            expected: N,
+            expected: n,
             got: v.len(),
         });
     }
     if v.iter().any(|x| !x.is_finite()) {
         return Err(LawError::NonFinite { field });
+    }
+    Ok(())
+}
+
+fn vec_of<const N: usize>(
+    v: &[f64],
+    field: &'static str,
+    allow_empty: bool,
+) -> Result<SVector<f64, N>, LawError> {
+    check_values(v, field, N, allow_empty)?;
+    if v.is_empty() {
+        return Ok(SVector::zeros());
     }
     Ok(SVector::from_column_slice(v))
 }

@@ -13,7 +13,7 @@
 //! TOML table, with defaults from M(q0) ([`GenericGains::from_mass`]) so that a new robot
 //! moves on day one. Every output is clamped to the joint's effort limit.
 
-use crate::dynlaw::{DynLaw, LawError, Setpoint};
+use crate::dynlaw::{check_values, DynLaw, LawError, Setpoint};
 use nalgebra::DMatrix;
 use serde::Deserialize;
 use spine_sim::rbd::Dynamics;
@@ -150,23 +150,6 @@ impl GenericLaw {
         &self.gains
     }
 
-    fn check(field: &'static str, v: &[f64], n: usize, allow_empty: bool) -> Result<(), LawError> {
-        if v.is_empty() && allow_empty {
-            return Ok(());
-        }
-        if v.len() != n {
-            return Err(LawError::Dimension {
-                field,
-                expected: n,
-                got: v.len(),
-            });
-        }
-        if v.iter().any(|x| !x.is_finite()) {
-            return Err(LawError::NonFinite { field });
-        }
-        Ok(())
-    }
-
     fn dim(e: spine_sim::rbd::DimensionError) -> LawError {
         LawError::Dimension {
             field: e.what,
@@ -195,11 +178,11 @@ impl DynLaw for GenericLaw {
             return Err(LawError::BadPeriod(dt_s));
         }
         let n = self.dynamics.dof();
-        Self::check("state.position", &state.position, n, false)?;
-        Self::check("state.velocity", &state.velocity, n, false)?;
-        Self::check("setpoint.q", &sp.q, n, false)?;
-        Self::check("setpoint.qd", &sp.qd, n, true)?;
-        Self::check("setpoint.qdd", &sp.qdd, n, true)?;
+        check_values(&state.position, "state.position", n, false)?;
+        check_values(&state.velocity, "state.velocity", n, false)?;
+        check_values(&sp.q, "setpoint.q", n, false)?;
+        check_values(&sp.qd, "setpoint.qd", n, true)?;
+        check_values(&sp.qdd, "setpoint.qdd", n, true)?;
         let (q, qd) = (&state.position, &state.velocity);
         let at = |v: &[f64], k: usize| v.get(k).copied().unwrap_or(0.0);
         let g = &self.gains;
