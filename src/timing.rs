@@ -40,6 +40,11 @@ impl Ticker {
         self.next += self.period;
         t
     }
+    /// The deadline the next [`Ticker::wait`] waits for (it returns at once when that
+    /// has passed).
+    pub fn next_deadline(&self) -> Instant {
+        self.next
+    }
     /// The period between deadlines.
     pub fn period(&self) -> Duration {
         self.period

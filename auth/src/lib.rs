@@ -281,7 +281,10 @@ pub struct Signer {
     role: String,
     source_id: i64,
     next_seq: i64,
+    /// The payload of the message being signed, reused.
     buf: Vec<u8>,
+    /// The envelope being filled, reused.
+    env: signed_t,
 }
 
 impl Signer {
@@ -310,6 +313,7 @@ impl Signer {
             source_id,
             next_seq: first_seq,
             buf: Vec::with_capacity(256),
+            env: signed_t::default(),
         })
     }
 
@@ -359,6 +363,21 @@ impl Signer {
         utime: i64,
         payload: &[u8],
     ) -> Result<signed_t, SignError> {
+        let mut env = signed_t::default();
+        self.fill_envelope(&mut env, channel, seq, utime, payload)?;
+        Ok(env)
+    }
+
+    /// Fills `env` (its buffers reused) with `payload` signed for `channel`, stamped
+    /// `seq` and `utime`, and advances the sequence number.
+    fn fill_envelope(
+        &mut self,
+        env: &mut signed_t,
+        channel: &str,
+        seq: i64,
+        utime: i64,
+        payload: &[u8],
+    ) -> Result<(), SignError> {
         let fp = leading_fingerprint(payload).ok_or(SignError::PayloadTooShort(payload.len()))?;
         if payload.len() > MAX_PAYLOAD_LEN {
             return Err(SignError::PayloadTooLarge(payload.len()));
@@ -370,19 +389,17 @@ impl Signer {
                 role: self.role.clone(),
                 at: keys::format_rfc3339(utime),
             })?;
-        let mut env = signed_t {
-            utime,
-            seq,
-            source_id: self.source_id,
-            key_id: key.key_id.clone(),
-            payload_fingerprint: fp,
-            payload_len: payload.len() as i32,
-            payload: payload.to_vec(),
-            mac: [0u8; MAC_LEN],
-        };
-        env.mac = compute_mac(key, channel, &env);
+        env.utime = utime;
+        env.seq = seq;
+        env.source_id = self.source_id;
+        env.key_id.clone_from(&key.key_id);
+        env.payload_fingerprint = fp;
+        env.payload_len = payload.len() as i32;
+        env.payload.clear();
+        env.payload.extend_from_slice(payload);
+        env.mac = compute_mac(key, channel, env);
         self.next_seq = seq.saturating_add(1);
-        Ok(env)
+        Ok(())
     }
 
     /// Encodes `msg`, signs it for `channel` and returns the envelope's bytes, ready for
@@ -393,14 +410,38 @@ impl Signer {
         utime: i64,
         msg: &T,
     ) -> Result<Vec<u8>, SignError> {
+        let mut out = Vec::new();
+        self.sign_message_into(channel, utime, msg, &mut out)?;
+        Ok(out)
+    }
+
+    /// As [`Signer::sign_message`], writing the envelope's bytes into `out` (cleared
+    /// first). The payload and envelope buffers are the signer's own and `out` is the
+    /// caller's, all reused, so a steady stream allocates nothing (the driver's states).
+    pub fn sign_message_into<T: Message>(
+        &mut self,
+        channel: &str,
+        utime: i64,
+        msg: &T,
+        out: &mut Vec<u8>,
+    ) -> Result<(), SignError> {
         let mut buf = std::mem::take(&mut self.buf);
+        let mut env = std::mem::take(&mut self.env);
         buf.clear();
+        out.clear();
         let r = msg
             .encode_into(&mut buf)
             .map_err(|e| SignError::Encode(e.to_string()))
-            .and_then(|()| self.sign(channel, utime, &buf))
-            .and_then(|env| env.encode().map_err(|e| SignError::Encode(e.to_string())));
+            .and_then(|()| {
+                let seq = self.next_seq;
+                self.fill_envelope(&mut env, channel, seq, utime, &buf)
+            })
+            .and_then(|()| {
+                env.encode_into(out)
+                    .map_err(|e| SignError::Encode(e.to_string()))
+            });
         self.buf = buf;
+        self.env = env;
         r
     }
 }

@@ -603,21 +603,57 @@ impl Lcm {
         }
     }
 
-    /// Waits up to `timeout` for one message and dispatches it. Returns `Ok(true)` if a
-    /// message was handled, `Ok(false)` on timeout.
+    /// Waits up to `timeout` for one message and dispatches it on this thread. Returns
+    /// `Ok(true)` if a message was handled, `Ok(false)` on timeout or when a signal (e.g.
+    /// SIGINT for a clean stop) interrupted the wait.
+    ///
+    /// liblcm's own `lcm_handle_timeout` waits in whole milliseconds (a 300 µs timeout
+    /// becomes a poll that returns at once); this waits on the instance's file descriptor
+    /// with `ppoll`'s nanosecond timeout and then calls `lcm_handle`, which does not block
+    /// once that descriptor is readable: the same two steps, at the precision a driver's
+    /// answer window needs.
     pub fn handle_timeout(&mut self, timeout: Duration) -> Result<bool> {
         self.ensure_guard()?;
         self.after_dispatch()?;
-        let ms = i32::try_from(timeout.as_millis()).unwrap_or(i32::MAX);
-        // SAFETY: as in `handle`.
-        let rc = unsafe { sys::lcm_handle_timeout(self.inner.ptr.as_ptr(), ms) };
-        let interrupted = rc < 0 && interrupted();
+        if !self.wait_readable(timeout)? {
+            return Ok(false);
+        }
+        // SAFETY: as in `handle`; the descriptor is readable, so liblcm has a message
+        // queued and lcm_handle returns after dispatching it.
+        let rc = unsafe { sys::lcm_handle(self.inner.ptr.as_ptr()) };
+        let interrupted = rc != 0 && interrupted();
         self.after_dispatch()?;
+        match rc {
+            0 => Ok(true),
+            _ if interrupted => Ok(false),
+            _ => Err(LcmError::Handle),
+        }
+    }
+
+    /// Whether liblcm's descriptor became readable within `timeout` (false on timeout or
+    /// on a signal).
+    fn wait_readable(&mut self, timeout: Duration) -> Result<bool> {
+        // SAFETY: the lcm_t is live; lcm_get_fileno only returns (and on the first call
+        // sets up) the descriptor liblcm signals queued messages on.
+        let fd = unsafe { sys::lcm_get_fileno(self.inner.ptr.as_ptr()) };
+        if fd < 0 {
+            return Err(LcmError::Handle);
+        }
+        let mut pfd = libc::pollfd {
+            fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: libc::time_t::try_from(timeout.as_secs()).unwrap_or(libc::time_t::MAX),
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: `pfd` and `ts` are valid for the call; one descriptor; no signal mask.
+        let rc = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
         match rc {
             r if r > 0 => Ok(true),
             0 => Ok(false),
-            // a signal (e.g. SIGINT for a clean stop) interrupted the wait: not an error
-            _ if interrupted => Ok(false),
+            _ if interrupted() => Ok(false),
             _ => Err(LcmError::Handle),
         }
     }

@@ -4,13 +4,13 @@
 //! follows the steps of `driver_core`'s module docs; every decision is the core's (and
 //! its supervisor's). Also the round-trip and period-jitter figures of `status_t`.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use crossbeam_channel::{Receiver, RecvTimeoutError};
 use spine_drivers::{Backend, Dims, SafetyConfig, Supervisor};
+use spine_lcm::Lcm;
+use spine_lcmgen::runtime::Message;
 use spine_sim::{ActuatorCommand, JointSample};
 
 use super::driver_core::{DriverCore, DriverCoreConfig};
@@ -19,7 +19,7 @@ use super::{run_entropy, shutdown_flag, stopping, CommonOptions, Health, Heartbe
 use crate::auth;
 use crate::config::Source;
 use crate::lcm::Publisher;
-use crate::msg::{estop_t, motor_command_t, Channels};
+use crate::msg::{estop_t, joint_state_t, motor_command_t, Channels};
 use crate::timing::{now_utime, LoopStats, Ticker};
 
 /// What the fixed-rate loop needs besides its backend.
@@ -42,15 +42,84 @@ pub(super) struct LoopSpec<'a> {
     pub(super) common: &'a CommonOptions,
 }
 
-/// A motor command as received, stamped with the local monotonic receipt time.
-struct Stamped {
-    recv: Instant,
-    msg: motor_command_t,
+/// What the LCM handlers received since the loop last looked, in arrival order, each
+/// stamped with the monotonic time its handler ran. The handlers run on the loop's own
+/// thread (the loop calls `Lcm::handle_timeout`), so the mutex is never contended; it is
+/// there because LCM handlers must be `Send`. Commands are decoded in place into slots
+/// reused from period to period: a steady stream allocates nothing.
+struct Inbox {
+    slots: Vec<Slot>,
+    len: usize,
+    /// Valid messages refused because every slot was full (a flood between two ticks).
+    dropped: u64,
+    /// Messages on the command and e-stop channels that did not decode (or, signed,
+    /// did not verify: those are counted by the verifier too).
+    undecodable: u64,
+    /// Messages on the command channel.
+    commands_received: u64,
 }
 
-enum BusIn {
-    Command(Stamped),
-    Estop { recv: Instant, asserted: bool },
+/// One received message, as the core will see it.
+struct Slot {
+    recv: Instant,
+    kind: SlotKind,
+    /// The command, when `kind` is `Command` (its buffers are kept for the next one).
+    cmd: motor_command_t,
+}
+
+#[derive(Clone, Copy)]
+enum SlotKind {
+    Command,
+    Estop { asserted: bool },
+}
+
+/// Messages one wait can queue before newer valid ones are dropped (counted): far more
+/// than one period carries, and each slot keeps its command's buffers.
+const INBOX_SLOTS: usize = 64;
+
+impl Inbox {
+    fn new() -> Inbox {
+        Inbox {
+            slots: (0..INBOX_SLOTS)
+                .map(|_| Slot {
+                    recv: Instant::now(),
+                    kind: SlotKind::Command,
+                    cmd: motor_command_t::default(),
+                })
+                .collect(),
+            len: 0,
+            dropped: 0,
+            undecodable: 0,
+            commands_received: 0,
+        }
+    }
+
+    /// Decodes a command into the next free slot with `decode` (false: not a valid
+    /// command), stamped when it has been decoded, as the round trip counts it.
+    fn command(&mut self, decode: impl FnOnce(&mut motor_command_t) -> bool) {
+        self.commands_received += 1;
+        let Some(slot) = self.slots.get_mut(self.len) else {
+            self.dropped += 1;
+            return;
+        };
+        if decode(&mut slot.cmd) {
+            slot.recv = Instant::now();
+            slot.kind = SlotKind::Command;
+            self.len += 1;
+        } else {
+            self.undecodable += 1;
+        }
+    }
+
+    fn estop(&mut self, recv: Instant, asserted: bool) {
+        let Some(slot) = self.slots.get_mut(self.len) else {
+            self.dropped += 1;
+            return;
+        };
+        slot.recv = recv;
+        slot.kind = SlotKind::Estop { asserted };
+        self.len += 1;
+    }
 }
 
 /// A histogram of durations in whole microseconds (1 µs bins up to `bins - 1`; longer
@@ -123,108 +192,140 @@ impl RoundTrip {
     }
 }
 
-/// Command verification, shared with the dispatch thread (None: commands unsigned).
+/// Command verification, shared with the handlers (None: commands unsigned).
 type Gate = Option<Arc<Mutex<auth::Verifier>>>;
 
-/// The bus side of the driver: the publisher, the messages the dispatch thread received
-/// (stamped on receipt), and that thread, which owns the Lcm until the stop flag is set.
+/// The bus side of the driver, all on the loop's thread: the LCM instance (the loop
+/// dispatches it itself, so a command is decoded, checked and applied on the thread that
+/// waits for it, with no wake-up of another thread in the answer window), the inbox its
+/// handlers fill, and a reused buffer for signed states.
 struct Bus {
+    lcm: Lcm,
+    inbox: Arc<Mutex<Inbox>>,
     publisher: Publisher,
     state_channel: String,
     encoder_channel: String,
-    rx: Receiver<BusIn>,
-    /// Ends with (undecodable messages, commands received).
-    dispatch: JoinHandle<anyhow::Result<(u64, u64)>>,
+    signed_buf: Vec<u8>,
+    /// Why dispatching failed (a handler panicked, liblcm failed): the loop stops.
+    failed: Option<anyhow::Error>,
 }
 
-/// Subscribes to motor commands and e-stops (through `gate` when they are signed) and
-/// starts the dispatch thread.
-fn open_bus(
-    spec: &LoopSpec<'_>,
-    ch: &Channels,
-    gate: &Gate,
-    name: &str,
-    stop: &Arc<AtomicBool>,
-) -> anyhow::Result<Bus> {
-    let mut lcm = spec.common.open_lcm()?;
+/// Subscribes to motor commands and e-stops (through `gate` when they are signed).
+fn open_bus(mut lcm: Lcm, ch: &Channels, gate: &Gate, name: &str) -> anyhow::Result<Bus> {
     let publisher = lcm.publisher();
-    let (tx, rx) = crossbeam_channel::bounded::<BusIn>(4096);
-    let tx2 = tx.clone();
+    let inbox = Arc::new(Mutex::new(Inbox::new()));
+    let (in1, in2) = (Arc::clone(&inbox), Arc::clone(&inbox));
     if gate.is_none() {
         eprintln!("{name}: commands are unauthenticated (no --keys): any host on the bus can command this robot");
     }
-    let (cmd_sub, estop_sub) = match gate {
-        None => (
-            lcm.subscribe::<motor_command_t, _>(&ch.motor_command(), move |_, msg| {
-                let _ = tx.try_send(BusIn::Command(Stamped {
-                    recv: Instant::now(),
-                    msg,
-                }));
-            }),
-            lcm.subscribe::<estop_t, _>(&ch.estop(), move |_, msg| {
-                let _ = tx2.try_send(BusIn::Estop {
-                    recv: Instant::now(),
-                    asserted: msg.asserted,
-                });
-            }),
-        ),
+    let cmd_pattern = regex::escape(&ch.motor_command());
+    let estop_pattern = regex::escape(&ch.estop());
+    match gate {
+        None => {
+            lcm.subscribe_raw(&cmd_pattern, move |m| {
+                let Ok(mut inbox) = in1.lock() else { return };
+                inbox.command(|c| c.decode_into(m.data).is_ok());
+            })?;
+            lcm.subscribe_raw(&estop_pattern, move |m| {
+                let recv = Instant::now();
+                let Ok(mut inbox) = in2.lock() else { return };
+                match estop_t::decode(m.data) {
+                    Ok(e) => inbox.estop(recv, e.asserted),
+                    Err(_) => inbox.undecodable += 1,
+                }
+            })?;
+        }
         Some(g) => {
             let (g1, g2) = (Arc::clone(g), Arc::clone(g));
-            (
-                lcm.subscribe_raw(&regex::escape(&ch.motor_command()), move |m| {
-                    let Ok(mut v) = g1.lock() else { return };
-                    let opened =
-                        v.open_from::<motor_command_t>(m.channel, m.data, m.recv_utime, |c| {
-                            c.source_id
-                        });
-                    drop(v);
-                    // stamped once checked and decoded, as the unsigned path stamps after
-                    // decoding: the round trip then includes the verification
-                    let recv = Instant::now();
-                    if let Ok(o) = opened {
-                        let _ = tx.try_send(BusIn::Command(Stamped { recv, msg: o.msg }));
-                    }
-                }),
-                lcm.subscribe_raw(&regex::escape(&ch.estop()), move |m| {
-                    let recv = Instant::now();
-                    let Ok(mut v) = g2.lock() else { return };
-                    let asserted = match v.estop(m.channel, m.data, m.recv_utime) {
-                        auth::EstopDecision::Assert { .. } => true,
-                        auth::EstopDecision::Release { .. } => false,
-                        auth::EstopDecision::Reject(_) => return,
-                    };
-                    drop(v);
-                    let _ = tx2.try_send(BusIn::Estop { recv, asserted });
-                }),
-            )
+            lcm.subscribe_raw(&cmd_pattern, move |m| {
+                let (Ok(mut v), Ok(mut inbox)) = (g1.lock(), in1.lock()) else {
+                    return;
+                };
+                // verified and decoded in place; stamped once both are done, as the
+                // unsigned path is, so the round trip includes the verification
+                inbox.command(|c| {
+                    v.open_into(m.channel, m.data, m.recv_utime, c, |c| c.source_id)
+                        .is_ok()
+                });
+            })?;
+            lcm.subscribe_raw(&estop_pattern, move |m| {
+                let recv = Instant::now();
+                let (Ok(mut v), Ok(mut inbox)) = (g2.lock(), in2.lock()) else {
+                    return;
+                };
+                match v.estop(m.channel, m.data, m.recv_utime) {
+                    auth::EstopDecision::Assert { .. } => inbox.estop(recv, true),
+                    auth::EstopDecision::Release { .. } => inbox.estop(recv, false),
+                    auth::EstopDecision::Reject(_) => inbox.undecodable += 1,
+                }
+            })?;
         }
-    };
-    let cmd_sub = cmd_sub?;
-    let estop_sub = estop_sub?;
-    // A dispatch thread owns the Lcm; the loop only publishes.
-    let stop_d = Arc::clone(stop);
-    let dispatch = std::thread::Builder::new()
-        .name("driver-lcm".into())
-        .spawn(move || -> anyhow::Result<(u64, u64)> {
-            while !stopping(&stop_d) {
-                lcm.handle_timeout(Duration::from_millis(20))?;
-            }
-            Ok((
-                cmd_sub.stats().decode_errors() + estop_sub.stats().decode_errors(),
-                cmd_sub.stats().received(),
-            ))
-        })?;
+    }
     Ok(Bus {
+        lcm,
+        inbox,
         publisher,
         state_channel: ch.joint_state(),
         encoder_channel: ch.encoder(),
-        rx,
-        dispatch,
+        signed_buf: Vec::with_capacity(512),
+        failed: None,
     })
 }
 
+impl Bus {
+    /// Dispatches LCM on this thread until `until` or a stop signal; `feed` is given the
+    /// inbox after every message, and the wait ends early when it returns true.
+    fn pump(
+        &mut self,
+        until: Instant,
+        stop: &AtomicBool,
+        mut feed: impl FnMut(&mut Inbox) -> bool,
+    ) {
+        while self.failed.is_none() && !stopping(stop) {
+            let left = until.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return;
+            }
+            match self.lcm.handle_timeout(left) {
+                Ok(true) => {
+                    let done = self.inbox.lock().is_ok_and(|mut inbox| feed(&mut inbox));
+                    if done {
+                        return;
+                    }
+                }
+                Ok(false) => {}
+                Err(e) => self.failed = Some(anyhow::Error::from(e).context("dispatching LCM")),
+            }
+        }
+    }
+
+    /// The joint state, signed by `signer` when there is one, through buffers reused
+    /// from period to period.
+    fn publish_state(
+        &mut self,
+        signer: Option<&mut auth::Signer>,
+        msg: &joint_state_t,
+    ) -> anyhow::Result<()> {
+        let channel = &self.state_channel;
+        match signer {
+            Some(s) => {
+                s.sign_message_into(channel, now_utime(), msg, &mut self.signed_buf)
+                    .map_err(|e| anyhow::anyhow!("signing for {channel}: {e}"))?;
+                self.lcm.publish_raw(channel, &self.signed_buf)?;
+            }
+            None => self.lcm.publish(channel, msg)?,
+        }
+        Ok(())
+    }
+}
+
 /// The driver loop, the same for every backend.
-pub(super) fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Result<()> {
+pub(super) fn run_loop(backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Result<()> {
+    run_loop_on(spec.common.open_lcm()?, backend, spec)
+}
+
+/// [`run_loop`] on an LCM instance already open (a test's `memq://` bus).
+fn run_loop_on(lcm: Lcm, mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Result<()> {
     let name = format!("driver-{}-{}", spec.kind, spec.robot);
     eprintln!("{name}: safety limits from {}", spec.safety.origin);
     // With --keys every command and e-stop release must come in a valid signed_t from a
@@ -262,12 +363,10 @@ pub(super) fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> an
     let stop = shutdown_flag()?;
     let ch = spec.common.channels(spec.robot);
     let reloader = Reloader::register()?;
-    let bus = open_bus(spec, &ch, &gate, &name, &stop)?;
+    let bus = open_bus(lcm, &ch, &gate, &name)?;
     // Everything that can fail before the loop has succeeded: only now power the
     // amplifiers, so an early error never leaves them enabled.
     if let Err(e) = backend.enable() {
-        stop.store(true, Ordering::Relaxed);
-        let _ = bus.dispatch.join();
         anyhow::bail!("enabling: {e}");
     }
     let hb = Heartbeat::new(
@@ -295,6 +394,7 @@ pub(super) fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> an
     );
     let mut live = Live {
         spec,
+        stop,
         name,
         backend,
         core,
@@ -318,7 +418,8 @@ pub(super) fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> an
         last_reason: String::new(),
     };
     let deadline = spec.common.duration_s.map(Duration::from_secs_f64);
-    while !stopping(&stop)
+    while !stopping(&live.stop)
+        && live.bus.failed.is_none()
         && deadline.is_none_or(|d| live.clock.start.elapsed() < d)
         && spec
             .run_periods
@@ -327,7 +428,7 @@ pub(super) fn run_loop(mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> an
         live.tick();
         live.housekeeping();
     }
-    live.shut_down(&stop)
+    live.shut_down()
 }
 
 /// The supervisor's clock, µs: since the loop started, or the core's simulated time.
@@ -350,6 +451,8 @@ impl Clock {
 /// time.
 struct Live<'a> {
     spec: &'a LoopSpec<'a>,
+    /// Set by SIGINT / SIGTERM.
+    stop: Arc<AtomicBool>,
     name: String,
     backend: Box<dyn Backend>,
     core: DriverCore,
@@ -375,26 +478,44 @@ struct Live<'a> {
     last_reason: String,
 }
 
-impl Live<'_> {
-    /// One received message to the core, at its receipt time.
-    fn feed(&mut self, item: BusIn) {
-        match item {
-            BusIn::Command(c) => {
-                let recv_us = self.clock.us(c.recv, &self.core);
-                if self.core.on_command(&c.msg, recv_us).is_accepted() {
-                    self.rtt.answered(c.msg.state_seq, c.recv);
+/// Every message in `inbox` to the core at its receipt time, in arrival order; empties
+/// it. Returns whether the state last published has been answered.
+fn feed_inbox(
+    inbox: &mut Inbox,
+    core: &mut DriverCore,
+    clock: &Clock,
+    rtt: &mut RoundTrip,
+) -> bool {
+    for slot in &inbox.slots[..inbox.len] {
+        let recv_us = clock.us(slot.recv, core);
+        match slot.kind {
+            SlotKind::Command => {
+                if core.on_command(&slot.cmd, recv_us).is_accepted() {
+                    rtt.answered(slot.cmd.state_seq, slot.recv);
                 }
             }
-            BusIn::Estop { recv, asserted } => {
-                let recv_us = self.clock.us(recv, &self.core);
-                self.core.on_estop(asserted, recv_us);
+            SlotKind::Estop { asserted } => {
+                core.on_estop(asserted, recv_us);
             }
         }
+    }
+    inbox.len = 0;
+    core.answered()
+}
+
+impl Live<'_> {
+    /// Between ticks: dispatches what arrives until the next deadline, stamped on
+    /// arrival and queued for step 1 (so that, in lock-step, it is timed by the tick it
+    /// is applied in, as before), then the deadline itself.
+    fn wait_for_tick(&mut self) -> Instant {
+        self.bus
+            .pump(self.ticker.next_deadline(), &self.stop, |_| false);
+        self.ticker.wait()
     }
 
     /// One period: the steps of `driver_core`'s module docs, with the bus and the backend.
     fn tick(&mut self) {
-        let t_tick = self.ticker.wait();
+        let t_tick = self.wait_for_tick();
         // the actual wake-up (t_tick is the ideal deadline): period jitter
         let woke = Instant::now();
         if let Some(prev) = self.last_woke {
@@ -417,36 +538,28 @@ impl Live<'_> {
         if failed > 0 {
             eprintln!("{}: reads recovered after {failed} failed ticks", self.name);
         }
-        // 1. drain what arrived since the last tick
-        while let Ok(item) = self.bus.rx.try_recv() {
-            self.feed(item);
+        // 1. what arrived since the last tick
+        if let Ok(mut inbox) = self.bus.inbox.lock() {
+            feed_inbox(&mut inbox, &mut self.core, &self.clock, &mut self.rtt);
         }
         // 2. publish the state of this tick
         let msg = self.core.state(&self.sample);
         self.rtt.published(msg.seq, Instant::now());
-        let sent = secure::publish(
-            &self.bus.publisher,
-            self.signer.as_mut(),
-            &self.bus.state_channel,
-            msg,
-        );
+        let sent = self.bus.publish_state(self.signer.as_mut(), msg);
         let now_us = self.clock.us(Instant::now(), &self.core);
         self.core.state_sent(sent.is_ok(), now_us);
         let mut busy = work_start.elapsed();
-        // 3. give the controller part of the period to answer this state
+        // 3. give the controller part of the period to answer this state: this thread
+        // dispatches LCM itself and feeds each message to the core as it arrives
         let wait_until = match self.spec.lockstep {
             Some(limit) => Instant::now() + limit,
             None => t_tick + self.answer_wait,
         };
-        while !self.core.answered() {
-            let left = wait_until.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                break;
-            }
-            match self.bus.rx.recv_timeout(left) {
-                Ok(item) => self.feed(item),
-                Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => break,
-            }
+        if !self.core.answered() {
+            let (core, clock, rtt) = (&mut self.core, &self.clock, &mut self.rtt);
+            self.bus.pump(wait_until, &self.stop, |inbox| {
+                feed_inbox(inbox, core, clock, rtt)
+            });
         }
         // 4. decide and apply
         let decide_start = Instant::now();
@@ -468,7 +581,7 @@ impl Live<'_> {
         let enc = self
             .core
             .encoder(counted.then_some(self.readings.as_slice()), &self.sample);
-        let sent = self.bus.publisher.publish(&self.bus.encoder_channel, enc);
+        let sent = self.bus.lcm.publish(&self.bus.encoder_channel, enc);
         self.core.encoder_sent(sent.is_ok());
         busy += decide_start.elapsed();
         self.stats.compute(busy);
@@ -524,21 +637,18 @@ impl Live<'_> {
     }
 
     /// Motors to their safe command, amplifier off, the bus closed; a summary on stderr.
-    fn shut_down(mut self, stop: &AtomicBool) -> anyhow::Result<()> {
+    fn shut_down(mut self) -> anyhow::Result<()> {
         let safe = self.backend.safe_command();
         let _ = self.backend.write(&safe, 0.0);
         let _ = self.backend.disable();
-        stop.store(true, Ordering::Relaxed);
-        let (decode_errors, received) = self
-            .bus
-            .dispatch
-            .join()
-            .map_err(|_| anyhow::anyhow!("dispatch thread panicked"))??;
+        let (received, decode_errors, dropped) = self.bus.inbox.lock().map_or((0, 0, 0), |i| {
+            (i.commands_received, i.undecodable, i.dropped)
+        });
         let name = &self.name;
         let st = self.core.supervisor().status();
         let c = self.core.counters();
         eprintln!(
-            "{name}: stopped after {} states; {received} commands received, {} accepted, {decode_errors} undecodable; {} on time, {} late; final mode {}",
+            "{name}: stopped after {} states; {received} commands received, {} accepted, {decode_errors} undecodable, {dropped} dropped (inbox full); {} on time, {} late; final mode {}",
             c.states_published,
             st.counters.accepted,
             c.answers_on_time,
@@ -556,7 +666,7 @@ impl Live<'_> {
         push_timing(&mut timing, &self.rtt.hist, &self.jitter);
         let fields: Vec<String> = timing.iter().map(|(n, v)| format!("{n}={v}")).collect();
         eprintln!("{name}: timing {}", fields.join(" "));
-        Ok(())
+        self.bus.failed.map_or(Ok(()), Err)
     }
 }
 
@@ -576,6 +686,100 @@ fn push_timing(counters: &mut Vec<(&str, i64)>, rtt: &UsHistogram, jitter: &UsHi
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::Origin;
+    use std::thread::ThreadId;
+
+    /// What the test's controller saw of one state, and what it answered.
+    struct Seen {
+        state_seq: i64,
+        applied_seq: i64,
+        answer_seq: i64,
+        thread: ThreadId,
+    }
+
+    /// Acceptance 2 of the round-trip issue: a command that arrives in the answer window is
+    /// dispatched on the loop's own thread and applied in that same period. The driver
+    /// loop runs on this thread over a `memq://` bus; a controller subscribed on the same
+    /// instance answers each state from inside its handler. Every state must then report
+    /// (`applied_seq`) the command that answered the state before it, and every handler
+    /// must have run on this thread. The window is a lock-step one of 1 s, so the test
+    /// does not depend on the machine's speed: were the command not fed to the core until
+    /// the window closed, each period would take 1 s and apply nothing.
+    #[test]
+    fn a_command_in_the_answer_window_is_applied_in_that_period_on_the_loop_thread() {
+        let plant = spine_sim::config::plant_from_toml_str(include_str!(
+            "../../config/robots/arm2/plant.toml"
+        ))
+        .expect("arm2 plant.toml");
+        let backend =
+            spine_drivers::SimBackend::new(plant).with_initial_state(vec![0.3, -0.2], vec![0.0; 2]);
+        let common = CommonOptions {
+            lcm_url: Some("memq://".into()),
+            ..CommonOptions::default()
+        };
+        let auth = AuthOptions::default();
+        let spec = LoopSpec {
+            robot: "arm2",
+            kind: "sim",
+            rate_hz: 1000.0,
+            answer_wait: 0.5,
+            lockstep: Some(Duration::from_secs(1)),
+            freeze_before_command: true,
+            run_periods: Some(40),
+            safety: Source {
+                text: include_str!("../../config/robots/arm2/safety.toml").into(),
+                origin: Origin::BuiltIn("config/robots/arm2/safety.toml".into()),
+            },
+            auth: &auth,
+            common: &common,
+        };
+        let ch = common.channels("arm2");
+        let mut lcm = Lcm::new(Some("memq://")).expect("memq");
+        let publisher = lcm.publisher();
+        let seen = Arc::new(Mutex::new(Vec::<Seen>::new()));
+        let seen_in = Arc::clone(&seen);
+        let cmd_channel = ch.motor_command();
+        let mut ctrl_seq = 0;
+        let _sub = lcm
+            .subscribe::<joint_state_t, _>(&ch.joint_state(), move |_, st| {
+                ctrl_seq += 1;
+                let cmd = motor_command_t {
+                    source_id: 5,
+                    seq: ctrl_seq,
+                    session_id: st.session_id,
+                    state_seq: st.seq,
+                    mode: motor_command_t::MODE_TORQUE,
+                    num_joints: 2,
+                    value: vec![0.01, -0.01],
+                    ..Default::default()
+                };
+                publisher.publish(&cmd_channel, &cmd).expect("publish");
+                seen_in.lock().expect("seen").push(Seen {
+                    state_seq: st.seq,
+                    applied_seq: st.applied_seq,
+                    answer_seq: ctrl_seq,
+                    thread: std::thread::current().id(),
+                });
+            })
+            .expect("subscribe");
+        run_loop_on(lcm, Box::new(backend), &spec).expect("driver loop");
+
+        let seen = seen.lock().expect("seen");
+        assert!(seen.len() >= 40, "{} states", seen.len());
+        let me = std::thread::current().id();
+        assert!(
+            seen.iter().all(|s| s.thread == me),
+            "a handler ran on another thread"
+        );
+        for w in seen.windows(2) {
+            assert_eq!(w[1].state_seq, w[0].state_seq + 1);
+            assert_eq!(
+                w[1].applied_seq, w[0].answer_seq,
+                "state {} applied command {}, not {} (the answer to state {})",
+                w[1].state_seq, w[1].applied_seq, w[0].answer_seq, w[0].state_seq
+            );
+        }
+    }
 
     #[test]
     fn histogram_quantiles_and_round_trip_pairing() {
