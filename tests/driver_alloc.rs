@@ -171,3 +171,90 @@ fn rigid_body_dynamics_and_the_urdf_plant_allocate_nothing() {
     });
     assert_eq!(n.count_total, 0, "{} allocations", n.count_total);
 }
+
+/// The bus side of a signed driver: each period the controller's command is signed into a
+/// reused buffer and published (`secure::publish_buffered`), dispatched by
+/// `Lcm::handle_timeout` on this thread, and verified and decoded in place in the handler
+/// (`Verifier::open_into`), as the driver's handler does; the driver's state is signed and
+/// published the same way. After a warm-up, none of it allocates on the Rust side (the
+/// bus is `memq://`; liblcm's own C allocations are not counted).
+#[test]
+fn signed_commands_and_states_cross_the_bus_without_allocating() {
+    use spine::auth::{Key, KeyRing, Policy, Signer, Verifier};
+    use spine::lcm::Lcm;
+    use spine::msg::joint_state_t;
+    use spine::node::secure::publish_buffered;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::{Arc, Mutex};
+    use std::time::Duration;
+
+    const CH: &str = "ARM2/MOTOR_COMMAND";
+    let mut ring = KeyRing::new();
+    ring.add(Key::generate("controller", None).expect("key"))
+        .expect("ring");
+    ring.add(Key::generate("driver", None).expect("key"))
+        .expect("ring");
+    let policy = Policy::from_toml_str(
+        "tolerance_ms = 60000\n[[allow]]\nroles = [\"controller\"]\nrobots = [\"ARM2\"]\nchannels = [\"MOTOR_COMMAND\"]\n",
+        "test policy",
+    )
+    .expect("policy");
+    let mut ctrl = Signer::new(ring.clone(), "controller", 7).expect("signer");
+    let mut driver = Signer::new(ring.clone(), "driver", 1).expect("signer");
+    let verifier = Arc::new(Mutex::new(Verifier::new(ring, policy)));
+    let mut lcm = Lcm::new(Some("memq://")).expect("memq");
+    let publisher = lcm.publisher();
+    let accepted = Arc::new(AtomicU64::new(0));
+    let (v, acc) = (Arc::clone(&verifier), Arc::clone(&accepted));
+    let mut slot = motor_command_t::default();
+    let _sub = lcm
+        .subscribe_raw(CH, move |m| {
+            let Ok(mut v) = v.lock() else { return };
+            if v.open_into(m.channel, m.data, m.recv_utime, &mut slot, |c| c.source_id)
+                .is_ok()
+            {
+                acc.fetch_add(1, Ordering::Relaxed);
+            }
+        })
+        .expect("subscribe");
+    let mut r = Rig::new();
+    r.cmd.source_id = 7;
+    // the driver's state message, as its core fills it (a clone: derived clone_from
+    // reallocates, which the driver never does); re-stamped each period
+    r.tick(true);
+    let mut state: joint_state_t = r.core.state(&r.sample).clone();
+    let (mut cmd_buf, mut state_buf) = (Vec::new(), Vec::new());
+    let mut period = |r: &mut Rig| {
+        r.tick(true);
+        state.seq += 1;
+        publish_buffered(
+            &publisher,
+            Some(&mut driver),
+            "ARM2/JOINT_STATE",
+            &state,
+            &mut state_buf,
+        )
+        .expect("state");
+        publish_buffered(&publisher, Some(&mut ctrl), CH, &r.cmd, &mut cmd_buf).expect("command");
+        while lcm.handle_timeout(Duration::ZERO).expect("handle") {}
+    };
+    for _ in 0..10 {
+        period(&mut r);
+    }
+    let before = accepted.load(Ordering::Relaxed);
+    let info = measure(|| {
+        for _ in 0..1000 {
+            period(&mut r);
+        }
+    });
+    assert_eq!(
+        accepted.load(Ordering::Relaxed) - before,
+        1000,
+        "every command verified"
+    );
+    eprintln!(
+        "signed bus path, 1000 periods: {} allocations ({} bytes)",
+        info.count_total, info.bytes_total
+    );
+    assert_eq!(info.count_total, 0, "the signed bus path allocated");
+}

@@ -228,7 +228,7 @@ impl Drop for Inner {
 
 impl Inner {
     fn publish(&self, channel: &str, data: &[u8]) -> Result<()> {
-        let c_chan = channel_cstring(channel)?;
+        let c_chan = ChannelName::new(channel)?;
         // SAFETY: `ptr` is a live lcm_t; `c_chan` is NUL-terminated and `data` is a valid
         // slice for `data.len()` bytes; liblcm copies both before returning.
         let rc = unsafe {
@@ -250,11 +250,27 @@ impl Inner {
     }
 }
 
-fn channel_cstring(channel: &str) -> Result<CString> {
-    if channel.len() > MAX_CHANNEL_LEN {
-        return Err(LcmError::ChannelTooLong(channel.to_owned()));
+/// A channel name as liblcm takes it, NUL-terminated, on the stack: publishing
+/// allocates nothing.
+struct ChannelName([u8; MAX_CHANNEL_LEN + 1]);
+
+impl ChannelName {
+    fn new(channel: &str) -> Result<ChannelName> {
+        let bytes = channel.as_bytes();
+        if bytes.len() > MAX_CHANNEL_LEN {
+            return Err(LcmError::ChannelTooLong(channel.to_owned()));
+        }
+        if bytes.contains(&0) {
+            return Err(LcmError::Nul(channel.to_owned()));
+        }
+        let mut buf = [0u8; MAX_CHANNEL_LEN + 1];
+        buf[..bytes.len()].copy_from_slice(bytes);
+        Ok(ChannelName(buf))
     }
-    CString::new(channel).map_err(|_| LcmError::Nul(channel.to_owned()))
+
+    fn as_ptr(&self) -> *const c_char {
+        self.0.as_ptr().cast::<c_char>()
+    }
 }
 
 fn encode_msg<T: Message>(msg: &T, buf: &mut Vec<u8>) -> Result<()> {

@@ -226,6 +226,8 @@ struct Ctl {
     n_commands: i64,
     n_decode_errors: i64,
     n_publish_errors: i64,
+    /// The encoded (and signed) command, reused from state to state.
+    out_buf: Vec<u8>,
     /// Signs commands (with --keys).
     signer: Option<Signer>,
     /// Checks joint states and setpoints (with --keys): only the driver's role may report
@@ -276,11 +278,12 @@ impl Ctl {
             let cmd = &mut self.core.cmd;
             cmd.utime = now_utime();
             cmd.seq += 1;
-            match secure::publish(
+            match secure::publish_buffered(
                 &self.publisher,
                 self.signer.as_mut(),
                 &self.cmd_channel,
                 &*cmd,
+                &mut self.out_buf,
             ) {
                 Ok(()) => self.n_commands += 1,
                 Err(e) => {
@@ -373,6 +376,7 @@ pub fn run(args: &ControllerOptions) -> anyhow::Result<()> {
         n_commands: 0,
         n_decode_errors: 0,
         n_publish_errors: 0,
+        out_buf: Vec::with_capacity(512),
         signer,
         gate,
     }));

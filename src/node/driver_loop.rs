@@ -198,14 +198,15 @@ type Gate = Option<Arc<Mutex<auth::Verifier>>>;
 /// The bus side of the driver, all on the loop's thread: the LCM instance (the loop
 /// dispatches it itself, so a command is decoded, checked and applied on the thread that
 /// waits for it, with no wake-up of another thread in the answer window), the inbox its
-/// handlers fill, and a reused buffer for signed states.
+/// handlers fill, and a reused buffer for what it publishes.
 struct Bus {
     lcm: Lcm,
     inbox: Arc<Mutex<Inbox>>,
     publisher: Publisher,
     state_channel: String,
     encoder_channel: String,
-    signed_buf: Vec<u8>,
+    /// The encoded (and signed) state or encoder message, reused from period to period.
+    out_buf: Vec<u8>,
     /// Why dispatching failed (a handler panicked, liblcm failed): the loop stops.
     failed: Option<anyhow::Error>,
 }
@@ -267,7 +268,7 @@ fn open_bus(mut lcm: Lcm, ch: &Channels, gate: &Gate, name: &str) -> anyhow::Res
         publisher,
         state_channel: ch.joint_state(),
         encoder_channel: ch.encoder(),
-        signed_buf: Vec::with_capacity(512),
+        out_buf: Vec::with_capacity(512),
         failed: None,
     })
 }
@@ -306,26 +307,28 @@ impl Bus {
         signer: Option<&mut auth::Signer>,
         msg: &joint_state_t,
     ) -> anyhow::Result<()> {
-        let channel = &self.state_channel;
-        match signer {
-            Some(s) => {
-                s.sign_message_into(channel, now_utime(), msg, &mut self.signed_buf)
-                    .map_err(|e| anyhow::anyhow!("signing for {channel}: {e}"))?;
-                self.lcm.publish_raw(channel, &self.signed_buf)?;
-            }
-            None => self.lcm.publish(channel, msg)?,
-        }
-        Ok(())
+        secure::publish_buffered(
+            &self.publisher,
+            signer,
+            &self.state_channel,
+            msg,
+            &mut self.out_buf,
+        )
     }
 }
 
 /// The driver loop, the same for every backend.
 pub(super) fn run_loop(backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Result<()> {
-    run_loop_on(spec.common.open_lcm()?, backend, spec)
+    run_loop_on(|| spec.common.open_lcm(), backend, spec)
 }
 
-/// [`run_loop`] on an LCM instance already open (a test's `memq://` bus).
-fn run_loop_on(lcm: Lcm, mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> anyhow::Result<()> {
+/// [`run_loop`] on the LCM instance `open_lcm` gives (a test's `memq://` bus), opened
+/// once the keys, the backend and the safety file have been checked.
+fn run_loop_on(
+    open_lcm: impl FnOnce() -> anyhow::Result<Lcm>,
+    mut backend: Box<dyn Backend>,
+    spec: &LoopSpec<'_>,
+) -> anyhow::Result<()> {
     let name = format!("driver-{}-{}", spec.kind, spec.robot);
     eprintln!("{name}: safety limits from {}", spec.safety.origin);
     // With --keys every command and e-stop release must come in a valid signed_t from a
@@ -363,7 +366,7 @@ fn run_loop_on(lcm: Lcm, mut backend: Box<dyn Backend>, spec: &LoopSpec<'_>) -> 
     let stop = shutdown_flag()?;
     let ch = spec.common.channels(spec.robot);
     let reloader = Reloader::register()?;
-    let bus = open_bus(lcm, &ch, &gate, &name)?;
+    let bus = open_bus(open_lcm()?, &ch, &gate, &name)?;
     // Everything that can fail before the loop has succeeded: only now power the
     // amplifiers, so an early error never leaves them enabled.
     if let Err(e) = backend.enable() {
@@ -581,7 +584,13 @@ impl Live<'_> {
         let enc = self
             .core
             .encoder(counted.then_some(self.readings.as_slice()), &self.sample);
-        let sent = self.bus.lcm.publish(&self.bus.encoder_channel, enc);
+        let sent = secure::publish_buffered(
+            &self.bus.publisher,
+            None,
+            &self.bus.encoder_channel,
+            enc,
+            &mut self.bus.out_buf,
+        );
         self.core.encoder_sent(sent.is_ok());
         busy += decide_start.elapsed();
         self.stats.compute(busy);
@@ -762,7 +771,7 @@ mod tests {
                 });
             })
             .expect("subscribe");
-        run_loop_on(lcm, Box::new(backend), &spec).expect("driver loop");
+        run_loop_on(|| Ok(lcm), Box::new(backend), &spec).expect("driver loop");
 
         let seen = seen.lock().expect("seen");
         assert!(seen.len() >= 40, "{} states", seen.len());

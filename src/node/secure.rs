@@ -171,17 +171,32 @@ pub fn publish<T: Message>(
     channel: &str,
     msg: &T,
 ) -> anyhow::Result<()> {
+    publish_buffered(publisher, signer, channel, msg, &mut Vec::new())
+}
+
+/// As [`publish`], encoding (and signing) into `buf`, which the caller keeps from one
+/// message to the next: the control loops' version, which allocates nothing once `buf`
+/// has grown to the message's size.
+pub fn publish_buffered<T: Message>(
+    publisher: &Publisher,
+    signer: Option<&mut Signer>,
+    channel: &str,
+    msg: &T,
+    buf: &mut Vec<u8>,
+) -> anyhow::Result<()> {
     match signer {
-        Some(s) => {
-            let bytes = s
-                .sign_message(channel, now_utime(), msg)
-                .map_err(|e| anyhow::anyhow!("signing for {channel}: {e}"))?;
-            publisher
-                .publish_raw(channel, &bytes)
-                .map_err(anyhow::Error::from)
+        Some(s) => s
+            .sign_message_into(channel, now_utime(), msg, buf)
+            .map_err(|e| anyhow::anyhow!("signing for {channel}: {e}"))?,
+        None => {
+            buf.clear();
+            msg.encode_into(buf)
+                .map_err(|e| anyhow::anyhow!("encoding {} for {channel}: {e}", T::TYPE_NAME))?;
         }
-        None => publisher.publish(channel, msg).map_err(anyhow::Error::from),
     }
+    publisher
+        .publish_raw(channel, buf)
+        .map_err(anyhow::Error::from)
 }
 
 /// The `auth_*` status counters of a commanded process: `auth_enabled` and, with a
