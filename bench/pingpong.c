@@ -27,7 +27,12 @@
 
 #define MAX_SIZE (1 << 20)
 
-static uint8_t out_buf[MAX_SIZE];
+/* Both buffers come from malloc, as the buffer of lcm-gen's C `_publish` does (and as the
+ * Rust side's do): sendmsg copied from a static (BSS) buffer 2-3x faster than from heap
+ * memory on the benchmark VM (perf: _copy_from_iter), which made the 64 KB baseline
+ * 20-35 us faster than any program that publishes from the heap. BENCHMARKS.md,
+ * "transport at 64 KB", has the measurements. */
+static uint8_t *out_buf;
 static const char *pong_channel;
 
 static int64_t now_ns(void) {
@@ -78,6 +83,12 @@ int main(int argc, char **argv) {
         return 1;
     }
     pong_channel = argv[4];
+    out_buf = malloc(MAX_SIZE);
+    uint8_t *ping = malloc(MAX_SIZE);
+    if (!out_buf || !ping) {
+        fprintf(stderr, "pingpong: out of memory\n");
+        return 1;
+    }
     /* Write every byte of the answer buffer: untouched BSS maps the kernel's shared zero
      * page, from which sendmsg copies far faster than from real message memory. */
     for (long i = 0; i < MAX_SIZE; i++) out_buf[i] = (uint8_t)(i * 7 + 1);
@@ -88,7 +99,6 @@ int main(int argc, char **argv) {
         }
     }
     lcm_subscribe(lcm, argv[4], on_pong, NULL);
-    static uint8_t ping[MAX_SIZE];
     uint32_t seq = 0;
     long size, reply, count, period_us, extra;
     char line[256];
