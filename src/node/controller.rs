@@ -228,6 +228,8 @@ struct Ctl {
     n_publish_errors: i64,
     /// The encoded (and signed) command, reused from state to state.
     out_buf: Vec<u8>,
+    /// Where the time of each answer goes (the round-trip breakdown of BENCHMARKS.md).
+    timing: AnswerTiming,
     /// Signs commands (with --keys).
     signer: Option<Signer>,
     /// Checks joint states and setpoints (with --keys): only the driver's role may report
@@ -274,7 +276,9 @@ impl Ctl {
         }
         self.stats.cycle_start(recv);
         self.n_states += 1;
+        let decoded = Instant::now();
         if let StateOutcome::Answered { .. } = self.core.on_state(&self.state) {
+            let stepped = Instant::now();
             let cmd = &mut self.core.cmd;
             cmd.utime = now_utime();
             cmd.seq += 1;
@@ -293,8 +297,43 @@ impl Ctl {
                     self.n_publish_errors += 1;
                 }
             }
-            self.stats.compute(recv.elapsed());
+            let done = Instant::now();
+            self.timing.add(recv, decoded, stepped, done);
+            self.stats.compute(done - recv);
         }
+    }
+}
+
+/// Cumulative time of the answered states, from the handler's start: decoding (and
+/// verifying) the state, the law's step (with the core's checks), and encoding (signing)
+/// and publishing the command, ns.
+#[derive(Default)]
+struct AnswerTiming {
+    answers: u64,
+    decode_ns: u128,
+    step_ns: u128,
+    publish_ns: u128,
+}
+
+impl AnswerTiming {
+    fn add(&mut self, recv: Instant, decoded: Instant, stepped: Instant, done: Instant) {
+        self.answers += 1;
+        self.decode_ns += (decoded - recv).as_nanos();
+        self.step_ns += (stepped - decoded).as_nanos();
+        self.publish_ns += (done - stepped).as_nanos();
+    }
+
+    /// `answers=… decode_ns_mean=… step_ns_mean=… publish_ns_mean=…`, as the stop line's
+    /// `timing` part (read by `spine bench stack`).
+    fn line(&self) -> String {
+        let mean = |ns: u128| ns / u128::from(self.answers.max(1));
+        format!(
+            "answers={} decode_ns_mean={} step_ns_mean={} publish_ns_mean={}",
+            self.answers,
+            mean(self.decode_ns),
+            mean(self.step_ns),
+            mean(self.publish_ns)
+        )
     }
 }
 
@@ -377,6 +416,7 @@ pub fn run(args: &ControllerOptions) -> anyhow::Result<()> {
         n_decode_errors: 0,
         n_publish_errors: 0,
         out_buf: Vec::with_capacity(512),
+        timing: AnswerTiming::default(),
         signer,
         gate,
     }));
@@ -469,6 +509,7 @@ pub fn run(args: &ControllerOptions) -> anyhow::Result<()> {
         c.n_decode_errors,
         c.core.counters.implausible_states
     );
+    eprintln!("{name}: timing {}", c.timing.line());
     Ok(())
 }
 

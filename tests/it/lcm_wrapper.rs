@@ -260,3 +260,33 @@ fn publisher_is_usable_from_many_threads() {
     pump(&mut lcm, || rx.len() == 1000);
     assert_eq!(rx.len(), 1000);
 }
+
+/// `handle_timeout` waits for the time it is given, to the microsecond: a driver's answer
+/// window is a fraction of a millisecond, and liblcm's own `lcm_handle_timeout` (whole
+/// milliseconds) would turn a 300 µs wait into a poll that returns at once. A message
+/// already queued is handled without waiting.
+#[test]
+fn handle_timeout_waits_sub_millisecond_timeouts_and_returns_on_a_message() {
+    let mut lcm = Lcm::new(Some("memq://")).expect("create");
+    let got = Arc::new(AtomicUsize::new(0));
+    let g = Arc::clone(&got);
+    let _sub = lcm
+        .subscribe_raw("T", move |_| {
+            g.fetch_add(1, Ordering::SeqCst);
+        })
+        .expect("subscribe");
+    for us in [300u64, 700] {
+        let t0 = Instant::now();
+        assert!(!lcm
+            .handle_timeout(Duration::from_micros(us))
+            .expect("handle"));
+        let waited = t0.elapsed();
+        assert!(
+            waited >= Duration::from_micros(us),
+            "a {us} µs timeout returned after {waited:?}"
+        );
+    }
+    lcm.publish_raw("T", b"x").expect("publish");
+    assert!(lcm.handle_timeout(Duration::from_secs(5)).expect("handle"));
+    assert_eq!(got.load(Ordering::SeqCst), 1);
+}

@@ -107,6 +107,11 @@ struct StackPass {
     /// Signed passes: commands the driver's verifier accepted and rejected.
     auth_accepted: u64,
     auth_rejected: u64,
+    /// The controller's mean time per answer, ns: decoding (verifying) the state, the
+    /// law's step, encoding (signing) and publishing the command (-1: not reported).
+    ctl_decode_ns: i64,
+    ctl_step_ns: i64,
+    ctl_publish_ns: i64,
 }
 
 /// Key files and policy of a signed stack pass, in a scratch folder.
@@ -247,6 +252,9 @@ fn stack_pass(
     drop(ctl);
     drop(brain);
     let dlog = std::fs::read_to_string(logs.join("driver.log")).unwrap_or_default();
+    let clog = std::fs::read_to_string(logs.join("controller.log")).unwrap_or_default();
+    let cf = timing_fields(&clog);
+    let ctl = |k: &str| cf.iter().find(|(n, _)| n == k).map_or(-1, |(_, v)| *v);
     if !st.success() {
         bail!("{robot}: the driver failed ({st}):\n{dlog}");
     }
@@ -284,6 +292,9 @@ fn stack_pass(
         late,
         auth_accepted,
         auth_rejected,
+        ctl_decode_ns: ctl("decode_ns_mean"),
+        ctl_step_ns: ctl("step_ns_mean"),
+        ctl_publish_ns: ctl("publish_ns_mean"),
     })
 }
 
@@ -458,8 +469,11 @@ fn round_trip_line(case: &str, r: &Runs) -> Result<()> {
         "baseline_name": "raw liblcm ping-pong (C), same sizes, 1 kHz",
         "baseline": r3(c_best),
         "ratio": r3(ratio),
-        "goal": "ratio <= 1.15",
-        "met": ratio <= 1.15,
+        "goal": "ratio <= 1.05, p99 <= the C p99",
+        "met": ratio <= 1.05 && bp.rtt_p99_us as f64 <= us(&c_all, 0.99),
+        "controller_decode_ns": bp.ctl_decode_ns,
+        "controller_step_ns": bp.ctl_step_ns,
+        "controller_publish_ns": bp.ctl_publish_ns,
         "spine_p99": bp.rtt_p99_us,
         "spine_max": bp.rtt_max_us,
         "baseline_p99": r3(us(&c_all, 0.99)),
