@@ -258,3 +258,105 @@ fn signed_commands_and_states_cross_the_bus_without_allocating() {
     );
     assert_eq!(info.count_total, 0, "the signed bus path allocated");
 }
+
+/// The controller's answer to a state allocates nothing once its buffers are sized: the
+/// law's setpoint (extrapolated from the buffered sample, or held), its step and the
+/// command it fills, for the default law of each built-in robot and a generic law of the
+/// URDF UR5e, in the setpoint-following and the holding mode (`ControllerCore::on_state`,
+/// which the live handler and offline replay both call).
+#[test]
+fn a_controller_answer_allocates_nothing() {
+    use spine::msg::{joint_state_t, setpoint_t};
+    use spine::node::control_core::{ControllerCore, StateOutcome};
+    for follow in [true, false] {
+        for (name, law) in controller_laws() {
+            let n = law.joint_count();
+            let mut core = ControllerCore::new(law, true);
+            if follow {
+                for k in 0..3 {
+                    let sp = setpoint_t {
+                        seq: k,
+                        t_s: k as f64 * 2.0,
+                        num_joints: n as i32,
+                        q: vec![0.1; n],
+                        qd: vec![0.01; n],
+                        qdd: vec![0.001; n],
+                        ..Default::default()
+                    };
+                    assert!(core.on_setpoint(sp), "{name}: setpoint refused");
+                }
+            }
+            let mut state = joint_state_t {
+                session_id: SESSION,
+                num_joints: n as i32,
+                names: (0..n).map(|i| format!("j{i}")).collect(),
+                position: vec![0.0; n],
+                velocity: vec![0.0; n],
+                acceleration: vec![0.0; n],
+                effort: vec![0.0; n],
+                status: vec![0; n],
+                ..Default::default()
+            };
+            let mut answer = |core: &mut ControllerCore, k: i64| {
+                state.seq = k;
+                state.utime = 1_000_000 + k * P_US;
+                for (i, q) in state.position.iter_mut().enumerate() {
+                    *q = 0.05 * ((k as f64) * 1e-3 + i as f64).sin();
+                }
+                for (i, v) in state.velocity.iter_mut().enumerate() {
+                    *v = 0.1 * ((k as f64) * 1e-3 + i as f64).cos();
+                }
+                let got = core.on_state(&state);
+                assert!(
+                    matches!(got, StateOutcome::Answered { .. }),
+                    "{name} (follow {follow}): state {k} not answered: {got:?} {}",
+                    core.last_error
+                );
+            };
+            for k in 0..10 {
+                answer(&mut core, k);
+            }
+            let counted = measure(|| {
+                for k in 10..1010 {
+                    answer(&mut core, k);
+                }
+            });
+            assert_eq!(
+                counted.count_total, 0,
+                "{name} (follow {follow}): {} allocations in 1000 answers",
+                counted.count_total
+            );
+            assert!(!core.cmd.value.is_empty(), "{name}: an empty command");
+        }
+    }
+}
+
+/// The default law of each built-in robot, and two generic laws of the URDF UR5e.
+fn controller_laws() -> Vec<(String, Box<dyn spine_controllers::DynLaw>)> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut laws: Vec<(String, Box<dyn spine_controllers::DynLaw>)> = Vec::new();
+    for (robot, law) in [
+        ("arm3", "pct"),
+        ("arm2", "npd_plus"),
+        ("balancer", "lqr_derived"),
+    ] {
+        let gains = std::fs::read_to_string(root.join(format!("config/robots/{robot}/gains.toml")))
+            .expect("gains.toml");
+        let l = spine_controllers::build_law(robot, law, &gains).expect("law");
+        laws.push((format!("{robot} {law}"), l));
+    }
+    let ur5e = spine::urdf_robot::UrdfSpec {
+        urdf: root.join("config/robots/ur5e/ur5e.urdf"),
+        joints: None,
+        lock: Vec::new(),
+    }
+    .load()
+    .expect("ur5e");
+    for law in ["computed_torque", "pd_gravity"] {
+        laws.push((
+            format!("ur5e {law}"),
+            ur5e.law(law, None).expect("generic law"),
+        ));
+    }
+    laws
+}

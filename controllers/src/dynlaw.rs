@@ -80,6 +80,19 @@ pub trait DynLaw: Send {
         setpoint: &Setpoint,
         dt_s: f64,
     ) -> Result<ActuatorCommand, LawError>;
+    /// [`Self::step`] into `out`, reusing its vectors: the live controller calls this, so
+    /// that answering a state allocates nothing (every law of this crate overrides it).
+    /// On `Err`, `out` holds nothing meaningful and must not be sent.
+    fn step_into(
+        &mut self,
+        state: &JointSample,
+        setpoint: &Setpoint,
+        dt_s: f64,
+        out: &mut ActuatorCommand,
+    ) -> Result<(), LawError> {
+        *out = self.step(state, setpoint, dt_s)?;
+        Ok(())
+    }
     /// Forget internal state.
     fn reset(&mut self);
 }
@@ -147,6 +160,17 @@ impl<L: Law<N>, const N: usize> DynLaw for DynAdapter<L, N> {
         setpoint: &Setpoint,
         dt_s: f64,
     ) -> Result<ActuatorCommand, LawError> {
+        let mut out = ActuatorCommand::Disabled;
+        self.step_into(state, setpoint, dt_s, &mut out)?;
+        Ok(out)
+    }
+    fn step_into(
+        &mut self,
+        state: &JointSample,
+        setpoint: &Setpoint,
+        dt_s: f64,
+        out: &mut ActuatorCommand,
+    ) -> Result<(), LawError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(LawError::BadPeriod(dt_s));
         }
@@ -160,18 +184,9 @@ impl<L: Law<N>, const N: usize> DynLaw for DynAdapter<L, N> {
             qd: vec_of::<N>(&setpoint.qd, "setpoint.qd", true)?,
             qdd: vec_of::<N>(&setpoint.qdd, "setpoint.qdd", true)?,
         };
-        let cmd = self.law.step(&x, &r, dt_s).to_actuator();
-        let finite = match &cmd {
-            ActuatorCommand::Torque(v)
-            | ActuatorCommand::Acceleration(v)
-            | ActuatorCommand::Velocity(v) => v.iter().all(|x| x.is_finite()),
-            ActuatorCommand::AccelLoop { u0_nm, k4, qdd_ref } => {
-                u0_nm.iter().chain(k4).chain(qdd_ref).all(|x| x.is_finite())
-            }
-            ActuatorCommand::Disabled => true,
-        };
-        if finite {
-            Ok(cmd)
+        self.law.step(&x, &r, dt_s).write_actuator(out);
+        if out.is_finite() {
+            Ok(())
         } else {
             Err(LawError::NonFiniteCommand)
         }

@@ -174,6 +174,18 @@ impl DynLaw for GenericLaw {
         sp: &Setpoint,
         dt_s: f64,
     ) -> Result<ActuatorCommand, LawError> {
+        let mut out = ActuatorCommand::Disabled;
+        self.step_into(state, sp, dt_s, &mut out)?;
+        Ok(out)
+    }
+
+    fn step_into(
+        &mut self,
+        state: &JointSample,
+        sp: &Setpoint,
+        dt_s: f64,
+        out: &mut ActuatorCommand,
+    ) -> Result<(), LawError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(LawError::BadPeriod(dt_s));
         }
@@ -230,7 +242,8 @@ impl DynLaw for GenericLaw {
         if self.tau.iter().any(|t| !t.is_finite()) {
             return Err(LawError::NonFiniteCommand);
         }
-        Ok(ActuatorCommand::Torque(self.tau.clone()))
+        out.set_torque(&self.tau);
+        Ok(())
     }
 
     fn reset(&mut self) {

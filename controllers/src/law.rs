@@ -96,6 +96,21 @@ impl<const N: usize> Command<N> {
         }
     }
 
+    /// [`Self::to_actuator`] into `out`, reusing its vectors when it already is a command
+    /// of the same kind: the live controller's path allocates nothing per step.
+    pub fn write_actuator(&self, out: &mut ActuatorCommand) {
+        match self {
+            Command::Torque(t) => out.set_torque(t.as_slice()),
+            Command::AccelLoop { u0_nm, k4, qdd_ref } => {
+                out.set_accel_loop(u0_nm.as_slice(), k4.as_slice(), qdd_ref.as_slice())
+            }
+            Command::WheelAccel {
+                left_mps2,
+                right_mps2,
+            } => out.set_acceleration(&[*left_mps2, *right_mps2]),
+        }
+    }
+
     /// The sum of what the law computed: the torques, u0 (K4 and q̈* are its gains and
     /// reference), or the two wheel accelerations. One number that depends on every output,
     /// for a benchmark to consume so that no step is optimised away.

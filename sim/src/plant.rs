@@ -39,6 +39,54 @@ impl ActuatorCommand {
         }
     }
 
+    /// Makes `self` `Torque(tau_nm)`, reusing its vector when it already is a torque
+    /// command (a law's per-step output allocates nothing after the first step).
+    pub fn set_torque(&mut self, tau_nm: &[f64]) {
+        match self {
+            ActuatorCommand::Torque(v) => refill(v, tau_nm),
+            _ => *self = ActuatorCommand::Torque(tau_nm.to_vec()),
+        }
+    }
+
+    /// Makes `self` `Acceleration(accel)`, reusing its vector when it already is one.
+    pub fn set_acceleration(&mut self, accel: &[f64]) {
+        match self {
+            ActuatorCommand::Acceleration(v) => refill(v, accel),
+            _ => *self = ActuatorCommand::Acceleration(accel.to_vec()),
+        }
+    }
+
+    /// Makes `self` an `AccelLoop` command, reusing its vectors when it already is one.
+    pub fn set_accel_loop(&mut self, u0: &[f64], k4_diag: &[f64], qdd_desired: &[f64]) {
+        match self {
+            ActuatorCommand::AccelLoop { u0_nm, k4, qdd_ref } => {
+                refill(u0_nm, u0);
+                refill(k4, k4_diag);
+                refill(qdd_ref, qdd_desired);
+            }
+            _ => {
+                *self = ActuatorCommand::AccelLoop {
+                    u0_nm: u0.to_vec(),
+                    k4: k4_diag.to_vec(),
+                    qdd_ref: qdd_desired.to_vec(),
+                }
+            }
+        }
+    }
+
+    /// Whether every value of the command is finite (a law's output check).
+    pub fn is_finite(&self) -> bool {
+        match self {
+            ActuatorCommand::Torque(v)
+            | ActuatorCommand::Acceleration(v)
+            | ActuatorCommand::Velocity(v) => v.iter().all(|x| x.is_finite()),
+            ActuatorCommand::AccelLoop { u0_nm, k4, qdd_ref } => {
+                u0_nm.iter().chain(k4).chain(qdd_ref).all(|x| x.is_finite())
+            }
+            ActuatorCommand::Disabled => true,
+        }
+    }
+
     /// `*self = other.clone()`, reusing `self`'s vectors when both are of the same kind
     /// (the derived `clone_from` would allocate a fresh copy).
     pub fn copy_from(&mut self, other: &ActuatorCommand) {
@@ -191,4 +239,10 @@ pub trait SimPlant: Send {
     }
     /// Simulated time since the last reset, s.
     fn time_s(&self) -> f64;
+}
+
+/// `v = s`, in `v`'s allocation when it is large enough.
+fn refill(v: &mut Vec<f64>, s: &[f64]) {
+    v.clear();
+    v.extend_from_slice(s);
 }

@@ -13,7 +13,7 @@ use std::path::Path;
 
 use anyhow::Context;
 use spine_controllers::{DynLaw, Setpoint};
-use spine_sim::JointSample;
+use spine_sim::{ActuatorCommand, JointSample};
 
 use super::controller::{fill_command, Sample, SetpointBuffer};
 pub use crate::msg::LawInputs;
@@ -161,6 +161,10 @@ pub struct ControllerCore {
     /// While holding without a setpoint: the seq of the state held, and its setpoint.
     hold: Option<(i64, Setpoint)>,
     sample: JointSample,
+    /// The setpoint of the current step and the law's output, kept between steps so that
+    /// answering a state allocates nothing once their vectors are sized.
+    setpoint: Setpoint,
+    act: ActuatorCommand,
     session: Option<i64>,
     t0_utime: Option<i64>,
     last_state_utime: Option<i64>,
@@ -184,6 +188,8 @@ impl ControllerCore {
             hold_without_setpoint,
             hold: None,
             sample: JointSample::default(),
+            setpoint: Setpoint::default(),
+            act: ActuatorCommand::Disabled,
             session: None,
             t0_utime: None,
             last_state_utime: None,
@@ -294,21 +300,26 @@ impl ControllerCore {
             _ => 1e-3,
         };
         self.last_state_utime = Some(s.utime);
-        let (setpoint, inputs) = if self.buf.is_empty() {
+        let mut setpoint = std::mem::take(&mut self.setpoint);
+        let inputs = if self.buf.is_empty() {
             if !self.hold_without_setpoint {
                 self.counters.waiting += 1;
+                self.setpoint = setpoint;
                 return StateOutcome::Waiting;
             }
-            let (held_seq, sp) = self
+            let (held_seq, held) = self
                 .hold
-                .get_or_insert_with(|| (s.seq, Setpoint::hold(&self.sample.position)))
-                .clone();
-            (sp, LawInputs::hold(held_seq, dt_s))
+                .get_or_insert_with(|| (s.seq, Setpoint::hold(&self.sample.position)));
+            setpoint.q.clone_from(&held.q);
+            setpoint.qd.clone_from(&held.qd);
+            setpoint.qdd.clone_from(&held.qdd);
+            LawInputs::hold(*held_seq, dt_s)
         } else {
             let t0 = *self.t0_utime.get_or_insert(s.utime);
             let t_s = (s.utime - t0) as f64 * 1e-6;
             self.buf.prune(t_s);
             let Some(lk) = self.buf.at(t_s) else {
+                self.setpoint = setpoint;
                 return StateOutcome::Waiting;
             };
             if lk.stale {
@@ -327,9 +338,12 @@ impl ControllerCore {
                 t_s,
                 dt_s,
             };
-            (lk.setpoint(), inputs)
+            lk.setpoint_into(&mut setpoint);
+            inputs
         };
-        self.step(s, &setpoint, &inputs)
+        let outcome = self.step(s, &setpoint, &inputs);
+        self.setpoint = setpoint;
+        outcome
     }
 
     /// Offline replay: steps the law on `s` with the setpoint and inputs a logged
@@ -348,12 +362,15 @@ impl ControllerCore {
     }
 
     fn step(&mut self, s: &joint_state_t, setpoint: &Setpoint, inputs: &LawInputs) -> StateOutcome {
-        match self.law.step(&self.sample, setpoint, inputs.dt_s) {
-            Ok(c) => {
+        match self
+            .law
+            .step_into(&self.sample, setpoint, inputs.dt_s, &mut self.act)
+        {
+            Ok(()) => {
                 self.cmd.session_id = s.session_id;
                 self.cmd.state_seq = s.seq;
                 inputs.write_to(&mut self.cmd);
-                fill_command(&mut self.cmd, &c);
+                fill_command(&mut self.cmd, &self.act);
                 StateOutcome::Answered { t_s: inputs.t_s }
             }
             Err(e) => {

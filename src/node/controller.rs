@@ -84,17 +84,22 @@ impl Sample {
     /// controller and offline replay both form their setpoints here, so they agree bit
     /// for bit.
     pub fn extrapolated(&self, dt_s: f64) -> Setpoint {
-        let q = (0..self.q.len())
-            .map(|i| self.q[i] + self.qd[i] * dt_s + 0.5 * self.qdd[i] * dt_s * dt_s)
-            .collect();
-        let qd = (0..self.q.len())
-            .map(|i| self.qd[i] + self.qdd[i] * dt_s)
-            .collect();
-        Setpoint {
-            q,
-            qd,
-            qdd: self.qdd.clone(),
-        }
+        let mut sp = Setpoint::default();
+        self.extrapolate_into(dt_s, &mut sp);
+        sp
+    }
+
+    /// [`Self::extrapolated`] into `out`'s vectors (no allocation once they are sized).
+    pub fn extrapolate_into(&self, dt_s: f64, out: &mut Setpoint) {
+        let n = self.q.len();
+        out.q.clear();
+        out.q.extend(
+            (0..n).map(|i| self.q[i] + self.qd[i] * dt_s + 0.5 * self.qdd[i] * dt_s * dt_s),
+        );
+        out.qd.clear();
+        out.qd
+            .extend((0..n).map(|i| self.qd[i] + self.qdd[i] * dt_s));
+        out.qdd.clone_from(&self.qdd);
     }
 }
 
@@ -114,6 +119,11 @@ impl Lookup<'_> {
     /// The setpoint this lookup stands for.
     pub fn setpoint(&self) -> Setpoint {
         self.sample.extrapolated(self.extrapolation_s)
+    }
+
+    /// [`Self::setpoint`] into `out`'s vectors.
+    pub fn setpoint_into(&self, out: &mut Setpoint) {
+        self.sample.extrapolate_into(self.extrapolation_s, out);
     }
 }
 
