@@ -248,7 +248,10 @@ fn stack_pass(
     let mut drv = spawn(&dargs, "driver.log")?;
     let st = drv.0.wait()?;
     // the driver's figures are complete: stop the controller and brain now rather than
-    // wait out their safety margin (Reaped kills them by pid and reaps them)
+    // wait out their safety margin; the controller by SIGINT, so that it prints its
+    // timing line (Reaped kills by pid and reaps what is left)
+    let mut ctl = ctl;
+    spine::node::procs::stop_child(&mut ctl.0, Duration::from_secs(2));
     drop(ctl);
     drop(brain);
     let dlog = std::fs::read_to_string(logs.join("driver.log")).unwrap_or_default();
