@@ -1,5 +1,6 @@
 //! Rust emitter: one `pub mod` per package (nested for dotted packages), one struct per LCM
-//! type with its consts, `FINGERPRINT`, and an impl of [`crate::runtime::Message`].
+//! type with its consts, `FINGERPRINT`, and an impl of [`crate::runtime::Message`] (its
+//! encoding half is emitted by the `encode` submodule, decoding here).
 //! The output is meant for `include!` inside a module, so it has no inner attributes.
 
 use std::collections::BTreeMap;
@@ -8,6 +9,8 @@ use std::path::{Path, PathBuf};
 
 use crate::schema::{Const, ConstValue, Dim, Member, MemberType, Prim, StructDef, TypeDb};
 use crate::Error;
+
+mod encode;
 
 /// Fixed dimensions up to this size become Rust arrays `[T; N]` (Default stays derivable);
 /// larger ones become a `Vec` whose length is checked on encode.
@@ -483,7 +486,8 @@ fn emit_inherent_consts(out: &mut String, cx: &Ctx<'_>, ind: &str, allow: &str) 
     out.push('\n');
 }
 
-/// `impl Message`: the associated consts, `body_size`, `encode_body` and `decode_body`.
+/// `impl Message`: the associated consts, `body_size`, `check_body`, `write_body` and
+/// `decode_body`.
 fn emit_message_impl(out: &mut String, cx: &Ctx<'_>, ind: &str, allow: &str) {
     let s = cx.s;
     let i2 = format!("{ind}        ");
@@ -509,38 +513,15 @@ fn emit_message_impl(out: &mut String, cx: &Ctx<'_>, ind: &str, allow: &str) {
         cx.db.min_body_size(&cx.type_name).unwrap_or(0)
     );
     out.push('\n');
-    emit_body_size(out, cx, ind, &i2);
+    encode::emit_body_size(out, cx, ind, &i2);
     out.push('\n');
-    emit_encode_body(out, cx, ind, &i2);
+    encode::emit_check_body(out, cx, ind, &i2);
+    out.push('\n');
+    encode::emit_write_body(out, cx, ind, &i2);
     out.push('\n');
     emit_decode_body(out, cx, ind, &i2);
     let _ = writeln!(out, "{ind}}}");
     out.push('\n');
-}
-
-/// `body_size`: the constant part folded into one number, plus a term per member whose
-/// size varies.
-fn emit_body_size(out: &mut String, cx: &Ctx<'_>, ind: &str, i2: &str) {
-    let mut konst = 0usize;
-    let mut terms = Vec::new();
-    for m in &cx.s.members {
-        let (e, c) = size_expr(cx.db, m, 0, &format!("self.{}", ident(&m.name)), true);
-        match c {
-            Some(c) => konst += c,
-            None => terms.push(e),
-        }
-    }
-    let _ = writeln!(out, "{ind}    fn body_size(&self) -> usize {{");
-    let mut expr = konst.to_string();
-    for t in &terms {
-        if expr == "0" {
-            expr = t.clone();
-        } else {
-            expr = format!("{expr}\n{i2}    + {t}");
-        }
-    }
-    let _ = writeln!(out, "{i2}{expr}");
-    let _ = writeln!(out, "{ind}    }}");
 }
 
 /// A fixed-size scalar member's primitive type (the members that runs group).
@@ -549,33 +530,6 @@ fn fixed_scalar(m: &Member) -> Option<Prim> {
         MemberType::Prim(p) if m.dims.is_empty() && p.fixed_size().is_some() => Some(*p),
         _ => None,
     }
-}
-
-/// `encode_body`: runs of fixed-size scalars are written as one block (one capacity
-/// check, one copy), every other member on its own.
-fn emit_encode_body(out: &mut String, cx: &Ctx<'_>, ind: &str, i2: &str) {
-    let bufname = if cx.s.members.is_empty() {
-        "_buf"
-    } else {
-        "buf"
-    };
-    let _ = writeln!(
-        out,
-        "{ind}    fn encode_body(&self, {bufname}: &mut Vec<u8>) -> Result<(), {RT}::EncodeError> {{"
-    );
-    let mut run: Vec<(&Member, Prim)> = Vec::new();
-    for m in &cx.s.members {
-        if let Some(p) = fixed_scalar(m) {
-            run.push((m, p));
-            continue;
-        }
-        flush_encode_run(out, &mut run, cx, i2);
-        let acc = Acc::place(&format!("self.{}", ident(&m.name)));
-        emit_encode(out, cx, m, 0, &acc, i2);
-    }
-    flush_encode_run(out, &mut run, cx, i2);
-    let _ = writeln!(out, "{i2}Ok(())");
-    let _ = writeln!(out, "{ind}    }}");
 }
 
 /// `decode_body`: runs of fixed-size scalars are read from one bounds-checked chunk,
@@ -598,166 +552,6 @@ fn emit_decode_body(out: &mut String, cx: &Ctx<'_>, ind: &str, i2: &str) {
     flush_run(out, &mut run, i2);
     let _ = writeln!(out, "{i2}Ok(())");
     let _ = writeln!(out, "{ind}    }}");
-}
-
-/// Expression forms of the value being encoded: `self.f` (a place) or `v0` (a reference).
-struct Acc {
-    /// For method calls (`.len()`, `.iter()`).
-    m: String,
-    /// A reference expression.
-    r: String,
-    /// A value expression (for Copy scalars).
-    v: String,
-}
-
-impl Acc {
-    fn place(p: &str) -> Acc {
-        Acc {
-            m: p.to_string(),
-            r: format!("&{p}"),
-            v: p.to_string(),
-        }
-    }
-    fn reference(v: &str) -> Acc {
-        Acc {
-            m: v.to_string(),
-            r: v.to_string(),
-            v: format!("*{v}"),
-        }
-    }
-}
-
-/// (expression, constant value if the size is a compile-time constant)
-fn size_expr(
-    db: &TypeDb,
-    m: &Member,
-    level: usize,
-    acc: &str,
-    place: bool,
-) -> (String, Option<usize>) {
-    let a = if place {
-        Acc::place(acc)
-    } else {
-        Acc::reference(acc)
-    };
-    if level == m.dims.len() {
-        return match &m.ty {
-            MemberType::Prim(Prim::String) => (format!("{RT}::string_size({})", a.r), None),
-            MemberType::Prim(p) => {
-                let n = p.fixed_size().unwrap_or(0);
-                (n.to_string(), Some(n))
-            }
-            MemberType::Struct(t) => match db.fixed_body_size(t) {
-                Some(n) => (n.to_string(), Some(n)),
-                None => (format!("{RT}::Message::body_size({})", a.r), None),
-            },
-        };
-    }
-    let v = format!("v{level}");
-    let (inner, c) = size_expr(db, m, level + 1, &v, false);
-    match (c, &m.dims[level]) {
-        (Some(c), Dim::Const { size, .. }) if is_array_dim(&m.dims[level]) => {
-            (format!("{}", size * c), Some(size * c))
-        }
-        (Some(1), _) => (format!("{}.len()", a.m), None),
-        (Some(c), _) => (format!("{}.len() * {c}", a.m), None),
-        (None, _) => (
-            format!("{}.iter().map(|{v}| {inner}).sum::<usize>()", a.m),
-            None,
-        ),
-    }
-}
-
-fn emit_encode(out: &mut String, cx: &Ctx<'_>, m: &Member, level: usize, acc: &Acc, ind: &str) {
-    let field = cx.field(m);
-    if level == m.dims.len() {
-        let line = match &m.ty {
-            MemberType::Prim(Prim::String) => {
-                format!("{RT}::put_string({field}, buf, {})?;", acc.r)
-            }
-            MemberType::Prim(Prim::Int8) => format!("buf.push({} as u8);", acc.v),
-            MemberType::Prim(Prim::Byte) => format!("buf.push({});", acc.v),
-            MemberType::Prim(Prim::Boolean) => format!("buf.push(u8::from({}));", acc.v),
-            MemberType::Prim(_) => format!("buf.extend_from_slice(&{}.to_be_bytes());", acc.m),
-            MemberType::Struct(_) => format!("{RT}::Message::encode_body({}, buf)?;", acc.r),
-        };
-        let _ = writeln!(out, "{ind}{line}");
-        return;
-    }
-    let d = &m.dims[level];
-    if !is_array_dim(d) {
-        let _ = writeln!(
-            out,
-            "{ind}{RT}::check_len({field}, \"{}\", {}.len(), {})?;",
-            Ctx::size_name(d),
-            acc.m,
-            cx.size_member(d)
-        );
-    }
-    let last = level + 1 == m.dims.len();
-    if last {
-        if let MemberType::Prim(p) = &m.ty {
-            let line = match p {
-                Prim::Byte => Some(format!("buf.extend_from_slice({});", acc.r)),
-                Prim::Int8 => Some(format!("buf.extend({}.iter().map(|&x| x as u8));", acc.m)),
-                Prim::Boolean => Some(format!(
-                    "buf.extend({}.iter().map(|&x| u8::from(x)));",
-                    acc.m
-                )),
-                Prim::String => None,
-                Prim::Int16 => Some(format!("{RT}::put_i16s(buf, {});", acc.r)),
-                Prim::Int32 => Some(format!("{RT}::put_i32s(buf, {});", acc.r)),
-                Prim::Int64 => Some(format!("{RT}::put_i64s(buf, {});", acc.r)),
-                Prim::Float => Some(format!("{RT}::put_f32s(buf, {});", acc.r)),
-                Prim::Double => Some(format!("{RT}::put_f64s(buf, {});", acc.r)),
-            };
-            if let Some(l) = line {
-                let _ = writeln!(out, "{ind}{l}");
-                return;
-            }
-        }
-    }
-    let v = format!("v{level}");
-    let _ = writeln!(out, "{ind}for {v} in {}.iter() {{", acc.m);
-    emit_encode(
-        out,
-        cx,
-        m,
-        level + 1,
-        &Acc::reference(&v),
-        &format!("{ind}    "),
-    );
-    let _ = writeln!(out, "{ind}}}");
-}
-
-/// Writes a run of fixed-size scalar members: one member as usual, several through one
-/// stack array appended at once.
-fn flush_encode_run(out: &mut String, run: &mut Vec<(&Member, Prim)>, cx: &Ctx<'_>, ind: &str) {
-    if run.len() < 2 {
-        for (m, _) in run.iter() {
-            let acc = Acc::place(&format!("self.{}", ident(&m.name)));
-            emit_encode(out, cx, m, 0, &acc, ind);
-        }
-        run.clear();
-        return;
-    }
-    let total: usize = run.iter().map(|(_, p)| p.fixed_size().unwrap_or(0)).sum();
-    let _ = writeln!(out, "{ind}let mut h = [0u8; {total}];");
-    let mut off = 0;
-    for (m, p) in run.iter() {
-        let f = format!("self.{}", ident(&m.name));
-        let n = p.fixed_size().unwrap_or(0);
-        let line = match p {
-            Prim::Int8 => format!("h[{off}] = {f} as u8;"),
-            Prim::Byte => format!("h[{off}] = {f};"),
-            Prim::Boolean => format!("h[{off}] = u8::from({f});"),
-            _ => format!("h[{off}..{}].copy_from_slice(&{f}.to_be_bytes());", off + n),
-        };
-        let _ = writeln!(out, "{ind}{line}");
-        off += n;
-    }
-    let _ = writeln!(out, "{ind}buf.extend_from_slice(&h);");
-    run.clear();
 }
 
 fn flush_run(out: &mut String, run: &mut Vec<(&Member, Prim)>, ind: &str) {

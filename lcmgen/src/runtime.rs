@@ -1,6 +1,6 @@
 //! Runtime support for generated Rust types: the [`Message`] trait, the bounds-checked
-//! [`Reader`], big-endian helpers and the encode/decode errors. Generated code refers to this
-//! module as `::lcmgen::runtime`.
+//! [`Reader`] and its mirror the [`Writer`], big-endian helpers and the encode/decode errors.
+//! Generated code refers to this module as `::lcmgen::runtime`.
 
 /// Element counts of arrays whose elements may encode to zero bytes are allowed to exceed
 /// the remaining input by at most this much (so a hostile length cannot allocate much).
@@ -108,6 +108,11 @@ impl DecodeError {
 ///
 /// `encode*` write the 8-byte fingerprint then the body; `decode*` check it. Trailing bytes
 /// after a complete message are ignored (as lcm-gen's C and Python code do).
+///
+/// Encoding is check, size, write: [`Message::check_body`] finds everything that makes a
+/// value unencodable before a byte is written (so a failed encode leaves the buffer as it
+/// was), the buffer grows once by [`Message::encoded_size`], and [`Message::write_body`]
+/// fills those bytes front to back through a [`Writer`], without further checks or errors.
 pub trait Message: Sized + Default {
     /// The packed fingerprint (the first 8 bytes on the wire, big-endian).
     const FINGERPRINT: u64;
@@ -118,8 +123,14 @@ pub trait Message: Sized + Default {
 
     /// Encoded size without the fingerprint.
     fn body_size(&self) -> usize;
-    /// Appends the body (no fingerprint); used for nested members.
-    fn encode_body(&self, buf: &mut Vec<u8>) -> Result<(), EncodeError>;
+    /// Checks that the value can be encoded, writing nothing: every `Vec` has the length
+    /// its size member (or fixed dimension) says and no string is too long for LCM, in
+    /// nested members too. Reports the first problem in member order.
+    fn check_body(&self) -> Result<(), EncodeError>;
+    /// Writes the body (no fingerprint): exactly [`Message::body_size`] bytes, taken from
+    /// `w`. Meant to run after [`Message::check_body`] passed; without it the bytes are
+    /// still `body_size` many, but may not be a valid encoding. Used for nested members.
+    fn write_body(&self, w: &mut Writer<'_>);
     /// Reads the body (no fingerprint) into `self`, reusing its allocations.
     fn decode_body(&mut self, r: &mut Reader<'_>) -> Result<(), DecodeError>;
 
@@ -127,22 +138,42 @@ pub trait Message: Sized + Default {
     fn encoded_size(&self) -> usize {
         8 + self.body_size()
     }
-    /// Appends fingerprint and body to `buf`. On error `buf` is left as it was.
-    fn encode_into(&self, buf: &mut Vec<u8>) -> Result<(), EncodeError> {
+    /// Appends the body (no fingerprint) to `buf`. On error `buf` is left as it was.
+    fn encode_body(&self, buf: &mut Vec<u8>) -> Result<(), EncodeError> {
+        self.check_body()?;
         let start = buf.len();
-        buf.reserve(self.encoded_size());
-        buf.extend_from_slice(&Self::FINGERPRINT.to_be_bytes());
-        if let Err(e) = self.encode_body(buf) {
-            buf.truncate(start);
-            return Err(e);
-        }
+        buf.resize(start + self.body_size(), 0);
+        let mut w = Writer::new(&mut buf[start..]);
+        self.write_body(&mut w);
+        debug_assert_eq!(
+            w.remaining(),
+            0,
+            "{}: write_body wrote less than body_size",
+            Self::TYPE_NAME
+        );
+        Ok(())
+    }
+    /// Appends fingerprint and body to `buf` (after what it holds). On error `buf` is left
+    /// as it was: every check runs before the first byte is written.
+    fn encode_into(&self, buf: &mut Vec<u8>) -> Result<(), EncodeError> {
+        self.check_body()?;
+        let start = buf.len();
+        buf.resize(start + self.encoded_size(), 0);
+        let mut w = Writer::new(&mut buf[start..]);
+        *w.take_array::<8>() = Self::FINGERPRINT.to_be_bytes();
+        self.write_body(&mut w);
+        debug_assert_eq!(
+            w.remaining(),
+            0,
+            "{}: write_body wrote less than body_size",
+            Self::TYPE_NAME
+        );
         Ok(())
     }
     /// Encodes into a new buffer of exactly the right size.
     fn encode(&self) -> Result<Vec<u8>, EncodeError> {
-        let mut buf = Vec::with_capacity(self.encoded_size());
-        buf.extend_from_slice(&Self::FINGERPRINT.to_be_bytes());
-        self.encode_body(&mut buf)?;
+        let mut buf = Vec::new();
+        self.encode_into(&mut buf)?;
         Ok(buf)
     }
     /// Decodes a new value.
@@ -319,16 +350,15 @@ pub fn string_size(s: &str) -> usize {
     s.len() + 5
 }
 
-/// Appends an LCM string.
+/// Checks, before encoding, that a string's length (counting the NUL) fits LCM's u32.
 #[inline]
-pub fn put_string(field: &'static str, buf: &mut Vec<u8>, s: &str) -> Result<(), EncodeError> {
-    let n = u32::try_from(s.len() + 1).map_err(|_| EncodeError::StringTooLong {
-        field,
-        len: s.len(),
-    })?;
-    buf.extend_from_slice(&n.to_be_bytes());
-    buf.extend_from_slice(s.as_bytes());
-    buf.push(0);
+pub fn check_str(field: &'static str, s: &str) -> Result<(), EncodeError> {
+    if u32::try_from(s.len() + 1).is_err() {
+        return Err(EncodeError::StringTooLong {
+            field,
+            len: s.len(),
+        });
+    }
     Ok(())
 }
 
@@ -376,18 +406,162 @@ get_be!(
     get_f64: f64 = "double",
 );
 
+macro_rules! put_be {
+    ($($name:ident: $t:ident = $lcm:literal),* $(,)?) => {$(
+        #[doc = concat!("Writes `v` as the big-endian `", $lcm, "` at offset `off` of a chunk taken from a [`Writer`] (see [`put_i8`]).")]
+        #[inline(always)]
+        pub fn $name(b: &mut [u8], off: usize, v: $t) {
+            b[off..off + std::mem::size_of::<$t>()].copy_from_slice(&v.to_be_bytes());
+        }
+    )*};
+}
+
+/// Writes the `int8_t` `v` at offset `off` of a chunk taken from a [`Writer`]. Like the
+/// `get_*`, generated code calls this and the other `put_*` only with offsets inside the
+/// chunk; they panic if `off + size > b.len()`.
+#[inline(always)]
+pub fn put_i8(b: &mut [u8], off: usize, v: i8) {
+    b[off] = v as u8;
+}
+/// Writes the `byte` `v` at offset `off` of a chunk (see [`put_i8`]).
+#[inline(always)]
+pub fn put_u8(b: &mut [u8], off: usize, v: u8) {
+    b[off] = v;
+}
+/// Writes the `boolean` `v` at offset `off` of a chunk as 0 or 1 (see [`put_i8`]).
+#[inline(always)]
+pub fn put_bool(b: &mut [u8], off: usize, v: bool) {
+    b[off] = u8::from(v);
+}
+
+put_be!(
+    put_i16: i16 = "int16_t",
+    put_i32: i32 = "int32_t",
+    put_i64: i64 = "int64_t",
+    put_f32: f32 = "float",
+    put_f64: f64 = "double",
+);
+
+/// The bytes of a message still to be written, filled front to back: the mirror of
+/// [`Reader`]. [`Message::encode_into`] makes one over exactly the message's
+/// [`Message::encoded_size`] bytes, so generated [`Message::write_body`] code takes each
+/// member's bytes with one length comparison and never fails.
+///
+/// Taking more bytes than are left panics. That is a bug of a `Message` impl (its
+/// `write_body` writing more than its `body_size` counts), never a property of the value:
+/// generated code computes both from the same members.
+#[derive(Debug)]
+pub struct Writer<'a> {
+    buf: &'a mut [u8],
+}
+
+#[cold]
+#[inline(never)]
+fn writer_overrun(needed: usize, left: usize) -> ! {
+    panic!(
+        "lcmgen Writer: {needed} bytes to write but {left} left (a Message impl whose \
+         write_body writes more than its body_size says)"
+    )
+}
+
 macro_rules! put_slice {
-    ($($name:ident: $t:ty = $n:literal),* $(,)?) => {$(
-        /// Appends a slice big-endian (one resize, then a tight loop the compiler vectorizes).
-        #[inline]
-        pub fn $name(buf: &mut Vec<u8>, v: &[$t]) {
-            let start = buf.len();
-            buf.resize(start + v.len() * $n, 0);
-            for (c, x) in buf[start..].chunks_exact_mut($n).zip(v) {
-                c.copy_from_slice(&x.to_be_bytes());
+    ($($name:ident: $t:ty = $n:literal, as $bits:ident($x:ident) => $conv:expr, pairs in $wide:ty),* $(,)?) => {$(
+        #[doc = concat!("Writes `v` big-endian, ", $n, " bytes per element: four elements per step, each two as one byte-swapped `", stringify!($wide), "`. On baseline x86-64 (SSE2, no byte shuffle) that keeps the loop scalar, `bswap`s and plain stores, about twice as fast as the shuffle sequence the compiler vectorizes a one-element loop into.")]
+        #[inline(always)]
+        pub fn $name(&mut self, v: &[$t]) {
+            let $bits = |$x: $t| $conv;
+            let pair = |a: $t, b: $t| ((<$wide>::from($bits(a)) << (8 * $n)) | <$wide>::from($bits(b))).to_be_bytes();
+            let mut quads = self.take(v.len() * $n).chunks_exact_mut(4 * $n);
+            let mut src = v.chunks_exact(4);
+            for (c, q) in (&mut quads).zip(&mut src) {
+                c[..2 * $n].copy_from_slice(&pair(q[0], q[1]));
+                c[2 * $n..].copy_from_slice(&pair(q[2], q[3]));
+            }
+            let c = quads.into_remainder();
+            match *src.remainder() {
+                [a, b, ref rest @ ..] => {
+                    c[..2 * $n].copy_from_slice(&pair(a, b));
+                    if let [x] = *rest {
+                        c[2 * $n..].copy_from_slice(&x.to_be_bytes());
+                    }
+                }
+                [x] => c.copy_from_slice(&x.to_be_bytes()),
+                [] => {}
             }
         }
     )*};
 }
 
-put_slice!(put_i16s: i16 = 2, put_i32s: i32 = 4, put_i64s: i64 = 8, put_f32s: f32 = 4, put_f64s: f64 = 8);
+impl<'a> Writer<'a> {
+    /// A writer that fills `buf` from its start.
+    pub fn new(buf: &'a mut [u8]) -> Self {
+        Writer { buf }
+    }
+    /// Bytes not yet written.
+    #[inline]
+    pub fn remaining(&self) -> usize {
+        self.buf.len()
+    }
+    /// The next `n` bytes, to be written by the caller.
+    #[inline]
+    pub fn take(&mut self, n: usize) -> &'a mut [u8] {
+        // the comparison first: then the split cannot fail and nothing is stored twice
+        if n > self.buf.len() {
+            writer_overrun(n, self.buf.len());
+        }
+        let (a, rest) = std::mem::take(&mut self.buf).split_at_mut(n);
+        self.buf = rest;
+        a
+    }
+    /// The next `N` bytes as an array, to be written by the caller (one length comparison
+    /// for a whole run of scalar members, which then go to constant offsets).
+    #[inline]
+    pub fn take_array<const N: usize>(&mut self) -> &'a mut [u8; N] {
+        if N > self.buf.len() {
+            writer_overrun(N, self.buf.len());
+        }
+        match std::mem::take(&mut self.buf).split_first_chunk_mut::<N>() {
+            Some((a, rest)) => {
+                self.buf = rest;
+                a
+            }
+            None => writer_overrun(N, 0),
+        }
+    }
+    /// Writes an LCM string: u32 length counting the NUL, the bytes, the NUL. A string
+    /// [`check_str`] rejects gets a truncated length.
+    #[inline]
+    pub fn put_string(&mut self, s: &str) {
+        let n = s.len();
+        let b = self.take(n + 5);
+        b[..4].copy_from_slice(&((n + 1) as u32).to_be_bytes());
+        b[4..4 + n].copy_from_slice(s.as_bytes());
+        b[4 + n] = 0;
+    }
+    /// Writes bytes as they are.
+    #[inline]
+    pub fn put_bytes(&mut self, v: &[u8]) {
+        self.take(v.len()).copy_from_slice(v);
+    }
+    /// Writes `int8_t`s, one byte each.
+    #[inline]
+    pub fn put_i8s(&mut self, v: &[i8]) {
+        for (c, x) in self.take(v.len()).iter_mut().zip(v) {
+            *c = *x as u8;
+        }
+    }
+    /// Writes `boolean`s as 0 or 1, one byte each.
+    #[inline]
+    pub fn put_bools(&mut self, v: &[bool]) {
+        for (c, x) in self.take(v.len()).iter_mut().zip(v) {
+            *c = u8::from(*x);
+        }
+    }
+    put_slice!(
+        put_i16s: i16 = 2, as bits(x) => x as u16, pairs in u32,
+        put_i32s: i32 = 4, as bits(x) => x as u32, pairs in u64,
+        put_i64s: i64 = 8, as bits(x) => x as u64, pairs in u128,
+        put_f32s: f32 = 4, as bits(x) => x.to_bits(), pairs in u64,
+        put_f64s: f64 = 8, as bits(x) => x.to_bits(), pairs in u128,
+    );
+}
