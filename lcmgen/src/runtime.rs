@@ -32,6 +32,16 @@ pub enum EncodeError {
         /// That member's (negative) value.
         declared: i64,
     },
+    /// [`Message::encode_to_slice`] was given fewer bytes than the message needs.
+    #[error("{type_name}: encoding needs {needed} bytes, the buffer has {available}")]
+    BufferTooSmall {
+        /// The type being encoded, `package.name`.
+        type_name: &'static str,
+        /// Its [`Message::encoded_size`].
+        needed: usize,
+        /// The length of the buffer given.
+        available: usize,
+    },
     /// A string longer than a u32 length can describe.
     #[error("{field}: string of {len} bytes is too long for LCM")]
     StringTooLong {
@@ -111,8 +121,9 @@ impl DecodeError {
 ///
 /// Encoding is check, size, write: [`Message::check_body`] finds everything that makes a
 /// value unencodable before a byte is written (so a failed encode leaves the buffer as it
-/// was), the buffer grows once by [`Message::encoded_size`], and [`Message::write_body`]
-/// fills those bytes front to back through a [`Writer`], without further checks or errors.
+/// was), the buffer grows once by [`Message::encoded_size`] (zero-filled: safe Rust hands
+/// out no uninitialized bytes), and [`Message::write_body`] fills those bytes front to back
+/// through a [`Writer`], without further checks or errors.
 pub trait Message: Sized + Default {
     /// The packed fingerprint (the first 8 bytes on the wire, big-endian).
     const FINGERPRINT: u64;
@@ -169,6 +180,33 @@ pub trait Message: Sized + Default {
             Self::TYPE_NAME
         );
         Ok(())
+    }
+    /// Writes fingerprint and body to the start of `out` and returns how many bytes that
+    /// is ([`Message::encoded_size`]); the rest of `out` is left as it was. This is the
+    /// shape of lcm-gen's C `encode(buf, offset, maxlen, msg)` (pass `&mut buf[offset..]`):
+    /// for a caller that keeps a buffer it writes each byte once, without the zero fill
+    /// that growing a `Vec` in safe Rust takes. On error (including
+    /// [`EncodeError::BufferTooSmall`]) nothing is written.
+    fn encode_to_slice(&self, out: &mut [u8]) -> Result<usize, EncodeError> {
+        self.check_body()?;
+        let n = self.encoded_size();
+        let Some(out) = out.get_mut(..n) else {
+            return Err(EncodeError::BufferTooSmall {
+                type_name: Self::TYPE_NAME,
+                needed: n,
+                available: out.len(),
+            });
+        };
+        let mut w = Writer::new(out);
+        *w.take_array::<8>() = Self::FINGERPRINT.to_be_bytes();
+        self.write_body(&mut w);
+        debug_assert_eq!(
+            w.remaining(),
+            0,
+            "{}: write_body wrote less than body_size",
+            Self::TYPE_NAME
+        );
+        Ok(n)
     }
     /// Encodes into a new buffer of exactly the right size.
     fn encode(&self) -> Result<Vec<u8>, EncodeError> {

@@ -182,6 +182,51 @@ impl Channels {
 
 #[cfg(test)]
 mod tests {
+    use super::{joint_state_t, motor_command_t, Message};
+
+    #[test]
+    fn encode_checks_every_length_before_writing_and_then_appends() {
+        // the last array is one short: refused, the buffer's bytes stay as they were
+        let mut c = motor_command_t {
+            num_joints: 2,
+            value: vec![1.0, 2.0],
+            num_inner: 2,
+            k4: vec![3.0, 4.0],
+            qdd_ref: vec![5.0],
+            ..Default::default()
+        };
+        let mut buf = vec![9, 9];
+        let e = c.encode_into(&mut buf).expect_err("qdd_ref is short");
+        assert!(
+            e.to_string().contains("spine.motor_command_t.qdd_ref"),
+            "{e}"
+        );
+        assert_eq!(buf, [9, 9]);
+        c.qdd_ref.push(6.0);
+        c.encode_into(&mut buf).expect("consistent now");
+        assert_eq!(buf[..2], [9, 9]);
+        assert_eq!(buf.len(), 2 + c.encoded_size());
+        assert_eq!(motor_command_t::decode(&buf[2..]), Ok(c));
+
+        let mut s = joint_state_t {
+            num_joints: 1,
+            names: vec!["j".into()],
+            position: vec![0.5],
+            velocity: vec![0.0],
+            acceleration: vec![0.0],
+            effort: vec![1.0],
+            status: vec![],
+            ..Default::default()
+        };
+        let mut out = [7u8; 128];
+        assert!(s.encode_to_slice(&mut out).is_err(), "status is short");
+        assert!(out.iter().all(|&b| b == 7), "nothing written");
+        s.status.push(joint_state_t::STATUS_OK);
+        let n = s.encode_to_slice(&mut out).expect("fits");
+        assert_eq!(out[..n], s.encode().expect("encode")[..]);
+        assert!(out[n..].iter().all(|&b| b == 7), "the rest untouched");
+    }
+
     #[test]
     fn lcm_sources_cover_every_lcm_file() {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../lcmtypes");

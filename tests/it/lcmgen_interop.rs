@@ -1,6 +1,7 @@
 //! Byte compatibility of the generated Rust types (from `tests/corpus/*.lcm`, generated into
 //! OUT_DIR by build.rs) with lcm-gen 1.3.1's Python output, round trips, agreement with the
-//! dynamic codec, `decode_into` reuse, encode-side length checks, and a bad-bytes property
+//! dynamic codec, `decode_into` reuse, encode-side length checks (refused before a byte is
+//! written), appending after existing bytes and `encode_to_slice`, and a bad-bytes property
 //! test of every generated decoder against the dynamic one.
 
 #[allow(dead_code)]
@@ -32,6 +33,8 @@ struct Ops {
     check_valid: fn(&TypeDb, &[u8]),
     /// decode `a`, then `decode_into` `b`; must equal a fresh decode of `b`
     reuse: fn(&[u8], &[u8]),
+    /// decode a valid encoding, re-encode it after a prefix and into a larger slice
+    append: fn(&[u8], &[u8], u8),
 }
 
 fn roundtrip<T: Message>(b: &[u8]) -> Option<Vec<u8>> {
@@ -71,6 +74,36 @@ fn reuse<T: Message + PartialEq + Debug>(a: &[u8], b: &[u8]) {
     assert_eq!(x, T::decode(b).expect("decode b"));
 }
 
+/// `encode_into` a buffer holding `prefix` appends exactly the encoding; `encode_to_slice`
+/// writes it to the start of a longer buffer and leaves the rest, and refuses a buffer one
+/// byte short without writing.
+fn append<T: Message>(b: &[u8], prefix: &[u8], fill: u8) {
+    let x = T::decode(b).expect("decode");
+    let mut buf = prefix.to_vec();
+    x.encode_into(&mut buf).expect("encode_into");
+    assert_eq!(
+        &buf[..prefix.len()],
+        prefix,
+        "{}: prefix kept",
+        T::TYPE_NAME
+    );
+    assert_eq!(&buf[prefix.len()..], b, "{}: appended", T::TYPE_NAME);
+    let mut out = vec![fill; b.len() + prefix.len()];
+    assert_eq!(x.encode_to_slice(&mut out), Ok(b.len()));
+    assert_eq!(&out[..b.len()], b, "{}: encode_to_slice", T::TYPE_NAME);
+    assert!(out[b.len()..].iter().all(|&c| c == fill), "rest untouched");
+    let mut short = vec![fill; b.len() - 1];
+    assert_eq!(
+        x.encode_to_slice(&mut short),
+        Err(EncodeError::BufferTooSmall {
+            type_name: T::TYPE_NAME,
+            needed: b.len(),
+            available: b.len() - 1,
+        })
+    );
+    assert!(short.iter().all(|&c| c == fill), "nothing written");
+}
+
 macro_rules! ops {
     ($($t:ty),* $(,)?) => {
         vec![$(Ops {
@@ -79,6 +112,7 @@ macro_rules! ops {
             roundtrip: roundtrip::<$t>,
             check_valid: check_valid::<$t>,
             reuse: reuse::<$t>,
+            append: append::<$t>,
         }),*]
     };
 }
@@ -229,6 +263,107 @@ fn encode_rejects_length_mismatch() {
         .encode_into(&mut buf)
         .is_err());
     assert_eq!(buf, [1, 2, 3]);
+}
+
+/// Makes one `Vec` of a valid `var_arrays_t` one element too long; returns that member.
+fn break_var_arrays(v: &mut corpus_a::var_arrays_t, how: u8) -> &'static str {
+    match how % 8 {
+        0 => {
+            v.m.push(Vec::new());
+            "corpus_a.var_arrays_t.m"
+        }
+        1 => {
+            v.x.push(Default::default());
+            "corpus_a.var_arrays_t.x"
+        }
+        2 => {
+            v.data.push(1);
+            "corpus_a.var_arrays_t.data"
+        }
+        3 => {
+            v.bits.push(true);
+            "corpus_a.var_arrays_t.bits"
+        }
+        4 => {
+            v.words.push("w".into());
+            "corpus_a.var_arrays_t.words"
+        }
+        5 => {
+            v.ts.push(7);
+            "corpus_a.var_arrays_t.ts"
+        }
+        6 => {
+            v.grid[1].push(0.5);
+            "corpus_a.var_arrays_t.grid"
+        }
+        _ => {
+            v.table.push(Default::default());
+            "corpus_a.var_arrays_t.table"
+        }
+    }
+}
+
+/// `x` does not encode: the error names `field`, and neither a buffer with bytes in it
+/// nor a slice is touched.
+fn refuses_without_writing<T: Message>(x: &T, field: &str, prefix: &[u8], fill: u8) {
+    let mut buf = prefix.to_vec();
+    match x.encode_into(&mut buf) {
+        Err(EncodeError::LengthMismatch { field: f, .. }) => assert_eq!(f, field),
+        other => panic!(
+            "{}: expected a mismatch at {field}, got {other:?}",
+            T::TYPE_NAME
+        ),
+    }
+    assert_eq!(buf, prefix, "{}: buffer unchanged", T::TYPE_NAME);
+    let mut out = vec![fill; x.encoded_size() + 4];
+    assert!(x.encode_to_slice(&mut out).is_err());
+    assert!(
+        out.iter().all(|&c| c == fill),
+        "{}: slice unchanged",
+        T::TYPE_NAME
+    );
+    assert!(x.encode().is_err());
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+    /// Random values of every corpus type: encoding appends after what a buffer holds.
+    #[test]
+    fn encode_appends_after_existing_bytes(
+        which in 0usize..64,
+        seed in any::<u64>(),
+        prefix in prop::collection::vec(any::<u8>(), 0..40),
+        fill in any::<u8>(),
+    ) {
+        let ops = all_ops();
+        let o = &ops[which % ops.len()];
+        VALID.with(|(db, _)| {
+            let v = common::random_value(db, o.name, &mut ChaCha8Rng::seed_from_u64(seed), 0);
+            let b = dynamic::encode(db, o.name, &v).expect("encode");
+            (o.append)(&b, &prefix, fill);
+        });
+    }
+
+    /// A length mismatch in any array of a random value, also nested one level down, is
+    /// refused before a byte is written, even when earlier members encode fine.
+    #[test]
+    fn length_mismatch_leaves_the_buffer_unchanged(
+        seed in any::<u64>(),
+        how in any::<u8>(),
+        prefix in prop::collection::vec(any::<u8>(), 0..40),
+        fill in any::<u8>(),
+    ) {
+        VALID.with(|(db, _)| {
+            let t = "corpus_a.var_arrays_t";
+            let v = common::random_value(db, t, &mut ChaCha8Rng::seed_from_u64(seed), 0);
+            let b = dynamic::encode(db, t, &v).expect("encode");
+            let mut va = corpus_a::var_arrays_t::decode(&b).expect("decode");
+            let field = break_var_arrays(&mut va, how);
+            refuses_without_writing(&va, field, &prefix, fill);
+            let deep = corpus_c::inner::deep_t { va, ..Default::default() };
+            refuses_without_writing(&deep, field, &prefix, fill);
+        });
+    }
 }
 
 #[test]

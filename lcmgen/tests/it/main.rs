@@ -10,3 +10,4 @@ mod dynamic;
 mod emit;
 mod fingerprints;
 mod parse;
+mod writer;

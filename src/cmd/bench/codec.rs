@@ -1,7 +1,8 @@
 //! `spine bench codec`: encode and decode ns per message of the generated Rust types
-//! (`encode_into` into a reused buffer, `decode_into` into a reused value) against the C
-//! that `/usr/bin/lcm-gen -c` generates, built here with bench/codec.c; the values that
-//! both sides encode (which must give the same bytes), and the C build.
+//! (`encode_into` into a reused buffer, `decode_into` into a reused value; and, as context,
+//! `encode_to_slice` into a reused slice, the C API's shape) against the C that
+//! `/usr/bin/lcm-gen -c` generates, built here with bench/codec.c; the values that both
+//! sides encode (which must give the same bytes), and the C build.
 
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
@@ -89,29 +90,49 @@ fn fnv1a(b: &[u8]) -> u64 {
     })
 }
 
-/// Per-repetition ns per encode and per decode (`decode_into`, reused buffers), and the
-/// encoded bytes.
+/// Per-repetition ns per call of each timed operation, and the encoded bytes.
+struct Timings {
+    /// `encode_into` a reused (cleared) `Vec`.
+    enc: Vec<f64>,
+    /// `encode_to_slice` into a reused buffer, like the C side's static one.
+    enc_slice: Vec<f64>,
+    /// `decode_into` a reused value.
+    dec: Vec<f64>,
+    bytes: Vec<u8>,
+}
+
+/// Times `encode_into`, `encode_to_slice` and `decode_into` (reused buffers and value); the
+/// two encoders must give the same bytes.
 fn time_codec<T: Message + Clone>(
     msg: &T,
     set_seq: impl Fn(&mut T, i64),
     iters: u64,
     reps: usize,
-) -> Result<(Vec<f64>, Vec<f64>, Vec<u8>)> {
+) -> Result<Timings> {
     let iters = usize::try_from(iters).context("--codec-iters is too large here")?;
+    let enc_err = |e| anyhow!("encoding {}: {e}", T::TYPE_NAME);
     let mut m = msg.clone();
     let mut buf = Vec::with_capacity(m.encoded_size());
     let enc = try_batches(0, iters, reps, |k| -> Result<()> {
         set_seq(&mut m, k as i64);
         buf.clear();
-        black_box(&m)
-            .encode_into(&mut buf)
-            .map_err(|e| anyhow!("encoding {}: {e}", T::TYPE_NAME))?;
+        black_box(&m).encode_into(&mut buf).map_err(enc_err)?;
         black_box(&buf);
         Ok(())
     })?;
+    let mut slice = vec![0u8; m.encoded_size()];
+    let enc_slice = try_batches(0, iters, reps, |k| -> Result<()> {
+        set_seq(&mut m, k as i64);
+        let n = black_box(&m).encode_to_slice(&mut slice).map_err(enc_err)?;
+        black_box((n, &slice));
+        Ok(())
+    })?;
     let mut bytes = Vec::new();
-    msg.encode_into(&mut bytes)
-        .map_err(|e| anyhow!("encoding {}: {e}", T::TYPE_NAME))?;
+    msg.encode_into(&mut bytes).map_err(enc_err)?;
+    let n = msg.encode_to_slice(&mut slice).map_err(enc_err)?;
+    if slice[..n] != bytes[..] {
+        bail!("{}: encode_to_slice and encode_into differ", T::TYPE_NAME);
+    }
     let mut out = T::default();
     let dec = try_batches(0, iters, reps, |_| -> Result<()> {
         out.decode_into(black_box(&bytes))
@@ -119,7 +140,12 @@ fn time_codec<T: Message + Clone>(
         black_box(&out);
         Ok(())
     })?;
-    Ok((enc, dec, bytes))
+    Ok(Timings {
+        enc,
+        enc_slice,
+        dec,
+        bytes,
+    })
 }
 
 #[derive(Default)]
@@ -130,6 +156,7 @@ struct CodecCase {
     rust_fnv: Option<u64>,
     same_bytes: bool,
     spine_enc: Vec<f64>,
+    spine_enc_slice: Vec<f64>,
     spine_dec: Vec<f64>,
     c_enc: Vec<f64>,
     c_dec: Vec<f64>,
@@ -188,15 +215,16 @@ pub(super) fn run(a: &BenchArgs) -> Result<()> {
                 if side == 0 {
                     run_c_codec(&exe, a.codec_iters, t, *n, c)?;
                 } else {
-                    let (enc, dec, bytes) = if *t == "joint_state_t" {
+                    let tm = if *t == "joint_state_t" {
                         time_codec(&fill_joint_state(*n), |m, k| m.seq = k, a.codec_iters, 1)?
                     } else {
                         time_codec(&fill_motor_command(*n), |m, k| m.seq = k, a.codec_iters, 1)?
                     };
-                    c.rust_fnv = Some(fnv1a(&bytes));
-                    c.rust_bytes = bytes.len();
-                    c.spine_enc.extend(enc);
-                    c.spine_dec.extend(dec);
+                    c.rust_fnv = Some(fnv1a(&tm.bytes));
+                    c.rust_bytes = tm.bytes.len();
+                    c.spine_enc.extend(tm.enc);
+                    c.spine_enc_slice.extend(tm.enc_slice);
+                    c.spine_dec.extend(tm.dec);
                 }
             }
         }
@@ -206,9 +234,11 @@ pub(super) fn run(a: &BenchArgs) -> Result<()> {
         c.same_bytes = c.bytes == c.rust_bytes && c.c_fnv.is_some() && c.c_fnv == c.rust_fnv;
     }
     for ((t, n), c) in &cases {
-        for (op, s, b) in [
-            ("encode", &c.spine_enc, &c.c_enc),
-            ("decode", &c.spine_dec, &c.c_dec),
+        // encode_to_slice is context (the C API's shape, no zero fill), not the goal
+        for (op, s, b, goal) in [
+            ("encode", &c.spine_enc, &c.c_enc, true),
+            ("encode_to_slice", &c.spine_enc_slice, &c.c_enc, false),
+            ("decode", &c.spine_dec, &c.c_dec, true),
         ] {
             let ratio = median(s) / median(b);
             let paired = ratios(s, b);
@@ -220,8 +250,8 @@ pub(super) fn run(a: &BenchArgs) -> Result<()> {
                 "baseline_name": "lcm-gen -c, cc -O2",
                 "baseline": r3(median(b)),
                 "ratio": r3(ratio),
-                "goal": "ratio <= 1.0",
-                "met": ratio <= 1.0,
+                "goal": goal.then_some("ratio <= 1.0"),
+                "met": goal.then_some(ratio <= 1.0),
                 "spine_best": r3(best(s)),
                 "baseline_best": r3(best(b)),
                 "ratio_best": r3(best(s) / best(b)),
