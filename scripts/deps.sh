@@ -40,3 +40,20 @@ spine_rbd_venv() {
         "$venv/bin/pip" install -q pin example-robot-data
     fi
 }
+
+# npm's @foxglove/ws-protocol (FoxgloveClient) and ws, the clients of the Foxglove bridge's
+# tests (tests/it/foxglove.rs, tests/js/); under target/, made when missing (about 1 MB).
+# Installed here, outside the tests' network namespaces, which have no route to npm.
+spine_npm_fox() {
+    local prefix=target/npm-fox
+    if ! command -v node >/dev/null 2>&1 || ! command -v npm >/dev/null 2>&1; then
+        echo "spine: installing nodejs and npm" >&2
+        if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; else SUDO=; fi
+        $SUDO apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends nodejs npm >/dev/null
+    fi
+    if ! NODE_PATH="$prefix/node_modules" node -e "require('@foxglove/ws-protocol'); require('ws')" >/dev/null 2>&1; then
+        echo "spine: installing @foxglove/ws-protocol and ws into $prefix" >&2
+        npm install --no-audit --no-fund --silent --prefix "$prefix" "@foxglove/ws-protocol@^0.8" "ws@^8"
+    fi
+}

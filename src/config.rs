@@ -28,6 +28,22 @@ pub const BUILT_IN: &[(&str, &str)] = &[
         include_str!("../config/auth/policy.toml"),
     ),
     (
+        "foxglove/arm2.json",
+        include_str!("../config/foxglove/arm2.json"),
+    ),
+    (
+        "foxglove/arm3.json",
+        include_str!("../config/foxglove/arm3.json"),
+    ),
+    (
+        "foxglove/balancer.json",
+        include_str!("../config/foxglove/balancer.json"),
+    ),
+    (
+        "foxglove/ur5e.json",
+        include_str!("../config/foxglove/ur5e.json"),
+    ),
+    (
         "hardware/arm2-linux.toml",
         include_str!("../config/hardware/arm2-linux.toml"),
     ),
@@ -209,19 +225,19 @@ pub fn resolve(name: &str) -> anyhow::Result<Source> {
     }
 }
 
-/// Every configuration name known: the built-in ones plus any `.toml` file found in the
-/// search folders, sorted, without duplicates.
+/// Every configuration name known: the built-in ones plus any `.toml` file (and
+/// Foxglove layout, `.json`) found in the search folders, sorted, without duplicates.
 pub fn names() -> Vec<String> {
     let mut v: Vec<String> = BUILT_IN.iter().map(|(n, _)| (*n).to_owned()).collect();
     for d in search_dirs() {
-        collect_toml(&d.dir, &d.dir, &mut v, 0);
+        collect_shipped(&d.dir, &d.dir, &mut v, 0);
     }
     v.sort();
     v.dedup();
     v
 }
 
-fn collect_toml(root: &Path, dir: &Path, out: &mut Vec<String>, depth: usize) {
+fn collect_shipped(root: &Path, dir: &Path, out: &mut Vec<String>, depth: usize) {
     if depth > 4 {
         return;
     }
@@ -231,8 +247,8 @@ fn collect_toml(root: &Path, dir: &Path, out: &mut Vec<String>, depth: usize) {
     for e in rd.flatten() {
         let p = e.path();
         if p.is_dir() {
-            collect_toml(root, &p, out, depth + 1);
-        } else if p.extension().is_some_and(|x| x == "toml") {
+            collect_shipped(root, &p, out, depth + 1);
+        } else if p.extension().is_some_and(|x| x == "toml" || x == "json") {
             if let Some(rel) = p.strip_prefix(root).ok().and_then(|r| r.to_str()) {
                 out.push(rel.to_owned());
             }
@@ -315,7 +331,7 @@ mod tests {
     fn every_shipped_file_is_built_in_and_matches_the_checkout() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("config");
         let mut on_disk = Vec::new();
-        collect_toml(&root, &root, &mut on_disk, 0);
+        collect_shipped(&root, &root, &mut on_disk, 0);
         on_disk.sort();
         let built: Vec<String> = BUILT_IN.iter().map(|(n, _)| (*n).to_owned()).collect();
         assert_eq!(on_disk, built, "config/ and BUILT_IN list different files");

@@ -3,7 +3,7 @@
 //! The root crate wires the pure libraries (`spine-sim`, `spine-controllers`,
 //! `spine-drivers`) to LCM: one module per process role ([`node`]), each run from plain
 //! option structs (the binary's command line builds them), message inspection
-//! ([`inspect`]), run analysis ([`analysis`]), figures of runs and logs ([`plot`]), the
+//! ([`inspect`]), the live Foxglove bridge ([`bridge`]), run analysis ([`analysis`]), figures of runs and logs ([`plot`]), the
 //! validated ranges of command-line numbers ([`cli_values`]), progress lines of long
 //! commands ([`progress`]), and where configuration files come from ([`config`]). It re-exports the crates it builds on
 //! under short names: the generated message types ([`msg`], `spine-msg`), event logs
@@ -18,6 +18,7 @@ pub use spine_lcm as lcm;
 pub use spine_msg as msg;
 
 pub mod analysis;
+pub mod bridge;
 pub mod cli_values;
 pub mod config;
 pub mod inspect;

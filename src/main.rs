@@ -66,6 +66,8 @@ enum Command {
     Lqr(cmd::lqr::LqrArgs),
     /// Run a paper's experiment in-process (no LCM): CSV, PNG and a summary table.
     Experiment(cmd::experiment::ExperimentArgs),
+    /// Serve the bus to Foxglove over its WebSocket protocol (live plots and 3D view).
+    Foxglove(cmd::foxglove::FoxgloveArgs),
     /// Record the bus to an lcm-logger-format file.
     Logger(cmd::roles::logger::LoggerArgs),
     /// Benchmarks against C and raw baselines in the same run, one JSON object per line.
@@ -162,6 +164,7 @@ fn main() -> ExitCode {
         Command::Bench(a) => cmd::bench::run(a).map(|()| 0),
         Command::Chaos(a) => cmd::chaos::run(a).map(|()| 0),
         Command::Spy(a) => cmd::spy::run(a).map(|()| 0),
+        Command::Foxglove(a) => spine::bridge::run(&a.into()).map(|()| 0),
         // a tool's nonzero result code (e.g. damaged log, diverged replay) is the exit code
         Command::Log(c) => cmd::log::run(c),
         Command::Replay(a) => spine::node::replay::run(&a.into()),

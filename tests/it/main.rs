@@ -14,6 +14,7 @@ mod auth_stack;
 mod bad_input;
 mod cli;
 mod dynamics;
+mod foxglove;
 mod fuzz_regressions;
 mod guard;
 mod installed;

@@ -27,6 +27,7 @@
 //! ever sent outside it; they need root.
 
 mod auth;
+mod bridge;
 mod codec;
 mod guard;
 mod laws;
@@ -69,6 +70,9 @@ pub(crate) enum Which {
     Rbd,
     /// spine logger against /usr/bin/lcm-logger on the same stream (private namespace).
     Logger,
+    /// `spine foxglove`'s CPU per forwarded message, and the driver's late answers with
+    /// and without it (balancer at 1 kHz, 3 clients; private namespace; not in `all`).
+    Bridge,
     /// Render a file of result lines (--input) as a Markdown table.
     Table,
     /// transport then stack (what `all` runs inside the namespace).
@@ -88,7 +92,8 @@ pub(crate) enum Which {
     spine bench codec --reps 15  codec only, more repetitions\n  \
     spine bench auth             sign/verify cost of a signed motor command\n  \
     spine bench guard            the datagram guard's cost per datagram only\n  \
-    spine bench stack --stack-s 10\n\n\
+    spine bench stack --stack-s 10\n  \
+    spine bench bridge           the Foxglove bridge's cost (not in all)\n\n\
     Each line is a JSON object: bench, case, unit, spine, baseline_name, baseline, ratio\n\
     (spine / baseline), goal and met, plus details. Figures are medians of the\n\
     repetitions (or of all round trips); *_best are best-of-N. Progress goes to stderr,\n\
@@ -227,13 +232,19 @@ pub(crate) fn run(a: &BenchArgs) -> Result<()> {
             steps.step("rbd");
             rbd::run(a)
         }
-        Which::Transport | Which::Guard | Which::Stack | Which::Net | Which::Logger => {
+        Which::Transport
+        | Which::Guard
+        | Which::Stack
+        | Which::Net
+        | Which::Logger
+        | Which::Bridge => {
             if std::env::var_os(INSIDE_VAR).is_none() {
                 let name = match a.which {
                     Which::Transport => "transport",
                     Which::Guard => "guard",
                     Which::Stack => "stack",
                     Which::Logger => "logger",
+                    Which::Bridge => "bridge",
                     _ => "net",
                 };
                 return in_netns(a, name, &steps);
@@ -241,6 +252,10 @@ pub(crate) fn run(a: &BenchArgs) -> Result<()> {
             if a.which == Which::Logger {
                 steps.step("logger");
                 return logger::run(a.logger_s);
+            }
+            if a.which == Which::Bridge {
+                steps.step("bridge");
+                return bridge::run(a);
             }
             if a.which == Which::Guard {
                 steps.step("guard");

@@ -94,7 +94,7 @@ fn bare_ticker_jitter(secs: f64) -> Vec<f64> {
 }
 
 /// What one ~5 s stack run reports (the driver's final `timing` and `stopped` lines).
-struct StackPass {
+pub(super) struct StackPass {
     rtt_p50_us: i64,
     rtt_p99_us: i64,
     rtt_max_us: i64,
@@ -103,14 +103,14 @@ struct StackPass {
     jitter_p99_us: i64,
     jitter_max_us: i64,
     on_time: u64,
-    late: u64,
+    pub(super) late: u64,
     /// Signed passes: commands the driver's verifier accepted and rejected.
     auth_accepted: u64,
     auth_rejected: u64,
 }
 
 /// Key files and policy of a signed stack pass, in a scratch folder.
-struct StackKeys {
+pub(super) struct StackKeys {
     driver: PathBuf,
     controller: PathBuf,
     brain: PathBuf,
@@ -173,7 +173,7 @@ fn auth_fields(stderr: &str) -> Option<(u64, u64)> {
 /// driver's figures. With `keys`: the driver signs its states and the brain its
 /// setpoints, the controller checks both and signs its commands, the driver checks
 /// those (`--keys`/`--policy`).
-fn stack_pass(
+pub(super) fn stack_pass(
     robot: &str,
     law: &str,
     q0: Option<&str>,

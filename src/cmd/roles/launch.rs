@@ -17,6 +17,7 @@ use super::AuthArgs;
     spine launch launch/balancer.toml\n  \
     spine launch balancer                                               the built-in copy, from any folder\n  \
     spine launch launch/balancer.toml --duration-s 5 --run-dir /tmp/runs\n  \
+    spine launch balancer --with foxglove                               with the optional Foxglove bridge\n  \
     spine launch launch/balancer-signed.toml --run-folder runs/signed   keys in runs/signed/keys/ first\n  \
     spine launch tests/launch/multihost.toml                            with a deputy on each host")]
 pub(crate) struct LaunchArgs {
@@ -41,6 +42,10 @@ pub(crate) struct LaunchArgs {
     /// --keys: the sheriff's key, for deputies that check orders (--policy is not used).
     #[command(flatten)]
     pub(crate) auth: AuthArgs,
+    /// Also start the launch file's optional process of this name (repeat, or separate
+    /// with commas), e.g. `foxglove` for the Foxglove bridge.
+    #[arg(long, value_name = "NAME", value_delimiter = ',')]
+    pub(crate) with: Vec<String>,
 }
 
 impl From<&LaunchArgs> for LaunchOptions {
@@ -53,6 +58,7 @@ impl From<&LaunchArgs> for LaunchOptions {
             no_summary: a.no_summary,
             sign_as: a.sign_as.clone(),
             auth: (&a.auth).into(),
+            with: a.with.clone(),
         }
     }
 }

@@ -62,6 +62,10 @@ pub struct ProcessSpec {
     /// run on a robot. Needs root (or CAP_SYS_NICE); without it the process runs at
     /// normal priority and launch says so. Local processes only.
     pub rt_priority: Option<u8>,
+    /// Started only when `spine launch --with NAME` asks for it (e.g. the Foxglove
+    /// bridge, `spine foxglove`): a tool a run may want, not part of the stack.
+    #[serde(default)]
+    pub optional: bool,
 }
 
 impl LaunchFile {
@@ -92,5 +96,66 @@ impl LaunchFile {
             }
         }
         Ok(f)
+    }
+
+    /// Keeps the processes that run: every one not `optional`, and the optional ones
+    /// named in `with`. A name in `with` that is no optional process of the file is an
+    /// error that lists the ones there are.
+    pub fn select_optional(&mut self, with: &[String]) -> anyhow::Result<()> {
+        let optional: Vec<&str> = self
+            .processes
+            .iter()
+            .filter(|p| p.optional)
+            .map(|p| p.name.as_str())
+            .collect();
+        for w in with {
+            if !optional.contains(&w.as_str()) {
+                anyhow::bail!(
+                    "--with {w}: launch file {:?} has no optional process of that name (it has: {})",
+                    self.name,
+                    if optional.is_empty() {
+                        "none".to_owned()
+                    } else {
+                        optional.join(", ")
+                    }
+                );
+            }
+        }
+        self.processes
+            .retain(|p| !p.optional || with.contains(&p.name));
+        if self.processes.is_empty() {
+            anyhow::bail!("launch file {:?}: no process to run", self.name);
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> LaunchFile {
+        let src = crate::config::Source {
+            text: text.to_owned(),
+            origin: crate::config::Origin::BuiltIn("test.toml".into()),
+        };
+        LaunchFile::parse(&src).expect("parse")
+    }
+
+    #[test]
+    fn optional_processes_run_only_when_asked_for() {
+        let text = "name = \"t\"\n[[process]]\nname = \"driver\"\nargs = [\"driver\"]\n\
+                    [[process]]\nname = \"foxglove\"\nargs = [\"foxglove\"]\noptional = true\n";
+        let mut f = parse(text);
+        f.select_optional(&[]).expect("default");
+        let names: Vec<&str> = f.processes.iter().map(|p| p.name.as_str()).collect();
+        assert_eq!(names, ["driver"]);
+        let mut f = parse(text);
+        f.select_optional(&["foxglove".into()]).expect("with");
+        assert_eq!(f.processes.len(), 2);
+        for bad in ["driver", "nope"] {
+            let e = parse(text).select_optional(&[bad.into()]).expect_err(bad);
+            assert!(format!("{e}").contains("it has: foxglove"), "{e}");
+        }
     }
 }

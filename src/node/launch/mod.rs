@@ -38,6 +38,8 @@ pub struct LaunchOptions {
     pub sign_as: String,
     /// --keys: the sheriff's key, for deputies that check orders (--policy is not used).
     pub auth: AuthOptions,
+    /// The file's `optional` processes to start too (e.g. `foxglove`).
+    pub with: Vec<String>,
 }
 
 /// Latest report of a remote process by its deputy, for this launch.
@@ -324,7 +326,8 @@ fn follow_remote(p: &mut Proc, host: &str, now: RemoteState, started: Instant) {
 /// `spine launch`: starts the file's processes (here or through deputies), supervises
 /// them for the run's length, stops them and writes the summary.
 pub fn run(args: &LaunchOptions) -> anyhow::Result<()> {
-    let file = LaunchFile::parse(&crate::config::launch_file(&args.file)?)?;
+    let mut file = LaunchFile::parse(&crate::config::launch_file(&args.file)?)?;
+    file.select_optional(&args.with)?;
     let duration = args.duration_s.unwrap_or(file.duration_s);
     if !(duration.is_finite() && duration > 0.0) {
         anyhow::bail!("--duration-s must be positive");

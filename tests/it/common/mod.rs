@@ -8,6 +8,7 @@ pub mod arm2_run;
 pub mod cli;
 pub mod keys;
 pub mod netns;
+pub mod node;
 pub mod python;
 pub mod stack;
 
