@@ -5,7 +5,8 @@
 //! option structs (the binary's command line builds them), message inspection
 //! ([`inspect`]), run analysis ([`analysis`]), figures of runs and logs ([`plot`]), the
 //! validated ranges of command-line numbers ([`cli_values`]), progress lines of long
-//! commands ([`progress`]), and where configuration files come from ([`config`]). It re-exports the crates it builds on
+//! commands ([`progress`]), where configuration files come from ([`config`]), the JSON and
+//! MCAP exports of messages ([`export`]) and the robot's link frames in 3D ([`frames`]). It re-exports the crates it builds on
 //! under short names: the generated message types ([`msg`], `spine-msg`), event logs
 //! ([`eventlog`], `spine-eventlog`), signed channels ([`auth`], `spine-auth`) and the
 //! safe liblcm wrapper ([`lcm`], `spine-lcm`, the workspace's one unsafe layer).
@@ -20,6 +21,8 @@ pub use spine_msg as msg;
 pub mod analysis;
 pub mod cli_values;
 pub mod config;
+pub mod export;
+pub mod frames;
 pub mod inspect;
 pub mod node;
 pub mod plot;

@@ -1,6 +1,7 @@
 //! lcmgen: the LCM type language. Parser ([`TypeDb`]), lcm-gen-compatible fingerprints,
 //! the Rust emitter ([`generate_rust`]), the runtime used by generated code ([`runtime`]) and
-//! a dynamic codec that works from .lcm files loaded at run time ([`dynamic`]).
+//! a dynamic codec that works from .lcm files loaded at run time ([`dynamic`]) and the JSON
+//! Schema of a type as that codec renders it in JSON ([`json_schema`]).
 //!
 //! See `README.md` in this crate for the supported language and the design choices.
 
@@ -9,6 +10,7 @@
 pub mod dynamic;
 mod emit_rust;
 mod fingerprint;
+pub mod json_schema;
 mod lex;
 mod parse;
 pub mod runtime;

@@ -50,6 +50,31 @@ pub struct Robot {
     pub warnings: Vec<String>,
 }
 
+/// One URDF joint as the link tree sees it: `parent` link to `child` link.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LinkEdge {
+    /// The joint's name.
+    pub joint: String,
+    /// The parent link's name.
+    pub parent: String,
+    /// The child link's name.
+    pub child: String,
+}
+
+/// The URDF's joints as parent → child link pairs, in file order (every joint, fixed
+/// ones included): the frame tree a viewer draws the robot in.
+pub fn link_edges(text: &str) -> Result<Vec<LinkEdge>, UrdfError> {
+    Ok(parse::parse(text)?
+        .joints
+        .into_iter()
+        .map(|j| LinkEdge {
+            joint: j.name,
+            parent: j.parent,
+            child: j.child,
+        })
+        .collect())
+}
+
 /// The largest URDF read, bytes: far above any real robot's, small enough to refuse a
 /// wrong file (a mesh, a log) at once.
 pub const MAX_URDF_BYTES: u64 = 64 << 20;

@@ -18,13 +18,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use serde_json::Value as Json;
-use spine_lcmgen::TypeDb;
 
-use spine::auth::signed_t;
 use spine::cli_values::{Real, Whole, OFFSET_S};
-use spine::eventlog::{LogEvent, LogReader};
+use spine::eventlog::LogReader;
 use spine::inspect::{fingerprint, type_db, type_names, unwrap_decode, Envelope};
-use spine::msg::Message;
 use spine::selection::{open_log, Selection};
 
 /// Exit code when a log was read up to damage (see the module docs).
@@ -353,32 +350,6 @@ fn flatten(prefix: &str, j: &Json, out: &mut Vec<(String, String)>) {
     }
 }
 
-fn event_json(db: &TypeDb, ev: &LogEvent) -> Json {
-    let mut m = serde_json::Map::new();
-    m.insert("eventnum".into(), Json::from(ev.eventnum));
-    m.insert("utime".into(), Json::from(ev.utime));
-    m.insert("channel".into(), Json::String(ev.channel.clone()));
-    let u = unwrap_decode(db, &ev.data);
-    if let Some(env) = &u.envelope {
-        let mut e = serde_json::Map::new();
-        e.insert("type".into(), Json::String(signed_t::TYPE_NAME.to_owned()));
-        e.extend(env.fields().into_iter().map(|(k, v)| (k.to_owned(), v)));
-        m.insert("envelope".into(), Json::Object(e));
-    }
-    match u.decoded {
-        Ok((t, v)) => {
-            m.insert("type".into(), Json::String(t));
-            m.insert("data".into(), v.to_json());
-        }
-        Err(why) => {
-            m.insert("type".into(), Json::Null);
-            m.insert("hex".into(), Json::String(spine::auth::keys::hex(&u.bytes)));
-            m.insert("note".into(), Json::String(format!("undecodable: {why}")));
-        }
-    }
-    Json::Object(m)
-}
-
 fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
     let db = type_db(&a.types)?;
     let sel = Selection::new(&a.channels, false, &[], None, None)?;
@@ -399,7 +370,7 @@ fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
                 if !seen_selected(&sel, &mut seen, &ev.channel) {
                     continue;
                 }
-                let j = event_json(&db, &ev);
+                let j = spine::export::json::event_json(&db, &ev);
                 if j.get("type").is_some_and(Json::is_null) {
                     undecodable += 1;
                 }
