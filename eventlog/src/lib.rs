@@ -372,6 +372,18 @@ impl<W: Write> LogWriter<W> {
 
     /// Writes one event, numbering it after the previous one.
     pub fn write_event(&mut self, utime: i64, channel: &str, data: &[u8]) -> io::Result<()> {
+        self.write_event_numbered(self.next_eventnum, utime, channel, data)
+    }
+
+    /// Writes one event with the given event number (a copy of another logger's event,
+    /// gaps and all); the next [`LogWriter::write_event`] numbers after it.
+    pub fn write_event_numbered(
+        &mut self,
+        eventnum: i64,
+        utime: i64,
+        channel: &str,
+        data: &[u8],
+    ) -> io::Result<()> {
         let chan_len = i32::try_from(channel.len())
             .ok()
             .filter(|&n| n > 0 && (n as usize) <= MAX_CHANNEL_LEN)
@@ -393,14 +405,14 @@ impl<W: Write> LogWriter<W> {
         ev.clear();
         ev.reserve(HEADER_LEN + channel.len() + data.len());
         ev.extend_from_slice(&MAGIC.to_be_bytes());
-        ev.extend_from_slice(&self.next_eventnum.to_be_bytes());
+        ev.extend_from_slice(&eventnum.to_be_bytes());
         ev.extend_from_slice(&utime.to_be_bytes());
         ev.extend_from_slice(&chan_len.to_be_bytes());
         ev.extend_from_slice(&data_len.to_be_bytes());
         ev.extend_from_slice(channel.as_bytes());
         ev.extend_from_slice(data);
         self.w.write_all(ev)?;
-        self.next_eventnum += 1;
+        self.next_eventnum = eventnum.wrapping_add(1);
         self.bytes_written += (HEADER_LEN + channel.len() + data.len()) as u64;
         Ok(())
     }

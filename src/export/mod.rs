@@ -3,3 +3,5 @@
 //! MCAP files of `spine log export --mcap` / `spine log import` ([`mcap`]).
 
 pub mod json;
+
+pub mod mcap;

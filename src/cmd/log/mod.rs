@@ -1,4 +1,4 @@
-//! `spine log info|dump|filter|plot`: tools for lcm-logger-format logs. Messages are
+//! `spine log info|dump|filter|plot|export|import`: tools for lcm-logger-format logs. Messages are
 //! identified by their 8-byte fingerprint against spine's own types (`lcmtypes/`, built
 //! in) and any `--types FILE.lcm`, and decoded with lcmgen's runtime (dynamic) codec.
 //! A `spine.signed_t` envelope (SECURITY.md) is shown as its metadata (source id,
@@ -6,7 +6,7 @@
 //! it, decoded by its payload fingerprint ([`unwrap_decode`]); `filter` copies bytes.
 //!
 //! Decoding lives in [`spine::inspect`], field paths and figures in [`spine::plot`];
-//! `filter` and `plot` have modules of their own.
+//! `filter`, `plot` and `export`/`import` (MCAP) have modules of their own.
 //!
 //! Exit codes: 0 = done, the log is intact; [`EXIT_DAMAGED`] (2) = done, but the log is
 //! damaged (a cut-off last event or garbage between events; everything readable was
@@ -27,6 +27,7 @@ use spine::selection::{open_log, Selection};
 /// Exit code when a log was read up to damage (see the module docs).
 pub(crate) const EXIT_DAMAGED: i32 = 2;
 
+mod export;
 mod filter;
 mod plot;
 
@@ -66,6 +67,28 @@ pub(crate) enum LogCmd {
         spine log plot run.lcmlog --channel ARM2/JOINT_STATE --field 'position[1]' -o q1.png\n  \
         spine log plot run.lcmlog --channel ARM2/MOTOR_COMMAND --field 'value[0]' --field 'value[1]' -o u.png")]
     Plot(PlotArgs),
+    /// Convert a log to an MCAP file for Foxglove / PlotJuggler: JSON messages with JSON
+    /// Schemas, frame transforms and the URDF of a known robot; `--raw` keeps the bytes.
+    #[command(after_help = "Examples:\n  \
+        spine log export --mcap run.mcap run.lcmlog\n  \
+        spine log export --mcap run.mcap run.lcmlog --types my_types/*.lcm\n  \
+        spine log export --mcap run.mcap run.lcmlog --urdf config/robots/ur5e/ur5e.urdf\n  \
+        spine log export --mcap raw.mcap run.lcmlog --raw && spine log import back.lcmlog raw.mcap\n\n\
+        Every LCM channel is an MCAP topic; messages are JSON (as `spine log dump`'s `data`,\n\
+        plus `envelope` for signed ones, NOT verified) at their receive time; undecodable\n\
+        events keep their bytes on channels of their own (metadata `undecodable`). The\n\
+        joint states of ARM2, ARM3, BALANCER (or the --urdf robot) also give\n\
+        foxglove.FrameTransforms on <PREFIX>/FRAME_TRANSFORMS and the URDF on\n\
+        /robot_description. zstd chunks, indexed summary. See docs/mcap.md.\n\n\
+        Exit codes as for `spine log info` (a damaged log still gives OUT, with what was readable).")]
+    Export(export::ExportArgs),
+    /// Convert an MCAP file made by `spine log export --mcap --raw` back to the
+    /// byte-identical lcm-logger log.
+    #[command(after_help = "Examples:\n  \
+        spine log import run.lcmlog run.mcap\n\n\
+        Only a --raw export can be imported (JSON does not give the bytes back). Chunk CRCs\n\
+        are checked; on any error nothing is written to OUT.")]
+    Import(export::ImportArgs),
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -455,6 +478,8 @@ pub(crate) fn run(cmd: &LogCmd) -> anyhow::Result<i32> {
         LogCmd::Dump(a) => run_dump(a),
         LogCmd::Filter(a) => filter::run_filter(a),
         LogCmd::Plot(a) => plot::run_plot(a),
+        LogCmd::Export(a) => export::run_export(a),
+        LogCmd::Import(a) => export::run_import(a),
     }
 }
 
