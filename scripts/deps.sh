@@ -40,3 +40,26 @@ spine_rbd_venv() {
         "$venv/bin/pip" install -q pin example-robot-data
     fi
 }
+
+# the MCAP export checks (tests/it/mcap.rs): PyPI's mcap and jsonschema in a venv, npm's
+# @mcap/core and @foxglove/wasm-zstd under target/, made when missing
+spine_mcap_tools() {
+    local venv=target/py-mcap
+    if ! "$venv/bin/python" -c "import mcap.reader, jsonschema" >/dev/null 2>&1; then
+        echo "spine: installing mcap and jsonschema into $venv" >&2
+        python3 -m venv "$venv"
+        "$venv/bin/pip" install -q mcap jsonschema
+    fi
+    if [ ! -f target/npm-mcap/node_modules/@mcap/core/package.json ] ||
+       [ ! -f target/npm-mcap/node_modules/@foxglove/wasm-zstd/package.json ]; then
+        if ! command -v npm >/dev/null 2>&1; then
+            echo "spine: installing nodejs and npm (for @mcap/core)" >&2
+            if [ "$(id -u)" -ne 0 ]; then SUDO=sudo; else SUDO=; fi
+            $SUDO apt-get update -qq
+            DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends nodejs npm >/dev/null
+        fi
+        echo "spine: installing @mcap/core and @foxglove/wasm-zstd into target/npm-mcap" >&2
+        mkdir -p target/npm-mcap
+        npm install --no-audit --no-fund --prefix target/npm-mcap @mcap/core @foxglove/wasm-zstd >/dev/null
+    fi
+}

@@ -6,6 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/deps.sh
 spine_rbd_venv
+spine_mcap_tools
 
 export CARGO_TERM_COLOR=never
 echo "== cargo fmt --check"

@@ -91,15 +91,37 @@ pub struct ExportReport {
 /// Errors of the export and import.
 #[derive(Debug, thiserror::Error)]
 pub enum McapExportError {
-    /// From the MCAP library.
-    #[error("MCAP: {0}")]
-    Mcap(#[from] mcap::McapError),
+    /// From the MCAP library (not a `#[source]`: the message carries it).
+    #[error("MCAP: {}", mcap_text(.0))]
+    Mcap(mcap::McapError),
     /// Writing the output.
     #[error("{0}")]
-    Io(#[from] std::io::Error),
+    Io(std::io::Error),
     /// The input is not what it must be.
     #[error("{0}")]
     Invalid(String),
+}
+
+impl From<mcap::McapError> for McapExportError {
+    fn from(e: mcap::McapError) -> Self {
+        McapExportError::Mcap(e)
+    }
+}
+
+impl From<std::io::Error> for McapExportError {
+    fn from(e: std::io::Error) -> Self {
+        McapExportError::Io(e)
+    }
+}
+
+/// The MCAP library's error, said for a reader of spine's messages.
+fn mcap_text(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::BadMagic => {
+            "bad magic number: not an MCAP file, or one cut off before its end".into()
+        }
+        other => other.to_string(),
+    }
 }
 
 type Result<T> = std::result::Result<T, McapExportError>;
@@ -121,7 +143,7 @@ pub struct Exporter<'a, W: Write + Seek> {
     w: mcap::Writer<W>,
     db: &'a TypeDb,
     opts: &'a ExportOptions,
-    schemas: HashMap<String, u16>,
+    schemas: HashMap<(String, String), u16>,
     channels: HashMap<(String, ChanKind), u16>,
     robots: HashMap<String, Robot>,
     described: bool,
@@ -175,11 +197,12 @@ impl<'a, W: Write + Seek> Exporter<'a, W> {
     }
 
     fn schema(&mut self, name: &str, encoding: &str, data: &[u8]) -> Result<u16> {
-        if let Some(&id) = self.schemas.get(name) {
+        let key = (name.to_owned(), encoding.to_owned());
+        if let Some(&id) = self.schemas.get(&key) {
             return Ok(id);
         }
         let id = self.w.add_schema(name, encoding, data)?;
-        self.schemas.insert(name.to_owned(), id);
+        self.schemas.insert(key, id);
         Ok(id)
     }
 

@@ -9,7 +9,7 @@ mod corpus {
 }
 
 #[path = "../../lcmgen/tests/it/common/mod.rs"]
-mod common;
+pub(crate) mod common;
 
 use std::collections::BTreeMap;
 use std::fmt::Debug;

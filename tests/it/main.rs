@@ -24,6 +24,7 @@ mod lcmgen_interop;
 mod logs;
 mod logs_python;
 mod logs_signed;
+mod mcap;
 mod pure_crates;
 mod reliability;
 mod replay_loggers;

@@ -100,3 +100,44 @@ fn ensure_packages(dir: &Path, packages: &[&str], check: &str) -> Result<(), Str
         ))
     }
 }
+
+/// The venv with PyPI's `mcap` and `jsonschema`, for the MCAP export checks
+/// (tests/it/mcap.rs); `scripts/deps.sh` (spine_mcap_tools) makes it in the test set-up.
+pub fn mcap_venv() -> PathBuf {
+    root().join("target/py-mcap")
+}
+
+/// Makes [`mcap_venv`] unless it is already there. Err: why not.
+pub fn ensure_mcap_venv() -> Result<(), String> {
+    ensure_packages(
+        &mcap_venv(),
+        &["mcap", "jsonschema"],
+        "import mcap.reader, jsonschema",
+    )
+}
+
+/// npm's `@mcap/core` (the TypeScript MCAP reader) and `@foxglove/wasm-zstd`, installed
+/// under target/npm-mcap with `npm install --prefix` unless already there; returns its
+/// `node_modules`. Err: why not.
+pub fn ensure_npm_mcap() -> Result<PathBuf, String> {
+    let dir = root().join("target/npm-mcap");
+    let modules = dir.join("node_modules");
+    let have = |m: &str| modules.join(m).join("package.json").is_file();
+    if have("@mcap/core") && have("@foxglove/wasm-zstd") {
+        return Ok(modules);
+    }
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let out = Command::new("npm")
+        .args(["install", "--no-audit", "--no-fund", "--prefix"])
+        .arg(&dir)
+        .args(["@mcap/core", "@foxglove/wasm-zstd"])
+        .output()
+        .map_err(|e| format!("npm: {e}"))?;
+    if !out.status.success() || !have("@mcap/core") {
+        return Err(format!(
+            "npm install @mcap/core @foxglove/wasm-zstd failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        ));
+    }
+    Ok(modules)
+}
