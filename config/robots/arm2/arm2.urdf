@@ -14,13 +14,21 @@
      (theta8+ = 7.170 N m; theta8- = 8.049 N m cannot be expressed); joint 2 theta9 = 1.724.
      Limits are config/robots/arm2/safety.toml's. -->
 <robot name="arm2">
-  <link name="base"/>
+  <!-- <visual> elements: for viewers only (Foxglove's 3D panel, MCAP exports of spine logs);
+       spine and the dynamics ignore them -->
+  <link name="base">
+    <visual><geometry><box size="0.1 0.1 0.05"/></geometry></visual>
+  </link>
   <link name="link1">
     <inertial>
       <origin xyz="0 0 -0.4"/>
       <mass value="9.23808649267591"/>
       <inertia ixx="0.6689670474019159" ixy="0" ixz="0" iyy="0.6689670474019159" iyz="0" izz="0.01"/>
     </inertial>
+    <visual>
+      <origin xyz="0 0 -0.22576438356164389" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.03" length="0.45152876712328777"/></geometry>
+    </visual>
   </link>
   <link name="link2">
     <inertial>
@@ -28,6 +36,10 @@
       <mass value="0.5"/>
       <inertia ixx="0.03278221166485343" ixy="0" ixz="0" iyy="0.03278221166485343" iyz="0" izz="0.001"/>
     </inertial>
+    <visual>
+      <origin xyz="0 0 -0.25" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.03" length="0.5"/></geometry>
+    </visual>
   </link>
   <joint name="q1" type="revolute">
     <parent link="base"/>

@@ -8,13 +8,21 @@
      ixx and izz only matter out of the plane: a slender link, ixx small, izz = iyy.
      Limits are config/robots/arm3/safety.toml's. -->
 <robot name="arm3">
-  <link name="base"/>
+  <!-- <visual> elements: for viewers only (Foxglove's 3D panel, MCAP exports of spine logs);
+       spine and the dynamics ignore them -->
+  <link name="base">
+    <visual><geometry><box size="0.1 0.1 0.05"/></geometry></visual>
+  </link>
   <link name="link1">
     <inertial>
       <origin xyz="0.13 0 0" rpy="0 0 0"/>
       <mass value="22"/>
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="1.2" iyz="0" izz="1.2"/>
     </inertial>
+    <visual>
+      <origin xyz="0.215 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><cylinder radius="0.03" length="0.43"/></geometry>
+    </visual>
   </link>
   <link name="link2">
     <inertial>
@@ -22,6 +30,10 @@
       <mass value="14"/>
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.7" iyz="0" izz="0.7"/>
     </inertial>
+    <visual>
+      <origin xyz="0.215 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><cylinder radius="0.03" length="0.43"/></geometry>
+    </visual>
   </link>
   <link name="link3">
     <inertial>
@@ -29,6 +41,10 @@
       <mass value="8"/>
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.2" iyz="0" izz="0.2"/>
     </inertial>
+    <visual>
+      <origin xyz="0.1 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><cylinder radius="0.03" length="0.2"/></geometry>
+    </visual>
   </link>
   <link name="hand"/>
   <joint name="q1" type="revolute">
