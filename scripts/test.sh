@@ -7,6 +7,7 @@ cd "$(dirname "$0")/.."
 source scripts/deps.sh
 spine_rbd_venv
 spine_npm_fox
+spine_mcap_tools
 
 export CARGO_TERM_COLOR=never
 echo "== cargo fmt --check"
