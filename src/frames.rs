@@ -367,6 +367,32 @@ impl FrameModel {
             .collect();
         self.transforms(&q?, stamp_ns)
     }
+
+    /// [`FrameModel::transforms_for_state`] from a `spine.joint_state_t` JSON body (its
+    /// `names` and `position`, as [`crate::export::json::message_json`] makes it): the
+    /// one reading of a joint state for the export and the live bridge. A position that
+    /// is not a number is an error, as NaN is.
+    pub fn transforms_for_body(
+        &self,
+        joint_state: &Json,
+        stamp_ns: u64,
+    ) -> Result<FrameTransforms, FrameError> {
+        let names: Vec<String> = joint_state["names"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .filter_map(|n| n.as_str().map(String::from))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let q: Vec<f64> = joint_state["position"]
+            .as_array()
+            .ok_or_else(|| FrameError::State("the joint state has no position array".into()))?
+            .iter()
+            .map(|x| x.as_f64().unwrap_or(f64::NAN))
+            .collect();
+        self.transforms_for_state(&names, &q, stamp_ns)
+    }
 }
 
 /// (parent, child, R, p) of one link transform.
@@ -527,6 +553,25 @@ mod tests {
         assert_eq!(a, b);
         let wrong = vec!["q1".to_string(), "zz".to_string()];
         assert!(m.transforms_for_state(&wrong, &[0.0, 0.0], 0).is_err());
+    }
+
+    #[test]
+    fn a_joint_state_body_reads_as_its_typed_form() {
+        let m = FrameModel::builtin("arm2").expect("arm2");
+        let body = json!({"utime": 5, "names": ["q2", "q1"], "position": [0.5, -0.25]});
+        let want = m.transforms(&[-0.25, 0.5], 7).expect("in order");
+        assert_eq!(m.transforms_for_body(&body, 7).expect("body"), want);
+        let unnamed = json!({"position": [-0.25, 0.5]});
+        assert_eq!(m.transforms_for_body(&unnamed, 7).expect("by order"), want);
+        for bad in [
+            json!({"names": ["q1", "q2"]}),
+            json!({"position": "0.5"}),
+            json!({"position": [0.5, "x"]}),
+            json!({"position": [0.5]}),
+            json!(null),
+        ] {
+            assert!(m.transforms_for_body(&bad, 0).is_err(), "{bad}");
+        }
     }
 
     #[test]

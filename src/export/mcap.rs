@@ -343,22 +343,10 @@ impl<'a, W: Write + Seek> Exporter<'a, W> {
         if d.type_name != "spine.joint_state_t" || !self.robots.contains_key(prefix) {
             return Ok(());
         }
-        let names: Vec<String> = d.body["names"]
-            .as_array()
-            .map(|a| {
-                a.iter()
-                    .filter_map(|n| n.as_str().map(String::from))
-                    .collect()
-            })
-            .unwrap_or_default();
-        let q: Vec<f64> = d.body["position"]
-            .as_array()
-            .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect())
-            .unwrap_or_default();
         let Some(robot) = self.robots.get(prefix) else {
             return Ok(());
         };
-        let t = match robot.model.transforms_for_state(&names, &q, log_ns) {
+        let t = match robot.model.transforms_for_body(&d.body, log_ns) {
             Ok(t) => t,
             Err(e) => {
                 self.report.frame_errors += 1;
