@@ -14,7 +14,6 @@
 pub mod core;
 pub mod publish;
 pub mod server;
-mod standin;
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -32,6 +31,8 @@ use self::server::{ClientMessage, Listener, Shared};
 use super::node::secure::AuthOptions;
 use super::node::{shutdown_flag, stopping, CommonOptions, Health, Heartbeat};
 use crate::auth::Signer;
+use crate::export::json::{body_schema, message_json, schema_name};
+use crate::frames::{frame_transforms_schema, FrameError, FrameModel, FRAME_TRANSFORMS_SCHEMA};
 use crate::lcm::Publisher;
 use crate::timing::{now_utime, LoopReport};
 
@@ -55,6 +56,9 @@ pub struct BridgeOptions {
     pub max_rate_hz: f64,
     /// Extra `.lcm` type files, for channels of types spine does not ship.
     pub types: Vec<PathBuf>,
+    /// The robot's URDF, for a robot that is not built in (arm2, arm3 and the balancer
+    /// are).
+    pub urdf: Option<PathBuf>,
     /// Let clients publish (needs keys: everything is signed with the `sign_as` key).
     pub allow_publish: bool,
     /// The role whose key signs what clients publish.
@@ -75,7 +79,7 @@ enum Known {
 
 /// The synthesized frame topics of the robot.
 struct FrameTopics {
-    frames: standin::Frames,
+    frames: FrameModel,
     joint_state: String,
     transforms: Arc<RawChannel>,
 }
@@ -132,11 +136,11 @@ impl Bridge {
                 Known::Unknown => None,
             };
         }
-        let known = match standin::message_json(&self.db, data) {
+        let known = match message_json(&self.db, data) {
             Ok(d) => {
-                let name = standin::schema_name(&d.type_name, d.signed);
-                let made = standin::body_schema(&self.db, &d.type_name, d.signed)
-                    .map_err(|e| anyhow::anyhow!("{e}"))
+                let name = schema_name(&d.type_name, d.signed);
+                let made = body_schema(&self.db, &d.type_name, d.signed)
+                    .map_err(anyhow::Error::from)
                     .and_then(|s| json_channel(&self.ctx, &topic_of(channel), &name, &s));
                 match made {
                     Ok(c) => {
@@ -151,7 +155,7 @@ impl Bridge {
                 }
             }
             Err(why) => {
-                eprintln!("spine foxglove: {channel} not advertised: {why}");
+                eprintln!("spine foxglove: {channel} not advertised: {}", why.reason);
                 Known::Unknown
             }
         };
@@ -190,12 +194,12 @@ impl Bridge {
         if self.sinks.is_empty() && tf_sinks.is_empty() {
             return;
         }
-        let body = match standin::message_json(&self.db, data) {
+        let body = match message_json(&self.db, data) {
             Ok(d) => d.body,
             Err(why) => {
                 self.counters.decode_errors += 1;
                 if self.counters.decode_errors == 1 {
-                    eprintln!("spine foxglove: {channel}: {why}");
+                    eprintln!("spine foxglove: {channel}: {}", why.reason);
                 }
                 return;
             }
@@ -206,36 +210,78 @@ impl Bridge {
             self.counters.forwarded += self.sinks.len() as u64;
         }
         if let (Some(f), false) = (tf, tf_sinks.is_empty()) {
-            if let Some(t) = f.frames.transforms(&body) {
-                send(
-                    &f.transforms,
-                    t.to_string().as_bytes(),
-                    &tf_sinks,
-                    recv_utime,
-                );
-                self.counters.transforms_sent += tf_sinks.len() as u64;
-                self.counters.forwarded += tf_sinks.len() as u64;
+            match transforms_of(&f.frames, &body) {
+                Ok(t) => {
+                    send(
+                        &f.transforms,
+                        t.to_string().as_bytes(),
+                        &tf_sinks,
+                        recv_utime,
+                    );
+                    self.counters.transforms_sent += tf_sinks.len() as u64;
+                    self.counters.forwarded += tf_sinks.len() as u64;
+                }
+                Err(why) => {
+                    self.counters.decode_errors += 1;
+                    if self.counters.decode_errors == 1 {
+                        eprintln!("spine foxglove: no frames from {channel}: {why}");
+                    }
+                }
             }
         }
     }
 }
 
-/// The frame topics of `robot` (transforms and, latched, its URDF), when it has frames.
+/// The `foxglove.FrameTransforms` JSON of a joint-state body (read as the MCAP export
+/// reads it, [`FrameModel::transforms_for_body`]), stamped with the state's own `utime`.
+pub fn transforms_of(
+    model: &FrameModel,
+    joint_state: &serde_json::Value,
+) -> Result<serde_json::Value, FrameError> {
+    let stamp_ns = joint_state["utime"]
+        .as_u64()
+        .ok_or_else(|| FrameError::State("the joint state has no utime".into()))?
+        .saturating_mul(1000);
+    model
+        .transforms_for_body(joint_state, stamp_ns)
+        .map(|t| t.to_json())
+}
+
+/// The robot's frame model: from `--urdf`, else the built-in robot of that name; `None`
+/// (with a note) for a robot with neither.
+fn frame_model(o: &BridgeOptions) -> anyhow::Result<Option<FrameModel>> {
+    if let Some(path) = &o.urdf {
+        return FrameModel::load_urdf(path)
+            .map(Some)
+            .map_err(anyhow::Error::from);
+    }
+    match FrameModel::builtin(&o.robot) {
+        Ok(m) => Ok(Some(m)),
+        Err(e) => {
+            eprintln!(
+                "spine foxglove: no 3D view for {}: {e}; give its --urdf FILE",
+                o.robot
+            );
+            Ok(None)
+        }
+    }
+}
+
+/// The frame topics of the robot (transforms and, latched, its URDF), when it has frames.
 fn frame_topics(
     ctx: &Arc<Context>,
     shared: &Shared,
-    common: &CommonOptions,
-    robot: &str,
+    o: &BridgeOptions,
 ) -> anyhow::Result<Option<FrameTopics>> {
-    let Some(frames) = standin::Frames::for_robot(robot) else {
+    let Some(frames) = frame_model(o)? else {
         return Ok(None);
     };
-    let ch = common.channels(robot);
+    let ch = o.common.channels(&o.robot);
     let transforms = json_channel(
         ctx,
         &format!("/{}/TRANSFORMS", ch.prefix),
-        "foxglove.FrameTransforms",
-        &standin::Frames::schema(),
+        FRAME_TRANSFORMS_SCHEMA,
+        &frame_transforms_schema(),
     )?;
     let urdf_schema = serde_json::json!({
         "type": "object",
@@ -314,7 +360,7 @@ pub fn run(o: &BridgeOptions) -> anyhow::Result<()> {
     let handle = server
         .start_blocking()
         .map_err(|e| anyhow::anyhow!("serving on {}: {e}", o.bind))?;
-    let frames = frame_topics(&ctx, &shared, &o.common, &o.robot)?;
+    let frames = frame_topics(&ctx, &shared, o)?;
     let mut lcm = o.common.open_lcm()?;
     let bridge = Arc::new(Mutex::new(Bridge {
         db,

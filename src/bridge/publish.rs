@@ -85,7 +85,8 @@ mod tests {
             seq: 4,
             num_joints: 1,
             names: vec!["x".into()],
-            q: vec![0.5],
+            // a double serde_json's default parser reads one ulp off (float_roundtrip fixes it)
+            q: vec![0.010810760194234199],
             qd: vec![0.0],
             qdd: vec![0.0],
             ..Default::default()

@@ -15,6 +15,7 @@ const RATE_HZ: Real = Real::above(0.0, 100_000.0, "Hz");
 #[command(after_help = "Examples:\n  \
     spine foxglove --robot balancer                       then open Foxglove, connect to ws://127.0.0.1:8765\n  \
     spine foxglove --robot arm3 --channels 'ARM3/.*' --max-rate-hz 30\n  \
+    spine foxglove --robot ur5e --urdf config/robots/ur5e/ur5e.urdf\n  \
     spine foxglove --robot balancer --bind 0.0.0.0:8765   the robot's network: NO authentication\n  \
     spine foxglove --robot balancer --allow-publish --keys operator.key\n\n\
     Layouts for Foxglove: config/foxglove/<robot>.json (docs/foxglove.md).")]
@@ -38,6 +39,10 @@ pub(crate) struct FoxgloveArgs {
     /// More LCM type files to decode with (spine's own types are always known).
     #[arg(long, value_name = "FILE.lcm", num_args = 1..)]
     pub(crate) types: Vec<PathBuf>,
+    /// The robot's URDF, for the 3D view of a robot that is not built in (arm2, arm3 and
+    /// the balancer are).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) urdf: Option<PathBuf>,
     /// Let clients publish (Foxglove's Publish and Teleop panels). Needs --keys: each
     /// message is signed with the key of role --sign-as, and receivers apply their
     /// policy to it as to any other sender.
@@ -67,6 +72,7 @@ impl From<&FoxgloveArgs> for BridgeOptions {
             bind: a.bind,
             max_rate_hz: a.max_rate_hz,
             types: a.types.clone(),
+            urdf: a.urdf.clone(),
             allow_publish: a.allow_publish,
             sign_as: a.sign_as.clone(),
             auth: (&a.auth).into(),

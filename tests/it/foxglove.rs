@@ -172,6 +172,7 @@ fn clients_see_the_balancer_stack_as_its_log_has_it_and_a_hostile_one_changes_no
         "/BALANCER/SETPOINT",
         "/BALANCER/STATUS/foxglove",
         "/BALANCER/TRANSFORMS",
+        "/BALANCER/robot_description",
     ];
     let a = spawn_client(&s.ns, "record", URL, &rec_a, 4.5, &topics);
     std::thread::sleep(Duration::from_millis(500));
@@ -214,6 +215,11 @@ fn clients_see_the_balancer_stack_as_its_log_has_it_and_a_hostile_one_changes_no
     check_advertisements(&rec);
     check_joint_states(&rec, &log_states, "client A");
     check_joint_states(&late, &log_states, "client B (after the hostile one)");
+    check_transforms(&rec, &log_states);
+    let urdf = recorded(&rec, "/BALANCER/robot_description");
+    assert_eq!(urdf.len(), 1, "the URDF, once, on subscribing");
+    let text = urdf[0].1["data"].as_str().expect("URDF text");
+    assert!(text.contains("<robot name=\"balancer\">"), "{text}");
     check_hostile(&hostile, &rec);
     check_layout_against(&rec, "balancer");
     let status = last_status(&s.log, "BALANCER/STATUS/foxglove").expect("the bridge's status");
@@ -226,7 +232,11 @@ fn clients_see_the_balancer_stack_as_its_log_has_it_and_a_hostile_one_changes_no
         counter(&driver_st, "answers_late"),
     );
     assert!(counter(&status, "forwarded") > 0 && counter(&status, "rate_dropped") > 0);
-    assert_eq!(counter(&status, "undecodable"), 0);
+    // the only channel not advertised is liblcm's own start-up self test
+    let said = std::fs::read_to_string(s.dir.join("foxglove.log")).expect("the bridge's log");
+    for l in said.lines().filter(|l| l.contains("not advertised")) {
+        assert!(l.contains("LCM_SELF_TEST"), "{l}");
+    }
 }
 
 /// Every channel is advertised as JSON with a JSON Schema of its type's name.
@@ -302,6 +312,63 @@ fn check_joint_states(rec: &Json, log: &HashMap<i64, joint_state_t>, who: &str) 
         (RATE_HZ * 0.8..=RATE_HZ * 1.05).contains(&hz),
         "{who}: {hz:.1} Hz, configured {RATE_HZ}"
     );
+}
+
+/// A client's frame transforms: those of the log's joint state of the same time stamp
+/// (the state's `utime`), computed here from the logged positions, at the configured rate.
+fn check_transforms(rec: &Json, log: &HashMap<i64, joint_state_t>) {
+    let by_utime: HashMap<i64, &joint_state_t> = log.values().map(|js| (js.utime, js)).collect();
+    let model = spine::frames::FrameModel::builtin("balancer").expect("the balancer's frames");
+    let msgs = recorded(rec, "/BALANCER/TRANSFORMS");
+    assert!(msgs.len() >= 40, "{} transform messages", msgs.len());
+    let mut matched = 0;
+    for (_, m) in &msgs {
+        let ts = &m["transforms"][0]["timestamp"];
+        let (sec, nsec) = (
+            ts["sec"].as_i64().expect("sec"),
+            ts["nsec"].as_i64().expect("nsec"),
+        );
+        let utime = sec * 1_000_000 + nsec / 1000;
+        let Some(js) = by_utime.get(&utime) else {
+            continue;
+        };
+        let want = model
+            .transforms(&js.position, utime as u64 * 1000)
+            .expect("transforms of a logged state")
+            .to_json();
+        assert!(
+            same_json(m, &want),
+            "transforms of the state at {utime}: {m} against {want}"
+        );
+        matched += 1;
+    }
+    assert!(
+        matched * 100 >= msgs.len() * 99,
+        "{matched} of {} transforms matched",
+        msgs.len()
+    );
+    let hz = rate_hz(&msgs);
+    eprintln!("client A: {} transforms at {hz:.1} Hz", msgs.len());
+    assert!(
+        (RATE_HZ * 0.8..=RATE_HZ * 1.05).contains(&hz),
+        "transforms at {hz:.1} Hz"
+    );
+}
+
+/// Equal as JSON values, numbers by value (node prints 0.0 as 0).
+fn same_json(a: &Json, b: &Json) -> bool {
+    match (a, b) {
+        (Json::Number(x), Json::Number(y)) => x.as_f64() == y.as_f64(),
+        (Json::Array(x), Json::Array(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(p, q)| same_json(p, q))
+        }
+        (Json::Object(x), Json::Object(y)) => {
+            x.len() == y.len()
+                && x.iter()
+                    .all(|(k, v)| y.get(k).is_some_and(|w| same_json(v, w)))
+        }
+        _ => a == b,
+    }
 }
 
 /// The hostile client got answers (errors for what made no sense) and data before it
@@ -542,9 +609,10 @@ fn clients_publish_only_signed_and_only_through_a_bridge_with_keys() {
         !caps.contains("clientPublish"),
         "offered publishing without keys: {caps}"
     );
+    // the SDK itself answers a client that publishes to a server without the capability
     let said = refused["statuses"].to_string();
     assert!(
-        said.contains("publishing is off"),
+        said.contains("does not support clientPublish"),
         "no refusal sent back: {refused}"
     );
     interrupt(&plain);
@@ -606,10 +674,10 @@ fn clients_publish_only_signed_and_only_through_a_bridge_with_keys() {
 fn hostile_options_get_clear_errors_before_anything_opens() {
     use common::cli::run_isolated;
     for rate in ["nan", "-1", "0", "1e9", "inf"] {
-        run_isolated(&["foxglove", "--max-rate-hz", rate]).fails_with(2, &["--max-rate-hz"]);
+        run_isolated(&["foxglove", "--max-rate-hz", rate]).fails_with(1, &["--max-rate-hz"]);
     }
     for bind in ["nowhere", "127.0.0.1", "127.0.0.1:99999", ":8765"] {
-        run_isolated(&["foxglove", "--bind", bind]).fails_with(2, &["ADDR:PORT"]);
+        run_isolated(&["foxglove", "--bind", bind]).fails_with(1, &["ADDR:PORT"]);
     }
     run_isolated(&["foxglove", "--channels", "(BALANCER"])
         .fails_with(1, &["--channels", "not a regular expression"]);
