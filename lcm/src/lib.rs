@@ -228,7 +228,7 @@ impl Drop for Inner {
 
 impl Inner {
     fn publish(&self, channel: &str, data: &[u8]) -> Result<()> {
-        let c_chan = channel_cstring(channel)?;
+        let c_chan = ChannelName::new(channel)?;
         // SAFETY: `ptr` is a live lcm_t; `c_chan` is NUL-terminated and `data` is a valid
         // slice for `data.len()` bytes; liblcm copies both before returning.
         let rc = unsafe {
@@ -250,11 +250,27 @@ impl Inner {
     }
 }
 
-fn channel_cstring(channel: &str) -> Result<CString> {
-    if channel.len() > MAX_CHANNEL_LEN {
-        return Err(LcmError::ChannelTooLong(channel.to_owned()));
+/// A channel name as liblcm takes it, NUL-terminated, on the stack: publishing
+/// allocates nothing.
+struct ChannelName([u8; MAX_CHANNEL_LEN + 1]);
+
+impl ChannelName {
+    fn new(channel: &str) -> Result<ChannelName> {
+        let bytes = channel.as_bytes();
+        if bytes.len() > MAX_CHANNEL_LEN {
+            return Err(LcmError::ChannelTooLong(channel.to_owned()));
+        }
+        if bytes.contains(&0) {
+            return Err(LcmError::Nul(channel.to_owned()));
+        }
+        let mut buf = [0u8; MAX_CHANNEL_LEN + 1];
+        buf[..bytes.len()].copy_from_slice(bytes);
+        Ok(ChannelName(buf))
     }
-    CString::new(channel).map_err(|_| LcmError::Nul(channel.to_owned()))
+
+    fn as_ptr(&self) -> *const c_char {
+        self.0.as_ptr().cast::<c_char>()
+    }
 }
 
 fn encode_msg<T: Message>(msg: &T, buf: &mut Vec<u8>) -> Result<()> {
@@ -603,21 +619,57 @@ impl Lcm {
         }
     }
 
-    /// Waits up to `timeout` for one message and dispatches it. Returns `Ok(true)` if a
-    /// message was handled, `Ok(false)` on timeout.
+    /// Waits up to `timeout` for one message and dispatches it on this thread. Returns
+    /// `Ok(true)` if a message was handled, `Ok(false)` on timeout or when a signal (e.g.
+    /// SIGINT for a clean stop) interrupted the wait.
+    ///
+    /// liblcm's own `lcm_handle_timeout` waits in whole milliseconds (a 300 µs timeout
+    /// becomes a poll that returns at once); this waits on the instance's file descriptor
+    /// with `ppoll`'s nanosecond timeout and then calls `lcm_handle`, which does not block
+    /// once that descriptor is readable: the same two steps, at the precision a driver's
+    /// answer window needs.
     pub fn handle_timeout(&mut self, timeout: Duration) -> Result<bool> {
         self.ensure_guard()?;
         self.after_dispatch()?;
-        let ms = i32::try_from(timeout.as_millis()).unwrap_or(i32::MAX);
-        // SAFETY: as in `handle`.
-        let rc = unsafe { sys::lcm_handle_timeout(self.inner.ptr.as_ptr(), ms) };
-        let interrupted = rc < 0 && interrupted();
+        if !self.wait_readable(timeout)? {
+            return Ok(false);
+        }
+        // SAFETY: as in `handle`; the descriptor is readable, so liblcm has a message
+        // queued and lcm_handle returns after dispatching it.
+        let rc = unsafe { sys::lcm_handle(self.inner.ptr.as_ptr()) };
+        let interrupted = rc != 0 && interrupted();
         self.after_dispatch()?;
+        match rc {
+            0 => Ok(true),
+            _ if interrupted => Ok(false),
+            _ => Err(LcmError::Handle),
+        }
+    }
+
+    /// Whether liblcm's descriptor became readable within `timeout` (false on timeout or
+    /// on a signal).
+    fn wait_readable(&mut self, timeout: Duration) -> Result<bool> {
+        // SAFETY: the lcm_t is live; lcm_get_fileno only returns (and on the first call
+        // sets up) the descriptor liblcm signals queued messages on.
+        let fd = unsafe { sys::lcm_get_fileno(self.inner.ptr.as_ptr()) };
+        if fd < 0 {
+            return Err(LcmError::Handle);
+        }
+        let mut pfd = libc::pollfd {
+            fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: libc::time_t::try_from(timeout.as_secs()).unwrap_or(libc::time_t::MAX),
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: `pfd` and `ts` are valid for the call; one descriptor; no signal mask.
+        let rc = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
         match rc {
             r if r > 0 => Ok(true),
             0 => Ok(false),
-            // a signal (e.g. SIGINT for a clean stop) interrupted the wait: not an error
-            _ if interrupted => Ok(false),
+            _ if interrupted() => Ok(false),
             _ => Err(LcmError::Handle),
         }
     }
