@@ -234,8 +234,89 @@ fn clients_see_the_balancer_stack_as_its_log_has_it_and_a_hostile_one_changes_no
     assert!(counter(&status, "forwarded") > 0 && counter(&status, "rate_dropped") > 0);
     // the only channel not advertised is liblcm's own start-up self test
     let said = std::fs::read_to_string(s.dir.join("foxglove.log")).expect("the bridge's log");
+    // by default this host only, and so no warning
+    assert!(said.contains("serving ws://127.0.0.1:8765"), "{said}");
+    assert!(!said.contains("WARNING"), "{said}");
     for l in said.lines().filter(|l| l.contains("not advertised")) {
         assert!(l.contains("LCM_SELF_TEST"), "{l}");
+    }
+}
+
+/// Served beyond this host the bridge warns that the protocol has no authentication;
+/// `--channels` decides which LCM channels are served at all.
+#[test]
+fn another_address_is_warned_about_and_channels_select_what_is_served() {
+    let _stacks = common::stack_lock();
+    ensure_ws_protocol().expect("@foxglove/ws-protocol from npm");
+    let s = Session::new("foxbind");
+    let bridge = s.spawn(
+        "foxglove",
+        &[
+            "foxglove",
+            "--robot",
+            "balancer",
+            "--bind",
+            "0.0.0.0:8767",
+            "--channels",
+            "BALANCER/STATUS/.*",
+            "--duration-s",
+            "60",
+        ],
+    );
+    wait_serving(&s, "foxglove");
+    let said = std::fs::read_to_string(s.dir.join("foxglove.log")).expect("the bridge's log");
+    assert!(
+        said.contains("WARNING") && said.contains("no authentication"),
+        "no warning on 0.0.0.0: {said}"
+    );
+    let mut driver = s.spawn(
+        "driver",
+        &[
+            "driver",
+            "sim",
+            "--robot",
+            "balancer",
+            "--q0",
+            "0,0.1,0.1,0",
+            "--run-s",
+            "4",
+            "--duration-s",
+            "60",
+        ],
+    );
+    let rec = s.dir.join("client.json");
+    let c = spawn_client(
+        &s.ns,
+        "record",
+        "ws://127.0.0.1:8767",
+        &rec,
+        2.5,
+        &["/BALANCER/STATUS/driver"],
+    );
+    let got = finish_client(c, &rec);
+    interrupt(&driver);
+    let _ = driver.wait();
+    interrupt(&bridge);
+    s.wait(vec![bridge]);
+    let topics: Vec<&str> = got["advertised"]
+        .as_array()
+        .expect("advertised")
+        .iter()
+        .filter_map(|c| c["topic"].as_str())
+        .collect();
+    assert!(
+        !recorded(&got, "/BALANCER/STATUS/driver").is_empty(),
+        "nothing of the driver's status: {topics:?}\n{}",
+        logs(&s.dir)
+    );
+    assert!(topics.contains(&"/BALANCER/STATUS/foxglove"), "{topics:?}");
+    for t in &topics {
+        assert!(
+            t.starts_with("/BALANCER/STATUS/")
+                || *t == "/BALANCER/TRANSFORMS"
+                || *t == "/BALANCER/robot_description",
+            "{t} served, outside --channels: {topics:?}"
+        );
     }
 }
 
