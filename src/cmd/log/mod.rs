@@ -1,4 +1,4 @@
-//! `spine log info|dump|filter|plot`: tools for lcm-logger-format logs. Messages are
+//! `spine log info|dump|filter|plot|export|import`: tools for lcm-logger-format logs. Messages are
 //! identified by their 8-byte fingerprint against spine's own types (`lcmtypes/`, built
 //! in) and any `--types FILE.lcm`, and decoded with lcmgen's runtime (dynamic) codec.
 //! A `spine.signed_t` envelope (SECURITY.md) is shown as its metadata (source id,
@@ -6,7 +6,7 @@
 //! it, decoded by its payload fingerprint ([`unwrap_decode`]); `filter` copies bytes.
 //!
 //! Decoding lives in [`spine::inspect`], field paths and figures in [`spine::plot`];
-//! `filter` and `plot` have modules of their own.
+//! `filter`, `plot` and `export`/`import` (MCAP) have modules of their own.
 //!
 //! Exit codes: 0 = done, the log is intact; [`EXIT_DAMAGED`] (2) = done, but the log is
 //! damaged (a cut-off last event or garbage between events; everything readable was
@@ -18,18 +18,16 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use serde_json::Value as Json;
-use spine_lcmgen::TypeDb;
 
-use spine::auth::signed_t;
 use spine::cli_values::{Real, Whole, OFFSET_S};
-use spine::eventlog::{LogEvent, LogReader};
+use spine::eventlog::LogReader;
 use spine::inspect::{fingerprint, type_db, type_names, unwrap_decode, Envelope};
-use spine::msg::Message;
 use spine::selection::{open_log, Selection};
 
 /// Exit code when a log was read up to damage (see the module docs).
 pub(crate) const EXIT_DAMAGED: i32 = 2;
 
+mod export;
 mod filter;
 mod plot;
 
@@ -69,6 +67,28 @@ pub(crate) enum LogCmd {
         spine log plot run.lcmlog --channel ARM2/JOINT_STATE --field 'position[1]' -o q1.png\n  \
         spine log plot run.lcmlog --channel ARM2/MOTOR_COMMAND --field 'value[0]' --field 'value[1]' -o u.png")]
     Plot(PlotArgs),
+    /// Convert a log to an MCAP file for Foxglove / PlotJuggler: JSON messages with JSON
+    /// Schemas, frame transforms and the URDF of a known robot; `--raw` keeps the bytes.
+    #[command(after_help = "Examples:\n  \
+        spine log export --mcap run.mcap run.lcmlog\n  \
+        spine log export --mcap run.mcap run.lcmlog --types my_types/*.lcm\n  \
+        spine log export --mcap run.mcap run.lcmlog --urdf config/robots/ur5e/ur5e.urdf\n  \
+        spine log export --mcap raw.mcap run.lcmlog --raw && spine log import back.lcmlog raw.mcap\n\n\
+        Every LCM channel is an MCAP topic; messages are JSON (as `spine log dump`'s `data`,\n\
+        plus `envelope` for signed ones, NOT verified) at their receive time; undecodable\n\
+        events keep their bytes on channels of their own (metadata `undecodable`). The\n\
+        joint states of ARM2, ARM3, BALANCER (or the --urdf robot) also give\n\
+        foxglove.FrameTransforms on <PREFIX>/FRAME_TRANSFORMS and the URDF on\n\
+        /robot_description. zstd chunks, indexed summary. See docs/mcap.md.\n\n\
+        Exit codes as for `spine log info` (a damaged log still gives OUT, with what was readable).")]
+    Export(export::ExportArgs),
+    /// Convert an MCAP file made by `spine log export --mcap --raw` back to the
+    /// byte-identical lcm-logger log.
+    #[command(after_help = "Examples:\n  \
+        spine log import run.lcmlog run.mcap\n\n\
+        Only a --raw export can be imported (JSON does not give the bytes back). Chunk CRCs\n\
+        are checked; on any error nothing is written to OUT.")]
+    Import(export::ImportArgs),
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -353,32 +373,6 @@ fn flatten(prefix: &str, j: &Json, out: &mut Vec<(String, String)>) {
     }
 }
 
-fn event_json(db: &TypeDb, ev: &LogEvent) -> Json {
-    let mut m = serde_json::Map::new();
-    m.insert("eventnum".into(), Json::from(ev.eventnum));
-    m.insert("utime".into(), Json::from(ev.utime));
-    m.insert("channel".into(), Json::String(ev.channel.clone()));
-    let u = unwrap_decode(db, &ev.data);
-    if let Some(env) = &u.envelope {
-        let mut e = serde_json::Map::new();
-        e.insert("type".into(), Json::String(signed_t::TYPE_NAME.to_owned()));
-        e.extend(env.fields().into_iter().map(|(k, v)| (k.to_owned(), v)));
-        m.insert("envelope".into(), Json::Object(e));
-    }
-    match u.decoded {
-        Ok((t, v)) => {
-            m.insert("type".into(), Json::String(t));
-            m.insert("data".into(), v.to_json());
-        }
-        Err(why) => {
-            m.insert("type".into(), Json::Null);
-            m.insert("hex".into(), Json::String(spine::auth::keys::hex(&u.bytes)));
-            m.insert("note".into(), Json::String(format!("undecodable: {why}")));
-        }
-    }
-    Json::Object(m)
-}
-
 fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
     let db = type_db(&a.types)?;
     let sel = Selection::new(&a.channels, false, &[], None, None)?;
@@ -399,7 +393,7 @@ fn run_dump(a: &DumpArgs) -> anyhow::Result<i32> {
                 if !seen_selected(&sel, &mut seen, &ev.channel) {
                     continue;
                 }
-                let j = event_json(&db, &ev);
+                let j = spine::export::json::event_json(&db, &ev);
                 if j.get("type").is_some_and(Json::is_null) {
                     undecodable += 1;
                 }
@@ -484,6 +478,8 @@ pub(crate) fn run(cmd: &LogCmd) -> anyhow::Result<i32> {
         LogCmd::Dump(a) => run_dump(a),
         LogCmd::Filter(a) => filter::run_filter(a),
         LogCmd::Plot(a) => plot::run_plot(a),
+        LogCmd::Export(a) => export::run_export(a),
+        LogCmd::Import(a) => export::run_import(a),
     }
 }
 
