@@ -332,11 +332,14 @@ impl<'a> Reader<'a> {
         Ok(())
     }
     /// Reads an LCM string (u32 length including the NUL, bytes, NUL) into `s`, reusing its
-    /// capacity. Invalid UTF-8 is replaced by U+FFFD (as lcm-gen's Python does).
+    /// capacity. Invalid UTF-8 is replaced by U+FFFD (as lcm-gen's Python does). When `s`
+    /// already holds exactly these bytes (a stream's joint names, message after message) it
+    /// is left as it is: one comparison instead of a UTF-8 check and a copy.
     pub fn string_into(&mut self, s: &mut String) -> Result<(), DecodeError> {
         let len = u32::from_be_bytes(*self.take_array::<4>()?) as usize;
         let b = self.take(len)?;
         match b.split_last() {
+            Some((0, body)) if body == s.as_bytes() => Ok(()),
             Some((0, body)) => {
                 s.clear();
                 match std::str::from_utf8(body) {

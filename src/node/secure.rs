@@ -12,6 +12,7 @@ use crate::auth::{AuthCounters, KeyRing, Policy, Signer, Verifier};
 use crate::lcm::Publisher;
 use crate::msg::Message;
 use crate::timing::now_utime;
+use spine_lcmgen::runtime::EncodeError;
 
 /// Key and policy options of a process that signs or checks command channels
 /// (`--keys`, `--policy`).
@@ -184,18 +185,25 @@ pub fn publish_buffered<T: Message>(
     msg: &T,
     buf: &mut Vec<u8>,
 ) -> anyhow::Result<()> {
-    match signer {
-        Some(s) => s
-            .sign_message_into(channel, now_utime(), msg, buf)
-            .map_err(|e| anyhow::anyhow!("signing for {channel}: {e}"))?,
-        None => {
-            buf.clear();
-            msg.encode_into(buf)
-                .map_err(|e| anyhow::anyhow!("encoding {} for {channel}: {e}", T::TYPE_NAME))?;
+    let n = match signer {
+        Some(s) => {
+            s.sign_message_into(channel, now_utime(), msg, buf)
+                .map_err(|e| anyhow::anyhow!("signing for {channel}: {e}"))?;
+            buf.len()
         }
-    }
+        // plain: written over the buffer's old bytes (no zero fill, as lcm-gen's C
+        // encode into a kept buffer), which grows only when a message is larger
+        None => match msg.encode_to_slice(buf) {
+            Err(EncodeError::BufferTooSmall { needed, .. }) => {
+                buf.resize(needed, 0);
+                msg.encode_to_slice(buf)
+            }
+            done => done,
+        }
+        .map_err(|e| anyhow::anyhow!("encoding {} for {channel}: {e}", T::TYPE_NAME))?,
+    };
     publisher
-        .publish_raw(channel, buf)
+        .publish_raw(channel, &buf[..n])
         .map_err(anyhow::Error::from)
 }
 

@@ -234,10 +234,12 @@ pub(super) fn run(a: &BenchArgs) -> Result<()> {
         c.same_bytes = c.bytes == c.rust_bytes && c.c_fnv.is_some() && c.c_fnv == c.rust_fnv;
     }
     for ((t, n), c) in &cases {
-        // encode_to_slice is context (the C API's shape, no zero fill), not the goal
+        // the goal is on encode_to_slice, the C API's shape (the caller's kept buffer, no
+        // zero fill), which the control loops publish through; encode_into a cleared Vec
+        // also pays safe Rust's zero fill of the grown length and is context
         for (op, s, b, goal) in [
-            ("encode", &c.spine_enc, &c.c_enc, true),
-            ("encode_to_slice", &c.spine_enc_slice, &c.c_enc, false),
+            ("encode_into", &c.spine_enc, &c.c_enc, false),
+            ("encode_to_slice", &c.spine_enc_slice, &c.c_enc, true),
             ("decode", &c.spine_dec, &c.c_dec, true),
         ] {
             let ratio = median(s) / median(b);
