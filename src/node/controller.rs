@@ -314,36 +314,116 @@ impl Ctl {
     }
 }
 
-/// Cumulative time of the answered states, from the handler's start: decoding (and
-/// verifying) the state, the law's step (with the core's checks), and encoding (signing)
-/// and publishing the command, ns.
-#[derive(Default)]
+/// Time of the answered states, from the handler's start: decoding (and verifying) the
+/// state, the law's step (with the core's checks), and encoding (signing) and publishing
+/// the command, ns. Sums over every answer, and the last [`AnswerTiming::RING`] answers
+/// of each part in rings allocated up front (so the answer path allocates nothing), whose
+/// medians and p99s the stop line reports: on a shared machine the means are the
+/// preemptions', the medians are the code's.
 struct AnswerTiming {
     answers: u64,
     decode_ns: u128,
     step_ns: u128,
     publish_ns: u128,
+    /// Per answer (decode, step, publish) ns, saturated at u32::MAX; a ring of RING.
+    last: Vec<[u32; 3]>,
+}
+
+impl Default for AnswerTiming {
+    fn default() -> Self {
+        AnswerTiming {
+            answers: 0,
+            decode_ns: 0,
+            step_ns: 0,
+            publish_ns: 0,
+            last: Vec::with_capacity(Self::RING),
+        }
+    }
 }
 
 impl AnswerTiming {
+    /// Answers kept for the percentiles: the last 8 s at 1 kHz.
+    const RING: usize = 8192;
+
     fn add(&mut self, recv: Instant, decoded: Instant, stepped: Instant, done: Instant) {
+        let parts = [decoded - recv, stepped - decoded, done - stepped];
+        let ns = parts.map(|d| u32::try_from(d.as_nanos()).unwrap_or(u32::MAX));
+        self.decode_ns += parts[0].as_nanos();
+        self.step_ns += parts[1].as_nanos();
+        self.publish_ns += parts[2].as_nanos();
+        if self.last.len() < Self::RING {
+            self.last.push(ns);
+        } else {
+            // in range: answers % RING < RING = last.len()
+            let i = (self.answers % Self::RING as u64) as usize;
+            self.last[i] = ns;
+        }
         self.answers += 1;
-        self.decode_ns += (decoded - recv).as_nanos();
-        self.step_ns += (stepped - decoded).as_nanos();
-        self.publish_ns += (done - stepped).as_nanos();
     }
 
-    /// `answers=… decode_ns_mean=… step_ns_mean=… publish_ns_mean=…`, as the stop line's
-    /// `timing` part (read by `spine bench stack`).
+    /// `answers=… decode_ns_mean=… step_ns_mean=… publish_ns_mean=…` then `<part>_ns_p50`
+    /// and `<part>_ns_p99` of the last answers, as the stop line's `timing` part (read by
+    /// `spine bench stack`).
     fn line(&self) -> String {
         let mean = |ns: u128| ns / u128::from(self.answers.max(1));
-        format!(
+        let mut out = format!(
             "answers={} decode_ns_mean={} step_ns_mean={} publish_ns_mean={}",
             self.answers,
             mean(self.decode_ns),
             mean(self.step_ns),
             mean(self.publish_ns)
-        )
+        );
+        for (k, part) in ["decode", "step", "publish"].iter().enumerate() {
+            let mut v: Vec<u32> = self.last.iter().map(|a| a[k]).collect();
+            v.sort_unstable();
+            let at = |q: f64| {
+                // nearest rank; -1 when nothing was answered
+                let i = ((v.len() as f64 * q).ceil() as usize).clamp(1, v.len().max(1)) - 1;
+                v.get(i).map_or(-1, |&x| i64::from(x))
+            };
+            out.push_str(&format!(
+                " {part}_ns_p50={} {part}_ns_p99={}",
+                at(0.5),
+                at(0.99)
+            ));
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod answer_timing_tests {
+    use super::AnswerTiming;
+    use std::time::{Duration, Instant};
+
+    #[test]
+    fn the_stop_line_has_means_medians_and_p99s_of_the_last_answers() {
+        let mut t = AnswerTiming::default();
+        assert!(t.line().contains("decode_ns_p50=-1"), "{}", t.line());
+        let t0 = Instant::now();
+        let us = Duration::from_micros;
+        // 100 answers of 1/2/3 us, then one of 1 ms decode (a preemption)
+        for _ in 0..100 {
+            t.add(t0, t0 + us(1), t0 + us(3), t0 + us(6));
+        }
+        t.add(t0, t0 + us(1000), t0 + us(1002), t0 + us(1005));
+        let l = t.line();
+        assert!(l.starts_with("answers=101 decode_ns_mean=10891 "), "{l}");
+        for want in [
+            "decode_ns_p50=1000 ",
+            "decode_ns_p99=1000 ",
+            "step_ns_p50=2000 ",
+            "publish_ns_p50=3000 ",
+            "publish_ns_p99=3000",
+        ] {
+            assert!(l.contains(want), "{want} in {l}");
+        }
+        // the ring keeps the last RING answers
+        for _ in 0..AnswerTiming::RING {
+            t.add(t0, t0 + us(5), t0 + us(6), t0 + us(7));
+        }
+        assert_eq!(t.last.len(), AnswerTiming::RING);
+        assert!(t.line().contains("decode_ns_p99=5000 "), "{}", t.line());
     }
 }
 

@@ -112,6 +112,8 @@ pub(super) struct StackPass {
     ctl_decode_ns: i64,
     ctl_step_ns: i64,
     ctl_publish_ns: i64,
+    /// The controller's medians of the same, ns.
+    ctl_p50_ns: [i64; 3],
 }
 
 /// Key files and policy of a signed stack pass, in a scratch folder.
@@ -298,6 +300,11 @@ pub(super) fn stack_pass(
         ctl_decode_ns: ctl("decode_ns_mean"),
         ctl_step_ns: ctl("step_ns_mean"),
         ctl_publish_ns: ctl("publish_ns_mean"),
+        ctl_p50_ns: [
+            ctl("decode_ns_p50"),
+            ctl("step_ns_p50"),
+            ctl("publish_ns_p50"),
+        ],
     })
 }
 
@@ -477,6 +484,9 @@ fn round_trip_line(case: &str, r: &Runs) -> Result<()> {
         "controller_decode_ns": bp.ctl_decode_ns,
         "controller_step_ns": bp.ctl_step_ns,
         "controller_publish_ns": bp.ctl_publish_ns,
+        "controller_decode_ns_p50": bp.ctl_p50_ns[0],
+        "controller_step_ns_p50": bp.ctl_p50_ns[1],
+        "controller_publish_ns_p50": bp.ctl_p50_ns[2],
         "spine_p99": bp.rtt_p99_us,
         "spine_max": bp.rtt_max_us,
         "baseline_p99": r3(us(&c_all, 0.99)),
