@@ -30,7 +30,8 @@ pub(crate) struct FoxgloveArgs {
     pub(crate) channels: String,
     /// Address and port to serve on. Anything but 127.0.0.1 opens the bus to the
     /// network: the protocol has no authentication.
-    #[arg(long, default_value = DEFAULT_BIND, value_name = "ADDR:PORT", value_parser = parse_bind)]
+    #[arg(long, default_value = DEFAULT_BIND, value_name = "ADDR:PORT", value_parser = parse_bind,
+          allow_hyphen_values = true)]
     pub(crate) bind: SocketAddr,
     /// Most messages a second each client gets of each channel (a 1 kHz joint state is
     /// thinned to this for plots; > 0 and ≤ 100000).
@@ -60,7 +61,10 @@ pub(crate) struct FoxgloveArgs {
 /// `ADDR:PORT`, with the reason when it is not one.
 fn parse_bind(s: &str) -> Result<SocketAddr, String> {
     s.parse().map_err(|_| {
-        format!("`{s}` is not ADDR:PORT (e.g. 127.0.0.1:8765, 0.0.0.0:8765 or [::1]:8765)")
+        format!(
+            "`{s}` is not ADDR:PORT: it must be an IP address and a port 0-65535 \
+             (e.g. 127.0.0.1:8765, 0.0.0.0:8765 or [::1]:8765)"
+        )
     })
 }
 

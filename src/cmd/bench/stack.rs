@@ -541,6 +541,12 @@ fn signed_line(case: &str, r: &Runs, cost: &AuthCost) -> Result<()> {
         "baseline_max": bp.rtt_max_us,
         "ratio_p99": r3(sp.rtt_p99_us as f64 / bp.rtt_p99_us as f64),
         "verify_us": r3(cost.verify_us),
+        // the controller's medians, signed pass and unsigned pass: verify+decode, step,
+        // sign+publish
+        "controller_decode_ns_p50": sp.ctl_p50_ns[0],
+        "controller_step_ns_p50": sp.ctl_p50_ns[1],
+        "controller_publish_ns_p50": sp.ctl_p50_ns[2],
+        "unsigned_controller_p50_ns": bp.ctl_p50_ns,
         "ratio_paired_median": r3(median_mean(&paired)),
         "ratio_per_round": paired.iter().map(|x| r3(*x)).collect::<Vec<_>>(),
         "auth_added_us": r3(cost.added_us),
