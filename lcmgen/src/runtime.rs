@@ -154,14 +154,7 @@ pub trait Message: Sized + Default {
         self.check_body()?;
         let start = buf.len();
         buf.resize(start + self.body_size(), 0);
-        let mut w = Writer::new(&mut buf[start..]);
-        self.write_body(&mut w);
-        debug_assert_eq!(
-            w.remaining(),
-            0,
-            "{}: write_body wrote less than body_size",
-            Self::TYPE_NAME
-        );
+        write_checked(self, &mut buf[start..], false);
         Ok(())
     }
     /// Appends fingerprint and body to `buf` (after what it holds). On error `buf` is left
@@ -170,15 +163,7 @@ pub trait Message: Sized + Default {
         self.check_body()?;
         let start = buf.len();
         buf.resize(start + self.encoded_size(), 0);
-        let mut w = Writer::new(&mut buf[start..]);
-        *w.take_array::<8>() = Self::FINGERPRINT.to_be_bytes();
-        self.write_body(&mut w);
-        debug_assert_eq!(
-            w.remaining(),
-            0,
-            "{}: write_body wrote less than body_size",
-            Self::TYPE_NAME
-        );
+        write_checked(self, &mut buf[start..], true);
         Ok(())
     }
     /// Writes fingerprint and body to the start of `out` and returns how many bytes that
@@ -197,15 +182,7 @@ pub trait Message: Sized + Default {
                 available: out.len(),
             });
         };
-        let mut w = Writer::new(out);
-        *w.take_array::<8>() = Self::FINGERPRINT.to_be_bytes();
-        self.write_body(&mut w);
-        debug_assert_eq!(
-            w.remaining(),
-            0,
-            "{}: write_body wrote less than body_size",
-            Self::TYPE_NAME
-        );
+        write_checked(self, out, true);
         Ok(n)
     }
     /// Encodes into a new buffer of exactly the right size.
@@ -351,6 +328,24 @@ impl<'a> Reader<'a> {
             _ => Err(DecodeError::StringNotTerminated { len }),
         }
     }
+}
+
+/// Writes `m` (after [`Message::check_body`] passed) over exactly `out`: the fingerprint
+/// when `fingerprint`, then the body. `out` must be [`Message::encoded_size`] (or
+/// [`Message::body_size`]) long; the encoders size it so.
+#[inline]
+fn write_checked<T: Message>(m: &T, out: &mut [u8], fingerprint: bool) {
+    let mut w = Writer::new(out);
+    if fingerprint {
+        *w.take_array::<8>() = T::FINGERPRINT.to_be_bytes();
+    }
+    m.write_body(&mut w);
+    debug_assert_eq!(
+        w.remaining(),
+        0,
+        "{}: write_body wrote less than body_size",
+        T::TYPE_NAME
+    );
 }
 
 /// Converts a length member to a count, rejecting negative values.
