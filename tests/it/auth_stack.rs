@@ -283,7 +283,7 @@ fn check_stray_counters(sess: &Session, run: &Run, replayed: i64) {
     eprintln!(
         "sent: unsigned {}, wrong key {}, forged key {}, operator key {}, brain key {}, replayed log {replayed}; \
          driver counted: unsigned {}, unknown_key {}, bad_mac {}, not_authorised {}, stale {}, \
-         replayed {}, accepted {}",
+         replayed {}, accepted {}; datagrams the kernel dropped at the driver's socket {}",
         sent("unsigned"),
         sent("wrong-key"),
         sent("forged-key"),
@@ -296,6 +296,7 @@ fn check_stray_counters(sess: &Session, run: &Run, replayed: i64) {
         c("auth_rejected_stale"),
         c("auth_rejected_replayed"),
         c("auth_accepted"),
+        c("guard_socket_drops"),
     );
     assert_eq!(c("auth_accepted"), 0);
     assert_eq!(c("auth_enabled"), 1);
