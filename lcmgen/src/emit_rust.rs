@@ -555,19 +555,33 @@ fn emit_decode_body(out: &mut String, cx: &Ctx<'_>, ind: &str, i2: &str) {
 }
 
 fn flush_run(out: &mut String, run: &mut Vec<(&Member, Prim)>, ind: &str) {
+    flush_fixed_run(
+        out,
+        run,
+        ind,
+        |total| format!("let b = r.take_array::<{total}>()?;"),
+        |m, p, off| format!("self.{} = {RT}::{}(b, {off});", ident(&m.name), getter(p)),
+    );
+}
+
+/// Emits a run of fixed-size scalar members as one chunk, for decode and encode alike:
+/// `head(total size)`, then `line(member, type, constant offset)` for each member; empties
+/// the run.
+pub(crate) fn flush_fixed_run(
+    out: &mut String,
+    run: &mut Vec<(&Member, Prim)>,
+    ind: &str,
+    head: impl Fn(usize) -> String,
+    line: impl Fn(&Member, Prim, usize) -> String,
+) {
     if run.is_empty() {
         return;
     }
     let total: usize = run.iter().map(|(_, p)| p.fixed_size().unwrap_or(0)).sum();
-    let _ = writeln!(out, "{ind}let b = r.take_array::<{total}>()?;");
+    let _ = writeln!(out, "{ind}{}", head(total));
     let mut off = 0;
     for (m, p) in run.iter() {
-        let _ = writeln!(
-            out,
-            "{ind}self.{} = {RT}::{}(b, {off});",
-            ident(&m.name),
-            getter(*p)
-        );
+        let _ = writeln!(out, "{ind}{}", line(m, *p, off));
         off += p.fixed_size().unwrap_or(0);
     }
     run.clear();

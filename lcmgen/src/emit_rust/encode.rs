@@ -5,7 +5,7 @@
 
 use std::fmt::Write as _;
 
-use super::{fixed_scalar, ident, is_array_dim, Ctx, RT};
+use super::{fixed_scalar, flush_fixed_run, ident, is_array_dim, Ctx, RT};
 use crate::schema::{Dim, Member, MemberType, Prim, TypeDb};
 
 /// Expression forms of the value being encoded: `self.f` (a place) or `v0` (a reference).
@@ -256,20 +256,17 @@ fn emit_write(out: &mut String, m: &Member, level: usize, acc: &Acc, ind: &str) 
 /// Writes a run of fixed-size scalar members: one chunk of their total size, each member at
 /// its constant offset (the mirror of decode's `take_array`).
 fn flush_write_run(out: &mut String, run: &mut Vec<(&Member, Prim)>, ind: &str) {
-    if run.is_empty() {
-        return;
-    }
-    let total: usize = run.iter().map(|(_, p)| p.fixed_size().unwrap_or(0)).sum();
-    let _ = writeln!(out, "{ind}let h = w.take_array::<{total}>();");
-    let mut off = 0;
-    for (m, p) in run.iter() {
-        let _ = writeln!(
-            out,
-            "{ind}{RT}::put_{}(h, {off}, self.{});",
-            put_suffix(*p),
-            ident(&m.name)
-        );
-        off += p.fixed_size().unwrap_or(0);
-    }
-    run.clear();
+    flush_fixed_run(
+        out,
+        run,
+        ind,
+        |total| format!("let h = w.take_array::<{total}>();"),
+        |m, p, off| {
+            format!(
+                "{RT}::put_{}(h, {off}, self.{});",
+                put_suffix(p),
+                ident(&m.name)
+            )
+        },
+    );
 }
