@@ -85,10 +85,10 @@ fn rate_hz(msgs: &[(u64, &Json)]) -> f64 {
     (msgs.len() - 1) as f64 / span_s
 }
 
-/// The balancer stack (1 kHz simulated driver, LQR controller, brain) for `run_s`.
-fn balancer_stack(s: &Session, run_s: f64) -> (Child, Vec<Child>) {
+/// The balancer's 1 kHz simulated driver, running for `run_s` (alive for up to 60 s).
+fn balancer_driver(s: &Session, run_s: f64) -> Child {
     let run = format!("{run_s}");
-    let driver = s.spawn(
+    s.spawn(
         "driver",
         &[
             "driver",
@@ -102,7 +102,12 @@ fn balancer_stack(s: &Session, run_s: f64) -> (Child, Vec<Child>) {
             "--duration-s",
             "60",
         ],
-    );
+    )
+}
+
+/// The balancer stack (1 kHz simulated driver, LQR controller, brain) for `run_s`.
+fn balancer_stack(s: &Session, run_s: f64) -> (Child, Vec<Child>) {
+    let driver = balancer_driver(s, run_s);
     let others = vec![
         s.spawn(
             "controller",
@@ -269,21 +274,7 @@ fn another_address_is_warned_about_and_channels_select_what_is_served() {
         said.contains("WARNING") && said.contains("no authentication"),
         "no warning on 0.0.0.0: {said}"
     );
-    let mut driver = s.spawn(
-        "driver",
-        &[
-            "driver",
-            "sim",
-            "--robot",
-            "balancer",
-            "--q0",
-            "0,0.1,0.1,0",
-            "--run-s",
-            "4",
-            "--duration-s",
-            "60",
-        ],
-    );
+    let mut driver = balancer_driver(&s, 4.0);
     let rec = s.dir.join("client.json");
     let c = spawn_client(
         &s.ns,
