@@ -211,7 +211,9 @@ fn garbage_on_every_channel_at_10_khz_while_balancing() {
 }
 
 /// Runs an arm3 driver with `chaos command VALUES` as its only controller.
-fn arm3_with_bad_controller(values: &str, extra: &[&str]) -> (Run, String) {
+/// The run, the driver's log and how many commands the chaos tool says it sent (it
+/// answers every state it sees, so a loaded machine sends fewer than 2000 in 2 s).
+fn arm3_with_bad_controller(values: &str, extra: &[&str]) -> (Run, String, i64) {
     let _g = common::stack_lock();
     let sess = Session::new("bad");
     let logger = sess.logger("3.5");
@@ -231,7 +233,15 @@ fn arm3_with_bad_controller(values: &str, extra: &[&str]) -> (Run, String) {
     sess.wait(vec![driver, chaos, logger]);
     let run = sess.read("arm3");
     let dlog = std::fs::read_to_string(sess.dir.join("driver.log")).unwrap_or_default();
-    (run, dlog)
+    let clog = std::fs::read_to_string(sess.dir.join("chaos.log")).unwrap_or_default();
+    // "chaos command: N commands sent as source ..."
+    let sent = clog
+        .lines()
+        .find_map(|l| l.strip_prefix("chaos command: "))
+        .and_then(|l| l.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("the chaos tool reports what it sent:\n{clog}"));
+    (run, dlog, sent)
 }
 
 fn driver_modes(run: &Run) -> Vec<String> {
@@ -248,15 +258,18 @@ fn driver_modes(run: &Run) -> Vec<String> {
 #[test]
 fn nan_and_inf_commands_never_reach_the_motors() {
     for values in ["nan,0,0", "0,inf,0", "0,0,-inf"] {
-        let (run, dlog) = arm3_with_bad_controller(values, &[]);
+        let (run, dlog, sent) = arm3_with_bad_controller(values, &[]);
         let modes = driver_modes(&run);
+        let rejected = counter(&run, "driver", "rejected_nan");
         eprintln!(
-            "{values}: driver modes {modes:?}; {}",
+            "{values}: driver modes {modes:?}; {sent} sent, {rejected} rejected; {}",
             dlog.lines().last().unwrap_or("")
         );
+        // every one counted (the last heartbeat comes after the chaos tool has stopped)
+        assert!(sent > 200, "the chaos tool answered the states ({sent})");
         assert!(
-            counter(&run, "driver", "rejected_nan") > 1000,
-            "NaN/Inf counted"
+            rejected * 100 >= sent * 95,
+            "NaN/Inf counted: {rejected} of {sent}"
         );
         assert_eq!(counter(&run, "driver", "accepted"), 0);
         assert!(
@@ -284,8 +297,11 @@ fn nan_and_inf_commands_never_reach_the_motors() {
 
 #[test]
 fn out_of_range_commands_are_clamped_to_the_effort_limit() {
-    let (run, _) = arm3_with_bad_controller("1e9,-1e9,0", &[]);
-    assert!(counter(&run, "driver", "clamped") > 1000);
+    let (run, _, sent) = arm3_with_bad_controller("1e9,-1e9,0", &[]);
+    let clamped = counter(&run, "driver", "clamped");
+    eprintln!("out of range: {clamped} of {sent} commands clamped");
+    assert!(sent > 200, "the chaos tool answered the states ({sent})");
+    assert!(clamped * 100 >= sent * 90, "{clamped} of {sent} clamped");
     let limit = [600.0, 400.0, 150.0]; // config/robots/arm3/safety.toml
     let mut saw_active = false;
     for s in run.states.iter().filter(|s| !s.safe_mode) {
@@ -402,17 +418,25 @@ fn a_stray_controller_makes_the_driver_go_safe_instead_of_mixing() {
 
 #[test]
 fn duplicated_reordered_and_time_warped_commands_are_handled() {
-    let (run, dlog) =
+    let (run, dlog, _) =
         arm3_with_bad_controller("0,0,0", &["--duplicate", "--reorder", "--clock-jump-s=-5"]);
     eprintln!(
         "dup/reorder/clock jump: {}",
         dlog.lines().last().unwrap_or("")
     );
-    // every duplicate and every late half of a swapped pair is dropped as stale
+    // every duplicate and every late half of a swapped pair is dropped as stale: each
+    // pair of states answered is sent as m2, m2, m1, m1, of which only the first m2 is
+    // fresh, so about three stale commands per accepted one. Counts relative to each
+    // other, not to the 1 kHz rate, which a loaded machine does not keep (414 accepted
+    // in 2 s once in CI).
     let stale = counter(&run, "driver", "rejected_stale");
     let accepted = counter(&run, "driver", "accepted");
-    assert!(stale > 1000, "stale commands counted ({stale})");
-    assert!(accepted > 500, "fresh commands still accepted ({accepted})");
+    eprintln!("dup/reorder/clock jump: {accepted} accepted, {stale} stale");
+    assert!(accepted > 100, "fresh commands still accepted ({accepted})");
+    assert!(
+        stale >= 2 * accepted,
+        "duplicates and late halves counted as stale ({stale} for {accepted} accepted)"
+    );
     // a clock 5 s behind does not matter: the watchdog runs on receipt time
     assert!(driver_modes(&run).iter().any(|m| m == "active"));
     for s in &run.states {

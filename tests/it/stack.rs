@@ -272,7 +272,16 @@ fn three_hosts_through_deputies_balance_and_respawn() {
         run.states.len(),
         run.commands.len()
     );
-    assert!(run.commands.len() > 5000, "commands crossed the switch");
+    // Counts, not a rate: every state crossed the switch to the controller and nearly
+    // every one was answered back across it. (On a loaded 2-core machine the 1 kHz driver
+    // ticks slower, 3994 states in 8 s once in CI; a rate is `spine bench stack`'s subject.)
+    assert!(run.states.len() > 2000, "states crossed the switch");
+    assert!(
+        run.commands.len() * 10 >= run.states.len() * 9,
+        "commands crossed the switch: {} for {} states",
+        run.commands.len(),
+        run.states.len()
+    );
     assert!(
         last.q[1].abs() < 0.01 && last.q[2].abs() < 0.01,
         "upright at the end"
