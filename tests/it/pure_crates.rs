@@ -1,9 +1,14 @@
 //! The pure crates need no liblcm, glib or libclang: with pkg-config's search path
 //! pointing nowhere (so `pkg-config lcm` fails, the negative control), every workspace
-//! crate except `spine-lcm` and the root builds and passes its tests, and the fuzz
+//! crate except `spine-lcm` and the root builds, with its tests, and the fuzz
 //! targets build. Only `spine-lcm` (the bindings and their safe wrapper) runs bindgen and
 //! links liblcm. A target folder of its own (`target/pure`) keeps these builds from
 //! invalidating the main one.
+//!
+//! The pure crates' tests are built here and run by the main `cargo test --workspace`
+//! (at run time nothing consults pkg-config). They are built without optimisation or
+//! debug info: that changes how long they take to compile (about 2.5 min instead of
+//! 4.5 on 2 cores), not whether they need liblcm.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -27,6 +32,15 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// Cargo settings for a build that is only compiled here, never run: no optimisation,
+/// no debug info (they change the compile time, not what is linked).
+const FAST_BUILD: [&str; 4] = [
+    "profile.dev.package.\"*\".opt-level=0",
+    "profile.dev.debug=0",
+    "profile.test.opt-level=0",
+    "profile.test.debug=0",
+];
+
 /// `program args` with pkg-config's search path pointing nowhere.
 fn hidden(program: impl AsRef<std::ffi::OsStr>, args: &[&str], dir: &Path) -> Output {
     Command::new(program)
@@ -48,7 +62,7 @@ fn text(o: &Output) -> String {
 }
 
 #[test]
-fn pure_crates_build_and_test_with_liblcm_hidden() {
+fn pure_crates_and_their_tests_build_with_liblcm_hidden() {
     // minutes of compiling on every core: not beside the timing-sensitive stack runs
     let _g = super::common::stack_lock();
     // the control: with this environment pkg-config cannot find liblcm (or glib), while
@@ -63,7 +77,9 @@ fn pure_crates_build_and_test_with_liblcm_hidden() {
     let o = hidden("pkg-config", &["--exists", "glib-2.0"], &root());
     assert!(!o.status.success(), "glib must be hidden: {}", text(&o));
 
-    let mut args = vec!["test", "-q"];
+    let fast: Vec<&str> = FAST_BUILD.iter().flat_map(|c| ["--config", c]).collect();
+    let mut args = fast.clone();
+    args.extend(["test", "-q", "--no-run"]);
     for c in PURE {
         args.extend(["-p", c]);
     }
@@ -75,7 +91,11 @@ fn pure_crates_build_and_test_with_liblcm_hidden() {
 
     let o = hidden(
         env!("CARGO"),
-        &["build", "-q", "--manifest-path", "fuzz/Cargo.toml"],
+        &[
+            &fast[..],
+            &["build", "-q", "--manifest-path", "fuzz/Cargo.toml"],
+        ]
+        .concat(),
         &root(),
     );
     assert!(
