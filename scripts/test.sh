@@ -10,6 +10,14 @@ spine_npm_fox
 spine_mcap_tools
 
 export CARGO_TERM_COLOR=never
+# CI builds from a clean clone: line tables are enough for every backtrace and panic
+# location, and full debug info in spine's own crates made that build about 20 % slower
+# (`cargo test --workspace --no-run` on 2 cores: 891 s with it, 732 s with line tables
+# everywhere); incremental caches pay off only for repeated edits. Both can be
+# overridden from the environment.
+export CARGO_PROFILE_DEV_DEBUG="${CARGO_PROFILE_DEV_DEBUG:-line-tables-only}"
+export CARGO_PROFILE_TEST_DEBUG="${CARGO_PROFILE_TEST_DEBUG:-line-tables-only}"
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy"
