@@ -37,9 +37,43 @@ pub fn csv(v: &[f64]) -> String {
 /// while every file was a binary of its own and cargo ran those one after another. Tests
 /// that only start a logger, a spy, Python or short-lived tools still run beside them,
 /// as they did beside their own file's stack tests.
-pub fn stack_lock() -> MutexGuard<'static, ()> {
+///
+/// With `SPINE_TEST_LOCK_TIMES=FILE` each holder appends its test's name and how long it
+/// held the lock, in seconds, to FILE: the serial chain that sets the binary's wall time
+/// (libtest's `--report-time` counts the wait for the lock too).
+pub fn stack_lock() -> StackGuard {
     static STACKS: Mutex<()> = Mutex::new(());
-    STACKS.lock().unwrap_or_else(|e| e.into_inner())
+    let guard = STACKS.lock().unwrap_or_else(|e| e.into_inner());
+    StackGuard {
+        _guard: guard,
+        since: std::time::Instant::now(),
+    }
+}
+
+/// The held [`stack_lock`]; released when dropped.
+pub struct StackGuard {
+    _guard: MutexGuard<'static, ()>,
+    since: std::time::Instant,
+}
+
+impl Drop for StackGuard {
+    fn drop(&mut self) {
+        let Some(path) = std::env::var_os("SPINE_TEST_LOCK_TIMES") else {
+            return;
+        };
+        let line = format!(
+            "{:8.2} {}\n",
+            self.since.elapsed().as_secs_f64(),
+            std::thread::current().name().unwrap_or("?")
+        );
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path);
+        if let Ok(mut f) = file {
+            let _ = std::io::Write::write_all(&mut f, line.as_bytes());
+        }
+    }
 }
 
 /// The name libtest gives test `test` of module `module` (pass `module_path!()`): the
