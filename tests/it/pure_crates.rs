@@ -7,8 +7,8 @@
 //!
 //! The pure crates' tests are built here and run by the main `cargo test --workspace`
 //! (at run time nothing consults pkg-config). They are built without optimisation or
-//! debug info: that changes how long they take to compile (about 2.5 min instead of
-//! 4.5 on 2 cores), not whether they need liblcm.
+//! debug info: that changes how long they take to compile (100–140 s instead of 260 s
+//! on 2 cores), not whether they need liblcm.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -418,24 +418,27 @@ fn a_stray_controller_makes_the_driver_go_safe_instead_of_mixing() {
 
 #[test]
 fn duplicated_reordered_and_time_warped_commands_are_handled() {
-    let (run, dlog, _) =
+    let (run, dlog, sent) =
         arm3_with_bad_controller("0,0,0", &["--duplicate", "--reorder", "--clock-jump-s=-5"]);
-    eprintln!(
-        "dup/reorder/clock jump: {}",
-        dlog.lines().last().unwrap_or("")
-    );
     // every duplicate and every late half of a swapped pair is dropped as stale: each
     // pair of states answered is sent as m2, m2, m1, m1, of which only the first m2 is
-    // fresh, so about three stale commands per accepted one. Counts relative to each
-    // other, not to the 1 kHz rate, which a loaded machine does not keep (414 accepted
-    // in 2 s once in CI).
+    // fresh, so a quarter of what was sent is accepted and three quarters are stale.
+    // Relative to what the chaos tool sent, not to the 1 kHz rate, which a loaded
+    // machine does not keep (414 accepted in 2 s once in CI).
     let stale = counter(&run, "driver", "rejected_stale");
     let accepted = counter(&run, "driver", "accepted");
-    eprintln!("dup/reorder/clock jump: {accepted} accepted, {stale} stale");
-    assert!(accepted > 100, "fresh commands still accepted ({accepted})");
+    eprintln!(
+        "dup/reorder/clock jump: {sent} sent, {accepted} accepted, {stale} stale; {}",
+        dlog.lines().last().unwrap_or("")
+    );
+    assert!(sent > 400, "the chaos tool answered the states ({sent})");
     assert!(
-        stale >= 2 * accepted,
-        "duplicates and late halves counted as stale ({stale} for {accepted} accepted)"
+        accepted * 100 >= sent * 20,
+        "fresh commands still accepted ({accepted} of {sent})"
+    );
+    assert!(
+        stale * 100 >= sent * 70,
+        "duplicates and late halves counted as stale ({stale} of {sent})"
     );
     // a clock 5 s behind does not matter: the watchdog runs on receipt time
     assert!(driver_modes(&run).iter().any(|m| m == "active"));
