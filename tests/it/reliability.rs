@@ -241,6 +241,7 @@ fn arm3_with_bad_controller(values: &str, extra: &[&str]) -> (Run, String, i64) 
         .and_then(|l| l.split_whitespace().next())
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("the chaos tool reports what it sent:\n{clog}"));
+    assert!(sent > 200, "the chaos tool answered the states ({sent})");
     (run, dlog, sent)
 }
 
@@ -266,7 +267,6 @@ fn nan_and_inf_commands_never_reach_the_motors() {
             dlog.lines().last().unwrap_or("")
         );
         // every one counted (the last heartbeat comes after the chaos tool has stopped)
-        assert!(sent > 200, "the chaos tool answered the states ({sent})");
         assert!(
             rejected * 100 >= sent * 95,
             "NaN/Inf counted: {rejected} of {sent}"
@@ -300,7 +300,6 @@ fn out_of_range_commands_are_clamped_to_the_effort_limit() {
     let (run, _, sent) = arm3_with_bad_controller("1e9,-1e9,0", &[]);
     let clamped = counter(&run, "driver", "clamped");
     eprintln!("out of range: {clamped} of {sent} commands clamped");
-    assert!(sent > 200, "the chaos tool answered the states ({sent})");
     assert!(clamped * 100 >= sent * 90, "{clamped} of {sent} clamped");
     let limit = [600.0, 400.0, 150.0]; // config/robots/arm3/safety.toml
     let mut saw_active = false;
@@ -431,6 +430,7 @@ fn duplicated_reordered_and_time_warped_commands_are_handled() {
         "dup/reorder/clock jump: {sent} sent, {accepted} accepted, {stale} stale; {}",
         dlog.lines().last().unwrap_or("")
     );
+    // two copies of every answer: twice the helper's floor
     assert!(sent > 400, "the chaos tool answered the states ({sent})");
     assert!(
         accepted * 100 >= sent * 20,
