@@ -151,6 +151,30 @@ fn open_pty(
     Ok((master, pty.slave, slave_path))
 }
 
+/// Loop gaps of the emulator at or over a threshold: real time the host did not give it.
+#[derive(Debug, Default)]
+struct Stalls {
+    count: u64,
+    longest: Duration,
+}
+
+impl Stalls {
+    /// Records one loop gap; reports the first few stalls as they happen.
+    fn gap(&mut self, gap: Duration, stall_at: Duration) {
+        self.longest = self.longest.max(gap);
+        if gap < stall_at {
+            return;
+        }
+        self.count += 1;
+        if self.count <= 10 {
+            eprintln!(
+                "board-emulator: loop stalled for {:.1} ms (not scheduled); the driver may count a telemetry timeout",
+                gap.as_secs_f64() * 1e3
+            );
+        }
+    }
+}
+
 /// `spine board-emulator`: serves the emulated board on a pseudo-terminal until stopped.
 pub fn run(args: &BoardEmulatorOptions) -> anyhow::Result<()> {
     if !args.pty {
@@ -206,7 +230,17 @@ pub fn run(args: &BoardEmulatorOptions) -> anyhow::Result<()> {
     let mut last_poll = Instant::now();
     let mut tx_overruns: u64 = 0;
     let mut pending: Vec<u8> = Vec::new();
+    // Real time missed: a loop gap of half the driver's telemetry timeout or more means
+    // the host did not run the emulator (another process, a VM pause). A driver timeout
+    // that no injected silence explains is one of these; they are counted and reported.
+    let stall_at =
+        Duration::from_millis(hw.serial.as_ref().map_or(50, |s| s.timeout_ms) / 2).max(period * 2);
+    let mut stalls = Stalls::default();
+    let mut last_iter = Instant::now();
     while !stopping(&stop) && deadline.is_none_or(|d| t0.elapsed() < d) {
+        let now = Instant::now();
+        stalls.gap(now - last_iter, stall_at);
+        last_iter = now;
         loop {
             match master.read(&mut buf) {
                 Ok(0) => break,
@@ -261,7 +295,7 @@ pub fn run(args: &BoardEmulatorOptions) -> anyhow::Result<()> {
     }
     let c = board.counters();
     eprintln!(
-        "board-emulator: stopped; rx {} frames ({} bad, {} host seq gaps), {} setpoints ({} refused, {} clamped), {} watchdog trips, {} resets; tx {} frames, injected drops {} corruptions {} garbage {} losses {}, silenced {}, tx overruns {tx_overruns}",
+        "board-emulator: stopped; rx {} frames ({} bad, {} host seq gaps), {} setpoints ({} refused, {} clamped), {} watchdog trips, {} resets; tx {} frames, injected drops {} corruptions {} garbage {} losses {}, silenced {}, tx overruns {tx_overruns}; loop stalls of {} ms or more: {} (longest {:.1} ms)",
         c.frames_rx,
         c.bad_frames_rx,
         c.host_seq_gaps,
@@ -275,7 +309,10 @@ pub fn run(args: &BoardEmulatorOptions) -> anyhow::Result<()> {
         c.injected_corruptions,
         c.injected_garbage,
         c.injected_losses,
-        c.silenced_frames
+        c.silenced_frames,
+        stall_at.as_millis(),
+        stalls.count,
+        stalls.longest.as_secs_f64() * 1e3,
     );
     if let Some(link) = &args.link {
         let _ = std::fs::remove_file(link);
@@ -318,6 +355,20 @@ mod tests {
         assert!(control_line(&mut b, &mut plan, "drop").is_err());
         assert!(control_line(&mut b, &mut plan, "drop x").is_err());
         assert!(control_line(&mut b, &mut plan, "explode 1").is_err());
+    }
+
+    #[test]
+    fn loop_gaps_at_or_over_the_threshold_are_stalls() {
+        let mut s = Stalls::default();
+        let at = Duration::from_millis(25);
+        s.gap(Duration::from_millis(1), at);
+        s.gap(Duration::from_millis(24), at);
+        assert_eq!(s.count, 0);
+        s.gap(Duration::from_millis(25), at);
+        s.gap(Duration::from_millis(70), at);
+        s.gap(Duration::from_millis(2), at);
+        assert_eq!(s.count, 2);
+        assert_eq!(s.longest, Duration::from_millis(70));
     }
 
     #[test]

@@ -115,6 +115,22 @@ fn driver_counter(run: &Run, dir: &Path, name: &str) -> i64 {
     })
 }
 
+/// The emulator's count of its own loop stalls, from its closing line in emulator.log.
+fn emulator_stalls(dir: &Path) -> i64 {
+    let text = std::fs::read_to_string(dir.join("emulator.log")).unwrap_or_default();
+    let n = text.lines().find_map(|l| {
+        let (_, tail) = l.split_once("loop stalls of ")?;
+        let (_, count) = tail.split_once(" ms or more: ")?;
+        count.split_whitespace().next()?.parse().ok()
+    });
+    n.unwrap_or_else(|| {
+        panic!(
+            "emulator.log has no stall count:\n{}",
+            common::stack::logs(dir)
+        )
+    })
+}
+
 /// Final tilts (mean |θ| over the last 0.5 s of commanded states) and their maximum.
 fn final_tilts(run: &Run) -> (f64, f64) {
     let active: Vec<_> = run.active().collect();
@@ -156,8 +172,9 @@ fn balancer_balances_through_the_serial_board() {
     // this 2-core machine), not a line fault; it is counted and survived (the balance
     // assertion above), and reported here rather than asserted.
     eprintln!(
-        "clean line: {} telemetry timeouts (scheduling stalls)",
-        driver_counter(&run, &dir, "serial_timeouts")
+        "clean line: {} telemetry timeouts, {} emulator stalls",
+        driver_counter(&run, &dir, "serial_timeouts"),
+        emulator_stalls(&dir)
     );
     assert!(driver_counter(&run, &dir, "serial_telemetry") > 3000);
 }
@@ -201,9 +218,17 @@ fn line_faults_are_counted_in_status_and_the_balancer_still_stands() {
     assert!(crc + framing >= 120, "bad frames {}", crc + framing);
     assert!(gaps >= 100, "every rejected frame is also a gap: {gaps}");
     assert_eq!(resets, 1);
-    // the silence: one timeout episode, during which reads failed and the driver applied
-    // its safe command
-    assert_eq!(driver_counter(&run, &dir, "serial_timeouts"), 1);
+    // The silence: one timeout episode, during which reads failed and the driver applied
+    // its safe command. A loaded host can also stop the emulator itself for longer than
+    // the timeout; the emulator counts those stalls (loop gaps of half the timeout or
+    // more), and each may add one episode, never more.
+    let timeouts = driver_counter(&run, &dir, "serial_timeouts");
+    let stalls = emulator_stalls(&dir);
+    eprintln!("telemetry timeouts {timeouts}, emulator stalls {stalls}");
+    assert!(
+        (1..=1 + stalls).contains(&timeouts),
+        "{timeouts} timeout episodes for one silence and {stalls} emulator stalls"
+    );
     assert!(driver_counter(&run, &dir, "backend_errors") >= 30);
     assert_eq!(driver_counter(&run, &dir, "serial_handshake_failures"), 0);
     assert!(
