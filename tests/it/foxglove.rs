@@ -169,7 +169,9 @@ fn clients_see_the_balancer_stack_as_its_log_has_it_and_a_hostile_one_changes_no
         ],
     );
     wait_serving(&s, "foxglove");
-    let (mut driver, others) = balancer_stack(&s, 7.0);
+    // 9 s: client A's 4.5 s and then the hostile one's and client B's 1.5 s each, every
+    // window counted from its connection, with node's start-up of up to ~1 s before each
+    let (mut driver, others) = balancer_stack(&s, 9.0);
     std::thread::sleep(Duration::from_millis(1500));
     let rec_a = s.dir.join("client-a.json");
     let topics = [

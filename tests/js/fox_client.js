@@ -2,6 +2,10 @@
 // built on @foxglove/ws-protocol's FoxgloveClient. The Rust test compares what it
 // writes with the stack's own log; this script only connects and records.
 //
+// SECONDS count from the moment the connection opens (node's own start-up and the
+// handshake take up to a second on a loaded 2-core host); no connection within 30 s is
+// an error.
+//
 //   node fox_client.js record URL OUT.json SECONDS TOPIC...   subscribe to TOPICs, record
 //   node fox_client.js hostile URL OUT.json SECONDS TOPIC     garbage frames, unknown ids,
 //                                                             then drop mid-stream
@@ -56,6 +60,21 @@ function connect() {
   return { ws, client };
 }
 
+const OPEN_WITHIN_MS = 30000;
+
+// Runs `done` SECONDS after `ws` opens; gives up (exit 1) if it does not open in time.
+function afterOpen(ws, done) {
+  const giveUp = setTimeout(() => {
+    result.errors.push(`no connection within ${OPEN_WITHIN_MS} ms`);
+    console.error(`fox_client.js: no connection to ${url} within ${OPEN_WITHIN_MS} ms`);
+    finish(1);
+  }, OPEN_WITHIN_MS);
+  ws.on("open", () => {
+    clearTimeout(giveUp);
+    setTimeout(done, seconds * 1000);
+  });
+}
+
 // Subscribes to each of `topics` as soon as it is advertised; records its messages.
 function recordTopics(client, topics) {
   const bySub = new Map();
@@ -94,12 +113,12 @@ function recordTopics(client, topics) {
 }
 
 function record(topics) {
-  const { client } = connect();
+  const { ws, client } = connect();
   recordTopics(client, topics);
-  setTimeout(() => {
+  afterOpen(ws, () => {
     client.close();
     finish(0);
-  }, seconds * 1000);
+  });
 }
 
 // Sends what no client should: text that is not JSON, JSON ops that do not exist,
@@ -119,12 +138,12 @@ function hostile(topic) {
     ws.send(Buffer.from([0x01]));
     ws.send(Buffer.alloc(70000, 0xab));
   });
-  setTimeout(() => {
+  afterOpen(ws, () => {
     const n = (result.messages[topic] || []).length;
     result.before_drop = n;
     ws.terminate();
     finish(0);
-  }, seconds * 1000);
+  });
 }
 
 function publish(topic, schemaName, body) {
@@ -140,10 +159,10 @@ function publish(topic, schemaName, body) {
       }
     }, 200);
   });
-  setTimeout(() => {
+  afterOpen(ws, () => {
     client.close();
     finish(0);
-  }, seconds * 1000);
+  });
 }
 
 if (mode === "record") {
