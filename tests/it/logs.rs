@@ -195,7 +195,9 @@ fn spine_reads_a_log_written_by_lcm_logger() {
     for (i, (g, m)) in got.iter().zip(&msgs).enumerate() {
         assert_eq!(g, m, "event {i} differs");
     }
-    // event numbers and times as lcm-logger wrote them
+    // Event numbers as lcm-logger wrote them. Its times are wall-clock receive times,
+    // which lcm-logger does not keep monotonic: one run here had a time going back. They
+    // are read as written, and spine replay waits no time for a step back.
     let r = LogReader::open(&path).expect("open");
     let evs: Vec<_> = r.collect::<Result<_, _>>().expect("read");
     for w in evs.windows(2) {
@@ -204,10 +206,10 @@ fn spine_reads_a_log_written_by_lcm_logger() {
             w[0].eventnum + 1,
             "consecutive event numbers"
         );
-        assert!(w[1].utime >= w[0].utime, "receive times never go back");
     }
+    let back = evs.windows(2).filter(|w| w[1].utime < w[0].utime).count();
     eprintln!(
-        "read {} events ({} bytes) written by /usr/bin/lcm-logger",
+        "read {} events ({} bytes) written by /usr/bin/lcm-logger; {back} receive times went back",
         evs.len(),
         file_len(&path)
     );
