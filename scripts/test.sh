@@ -5,9 +5,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/deps.sh
-spine_rbd_venv
-spine_npm_fox
-spine_mcap_tools
+# The Python venvs and npm packages (about 3 min on a fresh machine, mostly downloads)
+# are installed while cargo compiles, and waited for before the first test runs.
+mkdir -p target
+( set -e; spine_rbd_venv; spine_npm_fox; spine_mcap_tools ) > target/deps-install.log 2>&1 &
+installs=$!
 
 export CARGO_TERM_COLOR=never
 # CI builds from a clean clone: line tables are enough for every backtrace and panic
@@ -22,6 +24,15 @@ echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy"
 cargo clippy --workspace --all-targets --quiet -- -D warnings
+echo "== cargo test (build)"
+cargo test --workspace --no-run --quiet
+echo "== test tools (pinocchio, mcap, @foxglove/ws-protocol, @mcap/core)"
+if ! wait "$installs"; then
+    cat target/deps-install.log >&2
+    echo "spine: installing the test tools failed (log above: target/deps-install.log)" >&2
+    exit 1
+fi
+cat target/deps-install.log
 echo "== cargo test"
 cargo test --workspace --no-fail-fast 2>&1 | tee target/test-output.txt
 # summary line over all test binaries
