@@ -4,12 +4,21 @@
 //!   loopback up and a multicast route on it, for in-process LCM tests.
 //! * [`NetNs`] creates a named namespace with `ip netns add` (removed on drop), for
 //!   tests that run several processes, and veth links between namespaces for
-//!   multi-host tests. Addresses used exist only inside these namespaces.
+//!   multi-host tests. Addresses used exist only inside these namespaces. What runs
+//!   there runs at niceness -10, ahead of the rest of the suite.
 //!
 //! Both need root (CI runs as root). Nothing here touches a real interface.
 
 use std::process::Command;
 use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// The niceness of every process a test starts in a [`NetNs`]: the stack under test
+/// runs in real time, and the suite's own compute beside it (cargo builds, pinocchio,
+/// gcc on lcm-gen's output, node) runs at 0. Once a 2-core CI-like run left the fuzzed
+/// balancer's controller silent for 350 ms with the rest of the suite running beside it; a robot
+/// gives its control processes the same precedence. `nice` execs, so a child's pid is
+/// the program's.
+const NS_NICE: &str = "-10";
 
 /// Set in the child that [`reexec_in_private_netns`] starts.
 const INSIDE_VAR: &str = "SPINE_TEST_IN_NETNS";
@@ -88,7 +97,8 @@ impl NetNs {
     /// A command that runs `program` inside the namespace.
     pub fn command(&self, program: impl AsRef<std::ffi::OsStr>) -> Command {
         let mut c = Command::new("ip");
-        c.args(["netns", "exec", &self.name]).arg(program);
+        c.args(["netns", "exec", &self.name, "nice", "-n", NS_NICE])
+            .arg(program);
         c
     }
 
