@@ -261,10 +261,15 @@ fn runs(n: usize) {
             let (sess, logs) = record(r);
             for (i, (name, log)) in logs.iter().enumerate() {
                 let rep = replay(r, log);
-                // a logger loses little on one host: most commands are compared (the
-                // lcm-logplayer → lcm-logger round trip has lost up to 4 % of the events)
+                // What a logger loses is counted ("input not in log"), never a
+                // divergence; the floor only keeps the comparison substantial. spine's
+                // logger loses little on one host. A foreign one loses what its socket
+                // buffer (~50 ms of this bus) overflows with while it is not scheduled:
+                // Debian's lcm-logger once lost 134 inputs of 1267 commands on a
+                // saturated 2-core host, and the lcm-logplayer → lcm-logger round trip
+                // up to 4 % on a quiet one.
                 let what = format!("{} run {k}, {name}", r.name);
-                let min_pct = if *name == "logplayer" { 85 } else { 95 };
+                let min_pct = if *name == "spine" { 90 } else { 50 };
                 assert_reproduced(&what, &rep, &sess.dir, min_pct);
                 compared[i] += rep.compared;
                 missing[i] += rep.input_not_in_log();
