@@ -295,7 +295,7 @@ pub fn run(args: &BoardEmulatorOptions) -> anyhow::Result<()> {
     }
     let c = board.counters();
     eprintln!(
-        "board-emulator: stopped; rx {} frames ({} bad, {} host seq gaps), {} setpoints ({} refused, {} clamped), {} watchdog trips, {} resets; tx {} frames, injected drops {} corruptions {} garbage {} losses {}, silenced {}, tx overruns {tx_overruns}; loop stalls of {} ms or more: {} (longest {:.1} ms)",
+        "board-emulator: stopped; rx {} frames ({} bad, {} host seq gaps), {} setpoints ({} refused, {} clamped), {} watchdog trips, {} resets; tx {} frames, injected drops {} corruptions {} garbage {} losses {}, silenced {}, tx overruns {tx_overruns}; {} loop stalls of {} ms or more (longest {:.1} ms)",
         c.frames_rx,
         c.bad_frames_rx,
         c.host_seq_gaps,
@@ -310,8 +310,8 @@ pub fn run(args: &BoardEmulatorOptions) -> anyhow::Result<()> {
         c.injected_garbage,
         c.injected_losses,
         c.silenced_frames,
-        stall_at.as_millis(),
         stalls.count,
+        stall_at.as_millis(),
         stalls.longest.as_secs_f64() * 1e3,
     );
     if let Some(link) = &args.link {

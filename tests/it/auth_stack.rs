@@ -23,7 +23,9 @@ use std::time::Duration;
 
 use common::keys::{write_secret, Keys};
 use common::spine_bin;
-use common::stack::{errors_of, in_process, interrupt, logs, root, run_stack, Session, StackSpec};
+use common::stack::{
+    errors_of, in_process, interrupt, logs, reported, root, run_stack, Session, StackSpec,
+};
 use spine::analysis::{self, Run};
 use spine::eventlog::LogReader;
 use spine::msg::{status_t, Message};
@@ -87,18 +89,6 @@ fn driver_statuses(log: &Path, prefix: &str) -> Vec<(i64, HashMap<String, i64>, 
         }
     }
     out
-}
-
-/// The number in "… {n} {what}" of a process's log, e.g. "chaos command: 2000 commands".
-fn reported(dir: &Path, name: &str, what: &str) -> i64 {
-    let text = std::fs::read_to_string(dir.join(format!("{name}.log"))).unwrap_or_default();
-    text.lines()
-        .rev()
-        .find_map(|l| {
-            let i = l.find(what)?;
-            l[..i].split_whitespace().last()?.parse().ok()
-        })
-        .unwrap_or_else(|| panic!("{name}.log reports no '{what}':\n{text}"))
 }
 
 fn sighup(c: &Child) {
@@ -768,7 +758,8 @@ fn key_rotation_with_overlap_keeps_the_balancer_balancing() {
     sess.wait(vec![old, driver]);
     sess.stop(vec![controller, brain], logger);
 
-    // the key ids of the commands, in log order, and the largest gap between commands
+    // the key ids of the commands, in log order, the largest gap between commands and
+    // the most states left unanswered
     let (ids, gap_us, unanswered) = command_key_ids(&sess.log);
     let run = sess.read("balancer");
     let tilt_late = run

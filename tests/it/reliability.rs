@@ -8,7 +8,9 @@ use crate::common;
 use std::time::Duration;
 
 use common::netns::NetNs;
-use common::stack::{errors_of, in_process, max_tracking_err, run_stack, Session, StackSpec};
+use common::stack::{
+    errors_of, in_process, max_tracking_err, reported, run_stack, Session, StackSpec,
+};
 use spine::analysis::{self, Run};
 use spine::msg::Channels;
 use spine_sim::arm3::{QD_U, Q_U};
@@ -233,14 +235,8 @@ fn arm3_with_bad_controller(values: &str, extra: &[&str]) -> (Run, String, i64) 
     sess.wait(vec![driver, chaos, logger]);
     let run = sess.read("arm3");
     let dlog = std::fs::read_to_string(sess.dir.join("driver.log")).unwrap_or_default();
-    let clog = std::fs::read_to_string(sess.dir.join("chaos.log")).unwrap_or_default();
     // "chaos command: N commands sent as source ..."
-    let sent = clog
-        .lines()
-        .find_map(|l| l.strip_prefix("chaos command: "))
-        .and_then(|l| l.split_whitespace().next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or_else(|| panic!("the chaos tool reports what it sent:\n{clog}"));
+    let sent = reported(&sess.dir, "chaos", "commands sent");
     assert!(sent > 200, "the chaos tool answered the states ({sent})");
     (run, dlog, sent)
 }

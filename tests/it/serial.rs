@@ -11,7 +11,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use common::netns::NetNs;
-use common::stack::{spawn, wait_all};
+use common::stack::{reported, spawn, wait_all};
 use spine::analysis::Run;
 use spine::msg::Channels;
 
@@ -117,18 +117,7 @@ fn driver_counter(run: &Run, dir: &Path, name: &str) -> i64 {
 
 /// The emulator's count of its own loop stalls, from its closing line in emulator.log.
 fn emulator_stalls(dir: &Path) -> i64 {
-    let text = std::fs::read_to_string(dir.join("emulator.log")).unwrap_or_default();
-    let n = text.lines().find_map(|l| {
-        let (_, tail) = l.split_once("loop stalls of ")?;
-        let (_, count) = tail.split_once(" ms or more: ")?;
-        count.split_whitespace().next()?.parse().ok()
-    });
-    n.unwrap_or_else(|| {
-        panic!(
-            "emulator.log has no stall count:\n{}",
-            common::stack::logs(dir)
-        )
-    })
+    reported(dir, "emulator", "loop stalls of")
 }
 
 /// Final tilts (mean |θ| over the last 0.5 s of commanded states) and their maximum.

@@ -15,9 +15,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 /// The niceness of every process a test starts in a [`NetNs`]: the stack under test
 /// runs in real time, and the suite's own compute beside it (cargo builds, pinocchio,
 /// gcc on lcm-gen's output, node) runs at 0. Once a 2-core CI-like run left the fuzzed
-/// balancer's controller silent for 350 ms with the rest of the suite running beside it; a robot
-/// gives its control processes the same precedence. `nice` execs, so a child's pid is
-/// the program's.
+/// balancer's controller silent for 350 ms with the rest of the suite running beside
+/// it; a robot gives its control processes the same precedence. `nice` execs, so a
+/// child's pid is the program's.
 const NS_NICE: &str = "-10";
 
 /// Set in the child that [`reexec_in_private_netns`] starts.

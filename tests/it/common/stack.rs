@@ -41,6 +41,18 @@ pub fn spawn(ns: &NetNs, dir: &Path, name: &str, args: &[&str]) -> Child {
         .expect("spawn spine")
 }
 
+/// The number in "… {n} {what}" of a process's log, e.g. "chaos command: 2000 commands".
+pub fn reported(dir: &Path, name: &str, what: &str) -> i64 {
+    let text = std::fs::read_to_string(dir.join(format!("{name}.log"))).unwrap_or_default();
+    text.lines()
+        .rev()
+        .find_map(|l| {
+            let i = l.find(what)?;
+            l[..i].split_whitespace().last()?.parse().ok()
+        })
+        .unwrap_or_else(|| panic!("{name}.log reports no '{what}':\n{text}"))
+}
+
 /// Every `.log` in `dir`, for failure messages.
 pub fn logs(dir: &Path) -> String {
     std::fs::read_dir(dir)
